@@ -1,0 +1,220 @@
+//! The voxel belief x̃ of 3.2: each cell free, occluded (never seen), or holding a primitive.
+//!
+//! A cell turns free only when a camera ray crosses it whole before striking a primitive, so a
+//! cell that holds part of a surface is never taken for free space. Free cells never turn back
+//! into occluded ones (3.2); only an object put there takes a free cell.
+
+use crate::camera::{Camera, PixelRect};
+use crate::grid::{GridError, GridSpec};
+use crate::object::{Object, ObjectId, ObjectSet, MAX_OBJECTS, MAX_PARTS};
+use crate::ray::Ray;
+
+/// Stored label of a free cell.
+pub const FREE: u8 = 0;
+/// Stored label of an occluded cell.
+pub const OCCLUDED: u8 = 1;
+const FIRST_PRIMITIVE: u8 = 2;
+
+/// What a cell of the belief holds.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Cell {
+    /// Seen, and empty.
+    Free,
+    /// Never seen.
+    Occluded,
+    /// Holds primitive `part` of object `object`.
+    Primitive {
+        /// Object id.
+        object: ObjectId,
+        /// Index of the primitive within the object.
+        part: usize,
+    },
+}
+
+/// The stored label of primitive `part` of object `object`.
+pub fn primitive_label(object: ObjectId, part: usize) -> u8 {
+    FIRST_PRIMITIVE + (object * MAX_PARTS + part) as u8
+}
+
+/// The object a stored label belongs to, if it is a primitive's.
+pub fn label_object(label: u8) -> Option<ObjectId> {
+    (label >= FIRST_PRIMITIVE).then(|| (label - FIRST_PRIMITIVE) as usize / MAX_PARTS)
+}
+
+const _: () = assert!(MAX_OBJECTS * MAX_PARTS + FIRST_PRIMITIVE as usize <= 256);
+
+/// The belief over a grid of at most `N` cells, in fixed storage.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Belief<const N: usize> {
+    grid: GridSpec,
+    labels: [u8; N],
+    occluded: u32,
+}
+
+/// Which objects some ray struck first: bit `i` for object `i`.
+pub type StruckMask = u32;
+
+impl<const N: usize> Belief<N> {
+    /// A belief with every cell occluded (nothing seen yet).
+    pub fn unseen(grid: GridSpec) -> Result<Self, GridError> {
+        if grid.cells() > N {
+            return Err(GridError::TooManyCells { cells: grid.cells(), capacity: N });
+        }
+        let mut labels = [FREE; N];
+        labels[..grid.cells()].fill(OCCLUDED);
+        Ok(Self { grid, labels, occluded: grid.cells() as u32 })
+    }
+
+    /// The initial belief of 3.3 (`init_grid`): the primitives stamped into an unseen grid, then
+    /// every camera ray traced. Returns the belief and which objects the camera saw.
+    pub fn init(grid: GridSpec, camera: &Camera, objects: &ObjectSet) -> Result<(Self, StruckMask), GridError> {
+        let mut b = Self::unseen(grid)?;
+        for (id, o) in objects.iter().enumerate() {
+            b.stamp(id, o);
+        }
+        let struck = b.observe(camera, objects);
+        Ok((b, struck))
+    }
+
+    /// The grid.
+    pub fn grid(&self) -> &GridSpec {
+        &self.grid
+    }
+
+    /// The stored labels, one byte per cell, x fastest.
+    pub fn labels(&self) -> &[u8] {
+        &self.labels[..self.grid.cells()]
+    }
+
+    /// Cell `idx`.
+    pub fn cell(&self, idx: usize) -> Cell {
+        match self.labels[idx] {
+            FREE => Cell::Free,
+            OCCLUDED => Cell::Occluded,
+            l => {
+                let s = (l - FIRST_PRIMITIVE) as usize;
+                Cell::Primitive { object: s / MAX_PARTS, part: s % MAX_PARTS }
+            }
+        }
+    }
+
+    /// Stored label of cell `idx`.
+    pub fn label(&self, idx: usize) -> u8 {
+        self.labels[idx]
+    }
+
+    /// Number of occluded cells, Σ is_occluded(x̃, u, v, w).
+    pub fn occluded_count(&self) -> u32 {
+        self.occluded
+    }
+
+    /// Writes object `id` into every cell whose centre lies inside one of its primitives.
+    pub fn stamp(&mut self, id: ObjectId, o: &Object) {
+        for (part, p) in o.primitives().enumerate() {
+            let label = primitive_label(id, part);
+            let [(x0, x1), (y0, y1), (z0, z1)] = self.grid.cell_range(&p.aabb());
+            for k in z0..z1 {
+                for j in y0..y1 {
+                    for i in x0..x1 {
+                        if p.contains(&self.grid.center(i, j, k)) {
+                            let idx = self.grid.index(i, j, k);
+                            if self.labels[idx] == OCCLUDED {
+                                self.occluded -= 1;
+                            }
+                            self.labels[idx] = label;
+                        }
+                    }
+                }
+            }
+        }
+    }
+
+    /// Frees the cells object `id` holds around its pose `o` (it was picked up: nothing else can
+    /// be where it was).
+    pub fn clear(&mut self, id: ObjectId, o: &Object) {
+        let [(x0, x1), (y0, y1), (z0, z1)] = self.grid.cell_range(&o.aabb());
+        for k in z0..z1 {
+            for j in y0..y1 {
+                for i in x0..x1 {
+                    let idx = self.grid.index(i, j, k);
+                    if label_object(self.labels[idx]) == Some(id) {
+                        self.labels[idx] = FREE;
+                    }
+                }
+            }
+        }
+    }
+
+    /// Frees every occluded cell that `ray` crosses whole before distance `t_hit`; returns how
+    /// many it freed.
+    pub fn reveal_along(&mut self, ray: &Ray, t_hit: f32) -> u32 {
+        let mut freed = 0;
+        let labels = &mut self.labels;
+        self.grid.traverse(ray, |c, t_exit| {
+            if t_exit > t_hit {
+                return false;
+            }
+            if labels[c] == OCCLUDED {
+                labels[c] = FREE;
+                freed += 1;
+            }
+            true
+        });
+        self.occluded -= freed;
+        freed
+    }
+
+    /// Traces every pixel's ray against `objects` (the primitives a real camera would strike)
+    /// and frees the cells each crosses before its first hit. Returns the objects struck.
+    pub fn observe(&mut self, camera: &Camera, objects: &ObjectSet) -> StruckMask {
+        let rects = object_rects(camera, objects);
+        let mut struck = 0;
+        let k = camera.intrinsics;
+        for v in 0..k.height {
+            for u in 0..k.width {
+                let ray = camera.ray(u, v);
+                let (hit, t) = first_hit(objects, &rects, u, v, &ray, None);
+                if let Some(h) = hit {
+                    struck |= 1 << h;
+                }
+                self.reveal_along(&ray, t);
+            }
+        }
+        struck
+    }
+}
+
+/// The pixel rectangle each object can appear in.
+pub fn object_rects(camera: &Camera, objects: &ObjectSet) -> [PixelRect; MAX_OBJECTS] {
+    let mut rects = [PixelRect::default(); MAX_OBJECTS];
+    for (i, o) in objects.iter().enumerate() {
+        rects[i] = camera.rect_of(&o.aabb());
+    }
+    rects
+}
+
+/// The first object the ray through pixel `(u, v)` strikes and the distance to it
+/// (`(None, ∞)` for a miss); `exclude` is left out. `rects` come from [`object_rects`].
+pub fn first_hit(
+    objects: &ObjectSet,
+    rects: &[PixelRect; MAX_OBJECTS],
+    u: u16,
+    v: u16,
+    ray: &Ray,
+    exclude: Option<ObjectId>,
+) -> (Option<ObjectId>, f32) {
+    let mut best = (None, f32::INFINITY);
+    for (i, o) in objects.iter().enumerate() {
+        if Some(i) == exclude || !rects[i].contains(u, v) {
+            continue;
+        }
+        for p in o.primitives() {
+            if let Some(t) = p.ray_entry(ray) {
+                if t < best.1 {
+                    best = (Some(i), t);
+                }
+            }
+        }
+    }
+    best
+}

@@ -1,0 +1,411 @@
+//! Action selection (3.4, Algorithm 1 line 4): every (object, placement) pick-and-place, its
+//! predicted x̃′, the task's reward, and the greedy argmax; and the uniform-random agent of 4.2.
+//!
+//! The fast path predicts the revealed volume R_v of an action without copying x̃ or re-tracing
+//! the scene. It relies on x̃ being *closed*: every camera ray has already freed the cells it
+//! crosses before its first hit, as [`Belief::init`] and [`Belief::observe`] leave it. Then:
+//! - only rays whose first hit is the moved object k can see new cells in x̃′;
+//! - such a ray, with k gone, runs on to its next hit t₂ (k excluded) unless the placed object
+//!   stops it earlier at t_p; it frees the occluded cells it crosses whole before min(t₂, t_p).
+//!
+//! Per object the planner counts, per occluded cell, how many of k's rays reach it; the union
+//! is R_v for every placement that blocks none of them. For a placement whose image overlaps
+//! k's, the blocked rays' tails are subtracted from the counts; a cell whose count drops to
+//! zero is lost. [`crate::reference`] computes the same by copying x̃ and re-tracing every ray;
+//! tests assert both give the same rewards.
+
+use crate::belief::{first_hit, object_rects, Belief, OCCLUDED};
+use crate::camera::{Camera, PixelRect};
+use crate::math::Vec3;
+use crate::object::{object_distance_capped, Object, ObjectId, ObjectSet, MAX_OBJECTS};
+use crate::placement::{convolve, dilate, free_columns, is_safe, ColumnMap, Footprint, PlacementError, MAX_COLUMNS};
+use crate::task::{DistanceTable, Prediction, Task};
+
+/// Parameters of action generation.
+#[derive(Clone, Copy, Debug, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+pub struct PlannerConfig {
+    /// Dilation of obstacles before placement, in cells (3.5.2), for the placement error.
+    pub margin_cells: u8,
+}
+
+impl Default for PlannerConfig {
+    fn default() -> Self {
+        Self { margin_cells: 1 }
+    }
+}
+
+/// One pick-and-place a(O, x′): the object and the translation to its new pose (orientation
+/// and height kept, 3.5.2).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Action {
+    /// Object to pick.
+    pub object: ObjectId,
+    /// Column of the footprint's corner at the placement.
+    pub column: (u16, u16),
+    /// World translation from the current pose to the placement.
+    pub translation: Vec3,
+}
+
+impl Action {
+    /// The moved object at its placement.
+    pub fn target(&self, objects: &ObjectSet) -> Object {
+        objects.get(self.object).translated(&self.translation)
+    }
+}
+
+/// An action with its predicted reward.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Scored {
+    /// The action.
+    pub action: Action,
+    /// R(x̃, a, x̃′).
+    pub reward: f32,
+    /// R_v: occluded cells of x̃ seen in x̃′.
+    pub revealed: u32,
+}
+
+/// Why actions could not be generated.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum PlanError {
+    /// Placement failed (grid or object too large for its fixed storage).
+    Placement(PlacementError),
+    /// The camera has more pixels than the scratch's ray storage.
+    TooManyRays {
+        /// Pixels of the camera.
+        pixels: usize,
+        /// Rays the scratch holds.
+        capacity: usize,
+    },
+}
+
+impl From<PlacementError> for PlanError {
+    fn from(e: PlacementError) -> Self {
+        PlanError::Placement(e)
+    }
+}
+
+impl core::fmt::Display for PlanError {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        match self {
+            PlanError::Placement(e) => write!(f, "placement: {e}"),
+            PlanError::TooManyRays { pixels, capacity } => {
+                write!(f, "the camera has {pixels} pixels but the planner's scratch holds {capacity} rays")
+            }
+        }
+    }
+}
+
+/// The planner's working memory for a grid of up to `N` cells and a camera of up to `R`
+/// pixels. It holds no state between calls; allocate it once (it is large) and reuse it.
+pub struct Scratch<const N: usize, const R: usize> {
+    counts: [u16; N],
+    tail: [f32; R],
+    blocked: [(u32, f32); R],
+    free: ColumnMap,
+    dilated: ColumnMap,
+    conv: [u16; MAX_COLUMNS],
+    table: DistanceTable,
+    moved: [f32; MAX_OBJECTS],
+}
+
+impl<const N: usize, const R: usize> Scratch<N, R> {
+    /// Zeroed scratch.
+    pub fn new() -> Self {
+        Self {
+            counts: [0; N],
+            tail: [f32::NAN; R],
+            blocked: [(0, 0.0); R],
+            free: ColumnMap::empty(),
+            dilated: ColumnMap::empty(),
+            conv: [0; MAX_COLUMNS],
+            table: DistanceTable::new(),
+            moved: [0.0; MAX_OBJECTS],
+        }
+    }
+}
+
+impl<const N: usize, const R: usize> Default for Scratch<N, R> {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+/// The safe placements of one object: fills the scratch's convolution and returns the
+/// footprint and the number of safe positions.
+fn placements_of<const N: usize, const R: usize>(
+    belief: &Belief<N>,
+    objects: &ObjectSet,
+    k: ObjectId,
+    cfg: &PlannerConfig,
+    s: &mut Scratch<N, R>,
+) -> Result<(Footprint, usize), PlanError> {
+    let g = belief.grid();
+    if g.columns() > MAX_COLUMNS {
+        return Err(PlacementError::TooManyColumns.into());
+    }
+    free_columns(belief, Some(k), &mut s.free);
+    dilate(&s.free, cfg.margin_cells as usize, &mut s.dilated);
+    let fp = Footprint::of(objects.get(k), g)?;
+    let n = convolve(&s.dilated, &fp, &mut s.conv);
+    Ok((fp, n))
+}
+
+/// Calls `f(i, j)` for each safe position of the last [`placements_of`], x fastest.
+fn for_each_safe<const N: usize, const R: usize>(s: &Scratch<N, R>, fp: &Footprint, mut f: impl FnMut(usize, usize)) {
+    let (nx, ny) = (s.dilated.nx(), s.dilated.ny());
+    for j in 0..ny {
+        for i in 0..nx {
+            if is_safe(&s.conv, &s.dilated, fp, i, j) {
+                f(i, j);
+            }
+        }
+    }
+}
+
+/// Scores every action on x̃ (closed: see the module notes), calling `visit` for each in a
+/// fixed order (object id, then placement row by row). Returns the number of actions.
+pub fn evaluate_actions<T: Task, const N: usize, const R: usize>(
+    belief: &Belief<N>,
+    objects: &ObjectSet,
+    camera: &Camera,
+    task: &T,
+    cfg: &PlannerConfig,
+    s: &mut Scratch<N, R>,
+    mut visit: impl FnMut(&Scored),
+) -> Result<usize, PlanError> {
+    let pixels = camera.pixels();
+    if pixels > R {
+        return Err(PlanError::TooManyRays { pixels, capacity: R });
+    }
+    let g = *belief.grid();
+    let width = camera.intrinsics.width as usize;
+    let rects = object_rects(camera, objects);
+    let horizon = task.distance_horizon();
+    if horizon > 0.0 {
+        s.table.fill(objects, horizon);
+    }
+    let mut total = 0;
+    for k in 0..objects.len() {
+        let (fp, n_safe) = placements_of(belief, objects, k, cfg, s)?;
+        if n_safe == 0 {
+            continue;
+        }
+        // Cells k's rays would reveal with k gone, and how many rays reach each.
+        let rk = rects[k];
+        s.counts[..g.cells()].fill(0);
+        let mut base = 0u32;
+        for v in rk.v0..rk.v1 {
+            for u in rk.u0..rk.u1 {
+                let p = u as usize + width * v as usize;
+                s.tail[p] = f32::NAN;
+                let ray = camera.ray(u, v);
+                if first_hit(objects, &rects, u, v, &ray, None).0 != Some(k) {
+                    continue;
+                }
+                let t2 = first_hit(objects, &rects, u, v, &ray, Some(k)).1;
+                s.tail[p] = t2;
+                let counts = &mut s.counts;
+                g.traverse(&ray, |c, t_exit| {
+                    if t_exit > t2 {
+                        return false;
+                    }
+                    if belief.label(c) == OCCLUDED {
+                        if counts[c] == 0 {
+                            base += 1;
+                        }
+                        counts[c] += 1;
+                    }
+                    true
+                });
+            }
+        }
+        let obj = objects.get(k);
+        let (nx, ny) = (s.dilated.nx(), s.dilated.ny());
+        for j in 0..ny {
+            for i in 0..nx {
+                if !is_safe(&s.conv, &s.dilated, &fp, i, j) {
+                    continue;
+                }
+                let d = fp.translation_to(&g, i, j);
+                let moved_to = obj.translated(&d);
+                let overlap = if base > 0 { camera.rect_of(&moved_to.aabb()).intersect(&rk) } else { PixelRect::default() };
+                let lost = if overlap.is_empty() { 0 } else { lost_cells(belief, camera, &moved_to, &overlap, s) };
+                if horizon > 0.0 {
+                    for jj in 0..objects.len() {
+                        s.moved[jj] = if jj == k {
+                            f32::INFINITY
+                        } else if k < jj {
+                            object_distance_capped(&moved_to, objects.get(jj), horizon)
+                        } else {
+                            object_distance_capped(objects.get(jj), &moved_to, horizon)
+                        };
+                    }
+                }
+                let revealed = base - lost;
+                let pred = Prediction {
+                    belief,
+                    objects,
+                    moved: k,
+                    moved_to: &moved_to,
+                    revealed,
+                    moved_distances: (horizon > 0.0).then_some(&s.moved),
+                    table: (horizon > 0.0).then_some(&s.table),
+                    horizon,
+                };
+                let reward = task.reward(&pred);
+                visit(&Scored {
+                    action: Action { object: k, column: (i as u16, j as u16), translation: d },
+                    reward,
+                    revealed,
+                });
+                total += 1;
+            }
+        }
+    }
+    Ok(total)
+}
+
+/// The cells of the current object's reveal set that no ray reaches once `moved_to` stands in
+/// the way. Leaves the counts as it found them.
+fn lost_cells<const N: usize, const R: usize>(
+    belief: &Belief<N>,
+    camera: &Camera,
+    moved_to: &Object,
+    overlap: &PixelRect,
+    s: &mut Scratch<N, R>,
+) -> u32 {
+    let g = belief.grid();
+    let width = camera.intrinsics.width as usize;
+    let mut nb = 0;
+    for v in overlap.v0..overlap.v1 {
+        for u in overlap.u0..overlap.u1 {
+            let p = u as usize + width * v as usize;
+            let t2 = s.tail[p];
+            if t2.is_nan() {
+                continue;
+            }
+            let ray = camera.ray(u, v);
+            let tp = moved_to.primitives().filter_map(|q| q.ray_entry(&ray)).fold(f32::INFINITY, f32::min);
+            if tp < t2 {
+                s.blocked[nb] = (p as u32, tp);
+                nb += 1;
+            }
+        }
+    }
+    let mut lost = 0;
+    for step in [-1i32, 1] {
+        for &(p, tp) in &s.blocked[..nb] {
+            let (u, v) = ((p as usize % width) as u16, (p as usize / width) as u16);
+            let t2 = s.tail[p as usize];
+            let ray = camera.ray(u, v);
+            let counts = &mut s.counts;
+            g.traverse(&ray, |c, t_exit| {
+                if t_exit > t2 {
+                    return false;
+                }
+                if t_exit > tp && belief.label(c) == OCCLUDED {
+                    if step < 0 {
+                        counts[c] -= 1;
+                        if counts[c] == 0 {
+                            lost += 1;
+                        }
+                    } else {
+                        counts[c] += 1;
+                    }
+                }
+                true
+            });
+        }
+    }
+    lost
+}
+
+/// GPMP's choice: the action of greatest reward (the first of equals), or `None` when no
+/// object can be placed anywhere.
+pub fn select_greedy<T: Task, const N: usize, const R: usize>(
+    belief: &Belief<N>,
+    objects: &ObjectSet,
+    camera: &Camera,
+    task: &T,
+    cfg: &PlannerConfig,
+    s: &mut Scratch<N, R>,
+) -> Result<Option<Scored>, PlanError> {
+    let mut best: Option<Scored> = None;
+    evaluate_actions(belief, objects, camera, task, cfg, s, |a| {
+        if best.as_ref().is_none_or(|b| a.reward > b.reward) {
+            best = Some(*a);
+        }
+    })?;
+    Ok(best)
+}
+
+/// Number of actions available for each object (its safe placements); returns the total.
+pub fn count_actions<const N: usize, const R: usize>(
+    belief: &Belief<N>,
+    objects: &ObjectSet,
+    cfg: &PlannerConfig,
+    s: &mut Scratch<N, R>,
+    per_object: &mut [usize; MAX_OBJECTS],
+) -> Result<usize, PlanError> {
+    let mut total = 0;
+    for k in 0..objects.len() {
+        let (_, n) = placements_of(belief, objects, k, cfg, s)?;
+        per_object[k] = n;
+        total += n;
+    }
+    Ok(total)
+}
+
+/// The random agent of 4.2: one action drawn uniformly from all of them.
+pub fn select_random<const N: usize, const R: usize>(
+    belief: &Belief<N>,
+    objects: &ObjectSet,
+    cfg: &PlannerConfig,
+    s: &mut Scratch<N, R>,
+    rng: &mut impl rand_core::RngCore,
+) -> Result<Option<Action>, PlanError> {
+    let mut per = [0usize; MAX_OBJECTS];
+    let total = count_actions(belief, objects, cfg, s, &mut per)?;
+    if total == 0 {
+        return Ok(None);
+    }
+    let mut pick = uniform_below(rng, total);
+    for k in 0..objects.len() {
+        if pick >= per[k] {
+            pick -= per[k];
+            continue;
+        }
+        let (fp, _) = placements_of(belief, objects, k, cfg, s)?;
+        let mut chosen = None;
+        let mut idx = 0;
+        for_each_safe(s, &fp, |i, j| {
+            if idx == pick {
+                chosen = Some((i, j));
+            }
+            idx += 1;
+        });
+        return Ok(chosen.map(|(i, j)| Action {
+            object: k,
+            column: (i as u16, j as u16),
+            translation: fp.translation_to(belief.grid(), i, j),
+        }));
+    }
+    Ok(None)
+}
+
+/// A uniform integer in `[0, n)`, `n > 0`: Lemire's multiply-shift with rejection. Each draw
+/// is rejected with probability below n / 2⁶⁴, so the bound of 64 draws is never reached in
+/// practice; past it the last draw is used.
+pub fn uniform_below(rng: &mut impl rand_core::RngCore, n: usize) -> usize {
+    let n = n.max(1) as u64;
+    let threshold = n.wrapping_neg() % n;
+    let mut m = 0u128;
+    for _ in 0..64 {
+        m = (rng.next_u64() as u128) * (n as u128);
+        if (m as u64) >= threshold {
+            break;
+        }
+    }
+    (m >> 64) as usize
+}
