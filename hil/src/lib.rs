@@ -1,1 +1,11 @@
+//! `gpmp-hil`: stand-ins for gpmp's hardware and world — the scene simulator of the thesis's
+//! study (4.2), its experiments, reports and pictures.
 
+pub mod scene;
+pub mod sim;
+pub mod study;
+
+/// Cells the study's beliefs hold: the large task space at 2 cm is 50 × 25 × 25 = 31 250.
+pub const CELLS: usize = 32_768;
+/// Rays the planner's scratch holds: the study camera has 160 × 120.
+pub const RAYS: usize = 160 * 120;

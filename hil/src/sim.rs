@@ -1,0 +1,244 @@
+//! The simulated world of 4.2 and one episode of Algorithm 1 in it.
+//!
+//! The world holds the true objects. The belief is what the camera has seen of it: its rays
+//! are traced against the true objects, and an object joins the belief (with its true
+//! primitive, as the thesis's study assumed exact fits) once some ray strikes it. A
+//! pick-and-place lands at the chosen pose plus Gaussian error in x and y.
+
+use std::time::Instant;
+
+use anyhow::{bail, Result};
+use gpmp_core::belief::Belief;
+use gpmp_core::distance::gjk_distance;
+use gpmp_core::math::Vec3;
+use gpmp_core::object::{Object, ObjectId, ObjectSet};
+use gpmp_core::planner::{select_greedy, select_random, Action, PlannerConfig, Scratch};
+use gpmp_core::singulation::Singulation;
+use gpmp_core::task::{Prediction, Task};
+use rand::Rng;
+use rand_distr::{Distribution, Normal};
+
+use crate::scene::Scene;
+use crate::{CELLS, RAYS};
+
+/// How actions are chosen.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord, clap::ValueEnum)]
+pub enum Method {
+    /// Greedy on the task's reward (3.4).
+    Gpmp,
+    /// Uniform over all actions (4.2).
+    Random,
+}
+
+impl Method {
+    /// Name used in files.
+    pub fn name(self) -> &'static str {
+        match self {
+            Method::Gpmp => "gpmp",
+            Method::Random => "random",
+        }
+    }
+}
+
+/// Parameters of one episode.
+#[derive(Clone, Copy, Debug)]
+pub struct EpisodeConfig {
+    /// The singulation task (β, V_max_unknown, e_s).
+    pub task: Singulation,
+    /// Placement dilation.
+    pub planner: PlannerConfig,
+    /// Standard deviation of the placement error in x and y (m).
+    pub place_sigma: f32,
+    /// Actions after which a run counts as unsolved.
+    pub max_actions: usize,
+}
+
+impl Default for EpisodeConfig {
+    fn default() -> Self {
+        Self { task: Singulation::default(), planner: PlannerConfig::default(), place_sigma: 0.005, max_actions: 100 }
+    }
+}
+
+/// One executed action, for reports.
+#[derive(Clone, Debug)]
+pub struct Step {
+    /// Object moved (index in the scene).
+    pub object: usize,
+    /// Its name.
+    pub name: String,
+    /// Where it was (origin of its primitive).
+    pub from: Vec3,
+    /// Where the planner put it.
+    pub planned: Vec3,
+    /// Where it landed.
+    pub to: Vec3,
+    /// Predicted reward (NaN for the random agent).
+    pub reward: f32,
+    /// Predicted revealed volume (voxels).
+    pub revealed: u32,
+    /// Predicted d_eff after the action (m).
+    pub d_eff: f32,
+    /// Time to select the action (ms).
+    pub select_ms: f64,
+    /// Occluded voxels after the action was executed and observed.
+    pub occluded_after: u32,
+}
+
+/// How an episode ended.
+#[derive(Clone, Debug)]
+pub struct Outcome {
+    /// Actions executed.
+    pub actions: usize,
+    /// Whether the task completed within the cap.
+    pub solved: bool,
+    /// Why it stopped when unsolved.
+    pub stopped: Option<String>,
+    /// Per-action selection time (ms).
+    pub select_ms: Vec<f64>,
+    /// Executed actions.
+    pub steps: Vec<Step>,
+}
+
+/// The live state of the simulated world and the robot's belief about it.
+pub struct World<'s> {
+    /// The scene being solved.
+    pub scene: &'s Scene,
+    /// True objects, scene order.
+    pub truth: ObjectSet,
+    /// Known objects, in discovery order.
+    pub known: ObjectSet,
+    /// Scene index of each known object.
+    pub known_to_scene: Vec<usize>,
+    /// The belief x̃.
+    pub belief: Box<Belief<CELLS>>,
+}
+
+impl<'s> World<'s> {
+    /// The world of a scene, with the camera's first view taken.
+    pub fn new(scene: &'s Scene) -> Result<Self> {
+        let belief = Box::new(Belief::unseen(scene.grid).map_err(|e| anyhow::anyhow!("workspace: {e}"))?);
+        let mut w = World { scene, truth: scene.object_set(), known: ObjectSet::new(), known_to_scene: Vec::new(), belief };
+        w.observe();
+        Ok(w)
+    }
+
+    /// Takes a view: frees what the rays cross and adds every newly struck object.
+    pub fn observe(&mut self) {
+        let struck = self.belief.observe(&self.scene.camera, &self.truth);
+        for s in 0..self.truth.len() {
+            if struck & (1 << s) != 0 && !self.known_to_scene.contains(&s) {
+                let o = self.truth.get(s).clone();
+                if let Ok(id) = self.known.push(o.clone()) {
+                    self.known_to_scene.push(s);
+                    self.belief.stamp(id, &o);
+                }
+            }
+        }
+    }
+
+    /// Executes a pick-and-place of known object `a.object`; the object lands at the target
+    /// plus N(0, σ²) in x and y, redrawn (at most 20 times) while that would make it meet
+    /// another object or leave the table; then the camera looks again. Returns where it landed.
+    pub fn execute(&mut self, a: &Action, sigma: f32, rng: &mut impl Rng) -> Result<Object> {
+        let k: ObjectId = a.object;
+        let s = self.known_to_scene[k];
+        let planned = a.target(&self.known);
+        let normal = Normal::new(0.0f32, sigma.max(0.0)).map_err(|e| anyhow::anyhow!("placement noise: {e}"))?;
+        let bounds = self.scene.grid.aabb();
+        let mut landed = planned.clone();
+        for _ in 0..20 {
+            let noisy = planned.translated(&Vec3::new(normal.sample(rng), normal.sample(rng), 0.0));
+            let bb = noisy.aabb();
+            let inside = bb.min.x >= bounds.min.x && bb.min.y >= bounds.min.y && bb.max.x <= bounds.max.x && bb.max.y <= bounds.max.y;
+            let clear = (0..self.truth.len()).filter(|&j| j != s).all(|j| {
+                self.truth.get(j).primitives().all(|q| noisy.primitives().all(|p| gjk_distance(&p, &q) > 0.0))
+            });
+            if inside && clear {
+                landed = noisy;
+                break;
+            }
+        }
+        self.belief.clear(k, self.known.get(k));
+        *self.truth.get_mut(s) = landed.clone();
+        *self.known.get_mut(k) = landed.clone();
+        self.belief.stamp(k, &landed);
+        self.observe();
+        Ok(landed)
+    }
+}
+
+fn origin_of(o: &Object) -> Vec3 {
+    o.pose.translation.vector
+}
+
+/// Runs Algorithm 1 on a scene until the task completes or the cap is hit; `on_step` sees the
+/// world after each action.
+pub fn run_episode(
+    scene: &Scene,
+    method: Method,
+    cfg: &EpisodeConfig,
+    rng: &mut impl Rng,
+    scratch: &mut Scratch<CELLS, RAYS>,
+    mut on_step: impl FnMut(&World, &Step),
+) -> Result<Outcome> {
+    let mut world = World::new(scene)?;
+    let mut out = Outcome { actions: 0, solved: false, stopped: None, select_ms: Vec::new(), steps: Vec::new() };
+    loop {
+        if cfg.task.is_complete(&world.belief, &world.known) {
+            out.solved = true;
+            return Ok(out);
+        }
+        if out.actions >= cfg.max_actions {
+            out.stopped = Some(format!("hit the cap of {} actions", cfg.max_actions));
+            return Ok(out);
+        }
+        let t0 = Instant::now();
+        let choice = match method {
+            Method::Gpmp => select_greedy(&world.belief, &world.known, &scene.camera, &cfg.task, &cfg.planner, scratch)
+                .map_err(|e| anyhow::anyhow!("{e}"))?
+                .map(|s| (s.action, s.reward, s.revealed)),
+            Method::Random => select_random(&world.belief, &world.known, &cfg.planner, scratch, rng)
+                .map_err(|e| anyhow::anyhow!("{e}"))?
+                .map(|a| (a, f32::NAN, 0)),
+        };
+        let ms = t0.elapsed().as_secs_f64() * 1e3;
+        let Some((action, reward, revealed)) = choice else {
+            out.stopped = Some("no object can be placed anywhere".into());
+            return Ok(out);
+        };
+        out.select_ms.push(ms);
+        let k = action.object;
+        let from = origin_of(world.known.get(k));
+        let target = action.target(&world.known);
+        let d_eff = {
+            let p = Prediction::direct(&world.belief, &world.known, k, &target, revealed, cfg.task.e_s);
+            cfg.task.effective_distance(&p)
+        };
+        let landed = world.execute(&action, cfg.place_sigma, rng)?;
+        out.actions += 1;
+        let step = Step {
+            object: world.known_to_scene[k],
+            name: scene.objects[world.known_to_scene[k]].name.clone(),
+            from,
+            planned: origin_of(&target),
+            to: origin_of(&landed),
+            reward,
+            revealed,
+            d_eff,
+            select_ms: ms,
+            occluded_after: world.belief.occluded_count(),
+        };
+        on_step(&world, &step);
+        out.steps.push(step);
+    }
+}
+
+/// Checks a scene can be run: the camera sees every cell of the empty task space.
+pub fn check_coverage(scene: &Scene) -> Result<()> {
+    let mut b = Belief::<CELLS>::unseen(scene.grid).map_err(|e| anyhow::anyhow!("{e}"))?;
+    b.observe(&scene.camera, &ObjectSet::new());
+    if b.occluded_count() > 0 {
+        bail!("camera: {} voxels of the empty task space are never crossed by a camera ray; move the camera back or widen its view", b.occluded_count());
+    }
+    Ok(())
+}
