@@ -58,16 +58,27 @@ impl<const N: usize> Belief<N> {
     /// A belief with every cell occluded (nothing seen yet).
     pub fn unseen(grid: GridSpec) -> Result<Self, GridError> {
         if grid.cells() > N {
-            return Err(GridError::TooManyCells { cells: grid.cells(), capacity: N });
+            return Err(GridError::TooManyCells {
+                cells: grid.cells(),
+                capacity: N,
+            });
         }
         let mut labels = [FREE; N];
         labels[..grid.cells()].fill(OCCLUDED);
-        Ok(Self { grid, labels, occluded: grid.cells() as u32 })
+        Ok(Self {
+            grid,
+            labels,
+            occluded: grid.cells() as u32,
+        })
     }
 
     /// The initial belief of 3.3 (`init_grid`): the primitives stamped into an unseen grid, then
     /// every camera ray traced. Returns the belief and which objects the camera saw.
-    pub fn init(grid: GridSpec, camera: &Camera, objects: &ObjectSet) -> Result<(Self, StruckMask), GridError> {
+    pub fn init(
+        grid: GridSpec,
+        camera: &Camera,
+        objects: &ObjectSet,
+    ) -> Result<(Self, StruckMask), GridError> {
         let mut b = Self::unseen(grid)?;
         for (id, o) in objects.iter().enumerate() {
             b.stamp(id, o);
@@ -93,7 +104,10 @@ impl<const N: usize> Belief<N> {
             OCCLUDED => Cell::Occluded,
             l => {
                 let s = (l - FIRST_PRIMITIVE) as usize;
-                Cell::Primitive { object: s / MAX_PARTS, part: s % MAX_PARTS }
+                Cell::Primitive {
+                    object: s / MAX_PARTS,
+                    part: s % MAX_PARTS,
+                }
             }
         }
     }

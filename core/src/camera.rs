@@ -51,7 +51,14 @@ impl Intrinsics {
     /// square pixels and the principal point at the image centre.
     pub fn from_fov(width: u16, height: u16, hfov: f32) -> Self {
         let fx = (width as f32 * 0.5) / libm::tanf(hfov * 0.5);
-        Self { width, height, fx, fy: fx, cx: (width as f32 - 1.0) * 0.5, cy: (height as f32 - 1.0) * 0.5 }
+        Self {
+            width,
+            height,
+            fx,
+            fy: fx,
+            cx: (width as f32 - 1.0) * 0.5,
+            cy: (height as f32 - 1.0) * 0.5,
+        }
     }
 
     /// Checks the values can describe a camera.
@@ -100,7 +107,12 @@ impl PixelRect {
     pub fn intersect(&self, o: &PixelRect) -> PixelRect {
         let u0 = self.u0.max(o.u0);
         let v0 = self.v0.max(o.v0);
-        PixelRect { u0, u1: self.u1.min(o.u1).max(u0), v0, v1: self.v1.min(o.v1).max(v0) }
+        PixelRect {
+            u0,
+            u1: self.u1.min(o.u1).max(u0),
+            v0,
+            v1: self.v1.min(o.v1).max(v0),
+        }
     }
     /// Whether it holds no pixel.
     pub fn is_empty(&self) -> bool {
@@ -142,8 +154,13 @@ impl Camera {
         let x = z.cross(&up).try_normalize(1e-9)?; // right
         let y = z.cross(&x); // down
         let m = nalgebra::Matrix3::from_columns(&[x, y, z]);
-        let rot = nalgebra::UnitQuaternion::from_rotation_matrix(&nalgebra::Rotation3::from_matrix_unchecked(m));
-        Some(Pose::from_parts(nalgebra::Translation3::from(eye.coords), rot))
+        let rot = nalgebra::UnitQuaternion::from_rotation_matrix(
+            &nalgebra::Rotation3::from_matrix_unchecked(m),
+        );
+        Some(Pose::from_parts(
+            nalgebra::Translation3::from(eye.coords),
+            rot,
+        ))
     }
 
     /// Where the camera is.
@@ -175,16 +192,28 @@ impl Camera {
 
     /// The whole image.
     pub fn full_rect(&self) -> PixelRect {
-        PixelRect { u0: 0, u1: self.intrinsics.width, v0: 0, v1: self.intrinsics.height }
+        PixelRect {
+            u0: 0,
+            u1: self.intrinsics.width,
+            v0: 0,
+            v1: self.intrinsics.height,
+        }
     }
 
     /// A rectangle holding every pixel whose ray can meet the box `b`: the bounds of its
     /// projected corners, one pixel wider on each side; the whole image when part of the box is
     /// behind the camera.
     pub fn rect_of(&self, b: &Aabb) -> PixelRect {
-        let (mut u0, mut u1, mut v0, mut v1) = (f32::INFINITY, f32::NEG_INFINITY, f32::INFINITY, f32::NEG_INFINITY);
+        let (mut u0, mut u1, mut v0, mut v1) = (
+            f32::INFINITY,
+            f32::NEG_INFINITY,
+            f32::INFINITY,
+            f32::NEG_INFINITY,
+        );
         for c in b.corners() {
-            let Some((u, v)) = self.project(&c) else { return self.full_rect() };
+            let Some((u, v)) = self.project(&c) else {
+                return self.full_rect();
+            };
             u0 = u0.min(u);
             u1 = u1.max(u);
             v0 = v0.min(v);
@@ -207,7 +236,12 @@ mod tests {
 
     #[test]
     fn look_at_points_the_optical_axis_at_the_target() {
-        let pose = Camera::look_at(Point3::new(0.5, -0.8, 0.9), Point3::new(0.5, 0.25, 0.0), Vec3::z()).unwrap();
+        let pose = Camera::look_at(
+            Point3::new(0.5, -0.8, 0.9),
+            Point3::new(0.5, 0.25, 0.0),
+            Vec3::z(),
+        )
+        .unwrap();
         let cam = Camera::new(Intrinsics::from_fov(64, 48, 1.0), pose).unwrap();
         let (u, v) = cam.project(&Point3::new(0.5, 0.25, 0.0)).unwrap();
         assert!((u - 31.5).abs() < 1e-3 && (v - 23.5).abs() < 1e-3);

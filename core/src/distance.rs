@@ -54,7 +54,10 @@ pub fn gjk_distance<A: Support, B: Support>(a: &A, b: &B) -> f32 {
         if vv - v.dot(&w) <= REL_TOL * vv {
             return libm::sqrtf(vv);
         }
-        if simplex[..n].iter().any(|s| (s - w).norm_squared() <= f32::EPSILON * vv) {
+        if simplex[..n]
+            .iter()
+            .any(|s| (s - w).norm_squared() <= f32::EPSILON * vv)
+        {
             return libm::sqrtf(vv);
         }
         simplex[n] = w;
@@ -101,7 +104,11 @@ fn write(s: &mut [Vec3; 4], keep: &[Vec3]) {
 fn closest_on_segment(a: Vec3, b: Vec3) -> (Vec3, [Vec3; 3], usize) {
     let ab = b - a;
     let denom = ab.norm_squared();
-    let t = if denom > 0.0 { (-a.dot(&ab) / denom).clamp(0.0, 1.0) } else { 0.0 };
+    let t = if denom > 0.0 {
+        (-a.dot(&ab) / denom).clamp(0.0, 1.0)
+    } else {
+        0.0
+    };
     if t <= 0.0 {
         (a, [a, a, a], 1)
     } else if t >= 1.0 {
@@ -153,7 +160,11 @@ fn closest_on_triangle(a: Vec3, b: Vec3, c: Vec3) -> (Vec3, [Vec3; 3], usize) {
         // Degenerate (collinear) triangle: fall back to its longest edge.
         let (p, keep, k) = closest_on_segment(a, b);
         let (q, keep2, k2) = closest_on_segment(a, c);
-        return if p.norm_squared() <= q.norm_squared() { (p, keep, k) } else { (q, keep2, k2) };
+        return if p.norm_squared() <= q.norm_squared() {
+            (p, keep, k)
+        } else {
+            (q, keep2, k2)
+        };
     }
     let v = vb / denom;
     let w = vc / denom;
@@ -179,7 +190,10 @@ fn closest_on_tetrahedron(s: &mut [Vec3; 4]) -> (Vec3, usize) {
     for (p, q, r, o) in faces {
         if origin_outside_face(p, q, r, o) {
             let cand = closest_on_triangle(p, q, r);
-            if best.as_ref().is_none_or(|b| cand.0.norm_squared() < b.0.norm_squared()) {
+            if best
+                .as_ref()
+                .is_none_or(|b| cand.0.norm_squared() < b.0.norm_squared())
+            {
                 best = Some(cand);
             }
         }
@@ -204,23 +218,43 @@ mod tests {
     fn at(shape: Shape, x: f32, y: f32, z: f32, yaw: f32) -> Primitive {
         Primitive::new(
             shape,
-            Pose::from_parts(Translation3::new(x, y, z), UnitQuaternion::from_euler_angles(0.0, 0.0, yaw)),
+            Pose::from_parts(
+                Translation3::new(x, y, z),
+                UnitQuaternion::from_euler_angles(0.0, 0.0, yaw),
+            ),
         )
     }
 
     #[test]
     fn closed_form_pairs() {
         let s = Shape::Sphere { radius: 0.1 };
-        let b = Shape::Box { size: [0.2, 0.2, 0.2] };
-        let c = Shape::Cylinder { radius: 0.1, height: 0.2 };
+        let b = Shape::Box {
+            size: [0.2, 0.2, 0.2],
+        };
+        let c = Shape::Cylinder {
+            radius: 0.1,
+            height: 0.2,
+        };
         let cases = [
             (at(s, 0.0, 0.0, 0.0, 0.0), at(s, 0.5, 0.0, 0.0, 0.0), 0.3),
             (at(b, 0.0, 0.0, 0.0, 0.0), at(b, 0.5, 0.0, 0.0, 0.0), 0.3),
-            (at(b, 0.0, 0.0, 0.0, 0.0), at(b, 0.5, 0.5, 0.0, 0.0), 0.3 * core::f32::consts::SQRT_2),
-            (at(s, 0.0, 0.0, 0.0, 0.0), at(b, 0.5, 0.5, 0.0, 0.0), 0.4 * core::f32::consts::SQRT_2 - 0.1),
+            (
+                at(b, 0.0, 0.0, 0.0, 0.0),
+                at(b, 0.5, 0.5, 0.0, 0.0),
+                0.3 * core::f32::consts::SQRT_2,
+            ),
+            (
+                at(s, 0.0, 0.0, 0.0, 0.0),
+                at(b, 0.5, 0.5, 0.0, 0.0),
+                0.4 * core::f32::consts::SQRT_2 - 0.1,
+            ),
             (at(c, 0.0, 0.0, 0.0, 0.0), at(c, 0.3, 0.4, 0.0, 0.0), 0.3),
             // Upright cylinder beside a box rotated 45°: the box's edge at 0.1·√2 from its centre.
-            (at(c, 0.0, 0.0, -0.1, 0.0), at(b, 0.5, 0.0, 0.0, core::f32::consts::FRAC_PI_4), 0.4 - 0.1 * core::f32::consts::SQRT_2),
+            (
+                at(c, 0.0, 0.0, -0.1, 0.0),
+                at(b, 0.5, 0.0, 0.0, core::f32::consts::FRAC_PI_4),
+                0.4 - 0.1 * core::f32::consts::SQRT_2,
+            ),
             // One above the other.
             (at(c, 0.0, 0.0, 0.0, 0.0), at(s, 0.0, 0.0, 0.5, 0.0), 0.2),
             // Overlapping.
@@ -228,9 +262,15 @@ mod tests {
         ];
         for (i, (p, q, want)) in cases.iter().enumerate() {
             let got = gjk_distance(p, q);
-            assert!((got - want).abs() < 2e-4, "case {i}: got {got}, want {want}");
+            assert!(
+                (got - want).abs() < 2e-4,
+                "case {i}: got {got}, want {want}"
+            );
             let back = gjk_distance(q, p);
-            assert!((back - want).abs() < 2e-4, "case {i} reversed: got {back}, want {want}");
+            assert!(
+                (back - want).abs() < 2e-4,
+                "case {i} reversed: got {back}, want {want}"
+            );
         }
     }
 
@@ -243,17 +283,35 @@ mod tests {
         for _ in 0..150 {
             let mk = |u: &mut dyn FnMut() -> f32| -> Primitive {
                 if u() < 0.5 {
-                    at(Shape::Cylinder { radius: 0.02 + 0.08 * u(), height: 0.05 + 0.2 * u() }, u() * 0.6, u() * 0.6, 0.0, 0.0)
+                    at(
+                        Shape::Cylinder {
+                            radius: 0.02 + 0.08 * u(),
+                            height: 0.05 + 0.2 * u(),
+                        },
+                        u() * 0.6,
+                        u() * 0.6,
+                        0.0,
+                        0.0,
+                    )
                 } else {
                     let size = [0.03 + 0.15 * u(), 0.03 + 0.15 * u(), 0.05 + 0.2 * u()];
-                    at(Shape::Box { size }, u() * 0.6, u() * 0.6, size[2] * 0.5, u() * 6.0)
+                    at(
+                        Shape::Box { size },
+                        u() * 0.6,
+                        u() * 0.6,
+                        size[2] * 0.5,
+                        u() * 6.0,
+                    )
                 }
             };
             let p = mk(&mut u);
             let q = mk(&mut u);
             let brute = brute_force(&p, &q);
             let got = gjk_distance(&p, &q);
-            assert!(got >= brute - 2e-3 && got <= brute + 2e-3 || (brute == 0.0 && got < 2e-3), "gjk {got} vs brute {brute}");
+            assert!(
+                got >= brute - 2e-3 && got <= brute + 2e-3 || (brute == 0.0 && got < 2e-3),
+                "gjk {got} vs brute {brute}"
+            );
         }
     }
 
@@ -272,9 +330,15 @@ mod tests {
                 let (hx, hy) = (size[0] * 0.5, size[1] * 0.5);
                 let local = if s < size[0] {
                     Point3::new(-hx + s, -hy, 0.0)
-                } else if { s -= size[0]; s < size[1] } {
+                } else if {
+                    s -= size[0];
+                    s < size[1]
+                } {
                     Point3::new(hx, -hy + s, 0.0)
-                } else if { s -= size[1]; s < size[0] } {
+                } else if {
+                    s -= size[1];
+                    s < size[0]
+                } {
                     Point3::new(hx - s, hy, 0.0)
                 } else {
                     s -= size[0];

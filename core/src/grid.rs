@@ -38,7 +38,10 @@ impl core::fmt::Display for GridError {
             GridError::ZeroCells => write!(f, "the grid has zero voxels along some axis"),
             GridError::BadOrigin => write!(f, "the grid origin is not finite"),
             GridError::TooManyCells { cells, capacity } => {
-                write!(f, "the grid needs {cells} voxels but the belief holds at most {capacity}")
+                write!(
+                    f,
+                    "the grid needs {cells} voxels but the belief holds at most {capacity}"
+                )
             }
         }
     }
@@ -56,7 +59,11 @@ impl GridSpec {
         if !origin.iter().all(|c| c.is_finite()) {
             return Err(GridError::BadOrigin);
         }
-        Ok(Self { origin, dims, voxel })
+        Ok(Self {
+            origin,
+            dims,
+            voxel,
+        })
     }
 
     /// The grid covering the box `[origin, origin + size]` with cells of edge `voxel`
@@ -82,7 +89,11 @@ impl GridSpec {
     }
     /// Cells per axis.
     pub fn dims(&self) -> [usize; 3] {
-        [self.dims[0] as usize, self.dims[1] as usize, self.dims[2] as usize]
+        [
+            self.dims[0] as usize,
+            self.dims[1] as usize,
+            self.dims[2] as usize,
+        ]
     }
     /// Cell edge (m).
     pub fn voxel(&self) -> f32 {
@@ -118,7 +129,12 @@ impl GridSpec {
     /// Centre of cell `(i, j, k)`.
     pub fn center(&self, i: usize, j: usize, k: usize) -> Point3 {
         let v = self.voxel;
-        self.origin + Vec3::new((i as f32 + 0.5) * v, (j as f32 + 0.5) * v, (k as f32 + 0.5) * v)
+        self.origin
+            + Vec3::new(
+                (i as f32 + 0.5) * v,
+                (j as f32 + 0.5) * v,
+                (k as f32 + 0.5) * v,
+            )
     }
 
     /// The world box of cell `(i, j, k)`.
@@ -132,7 +148,10 @@ impl GridSpec {
     pub fn aabb(&self) -> Aabb {
         let [x, y, z] = self.dims();
         let v = self.voxel;
-        Aabb::new(self.origin, self.origin + Vec3::new(x as f32 * v, y as f32 * v, z as f32 * v))
+        Aabb::new(
+            self.origin,
+            self.origin + Vec3::new(x as f32 * v, y as f32 * v, z as f32 * v),
+        )
     }
 
     /// The range of cells `[lo, hi)` per axis that overlap a world box (empty where it misses).
@@ -154,7 +173,9 @@ impl GridSpec {
     /// line passes through inside the grid is visited once; the walk is bounded by the grid's
     /// size whatever the input.
     pub fn traverse(&self, ray: &Ray, mut visit: impl FnMut(usize, f32) -> bool) {
-        let Some((t_in, t_out)) = ray_aabb(ray, &self.aabb()) else { return };
+        let Some((t_in, t_out)) = ray_aabb(ray, &self.aabb()) else {
+            return;
+        };
         if t_out < 0.0 {
             return;
         }
@@ -249,9 +270,23 @@ mod tests {
 
     #[test]
     fn refuses_bad_grids() {
-        assert_eq!(GridSpec::new(Point3::origin(), [1, 1, 1], 0.0), Err(GridError::BadVoxel));
-        assert_eq!(GridSpec::new(Point3::origin(), [1, 0, 1], 0.1), Err(GridError::ZeroCells));
-        assert_eq!(GridSpec::new(Point3::new(f32::NAN, 0.0, 0.0), [1, 1, 1], 0.1), Err(GridError::BadOrigin));
-        assert_eq!(GridSpec::covering(Point3::origin(), Vec3::new(1.0, 0.5, 0.5), 0.02).unwrap().dims(), [50, 25, 25]);
+        assert_eq!(
+            GridSpec::new(Point3::origin(), [1, 1, 1], 0.0),
+            Err(GridError::BadVoxel)
+        );
+        assert_eq!(
+            GridSpec::new(Point3::origin(), [1, 0, 1], 0.1),
+            Err(GridError::ZeroCells)
+        );
+        assert_eq!(
+            GridSpec::new(Point3::new(f32::NAN, 0.0, 0.0), [1, 1, 1], 0.1),
+            Err(GridError::BadOrigin)
+        );
+        assert_eq!(
+            GridSpec::covering(Point3::origin(), Vec3::new(1.0, 0.5, 0.5), 0.02)
+                .unwrap()
+                .dims(),
+            [50, 25, 25]
+        );
     }
 }

@@ -12,7 +12,8 @@
 //! - [`placement`]: placement locations by footprint convolution (3.5.2);
 //! - [`task`], [`singulation`]: the task abstraction and the singulation task (3.7);
 //! - [`planner`], [`reference`]: greedy action selection (3.4, Algorithm 1) with a fast
-//!   incremental path and a straightforward reference it is tested against.
+//!   incremental path and a straightforward reference it is tested against;
+//! - [`study`]: the simulation study of 4.2 as data (task spaces, objects, camera, scenes).
 #![no_std]
 #![forbid(unsafe_code)]
 #![warn(missing_docs)]
@@ -29,6 +30,7 @@ pub mod primitive;
 pub mod ray;
 pub mod reference;
 pub mod singulation;
+pub mod study;
 pub mod task;
 
 pub use belief::{Belief, Cell};

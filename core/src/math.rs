@@ -37,7 +37,10 @@ impl Aabb {
     /// An inverted box that any point grows into itself.
     pub fn empty() -> Self {
         let inf = f32::INFINITY;
-        Self { min: Point3::new(inf, inf, inf), max: Point3::new(-inf, -inf, -inf) }
+        Self {
+            min: Point3::new(inf, inf, inf),
+            max: Point3::new(-inf, -inf, -inf),
+        }
     }
 
     /// Extends the box to hold `p`.
@@ -78,7 +81,10 @@ impl Aabb {
 
     /// Moves the box by `d`.
     pub fn translated(&self, d: &Vec3) -> Aabb {
-        Aabb { min: self.min + d, max: self.max + d }
+        Aabb {
+            min: self.min + d,
+            max: self.max + d,
+        }
     }
 }
 

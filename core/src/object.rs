@@ -34,8 +34,13 @@ impl Object {
     /// An object of one primitive, whose frame is the primitive's.
     pub fn single(p: Primitive) -> Self {
         let mut parts = heapless::Vec::new();
-        let _ = parts.push(Part { local: Primitive::new(p.shape, Pose::identity()) });
-        Self { pose: p.pose, parts }
+        let _ = parts.push(Part {
+            local: Primitive::new(p.shape, Pose::identity()),
+        });
+        Self {
+            pose: p.pose,
+            parts,
+        }
     }
 
     /// An object at `pose` made of primitives given in its own frame.
@@ -139,7 +144,9 @@ pub struct SetFull;
 impl ObjectSet {
     /// An empty set.
     pub fn new() -> Self {
-        Self { objects: heapless::Vec::new() }
+        Self {
+            objects: heapless::Vec::new(),
+        }
     }
 
     /// Adds an object and returns its id.

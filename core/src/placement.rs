@@ -33,7 +33,9 @@ impl core::fmt::Display for PlacementError {
     fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
         f.write_str(match self {
             PlacementError::TooManyColumns => "the grid has more columns than placement supports",
-            PlacementError::ObjectTooLarge => "the object's footprint is larger than placement supports",
+            PlacementError::ObjectTooLarge => {
+                "the object's footprint is larger than placement supports"
+            }
         })
     }
 }
@@ -52,11 +54,19 @@ impl ColumnMap {
         if nx * ny > MAX_COLUMNS {
             return Err(PlacementError::TooManyColumns);
         }
-        Ok(Self { nx, ny, bits: [1; MAX_COLUMNS] })
+        Ok(Self {
+            nx,
+            ny,
+            bits: [1; MAX_COLUMNS],
+        })
     }
     /// A map of no columns, to be filled by [`free_columns`] or [`dilate`].
     pub const fn empty() -> Self {
-        Self { nx: 0, ny: 0, bits: [1; MAX_COLUMNS] }
+        Self {
+            nx: 0,
+            ny: 0,
+            bits: [1; MAX_COLUMNS],
+        }
     }
     /// Columns along x.
     pub fn nx(&self) -> usize {
@@ -77,7 +87,11 @@ impl ColumnMap {
 }
 
 /// Step 1: the scene's footprint with object `moving` taken out (pass `None` to keep all).
-pub fn free_columns<const N: usize>(belief: &Belief<N>, moving: Option<ObjectId>, out: &mut ColumnMap) {
+pub fn free_columns<const N: usize>(
+    belief: &Belief<N>,
+    moving: Option<ObjectId>,
+    out: &mut ColumnMap,
+) {
     let g = belief.grid();
     let [nx, ny, nz] = g.dims();
     out.nx = nx;
@@ -134,13 +148,22 @@ impl Footprint {
         if w * h > MAX_FOOTPRINT || w > nx || h > ny {
             return Err(PlacementError::ObjectTooLarge);
         }
-        let mut fp = Footprint { w, h, bits: [0; MAX_FOOTPRINT], count: 0, anchor: bb.min };
+        let mut fp = Footprint {
+            w,
+            h,
+            bits: [0; MAX_FOOTPRINT],
+            count: 0,
+            anchor: bb.min,
+        };
         let zh = bb.max.z - bb.min.z;
         for b in 0..h {
             for a in 0..w {
                 let lo = Point3::new(bb.min.x + a as f32 * v, bb.min.y + b as f32 * v, bb.min.z);
                 let column = column_box(lo, v, zh);
-                if object.primitives().any(|p| gjk_distance(&p, &column) <= 1e-5) {
+                if object
+                    .primitives()
+                    .any(|p| gjk_distance(&p, &column) <= 1e-5)
+                {
                     fp.bits[a + w * b] = 1;
                     fp.count += 1;
                 }
@@ -166,13 +189,20 @@ impl Footprint {
     pub fn translation_to(&self, grid: &GridSpec, i: usize, j: usize) -> Vec3 {
         let o = grid.origin();
         let v = grid.voxel();
-        Vec3::new(o.x + i as f32 * v - self.anchor.x, o.y + j as f32 * v - self.anchor.y, 0.0)
+        Vec3::new(
+            o.x + i as f32 * v - self.anchor.x,
+            o.y + j as f32 * v - self.anchor.y,
+            0.0,
+        )
     }
 
     /// The column position `(i, j)` the object's current pose corresponds to, if it is aligned.
     pub fn current_column(&self, grid: &GridSpec) -> (f32, f32) {
         let o = grid.origin();
-        ((self.anchor.x - o.x) / grid.voxel(), (self.anchor.y - o.y) / grid.voxel())
+        (
+            (self.anchor.x - o.x) / grid.voxel(),
+            (self.anchor.y - o.y) / grid.voxel(),
+        )
     }
 }
 
@@ -212,7 +242,13 @@ pub fn convolve(free: &ColumnMap, fp: &Footprint, out: &mut [u16; MAX_COLUMNS]) 
 }
 
 /// Whether position `(i, j)` of a convolution is safe.
-pub fn is_safe(conv: &[u16; MAX_COLUMNS], free: &ColumnMap, fp: &Footprint, i: usize, j: usize) -> bool {
+pub fn is_safe(
+    conv: &[u16; MAX_COLUMNS],
+    free: &ColumnMap,
+    fp: &Footprint,
+    i: usize,
+    j: usize,
+) -> bool {
     i + fp.w <= free.nx && j + fp.h <= free.ny && conv[i + free.nx * j] as u32 == fp.count
 }
 
@@ -232,12 +268,20 @@ mod tests {
 
     #[test]
     fn footprint_of_an_axis_aligned_box_is_its_rectangle() {
-        let o = Object::single(Primitive::new(Shape::Box { size: [0.06, 0.04, 0.1] }, Pose::translation(0.1, 0.1, 0.05)));
+        let o = Object::single(Primitive::new(
+            Shape::Box {
+                size: [0.06, 0.04, 0.1],
+            },
+            Pose::translation(0.1, 0.1, 0.05),
+        ));
         let fp = Footprint::of(&o, &grid()).unwrap();
         assert_eq!(fp.size(), (3, 2));
         assert_eq!(fp.count(), 6);
         // A sphere's footprint is a rounded patch: corners of its bounding square are empty.
-        let s = Object::single(Primitive::new(Shape::Sphere { radius: 0.1 }, Pose::translation(0.1, 0.1, 0.1)));
+        let s = Object::single(Primitive::new(
+            Shape::Sphere { radius: 0.1 },
+            Pose::translation(0.1, 0.1, 0.1),
+        ));
         let fs = Footprint::of(&s, &grid()).unwrap();
         assert_eq!(fs.size(), (10, 10));
         assert!(!fs.covers(0, 0) && !fs.covers(9, 9) && fs.covers(1, 1) && fs.covers(5, 5));
@@ -259,13 +303,21 @@ mod tests {
             // Free everything but random cells, then put the object in.
             let shape = match trial % 3 {
                 0 => Shape::Sphere { radius: 0.03 },
-                1 => Shape::Cylinder { radius: 0.025, height: 0.08 },
-                _ => Shape::Box { size: [0.05, 0.07, 0.06] },
+                1 => Shape::Cylinder {
+                    radius: 0.025,
+                    height: 0.08,
+                },
+                _ => Shape::Box {
+                    size: [0.05, 0.07, 0.06],
+                },
             };
             let yaw = (rng.next_u32() % 628) as f32 / 100.0;
             let obj = Object::single(Primitive::new(
                 shape,
-                Pose::from_parts(nalgebra::Translation3::new(0.2, 0.15, 0.04), nalgebra::UnitQuaternion::from_euler_angles(0.0, 0.0, yaw)),
+                Pose::from_parts(
+                    nalgebra::Translation3::new(0.2, 0.15, 0.04),
+                    nalgebra::UnitQuaternion::from_euler_angles(0.0, 0.0, yaw),
+                ),
             ));
             let mut labels_blocked = [false; 3000];
             for b in labels_blocked.iter_mut().take(g.cells()) {
@@ -292,10 +344,14 @@ mod tests {
                                 continue;
                             }
                             for jj in (j + b).saturating_sub(margin)..(j + b + margin + 1).min(ny) {
-                                for ii in (i + a).saturating_sub(margin)..(i + a + margin + 1).min(nx) {
+                                for ii in
+                                    (i + a).saturating_sub(margin)..(i + a + margin + 1).min(nx)
+                                {
                                     for k in 0..nz {
                                         let l = belief.label(g.index(ii, jj, k));
-                                        if l == OCCLUDED || (l != FREE && label_object(l) != Some(0)) {
+                                        if l == OCCLUDED
+                                            || (l != FREE && label_object(l) != Some(0))
+                                        {
                                             collide = true;
                                         }
                                     }
@@ -303,7 +359,11 @@ mod tests {
                             }
                         }
                     }
-                    assert_eq!(is_safe(&conv, &dil, &fp, i, j), !collide, "trial {trial} at ({i},{j})");
+                    assert_eq!(
+                        is_safe(&conv, &dil, &fp, i, j),
+                        !collide,
+                        "trial {trial} at ({i},{j})"
+                    );
                     if !collide {
                         let moved = obj.translated(&fp.translation_to(&g, i, j));
                         for idx in 0..g.cells() {
@@ -311,9 +371,20 @@ mod tests {
                                 let [ci, cj, ck] = g.coords(idx);
                                 let cb = g.cell_box(ci, cj, ck);
                                 let c = nalgebra::center(&cb.min, &cb.max);
-                                let cell = Primitive::new(Shape::Box { size: [0.02, 0.02, 0.02] }, Pose::translation(c.x, c.y, c.z));
-                                let d = moved.primitives().map(|p| gjk_distance(&p, &cell)).fold(f32::INFINITY, f32::min);
-                                assert!(d >= margin as f32 * 0.02 - 1e-4, "safe placement within {d} of a blocked cell");
+                                let cell = Primitive::new(
+                                    Shape::Box {
+                                        size: [0.02, 0.02, 0.02],
+                                    },
+                                    Pose::translation(c.x, c.y, c.z),
+                                );
+                                let d = moved
+                                    .primitives()
+                                    .map(|p| gjk_distance(&p, &cell))
+                                    .fold(f32::INFINITY, f32::min);
+                                assert!(
+                                    d >= margin as f32 * 0.02 - 1e-4,
+                                    "safe placement within {d} of a blocked cell"
+                                );
                             }
                         }
                     }

@@ -18,7 +18,9 @@ use crate::belief::{first_hit, object_rects, Belief, OCCLUDED};
 use crate::camera::{Camera, PixelRect};
 use crate::math::Vec3;
 use crate::object::{object_distance_capped, Object, ObjectId, ObjectSet, MAX_OBJECTS};
-use crate::placement::{convolve, dilate, free_columns, is_safe, ColumnMap, Footprint, PlacementError, MAX_COLUMNS};
+use crate::placement::{
+    convolve, dilate, free_columns, is_safe, ColumnMap, Footprint, PlacementError, MAX_COLUMNS,
+};
 use crate::task::{DistanceTable, Prediction, Task};
 
 /// Parameters of action generation.
@@ -96,12 +98,31 @@ impl core::fmt::Display for PlanError {
     }
 }
 
-/// The planner's working memory for a grid of up to `N` cells and a camera of up to `R`
-/// pixels. It holds no state between calls; allocate it once (it is large) and reuse it.
-pub struct Scratch<const N: usize, const R: usize> {
+/// Default number of occluded-cell entries (cell and exit distance) the scratch keeps for the
+/// moved object's rays; rays past it are re-traced instead, with the same result.
+pub const REVEAL_ENTRIES: usize = 16_384;
+const NO_RAY: u16 = u16::MAX;
+/// Flag in `ray_start` of a ray whose entries did not fit; the low bits hold its pixel.
+const RETRACE: u32 = 1 << 31;
+
+/// The planner's working memory for a grid of up to `N` cells (`N` ≤ 65 535) and a camera of up
+/// to `R` pixels (`R` < 65 535). It holds no state between calls; allocate it once (it is large)
+/// and reuse it.
+pub struct Scratch<const N: usize, const R: usize, const E: usize = REVEAL_ENTRIES> {
+    /// Per occluded cell: how many of the moved object's rays reveal it.
     counts: [u16; N],
-    tail: [f32; R],
-    blocked: [(u32, f32); R],
+    /// Per pixel: index of its ray among the moved object's, or `NO_RAY`.
+    pixel_ray: [u16; R],
+    /// Per ray: first entry in `entry_*`, or `RETRACE | pixel` when they did not fit.
+    ray_start: [u32; R],
+    /// Per ray: number of entries.
+    ray_len: [u16; R],
+    /// The occluded cells each ray reveals, in the order it crosses them, and its exit distance.
+    entry_cell: [u16; E],
+    entry_t: [f32; E],
+    /// Rays a placement blocks: ray index and the distance at which the placed object stops it.
+    blocked_ray: [u16; R],
+    blocked_t: [f32; R],
     free: ColumnMap,
     dilated: ColumnMap,
     conv: [u16; MAX_COLUMNS],
@@ -109,13 +130,25 @@ pub struct Scratch<const N: usize, const R: usize> {
     moved: [f32; MAX_OBJECTS],
 }
 
-impl<const N: usize, const R: usize> Scratch<N, R> {
+impl<const N: usize, const R: usize, const E: usize> Scratch<N, R, E> {
+    const FITS: () = assert!(
+        N <= u16::MAX as usize + 1 && R < u16::MAX as usize,
+        "Scratch indexes cells and rays with u16"
+    );
+
     /// Zeroed scratch.
     pub fn new() -> Self {
+        #[allow(clippy::let_unit_value)]
+        let _ = Self::FITS;
         Self {
             counts: [0; N],
-            tail: [f32::NAN; R],
-            blocked: [(0, 0.0); R],
+            pixel_ray: [NO_RAY; R],
+            ray_start: [0; R],
+            ray_len: [0; R],
+            entry_cell: [0; E],
+            entry_t: [0.0; E],
+            blocked_ray: [0; R],
+            blocked_t: [0.0; R],
             free: ColumnMap::empty(),
             dilated: ColumnMap::empty(),
             conv: [0; MAX_COLUMNS],
@@ -125,7 +158,7 @@ impl<const N: usize, const R: usize> Scratch<N, R> {
     }
 }
 
-impl<const N: usize, const R: usize> Default for Scratch<N, R> {
+impl<const N: usize, const R: usize, const E: usize> Default for Scratch<N, R, E> {
     fn default() -> Self {
         Self::new()
     }
@@ -133,12 +166,12 @@ impl<const N: usize, const R: usize> Default for Scratch<N, R> {
 
 /// The safe placements of one object: fills the scratch's convolution and returns the
 /// footprint and the number of safe positions.
-fn placements_of<const N: usize, const R: usize>(
+fn placements_of<const N: usize, const R: usize, const E: usize>(
     belief: &Belief<N>,
     objects: &ObjectSet,
     k: ObjectId,
     cfg: &PlannerConfig,
-    s: &mut Scratch<N, R>,
+    s: &mut Scratch<N, R, E>,
 ) -> Result<(Footprint, usize), PlanError> {
     let g = belief.grid();
     if g.columns() > MAX_COLUMNS {
@@ -152,7 +185,11 @@ fn placements_of<const N: usize, const R: usize>(
 }
 
 /// Calls `f(i, j)` for each safe position of the last [`placements_of`], x fastest.
-fn for_each_safe<const N: usize, const R: usize>(s: &Scratch<N, R>, fp: &Footprint, mut f: impl FnMut(usize, usize)) {
+fn for_each_safe<const N: usize, const R: usize, const E: usize>(
+    s: &Scratch<N, R, E>,
+    fp: &Footprint,
+    mut f: impl FnMut(usize, usize),
+) {
     let (nx, ny) = (s.dilated.nx(), s.dilated.ny());
     for j in 0..ny {
         for i in 0..nx {
@@ -165,21 +202,23 @@ fn for_each_safe<const N: usize, const R: usize>(s: &Scratch<N, R>, fp: &Footpri
 
 /// Scores every action on x̃ (closed: see the module notes), calling `visit` for each in a
 /// fixed order (object id, then placement row by row). Returns the number of actions.
-pub fn evaluate_actions<T: Task, const N: usize, const R: usize>(
+pub fn evaluate_actions<T: Task, const N: usize, const R: usize, const E: usize>(
     belief: &Belief<N>,
     objects: &ObjectSet,
     camera: &Camera,
     task: &T,
     cfg: &PlannerConfig,
-    s: &mut Scratch<N, R>,
+    s: &mut Scratch<N, R, E>,
     mut visit: impl FnMut(&Scored),
 ) -> Result<usize, PlanError> {
     let pixels = camera.pixels();
     if pixels > R {
-        return Err(PlanError::TooManyRays { pixels, capacity: R });
+        return Err(PlanError::TooManyRays {
+            pixels,
+            capacity: R,
+        });
     }
     let g = *belief.grid();
-    let width = camera.intrinsics.width as usize;
     let rects = object_rects(camera, objects);
     let horizon = task.distance_horizon();
     if horizon > 0.0 {
@@ -193,33 +232,7 @@ pub fn evaluate_actions<T: Task, const N: usize, const R: usize>(
         }
         // Cells k's rays would reveal with k gone, and how many rays reach each.
         let rk = rects[k];
-        s.counts[..g.cells()].fill(0);
-        let mut base = 0u32;
-        for v in rk.v0..rk.v1 {
-            for u in rk.u0..rk.u1 {
-                let p = u as usize + width * v as usize;
-                s.tail[p] = f32::NAN;
-                let ray = camera.ray(u, v);
-                if first_hit(objects, &rects, u, v, &ray, None).0 != Some(k) {
-                    continue;
-                }
-                let t2 = first_hit(objects, &rects, u, v, &ray, Some(k)).1;
-                s.tail[p] = t2;
-                let counts = &mut s.counts;
-                g.traverse(&ray, |c, t_exit| {
-                    if t_exit > t2 {
-                        return false;
-                    }
-                    if belief.label(c) == OCCLUDED {
-                        if counts[c] == 0 {
-                            base += 1;
-                        }
-                        counts[c] += 1;
-                    }
-                    true
-                });
-            }
-        }
+        let base = reveal_set(belief, objects, camera, &rects, k, &rk, s);
         let obj = objects.get(k);
         let (nx, ny) = (s.dilated.nx(), s.dilated.ny());
         for j in 0..ny {
@@ -229,8 +242,16 @@ pub fn evaluate_actions<T: Task, const N: usize, const R: usize>(
                 }
                 let d = fp.translation_to(&g, i, j);
                 let moved_to = obj.translated(&d);
-                let overlap = if base > 0 { camera.rect_of(&moved_to.aabb()).intersect(&rk) } else { PixelRect::default() };
-                let lost = if overlap.is_empty() { 0 } else { lost_cells(belief, camera, &moved_to, &overlap, s) };
+                let overlap = if base > 0 {
+                    camera.rect_of(&moved_to.aabb()).intersect(&rk)
+                } else {
+                    PixelRect::default()
+                };
+                let lost = if overlap.is_empty() {
+                    0
+                } else {
+                    lost_cells(belief, objects, camera, &rects, k, &moved_to, &overlap, s)
+                };
                 if horizon > 0.0 {
                     for jj in 0..objects.len() {
                         s.moved[jj] = if jj == k {
@@ -255,7 +276,11 @@ pub fn evaluate_actions<T: Task, const N: usize, const R: usize>(
                 };
                 let reward = task.reward(&pred);
                 visit(&Scored {
-                    action: Action { object: k, column: (i as u16, j as u16), translation: d },
+                    action: Action {
+                        object: k,
+                        column: (i as u16, j as u16),
+                        translation: d,
+                    },
                     reward,
                     revealed,
                 });
@@ -266,70 +291,188 @@ pub fn evaluate_actions<T: Task, const N: usize, const R: usize>(
     Ok(total)
 }
 
-/// The cells of the current object's reveal set that no ray reaches once `moved_to` stands in
-/// the way. Leaves the counts as it found them.
-fn lost_cells<const N: usize, const R: usize>(
+/// Fills the scratch with the rays whose first hit is object `k` and the occluded cells each
+/// would free with `k` gone (up to its next hit t₂), counting rays per cell. Returns the
+/// number of distinct cells: R_v of any placement that blocks none of these rays.
+fn reveal_set<const N: usize, const R: usize, const E: usize>(
     belief: &Belief<N>,
+    objects: &ObjectSet,
     camera: &Camera,
-    moved_to: &Object,
-    overlap: &PixelRect,
-    s: &mut Scratch<N, R>,
+    rects: &[PixelRect; MAX_OBJECTS],
+    k: ObjectId,
+    rk: &PixelRect,
+    s: &mut Scratch<N, R, E>,
 ) -> u32 {
     let g = belief.grid();
+    let [nx, ny, nz] = g.dims();
+    let max_steps = nx + ny + nz + 3;
     let width = camera.intrinsics.width as usize;
-    let mut nb = 0;
-    for v in overlap.v0..overlap.v1 {
-        for u in overlap.u0..overlap.u1 {
+    s.counts[..g.cells()].fill(0);
+    let mut base = 0u32;
+    let mut nrays = 0usize;
+    let mut nent = 0usize;
+    for v in rk.v0..rk.v1 {
+        for u in rk.u0..rk.u1 {
             let p = u as usize + width * v as usize;
-            let t2 = s.tail[p];
-            if t2.is_nan() {
+            s.pixel_ray[p] = NO_RAY;
+            let ray = camera.ray(u, v);
+            if first_hit(objects, rects, u, v, &ray, None).0 != Some(k) {
                 continue;
             }
-            let ray = camera.ray(u, v);
-            let tp = moved_to.primitives().filter_map(|q| q.ray_entry(&ray)).fold(f32::INFINITY, f32::min);
-            if tp < t2 {
-                s.blocked[nb] = (p as u32, tp);
-                nb += 1;
-            }
-        }
-    }
-    let mut lost = 0;
-    for step in [-1i32, 1] {
-        for &(p, tp) in &s.blocked[..nb] {
-            let (u, v) = ((p as usize % width) as u16, (p as usize / width) as u16);
-            let t2 = s.tail[p as usize];
-            let ray = camera.ray(u, v);
-            let counts = &mut s.counts;
+            let t2 = first_hit(objects, rects, u, v, &ray, Some(k)).1;
+            let r = nrays;
+            nrays += 1;
+            s.pixel_ray[p] = r as u16;
+            let keep = nent + max_steps <= E;
+            s.ray_start[r] = if keep {
+                nent as u32
+            } else {
+                RETRACE | p as u32
+            };
+            let start = nent;
+            let (counts, cells, ts) = (&mut s.counts, &mut s.entry_cell, &mut s.entry_t);
             g.traverse(&ray, |c, t_exit| {
                 if t_exit > t2 {
                     return false;
                 }
-                if t_exit > tp && belief.label(c) == OCCLUDED {
-                    if step < 0 {
-                        counts[c] -= 1;
-                        if counts[c] == 0 {
-                            lost += 1;
-                        }
-                    } else {
-                        counts[c] += 1;
+                if belief.label(c) == OCCLUDED {
+                    if counts[c] == 0 {
+                        base += 1;
+                    }
+                    counts[c] += 1;
+                    if keep {
+                        cells[nent] = c as u16;
+                        ts[nent] = t_exit;
+                        nent += 1;
                     }
                 }
                 true
             });
+            s.ray_len[r] = (nent - start) as u16;
+        }
+    }
+    base
+}
+
+/// The cells of the current reveal set that no ray reaches once `moved_to` stands in the way:
+/// for each ray it stops at t_p before t₂, the cells past t_p lose that ray; a cell left with
+/// none is lost. Leaves the counts as it found them.
+#[allow(clippy::too_many_arguments)]
+fn lost_cells<const N: usize, const R: usize, const E: usize>(
+    belief: &Belief<N>,
+    objects: &ObjectSet,
+    camera: &Camera,
+    rects: &[PixelRect; MAX_OBJECTS],
+    k: ObjectId,
+    moved_to: &Object,
+    overlap: &PixelRect,
+    s: &mut Scratch<N, R, E>,
+) -> u32 {
+    let width = camera.intrinsics.width as usize;
+    let mut nb = 0;
+    for v in overlap.v0..overlap.v1 {
+        for u in overlap.u0..overlap.u1 {
+            let r = s.pixel_ray[u as usize + width * v as usize];
+            if r == NO_RAY {
+                continue;
+            }
+            let r = r as usize;
+            let ray = camera.ray(u, v);
+            let tp = moved_to
+                .primitives()
+                .filter_map(|q| q.ray_entry(&ray))
+                .fold(f32::INFINITY, f32::min);
+            if tp == f32::INFINITY {
+                continue;
+            }
+            if s.ray_start[r] & RETRACE == 0 {
+                // Entries are in crossing order: nothing is lost unless the last is past t_p.
+                let len = s.ray_len[r] as usize;
+                if len == 0 || s.entry_t[s.ray_start[r] as usize + len - 1] <= tp {
+                    continue;
+                }
+            }
+            s.blocked_ray[nb] = r as u16;
+            s.blocked_t[nb] = tp;
+            nb += 1;
+        }
+    }
+    let mut lost = 0;
+    for undo in [false, true] {
+        for b in 0..nb {
+            let (r, tp) = (s.blocked_ray[b] as usize, s.blocked_t[b]);
+            if s.ray_start[r] & RETRACE != 0 {
+                lost += retrace_tail(belief, objects, camera, rects, k, s, r, tp, undo);
+                continue;
+            }
+            let start = s.ray_start[r] as usize;
+            for e in (start..start + s.ray_len[r] as usize).rev() {
+                if s.entry_t[e] <= tp {
+                    break;
+                }
+                let c = s.entry_cell[e] as usize;
+                if undo {
+                    s.counts[c] += 1;
+                } else {
+                    s.counts[c] -= 1;
+                    if s.counts[c] == 0 {
+                        lost += 1;
+                    }
+                }
+            }
         }
     }
     lost
 }
 
+/// [`lost_cells`] for a ray whose entries did not fit: walk it again through the grid.
+#[allow(clippy::too_many_arguments)]
+fn retrace_tail<const N: usize, const R: usize, const E: usize>(
+    belief: &Belief<N>,
+    objects: &ObjectSet,
+    camera: &Camera,
+    rects: &[PixelRect; MAX_OBJECTS],
+    k: ObjectId,
+    s: &mut Scratch<N, R, E>,
+    r: usize,
+    tp: f32,
+    undo: bool,
+) -> u32 {
+    let width = camera.intrinsics.width as usize;
+    let p = (s.ray_start[r] & !RETRACE) as usize;
+    let (u, v) = ((p % width) as u16, (p / width) as u16);
+    let ray = camera.ray(u, v);
+    let t2 = first_hit(objects, rects, u, v, &ray, Some(k)).1;
+    let counts = &mut s.counts;
+    let mut lost = 0;
+    belief.grid().traverse(&ray, |c, t_exit| {
+        if t_exit > t2 {
+            return false;
+        }
+        if t_exit > tp && belief.label(c) == OCCLUDED {
+            if undo {
+                counts[c] += 1;
+            } else {
+                counts[c] -= 1;
+                if counts[c] == 0 {
+                    lost += 1;
+                }
+            }
+        }
+        true
+    });
+    lost
+}
+
 /// GPMP's choice: the action of greatest reward (the first of equals), or `None` when no
 /// object can be placed anywhere.
-pub fn select_greedy<T: Task, const N: usize, const R: usize>(
+pub fn select_greedy<T: Task, const N: usize, const R: usize, const E: usize>(
     belief: &Belief<N>,
     objects: &ObjectSet,
     camera: &Camera,
     task: &T,
     cfg: &PlannerConfig,
-    s: &mut Scratch<N, R>,
+    s: &mut Scratch<N, R, E>,
 ) -> Result<Option<Scored>, PlanError> {
     let mut best: Option<Scored> = None;
     evaluate_actions(belief, objects, camera, task, cfg, s, |a| {
@@ -341,11 +484,11 @@ pub fn select_greedy<T: Task, const N: usize, const R: usize>(
 }
 
 /// Number of actions available for each object (its safe placements); returns the total.
-pub fn count_actions<const N: usize, const R: usize>(
+pub fn count_actions<const N: usize, const R: usize, const E: usize>(
     belief: &Belief<N>,
     objects: &ObjectSet,
     cfg: &PlannerConfig,
-    s: &mut Scratch<N, R>,
+    s: &mut Scratch<N, R, E>,
     per_object: &mut [usize; MAX_OBJECTS],
 ) -> Result<usize, PlanError> {
     let mut total = 0;
@@ -358,11 +501,11 @@ pub fn count_actions<const N: usize, const R: usize>(
 }
 
 /// The random agent of 4.2: one action drawn uniformly from all of them.
-pub fn select_random<const N: usize, const R: usize>(
+pub fn select_random<const N: usize, const R: usize, const E: usize>(
     belief: &Belief<N>,
     objects: &ObjectSet,
     cfg: &PlannerConfig,
-    s: &mut Scratch<N, R>,
+    s: &mut Scratch<N, R, E>,
     rng: &mut impl rand_core::RngCore,
 ) -> Result<Option<Action>, PlanError> {
     let mut per = [0usize; MAX_OBJECTS];

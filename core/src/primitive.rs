@@ -43,7 +43,10 @@ impl core::fmt::Display for ShapeError {
             ShapeError::BadDimension(i) => {
                 write!(f, "dimension φ[{i}] must be a finite positive length")
             }
-            ShapeError::UnknownType => write!(f, "φ[0] names no primitive type (0 sphere, 1 cylinder, 2 box)"),
+            ShapeError::UnknownType => write!(
+                f,
+                "φ[0] names no primitive type (0 sphere, 1 cylinder, 2 box)"
+            ),
         }
     }
 }
@@ -66,8 +69,13 @@ impl Shape {
     pub fn from_phi(phi: &[f32; PHI_LEN]) -> Result<Shape, ShapeError> {
         let s = match phi[0] {
             t if t == 0.0 => Shape::Sphere { radius: phi[1] },
-            t if t == 1.0 => Shape::Cylinder { radius: phi[1], height: phi[2] },
-            t if t == 2.0 => Shape::Box { size: [phi[1], phi[2], phi[3]] },
+            t if t == 1.0 => Shape::Cylinder {
+                radius: phi[1],
+                height: phi[2],
+            },
+            t if t == 2.0 => Shape::Box {
+                size: [phi[1], phi[2], phi[3]],
+            },
             _ => return Err(ShapeError::UnknownType),
         };
         s.validate()?;
@@ -94,9 +102,10 @@ impl Shape {
     pub fn local_aabb(&self) -> Aabb {
         match *self {
             Shape::Sphere { radius: r } => Aabb::new(Point3::new(-r, -r, -r), Point3::new(r, r, r)),
-            Shape::Cylinder { radius: r, height: h } => {
-                Aabb::new(Point3::new(-r, -r, 0.0), Point3::new(r, r, h))
-            }
+            Shape::Cylinder {
+                radius: r,
+                height: h,
+            } => Aabb::new(Point3::new(-r, -r, 0.0), Point3::new(r, r, h)),
             Shape::Box { size } => {
                 let h = Vec3::new(size[0], size[1], size[2]) * 0.5;
                 Aabb::new(Point3::from(-h), Point3::from(h))
@@ -132,13 +141,29 @@ impl Shape {
             }
             Shape::Cylinder { radius, height } => {
                 let r = libm::sqrtf(d.x * d.x + d.y * d.y);
-                let (x, y) = if r > 0.0 { (d.x * radius / r, d.y * radius / r) } else { (0.0, 0.0) };
+                let (x, y) = if r > 0.0 {
+                    (d.x * radius / r, d.y * radius / r)
+                } else {
+                    (0.0, 0.0)
+                };
                 Point3::new(x, y, if d.z > 0.0 { height } else { 0.0 })
             }
             Shape::Box { size } => Point3::new(
-                if d.x >= 0.0 { size[0] * 0.5 } else { -size[0] * 0.5 },
-                if d.y >= 0.0 { size[1] * 0.5 } else { -size[1] * 0.5 },
-                if d.z >= 0.0 { size[2] * 0.5 } else { -size[2] * 0.5 },
+                if d.x >= 0.0 {
+                    size[0] * 0.5
+                } else {
+                    -size[0] * 0.5
+                },
+                if d.y >= 0.0 {
+                    size[1] * 0.5
+                } else {
+                    -size[1] * 0.5
+                },
+                if d.z >= 0.0 {
+                    size[2] * 0.5
+                } else {
+                    -size[2] * 0.5
+                },
             ),
         }
     }
@@ -162,7 +187,10 @@ impl Shape {
     pub fn volume(&self) -> f32 {
         match *self {
             Shape::Sphere { radius: r } => 4.0 / 3.0 * core::f32::consts::PI * r * r * r,
-            Shape::Cylinder { radius: r, height: h } => core::f32::consts::PI * r * r * h,
+            Shape::Cylinder {
+                radius: r,
+                height: h,
+            } => core::f32::consts::PI * r * r * h,
             Shape::Box { size } => size[0] * size[1] * size[2],
         }
     }
@@ -171,7 +199,9 @@ impl Shape {
     /// never drop below zero.
     pub fn offset(&self, by: f32) -> Shape {
         match *self {
-            Shape::Sphere { radius } => Shape::Sphere { radius: (radius + by).max(0.0) },
+            Shape::Sphere { radius } => Shape::Sphere {
+                radius: (radius + by).max(0.0),
+            },
             Shape::Cylinder { radius, height } => Shape::Cylinder {
                 radius: (radius + by).max(0.0),
                 height: (height + 2.0 * by).max(0.0),
@@ -208,7 +238,10 @@ impl Primitive {
         match self.shape {
             Shape::Sphere { radius: r } => {
                 let c = self.pose.translation.vector;
-                Aabb::new(Point3::from(c - Vec3::repeat(r)), Point3::from(c + Vec3::repeat(r)))
+                Aabb::new(
+                    Point3::from(c - Vec3::repeat(r)),
+                    Point3::from(c + Vec3::repeat(r)),
+                )
             }
             Shape::Cylinder { radius, height } => {
                 // Exact: the two end discs' extents along every world axis.
@@ -224,9 +257,13 @@ impl Primitive {
                 }
                 Aabb::new(min, max)
             }
-            Shape::Box { .. } => {
-                Aabb::from_points(self.shape.local_aabb().corners().iter().map(|c| self.pose * c))
-            }
+            Shape::Box { .. } => Aabb::from_points(
+                self.shape
+                    .local_aabb()
+                    .corners()
+                    .iter()
+                    .map(|c| self.pose * c),
+            ),
         }
     }
 
@@ -244,7 +281,8 @@ impl Primitive {
 
     /// Whether the world point `p` lies inside or on the primitive.
     pub fn contains(&self, p: &Point3) -> bool {
-        self.shape.contains_local(&self.pose.inverse_transform_point(p))
+        self.shape
+            .contains_local(&self.pose.inverse_transform_point(p))
     }
 
     /// The primitive moved by a world translation.
@@ -264,14 +302,28 @@ mod tests {
     fn phi_round_trips_and_rejects_bad_dimensions() {
         for s in [
             Shape::Sphere { radius: 0.1 },
-            Shape::Cylinder { radius: 0.05, height: 0.2 },
-            Shape::Box { size: [0.1, 0.2, 0.3] },
+            Shape::Cylinder {
+                radius: 0.05,
+                height: 0.2,
+            },
+            Shape::Box {
+                size: [0.1, 0.2, 0.3],
+            },
         ] {
             assert_eq!(Shape::from_phi(&s.phi()), Ok(s));
         }
-        assert_eq!(Shape::from_phi(&[1.0, 0.05, -0.2, 0.0]), Err(ShapeError::BadDimension(2)));
-        assert_eq!(Shape::from_phi(&[0.0, f32::NAN, 0.0, 0.0]), Err(ShapeError::BadDimension(1)));
-        assert_eq!(Shape::from_phi(&[7.0, 1.0, 1.0, 1.0]), Err(ShapeError::UnknownType));
+        assert_eq!(
+            Shape::from_phi(&[1.0, 0.05, -0.2, 0.0]),
+            Err(ShapeError::BadDimension(2))
+        );
+        assert_eq!(
+            Shape::from_phi(&[0.0, f32::NAN, 0.0, 0.0]),
+            Err(ShapeError::BadDimension(1))
+        );
+        assert_eq!(
+            Shape::from_phi(&[7.0, 1.0, 1.0, 1.0]),
+            Err(ShapeError::UnknownType)
+        );
     }
 
     #[test]
@@ -280,7 +332,13 @@ mod tests {
             Translation3::new(0.3, 0.2, 0.1),
             UnitQuaternion::from_euler_angles(0.7, 0.3, 1.1),
         );
-        let p = Primitive::new(Shape::Cylinder { radius: 0.05, height: 0.2 }, pose);
+        let p = Primitive::new(
+            Shape::Cylinder {
+                radius: 0.05,
+                height: 0.2,
+            },
+            pose,
+        );
         let bb = p.aabb();
         // Every support point lies inside, and the support along each axis reaches the faces.
         for i in 0..3 {

@@ -15,7 +15,10 @@ pub struct Ray {
 impl Ray {
     /// A ray from `origin` along `dir` (normalised here).
     pub fn new(origin: Point3, dir: Vec3) -> Self {
-        Self { origin, dir: dir.normalize() }
+        Self {
+            origin,
+            dir: dir.normalize(),
+        }
     }
 
     /// The point at distance `t`.
@@ -139,18 +142,101 @@ mod tests {
         let id = Pose::identity();
         let o = Point3::new(-1.0, 0.0, 0.05);
         let x = Vec3::x();
-        assert!((entry(Shape::Sphere { radius: 0.1 }, id, Point3::new(-1.0, 0.0, 0.0), x).unwrap() - 0.9).abs() < 1e-6);
-        assert!((entry(Shape::Box { size: [0.2, 0.2, 0.2] }, id, o, x).unwrap() - 0.9).abs() < 1e-6);
-        assert!((entry(Shape::Cylinder { radius: 0.1, height: 0.1 }, id, o, x).unwrap() - 0.9).abs() < 1e-6);
+        assert!(
+            (entry(
+                Shape::Sphere { radius: 0.1 },
+                id,
+                Point3::new(-1.0, 0.0, 0.0),
+                x
+            )
+            .unwrap()
+                - 0.9)
+                .abs()
+                < 1e-6
+        );
+        assert!(
+            (entry(
+                Shape::Box {
+                    size: [0.2, 0.2, 0.2]
+                },
+                id,
+                o,
+                x
+            )
+            .unwrap()
+                - 0.9)
+                .abs()
+                < 1e-6
+        );
+        assert!(
+            (entry(
+                Shape::Cylinder {
+                    radius: 0.1,
+                    height: 0.1
+                },
+                id,
+                o,
+                x
+            )
+            .unwrap()
+                - 0.9)
+                .abs()
+                < 1e-6
+        );
         // From above onto the cylinder's top cap.
-        let top = entry(Shape::Cylinder { radius: 0.1, height: 0.1 }, id, Point3::new(0.05, 0.0, 1.0), -Vec3::z());
+        let top = entry(
+            Shape::Cylinder {
+                radius: 0.1,
+                height: 0.1,
+            },
+            id,
+            Point3::new(0.05, 0.0, 1.0),
+            -Vec3::z(),
+        );
         assert!((top.unwrap() - 0.9).abs() < 1e-6);
         // Misses: above the cylinder, beside the sphere, pointing away.
-        assert_eq!(entry(Shape::Cylinder { radius: 0.1, height: 0.1 }, id, Point3::new(-1.0, 0.0, 0.2), x), None);
-        assert_eq!(entry(Shape::Sphere { radius: 0.1 }, id, Point3::new(-1.0, 0.2, 0.0), x), None);
-        assert_eq!(entry(Shape::Sphere { radius: 0.1 }, id, Point3::new(-1.0, 0.0, 0.0), -x), None);
+        assert_eq!(
+            entry(
+                Shape::Cylinder {
+                    radius: 0.1,
+                    height: 0.1
+                },
+                id,
+                Point3::new(-1.0, 0.0, 0.2),
+                x
+            ),
+            None
+        );
+        assert_eq!(
+            entry(
+                Shape::Sphere { radius: 0.1 },
+                id,
+                Point3::new(-1.0, 0.2, 0.0),
+                x
+            ),
+            None
+        );
+        assert_eq!(
+            entry(
+                Shape::Sphere { radius: 0.1 },
+                id,
+                Point3::new(-1.0, 0.0, 0.0),
+                -x
+            ),
+            None
+        );
         // From inside: zero.
-        assert_eq!(entry(Shape::Box { size: [0.2, 0.2, 0.2] }, id, Point3::origin(), x), Some(0.0));
+        assert_eq!(
+            entry(
+                Shape::Box {
+                    size: [0.2, 0.2, 0.2]
+                },
+                id,
+                Point3::origin(),
+                x
+            ),
+            Some(0.0)
+        );
     }
 
     #[test]
@@ -165,22 +251,36 @@ mod tests {
             );
             let shape = match (u() * 1.5 + 1.5) as i32 {
                 0 => Shape::Sphere { radius: 0.1 },
-                1 => Shape::Cylinder { radius: 0.08, height: 0.2 },
-                _ => Shape::Box { size: [0.1, 0.15, 0.2] },
+                1 => Shape::Cylinder {
+                    radius: 0.08,
+                    height: 0.2,
+                },
+                _ => Shape::Box {
+                    size: [0.1, 0.15, 0.2],
+                },
             };
             let p = Primitive::new(shape, pose);
             let ray = Ray::new(Point3::new(u(), u(), u()) * 2.0, Vec3::new(u(), u(), u()));
             if let Some(t) = p.ray_entry(&ray) {
                 if t > 0.0 {
                     // Just past the entry the ray is inside; just before it is outside.
-                    assert!(p.shape.offset(1e-4).contains_local(&p.pose.inverse_transform_point(&ray.at(t + 1e-5))));
-                    assert!(!p.shape.offset(-1e-4).contains_local(&p.pose.inverse_transform_point(&ray.at(t - 1e-5))));
+                    assert!(p
+                        .shape
+                        .offset(1e-4)
+                        .contains_local(&p.pose.inverse_transform_point(&ray.at(t + 1e-5))));
+                    assert!(!p
+                        .shape
+                        .offset(-1e-4)
+                        .contains_local(&p.pose.inverse_transform_point(&ray.at(t - 1e-5))));
                 }
             } else {
                 // A miss: no sampled point of the ray is inside.
                 for k in 0..400 {
                     let q = ray.at(k as f32 * 0.01);
-                    assert!(!p.shape.offset(-1e-4).contains_local(&p.pose.inverse_transform_point(&q)));
+                    assert!(!p
+                        .shape
+                        .offset(-1e-4)
+                        .contains_local(&p.pose.inverse_transform_point(&q)));
                 }
             }
         }

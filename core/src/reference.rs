@@ -10,7 +10,12 @@ use crate::task::{Prediction, Task};
 
 /// x̃′ of an action by brute force: the object lifted out (its cells freed), put down at its
 /// placement, and every ray of the camera traced again through the moved scene.
-pub fn predict<const N: usize>(belief: &Belief<N>, objects: &ObjectSet, camera: &Camera, action: &Action) -> (Belief<N>, ObjectSet) {
+pub fn predict<const N: usize>(
+    belief: &Belief<N>,
+    objects: &ObjectSet,
+    camera: &Camera,
+    action: &Action,
+) -> (Belief<N>, ObjectSet) {
     let mut next = belief.clone();
     let mut after = objects.clone();
     let k: ObjectId = action.object;
@@ -23,10 +28,23 @@ pub fn predict<const N: usize>(belief: &Belief<N>, objects: &ObjectSet, camera: 
 }
 
 /// The reward of one action computed the straightforward way.
-pub fn reward<T: Task, const N: usize>(belief: &Belief<N>, objects: &ObjectSet, camera: &Camera, task: &T, action: &Action) -> (f32, u32) {
+pub fn reward<T: Task, const N: usize>(
+    belief: &Belief<N>,
+    objects: &ObjectSet,
+    camera: &Camera,
+    task: &T,
+    action: &Action,
+) -> (f32, u32) {
     let (next, after) = predict(belief, objects, camera, action);
     let revealed = belief.occluded_count() - next.occluded_count();
-    let p = Prediction::direct(belief, objects, action.object, after.get(action.object), revealed, task.distance_horizon());
+    let p = Prediction::direct(
+        belief,
+        objects,
+        action.object,
+        after.get(action.object),
+        revealed,
+        task.distance_horizon(),
+    );
     (task.reward(&p), revealed)
 }
 
@@ -39,13 +57,13 @@ pub fn is_closed<const N: usize>(belief: &Belief<N>, objects: &ObjectSet, camera
 
 /// The greedy choice made with reference rewards: every action the fast planner enumerates,
 /// scored by [`reward`]. Returns (action, reward, revealed) of the first maximum.
-pub fn select_greedy<T: Task, const N: usize, const R: usize>(
+pub fn select_greedy<T: Task, const N: usize, const R: usize, const E: usize>(
     belief: &Belief<N>,
     objects: &ObjectSet,
     camera: &Camera,
     task: &T,
     cfg: &PlannerConfig,
-    s: &mut Scratch<N, R>,
+    s: &mut Scratch<N, R, E>,
     mut limit: usize,
 ) -> Result<Option<(Action, f32, u32)>, PlanError> {
     let mut best: Option<(Action, f32, u32)> = None;

@@ -19,7 +19,11 @@ pub struct Singulation {
 
 impl Default for Singulation {
     fn default() -> Self {
-        Self { e_s: 0.05, beta: 1.0, v_max_unknown: 5 }
+        Self {
+            e_s: 0.05,
+            beta: 1.0,
+            v_max_unknown: 5,
+        }
     }
 }
 
@@ -48,7 +52,9 @@ impl Singulation {
     /// Whether every object is at least e_s from every other (d_eff = e_s·|O|).
     pub fn singulated(&self, objects: &ObjectSet) -> bool {
         let n = objects.len();
-        (0..n).all(|i| ((i + 1)..n).all(|j| object_distance(objects.get(i), objects.get(j)) >= self.e_s))
+        (0..n).all(|i| {
+            ((i + 1)..n).all(|j| object_distance(objects.get(i), objects.get(j)) >= self.e_s)
+        })
     }
 }
 

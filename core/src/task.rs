@@ -4,7 +4,9 @@
 //! reward; a new task (3.8) is a new implementation of [`Task`], with no change to the planner.
 
 use crate::belief::Belief;
-use crate::object::{object_distance, object_distance_capped, Object, ObjectId, ObjectSet, MAX_OBJECTS};
+use crate::object::{
+    object_distance, object_distance_capped, Object, ObjectId, ObjectSet, MAX_OBJECTS,
+};
 
 /// A task: what to reward and when to stop.
 pub trait Task {
@@ -32,7 +34,11 @@ pub struct DistanceTable {
 impl DistanceTable {
     /// An empty table.
     pub const fn new() -> Self {
-        Self { n: 0, cap: 0.0, d: [[0.0; MAX_OBJECTS]; MAX_OBJECTS] }
+        Self {
+            n: 0,
+            cap: 0.0,
+            d: [[0.0; MAX_OBJECTS]; MAX_OBJECTS],
+        }
     }
 
     /// Fills the table for `objects` with distances capped at `cap`.
@@ -83,8 +89,24 @@ pub struct Prediction<'a, const N: usize> {
 
 impl<'a, const N: usize> Prediction<'a, N> {
     /// A prediction without cached distances (distances are computed when asked).
-    pub fn direct(belief: &'a Belief<N>, objects: &'a ObjectSet, moved: ObjectId, moved_to: &'a Object, revealed: u32, horizon: f32) -> Self {
-        Self { belief, objects, moved, moved_to, revealed, moved_distances: None, table: None, horizon }
+    pub fn direct(
+        belief: &'a Belief<N>,
+        objects: &'a ObjectSet,
+        moved: ObjectId,
+        moved_to: &'a Object,
+        revealed: u32,
+        horizon: f32,
+    ) -> Self {
+        Self {
+            belief,
+            objects,
+            moved,
+            moved_to,
+            revealed,
+            moved_distances: None,
+            table: None,
+            horizon,
+        }
     }
 
     /// Object `i` in x̃′.

@@ -5,7 +5,7 @@ mod common;
 
 use common::*;
 use gpmp_core::belief::Belief;
-use gpmp_core::planner::{evaluate_actions, PlannerConfig, Scratch, Scored};
+use gpmp_core::planner::{evaluate_actions, PlannerConfig, Scored, Scratch};
 use gpmp_core::reference;
 use gpmp_core::singulation::Singulation;
 
@@ -22,10 +22,18 @@ fn fast_rewards_equal_reference_rewards_on_random_scenes() {
         let mut objects = random_objects(&mut rng, n, &grid);
         let (mut belief, _) = Belief::<CELLS>::init(grid, &cam, &objects).unwrap();
         for step in 0..3 {
-            assert!(reference::is_closed(&belief, &objects, &cam), "seed {seed} step {step}: belief not closed");
-            let cfg = PlannerConfig { margin_cells: (seed % 2) as u8 };
+            assert!(
+                reference::is_closed(&belief, &objects, &cam),
+                "seed {seed} step {step}: belief not closed"
+            );
+            let cfg = PlannerConfig {
+                margin_cells: (seed % 2) as u8,
+            };
             let mut scored: Vec<Scored> = Vec::new();
-            evaluate_actions(&belief, &objects, &cam, &task, &cfg, &mut scratch, |s| scored.push(*s)).unwrap();
+            evaluate_actions(&belief, &objects, &cam, &task, &cfg, &mut scratch, |s| {
+                scored.push(*s)
+            })
+            .unwrap();
             assert!(!scored.is_empty());
             // Every action of a few objects in full, and a deterministic sample of the rest.
             let stride = (scored.len() / 150).max(1);
@@ -37,26 +45,55 @@ fn fast_rewards_equal_reference_rewards_on_random_scenes() {
                     continue;
                 }
                 let (r, v) = reference::reward(&belief, &objects, &cam, &task, &s.action);
-                assert_eq!(s.revealed, v, "seed {seed} step {step} action {:?}: revealed", s.action);
-                assert!((s.reward - r).abs() <= 1e-4 * r.abs().max(1.0), "seed {seed} step {step}: reward {} vs {r}", s.reward);
+                assert_eq!(
+                    s.revealed, v,
+                    "seed {seed} step {step} action {:?}: revealed",
+                    s.action
+                );
+                assert!(
+                    (s.reward - r).abs() <= 1e-4 * r.abs().max(1.0),
+                    "seed {seed} step {step}: reward {} vs {r}",
+                    s.reward
+                );
                 best_ref = best_ref.max(r);
                 compared += 1;
-                let base = scored.iter().filter(|o| o.action.object == s.action.object).map(|o| o.revealed).max().unwrap();
+                let base = scored
+                    .iter()
+                    .filter(|o| o.action.object == s.action.object)
+                    .map(|o| o.revealed)
+                    .max()
+                    .unwrap();
                 if s.revealed < base {
                     blocked_cases += 1;
                 }
             }
             // Execute the fast planner's best action exactly (no noise) and go on from there.
-            let best = scored.iter().copied().fold(None::<Scored>, |b, s| if b.is_none_or(|b| s.reward > b.reward) { Some(s) } else { b }).unwrap();
+            let best = scored
+                .iter()
+                .copied()
+                .fold(None::<Scored>, |b, s| {
+                    if b.is_none_or(|b| s.reward > b.reward) {
+                        Some(s)
+                    } else {
+                        b
+                    }
+                })
+                .unwrap();
             let (next, after) = reference::predict(&belief, &objects, &cam, &best.action);
-            assert_eq!(belief.occluded_count() - next.occluded_count(), best.revealed);
+            assert_eq!(
+                belief.occluded_count() - next.occluded_count(),
+                best.revealed
+            );
             belief = next;
             objects = after;
         }
     }
     assert!(compared > 1000, "compared {compared}");
     // The placed object blocking some of the revealed rays must have been exercised.
-    assert!(blocked_cases > 20, "only {blocked_cases} actions where the placement hides part of the revealed volume");
+    assert!(
+        blocked_cases > 20,
+        "only {blocked_cases} actions where the placement hides part of the revealed volume"
+    );
 }
 
 #[test]
@@ -69,8 +106,52 @@ fn greedy_choice_matches_reference_choice() {
         let mut rng = Rng::new(seed);
         let objects = random_objects(&mut rng, 3, &grid);
         let (belief, _) = Belief::<CELLS>::init(grid, &cam, &objects).unwrap();
-        let fast = gpmp_core::planner::select_greedy(&belief, &objects, &cam, &task, &cfg, &mut scratch).unwrap().unwrap();
-        let (_, r, _) = reference::select_greedy(&belief, &objects, &cam, &task, &cfg, &mut scratch, usize::MAX).unwrap().unwrap();
-        assert!((fast.reward - r).abs() <= 1e-4 * r.abs().max(1.0), "seed {seed}: fast best {} vs reference best {r}", fast.reward);
+        let fast =
+            gpmp_core::planner::select_greedy(&belief, &objects, &cam, &task, &cfg, &mut scratch)
+                .unwrap()
+                .unwrap();
+        let (_, r, _) = reference::select_greedy(
+            &belief,
+            &objects,
+            &cam,
+            &task,
+            &cfg,
+            &mut scratch,
+            usize::MAX,
+        )
+        .unwrap()
+        .unwrap();
+        assert!(
+            (fast.reward - r).abs() <= 1e-4 * r.abs().max(1.0),
+            "seed {seed}: fast best {} vs reference best {r}",
+            fast.reward
+        );
+    }
+}
+
+/// With almost no room for the reveal entries every blocked ray is walked through the grid
+/// again; the rewards must not change.
+#[test]
+fn retraced_rays_give_the_same_rewards() {
+    let (grid, cam) = small_world();
+    let task = Singulation::default();
+    let cfg = PlannerConfig::default();
+    let mut roomy: Box<Scratch<CELLS, RAYS>> = Box::new(Scratch::new());
+    let mut tight: Box<Scratch<CELLS, RAYS, 64>> = Box::new(Scratch::new());
+    for seed in 200..206u64 {
+        let mut rng = Rng::new(seed);
+        let objects = random_objects(&mut rng, 3, &grid);
+        let (belief, _) = Belief::<CELLS>::init(grid, &cam, &objects).unwrap();
+        let mut a: Vec<Scored> = Vec::new();
+        let mut b: Vec<Scored> = Vec::new();
+        evaluate_actions(&belief, &objects, &cam, &task, &cfg, &mut roomy, |s| {
+            a.push(*s)
+        })
+        .unwrap();
+        evaluate_actions(&belief, &objects, &cam, &task, &cfg, &mut tight, |s| {
+            b.push(*s)
+        })
+        .unwrap();
+        assert_eq!(a, b);
     }
 }

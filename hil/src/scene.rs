@@ -47,13 +47,15 @@ impl Scene {
 
     /// Reads and validates a scene file.
     pub fn from_file(path: &std::path::Path) -> Result<Scene> {
-        let text = std::fs::read_to_string(path).with_context(|| format!("reading scene file {}", path.display()))?;
+        let text = std::fs::read_to_string(path)
+            .with_context(|| format!("reading scene file {}", path.display()))?;
         Self::from_toml(&text).with_context(|| format!("in scene file {}", path.display()))
     }
 
     /// Parses and validates a scene from TOML text.
     pub fn from_toml(text: &str) -> Result<Scene> {
-        let file: SceneFile = toml::from_str(text).map_err(|e| anyhow::anyhow!("{}", e.to_string().trim_end()))?;
+        let file: SceneFile =
+            toml::from_str(text).map_err(|e| anyhow::anyhow!("{}", e.to_string().trim_end()))?;
         file.build()
     }
 
@@ -207,23 +209,36 @@ impl SceneFile {
             size[i] = positive(&format!("workspace.size[{i}] ({axis})"), w.size[i])?;
             let cells = (size[i] / voxel).round();
             if cells < 1.0 {
-                bail!("workspace.voxel: {voxel} m gives zero voxels along {axis} (size {} m)", size[i]);
+                bail!(
+                    "workspace.voxel: {voxel} m gives zero voxels along {axis} (size {} m)",
+                    size[i]
+                );
             }
         }
-        let grid = GridSpec::covering(Point3::from(origin), Vec3::new(size[0], size[1], size[2]), voxel)
-            .map_err(|e| anyhow::anyhow!("workspace: {e}"))?;
+        let grid = GridSpec::covering(
+            Point3::from(origin),
+            Vec3::new(size[0], size[1], size[2]),
+            voxel,
+        )
+        .map_err(|e| anyhow::anyhow!("workspace: {e}"))?;
         if grid.cells() > CELLS {
             bail!("workspace: {} voxels, more than the planner's capacity of {CELLS}; use a larger voxel or a smaller space", grid.cells());
         }
         if grid.columns() > MAX_COLUMNS {
-            bail!("workspace: {} columns, more than placement's capacity of {MAX_COLUMNS}", grid.columns());
+            bail!(
+                "workspace: {} columns, more than placement's capacity of {MAX_COLUMNS}",
+                grid.columns()
+            );
         }
         let camera = match &self.camera {
-            None => crate::study::camera_for(&grid),
+            None => gpmp_core::study::camera_for(&grid),
             Some(c) => c.build()?,
         };
         if self.object.len() > MAX_OBJECTS {
-            bail!("object: {} objects, more than the capacity of {MAX_OBJECTS}", self.object.len());
+            bail!(
+                "object: {} objects, more than the capacity of {MAX_OBJECTS}",
+                self.object.len()
+            );
         }
         let mut objects = Vec::new();
         for (i, o) in self.object.iter().enumerate() {
@@ -233,7 +248,9 @@ impl SceneFile {
         for (i, o) in objects.iter().enumerate() {
             let bb = o.primitive.aabb();
             for a in 0..3 {
-                if bb.min[a] < bounds.min[a] - OUTSIDE_TOLERANCE || bb.max[a] > bounds.max[a] + OUTSIDE_TOLERANCE {
+                if bb.min[a] < bounds.min[a] - OUTSIDE_TOLERANCE
+                    || bb.max[a] > bounds.max[a] + OUTSIDE_TOLERANCE
+                {
                     let axis = ["x", "y", "z"][a];
                     bail!(
                         "object[{i}].position: '{}' lies outside the workspace along {axis} (it spans {:.3}..{:.3} m, the workspace {:.3}..{:.3} m)",
@@ -247,11 +264,19 @@ impl SceneFile {
                 let a = shrunk(&objects[i].primitive);
                 let b = shrunk(&objects[j].primitive);
                 if gjk_distance(&a, &b) <= 0.0 {
-                    bail!("object[{i}] and object[{j}]: '{}' and '{}' overlap", objects[i].name, objects[j].name);
+                    bail!(
+                        "object[{i}] and object[{j}]: '{}' and '{}' overlap",
+                        objects[i].name,
+                        objects[j].name
+                    );
                 }
             }
         }
-        Ok(Scene { grid, camera, objects })
+        Ok(Scene {
+            grid,
+            camera,
+            objects,
+        })
     }
 }
 
@@ -284,9 +309,13 @@ impl CameraFile {
             }
             _ => bail!("camera: give either fx, fy, cx and cy, or hfov_deg alone"),
         };
-        intr.validate().map_err(|e| anyhow::anyhow!("camera: {e}"))?;
-        let pose = Camera::look_at(eye, target, Vec3::z())
-            .ok_or_else(|| anyhow::anyhow!("camera.look_at: must differ from camera.position and not look straight up or down"))?;
+        intr.validate()
+            .map_err(|e| anyhow::anyhow!("camera: {e}"))?;
+        let pose = Camera::look_at(eye, target, Vec3::z()).ok_or_else(|| {
+            anyhow::anyhow!(
+                "camera.look_at: must differ from camera.position and not look straight up or down"
+            )
+        })?;
         Camera::new(intr, pose).map_err(|e| anyhow::anyhow!("camera: {e}"))
     }
 }
@@ -310,26 +339,39 @@ impl ObjectFile {
             "sphere" => {
                 forbid(self.height.is_some(), "height")?;
                 forbid(self.size.is_some(), "size")?;
-                Shape::Sphere { radius: need(self.radius, "radius")? }
+                Shape::Sphere {
+                    radius: need(self.radius, "radius")?,
+                }
             }
             "cylinder" => {
                 forbid(self.size.is_some(), "size")?;
-                Shape::Cylinder { radius: need(self.radius, "radius")?, height: need(self.height, "height")? }
+                Shape::Cylinder {
+                    radius: need(self.radius, "radius")?,
+                    height: need(self.height, "height")?,
+                }
             }
             "box" => {
                 forbid(self.radius.is_some(), "radius")?;
                 forbid(self.height.is_some(), "height")?;
-                let Some(s) = self.size else { bail!("{}: required for a box", f("size")) };
+                let Some(s) = self.size else {
+                    bail!("{}: required for a box", f("size"))
+                };
                 for (a, x) in s.iter().enumerate() {
                     positive(&f(&format!("size[{a}]")), *x)?;
                 }
                 Shape::Box { size: s }
             }
-            other => bail!("{}: unknown primitive type '{other}' (expected sphere, cylinder or box)", f("type")),
+            other => bail!(
+                "{}: unknown primitive type '{other}' (expected sphere, cylinder or box)",
+                f("type")
+            ),
         };
         let t = finite3(&f("position"), self.position)?;
         let rot = match (self.yaw_deg, self.orientation) {
-            (Some(_), Some(_)) => bail!("{}: give yaw_deg or orientation, not both", f("orientation")),
+            (Some(_), Some(_)) => bail!(
+                "{}: give yaw_deg or orientation, not both",
+                f("orientation")
+            ),
             (Some(y), None) => {
                 if !y.is_finite() {
                     bail!("{}: must be finite", f("yaw_deg"));
@@ -340,14 +382,20 @@ impl ObjectFile {
                 let q = Quaternion::new(q[3], q[0], q[1], q[2]);
                 let n = q.norm();
                 if !(n.is_finite() && (n - 1.0).abs() < 1e-3) {
-                    bail!("{}: must be a unit quaternion [qx, qy, qz, qw] (norm {n})", f("orientation"));
+                    bail!(
+                        "{}: must be a unit quaternion [qx, qy, qz, qw] (norm {n})",
+                        f("orientation")
+                    );
                 }
                 UnitQuaternion::from_quaternion(q)
             }
             (None, None) => UnitQuaternion::identity(),
         };
         Ok(SceneObject {
-            name: self.name.clone().unwrap_or_else(|| format!("{} {i}", self.r#type)),
+            name: self
+                .name
+                .clone()
+                .unwrap_or_else(|| format!("{} {i}", self.r#type)),
             primitive: Primitive::new(shape, Pose::from_parts(Translation3::from(t), rot)),
         })
     }

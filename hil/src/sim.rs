@@ -55,7 +55,12 @@ pub struct EpisodeConfig {
 
 impl Default for EpisodeConfig {
     fn default() -> Self {
-        Self { task: Singulation::default(), planner: PlannerConfig::default(), place_sigma: 0.005, max_actions: 100 }
+        Self {
+            task: Singulation::default(),
+            planner: PlannerConfig::default(),
+            place_sigma: 0.005,
+            max_actions: 100,
+        }
     }
 }
 
@@ -116,8 +121,15 @@ pub struct World<'s> {
 impl<'s> World<'s> {
     /// The world of a scene, with the camera's first view taken.
     pub fn new(scene: &'s Scene) -> Result<Self> {
-        let belief = Box::new(Belief::unseen(scene.grid).map_err(|e| anyhow::anyhow!("workspace: {e}"))?);
-        let mut w = World { scene, truth: scene.object_set(), known: ObjectSet::new(), known_to_scene: Vec::new(), belief };
+        let belief =
+            Box::new(Belief::unseen(scene.grid).map_err(|e| anyhow::anyhow!("workspace: {e}"))?);
+        let mut w = World {
+            scene,
+            truth: scene.object_set(),
+            known: ObjectSet::new(),
+            known_to_scene: Vec::new(),
+            belief,
+        };
         w.observe();
         Ok(w)
     }
@@ -143,15 +155,22 @@ impl<'s> World<'s> {
         let k: ObjectId = a.object;
         let s = self.known_to_scene[k];
         let planned = a.target(&self.known);
-        let normal = Normal::new(0.0f32, sigma.max(0.0)).map_err(|e| anyhow::anyhow!("placement noise: {e}"))?;
+        let normal = Normal::new(0.0f32, sigma.max(0.0))
+            .map_err(|e| anyhow::anyhow!("placement noise: {e}"))?;
         let bounds = self.scene.grid.aabb();
         let mut landed = planned.clone();
         for _ in 0..20 {
             let noisy = planned.translated(&Vec3::new(normal.sample(rng), normal.sample(rng), 0.0));
             let bb = noisy.aabb();
-            let inside = bb.min.x >= bounds.min.x && bb.min.y >= bounds.min.y && bb.max.x <= bounds.max.x && bb.max.y <= bounds.max.y;
+            let inside = bb.min.x >= bounds.min.x
+                && bb.min.y >= bounds.min.y
+                && bb.max.x <= bounds.max.x
+                && bb.max.y <= bounds.max.y;
             let clear = (0..self.truth.len()).filter(|&j| j != s).all(|j| {
-                self.truth.get(j).primitives().all(|q| noisy.primitives().all(|p| gjk_distance(&p, &q) > 0.0))
+                self.truth
+                    .get(j)
+                    .primitives()
+                    .all(|q| noisy.primitives().all(|p| gjk_distance(&p, &q) > 0.0))
             });
             if inside && clear {
                 landed = noisy;
@@ -182,7 +201,13 @@ pub fn run_episode(
     mut on_step: impl FnMut(&World, &Step),
 ) -> Result<Outcome> {
     let mut world = World::new(scene)?;
-    let mut out = Outcome { actions: 0, solved: false, stopped: None, select_ms: Vec::new(), steps: Vec::new() };
+    let mut out = Outcome {
+        actions: 0,
+        solved: false,
+        stopped: None,
+        select_ms: Vec::new(),
+        steps: Vec::new(),
+    };
     loop {
         if cfg.task.is_complete(&world.belief, &world.known) {
             out.solved = true;
@@ -194,12 +219,21 @@ pub fn run_episode(
         }
         let t0 = Instant::now();
         let choice = match method {
-            Method::Gpmp => select_greedy(&world.belief, &world.known, &scene.camera, &cfg.task, &cfg.planner, scratch)
-                .map_err(|e| anyhow::anyhow!("{e}"))?
-                .map(|s| (s.action, s.reward, s.revealed)),
-            Method::Random => select_random(&world.belief, &world.known, &cfg.planner, scratch, rng)
-                .map_err(|e| anyhow::anyhow!("{e}"))?
-                .map(|a| (a, f32::NAN, 0)),
+            Method::Gpmp => select_greedy(
+                &world.belief,
+                &world.known,
+                &scene.camera,
+                &cfg.task,
+                &cfg.planner,
+                scratch,
+            )
+            .map_err(|e| anyhow::anyhow!("{e}"))?
+            .map(|s| (s.action, s.reward, s.revealed)),
+            Method::Random => {
+                select_random(&world.belief, &world.known, &cfg.planner, scratch, rng)
+                    .map_err(|e| anyhow::anyhow!("{e}"))?
+                    .map(|a| (a, f32::NAN, 0))
+            }
         };
         let ms = t0.elapsed().as_secs_f64() * 1e3;
         let Some((action, reward, revealed)) = choice else {
@@ -211,7 +245,14 @@ pub fn run_episode(
         let from = origin_of(world.known.get(k));
         let target = action.target(&world.known);
         let d_eff = {
-            let p = Prediction::direct(&world.belief, &world.known, k, &target, revealed, cfg.task.e_s);
+            let p = Prediction::direct(
+                &world.belief,
+                &world.known,
+                k,
+                &target,
+                revealed,
+                cfg.task.e_s,
+            );
             cfg.task.effective_distance(&p)
         };
         let landed = world.execute(&action, cfg.place_sigma, rng)?;

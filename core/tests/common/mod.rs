@@ -30,7 +30,12 @@ impl Rng {
 /// A 0.4 × 0.3 × 0.24 m task space of 2 cm cells, seen by a 64 × 48 camera from the front.
 pub fn small_world() -> (GridSpec, Camera) {
     let grid = GridSpec::covering(Point3::origin(), Vec3::new(0.4, 0.3, 0.24), 0.02).unwrap();
-    let pose = Camera::look_at(Point3::new(0.2, -0.55, 0.5), Point3::new(0.2, 0.15, 0.06), Vec3::z()).unwrap();
+    let pose = Camera::look_at(
+        Point3::new(0.2, -0.55, 0.5),
+        Point3::new(0.2, 0.15, 0.06),
+        Vec3::z(),
+    )
+    .unwrap();
     let cam = Camera::new(Intrinsics::from_fov(64, 48, 60f32.to_radians()), pose).unwrap();
     (grid, cam)
 }
@@ -41,22 +46,41 @@ pub fn random_objects(rng: &mut Rng, n: usize, grid: &GridSpec) -> ObjectSet {
     let mut prims: Vec<Primitive> = Vec::new();
     while prims.len() < n {
         let shape = match (rng.unit() * 3.0) as u32 {
-            0 => Shape::Sphere { radius: rng.range(0.02, 0.045) },
-            1 => Shape::Cylinder { radius: rng.range(0.015, 0.04), height: rng.range(0.04, 0.15) },
-            _ => Shape::Box { size: [rng.range(0.03, 0.09), rng.range(0.02, 0.07), rng.range(0.04, 0.15)] },
+            0 => Shape::Sphere {
+                radius: rng.range(0.02, 0.045),
+            },
+            1 => Shape::Cylinder {
+                radius: rng.range(0.015, 0.04),
+                height: rng.range(0.04, 0.15),
+            },
+            _ => Shape::Box {
+                size: [
+                    rng.range(0.03, 0.09),
+                    rng.range(0.02, 0.07),
+                    rng.range(0.04, 0.15),
+                ],
+            },
         };
         let z = match shape {
             Shape::Sphere { radius } => radius,
             Shape::Cylinder { .. } => 0.0,
             Shape::Box { size } => size[2] * 0.5,
         };
-        let yaw = if matches!(shape, Shape::Box { .. }) { rng.range(0.0, 3.14) } else { 0.0 };
+        let yaw = if matches!(shape, Shape::Box { .. }) {
+            rng.range(0.0, 3.14)
+        } else {
+            0.0
+        };
         let rot = UnitQuaternion::from_euler_angles(0.0, 0.0, yaw);
         let x = rng.range(bounds.min.x + 0.05, bounds.max.x - 0.05);
         let y = rng.range(bounds.min.y + 0.05, bounds.max.y - 0.05);
         let p = Primitive::new(shape, Pose::from_parts(Translation3::new(x, y, z), rot));
         let bb = p.aabb();
-        if bb.min.x < bounds.min.x || bb.max.x > bounds.max.x || bb.min.y < bounds.min.y || bb.max.y > bounds.max.y {
+        if bb.min.x < bounds.min.x
+            || bb.max.x > bounds.max.x
+            || bb.min.y < bounds.min.y
+            || bb.max.y > bounds.max.y
+        {
             continue;
         }
         if prims.iter().all(|q| gjk_distance(q, &p) > 0.005) {

@@ -1,0 +1,212 @@
+//! The simulation study of 4.2 as data: the two task spaces, the objects, the camera, and the
+//! random scenes — shared by the experiment (in `gpmp-hil`) and core's own benchmarks, so both
+//! measure the same scenes.
+
+use crate::camera::{Camera, Intrinsics};
+use crate::distance::gjk_distance;
+use crate::grid::GridSpec;
+use crate::math::{Point3, Pose, Vec3};
+use crate::primitive::{Primitive, Shape};
+
+/// The two task spaces of 4.2.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+pub enum Size {
+    /// 1 × 0.5 × 0.5 m.
+    Large,
+    /// 0.5 × 0.5 × 0.5 m.
+    Small,
+}
+
+impl Size {
+    /// Task-space extent (m).
+    pub fn extent(self) -> Vec3 {
+        match self {
+            Size::Large => Vec3::new(1.0, 0.5, 0.5),
+            Size::Small => Vec3::new(0.5, 0.5, 0.5),
+        }
+    }
+    /// Lower-case name.
+    pub fn name(self) -> &'static str {
+        match self {
+            Size::Large => "large",
+            Size::Small => "small",
+        }
+    }
+}
+
+/// Voxel edge of the study (2 cm).
+pub const VOXEL: f32 = 0.02;
+/// Parameters of 4.2: β = 1, V_max_unknown = 5, e_s = 0.05 m (see [`crate::singulation`]).
+pub const OBJECT_COUNTS: [usize; 3] = [4, 5, 6];
+
+/// The study's objects, YCB-like groceries of one primitive each; a scene of N objects holds
+/// the first N, so scenes with the same N hold the same objects (4.2).
+pub const CATALOGUE: [(&str, Shape); 6] = [
+    (
+        "cracker box",
+        Shape::Box {
+            size: [0.16, 0.06, 0.21],
+        },
+    ),
+    (
+        "coffee can",
+        Shape::Cylinder {
+            radius: 0.051,
+            height: 0.14,
+        },
+    ),
+    (
+        "sugar box",
+        Shape::Box {
+            size: [0.09, 0.038, 0.175],
+        },
+    ),
+    ("softball", Shape::Sphere { radius: 0.048 }),
+    (
+        "soup can",
+        Shape::Cylinder {
+            radius: 0.033,
+            height: 0.101,
+        },
+    ),
+    (
+        "wood block",
+        Shape::Box {
+            size: [0.085, 0.085, 0.2],
+        },
+    ),
+];
+
+/// The Kinect / Xtion-class depth camera (640 × 480, fx = fy = 570.3 px: 58.6° × 45.6°),
+/// decimated 4× for the belief's rays: 160 × 120 rays, 0.4° apart, so a 2 cm cell 1.6 m away
+/// is still crossed by two.
+pub fn intrinsics() -> Intrinsics {
+    Intrinsics {
+        width: 640,
+        height: 480,
+        fx: 570.3,
+        fy: 570.3,
+        cx: 319.5,
+        cy: 239.5,
+    }
+    .decimated(4)
+}
+
+/// The study's camera for a task space (the thesis states none): in front of the table's
+/// long side, centred on it, 0.9 m in front of the task space's front edge and 0.8 m above the
+/// table, looking at the point 0.15 m above the table's centre (about 30° down). From there
+/// every cell of the empty task space is crossed by a ray — with margin: aiming 0.1 m higher
+/// or lower still covers it — while six objects hide 700–1000 voxels behind them.
+pub fn camera_for(grid: &GridSpec) -> Camera {
+    let bb = grid.aabb();
+    let cx = 0.5 * (bb.min.x + bb.max.x);
+    let cy = 0.5 * (bb.min.y + bb.max.y);
+    let eye = Point3::new(cx, bb.min.y - 0.9, bb.min.z + 0.8);
+    let target = Point3::new(cx, cy, bb.min.z + 0.15);
+    let pose = Camera::look_at(eye, target, Vec3::z()).unwrap_or_else(Pose::identity);
+    Camera {
+        intrinsics: intrinsics(),
+        pose,
+    }
+}
+
+/// The grid over a task space with its lower corner at the world origin (table top z = 0).
+pub fn grid_for(size: Size) -> GridSpec {
+    let e = size.extent();
+    // 50 × 25 × 25 or 25 × 25 × 25 cells of 2 cm: always valid.
+    GridSpec::new(
+        Point3::origin(),
+        [
+            (e.x / VOXEL) as u16,
+            (e.y / VOXEL) as u16,
+            (e.z / VOXEL) as u16,
+        ],
+        VOXEL,
+    )
+    .unwrap_or_else(|_| unreachable!())
+}
+
+/// Least gap between the objects of a generated scene (m).
+pub const MIN_GAP: f32 = 0.005;
+
+/// Why a scene could not be generated.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum SceneError {
+    /// Not 1 to 6 objects.
+    BadCount,
+    /// No arrangement found within the attempt bound.
+    NoRoom,
+}
+
+/// A generated scene: the first `n` catalogue objects with their poses, in catalogue order.
+pub type StudyObjects = heapless::Vec<(&'static str, Primitive), 6>;
+
+fn unit(rng: &mut impl rand_core::RngCore) -> f32 {
+    (rng.next_u32() >> 8) as f32 / (1u32 << 24) as f32
+}
+
+/// The first `n` catalogue objects resting upright on the table at uniform random positions
+/// (wholly inside the task space) and, for boxes, uniform random yaw; none within
+/// [`MIN_GAP`] of another. Bounded: 500 tries per object, 200 restarts.
+pub fn random_objects(
+    size: Size,
+    n: usize,
+    rng: &mut impl rand_core::RngCore,
+) -> Result<StudyObjects, SceneError> {
+    if n == 0 || n > CATALOGUE.len() {
+        return Err(SceneError::BadCount);
+    }
+    let bounds = grid_for(size).aabb();
+    'attempt: for _ in 0..200 {
+        let mut placed = StudyObjects::new();
+        for (name, shape) in CATALOGUE.iter().take(n) {
+            let mut found = None;
+            for _ in 0..500 {
+                let yaw = match shape {
+                    Shape::Box { .. } => unit(rng) * core::f32::consts::PI,
+                    _ => 0.0,
+                };
+                let z = match *shape {
+                    Shape::Sphere { radius } => radius,
+                    Shape::Cylinder { .. } => 0.0,
+                    Shape::Box { size } => size[2] * 0.5,
+                };
+                let rot = nalgebra::UnitQuaternion::from_euler_angles(0.0, 0.0, yaw);
+                let bb = Primitive::new(
+                    *shape,
+                    Pose::from_parts(nalgebra::Translation3::new(0.0, 0.0, z), rot),
+                )
+                .aabb();
+                let (lx, hx) = (bounds.min.x - bb.min.x, bounds.max.x - bb.max.x);
+                let (ly, hy) = (bounds.min.y - bb.min.y, bounds.max.y - bb.max.y);
+                if lx >= hx || ly >= hy {
+                    return Err(SceneError::NoRoom);
+                }
+                let x = lx + (hx - lx) * unit(rng);
+                let y = ly + (hy - ly) * unit(rng);
+                let p = Primitive::new(
+                    *shape,
+                    Pose::from_parts(nalgebra::Translation3::new(x, y, z), rot),
+                );
+                if placed.iter().all(|(_, q)| gjk_distance(q, &p) >= MIN_GAP) {
+                    found = Some(p);
+                    break;
+                }
+            }
+            match found {
+                Some(p) => {
+                    let _ = placed.push((name, p));
+                }
+                None => continue 'attempt,
+            }
+        }
+        return Ok(placed);
+    }
+    Err(SceneError::NoRoom)
+}
+
+/// The seed of scene `index` of the (size, n) cell of a study seeded with `seed`.
+pub fn scene_seed(seed: u64, size: Size, n: usize, index: usize) -> u64 {
+    seed ^ ((size as u64) << 40) ^ ((n as u64) << 32) ^ index as u64
+}
