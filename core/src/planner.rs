@@ -464,23 +464,52 @@ fn retrace_tail<const N: usize, const R: usize, const E: usize>(
     lost
 }
 
-/// GPMP's choice: the action of greatest reward (the first of equals), or `None` when no
-/// object can be placed anywhere.
-pub fn select_greedy<T: Task, const N: usize, const R: usize, const E: usize>(
+/// How [`select_greedy`] chooses among actions of equal greatest reward.
+pub enum TieBreak<'r, G: rand_core::RngCore> {
+    /// The first in enumeration order (object id, then placement row by row): deterministic
+    /// whatever the seed, but a plateau — every action worth the same, as when nothing is left
+    /// to reveal that one move could show — then repeats the same action forever.
+    First,
+    /// Uniformly among the equals, from the caller's generator (reservoir sampling), so a run
+    /// replays from its seed and a plateau is left by a random walk over its best actions.
+    Random(&'r mut G),
+}
+
+/// GPMP's choice: an action of greatest reward, or `None` when no object can be placed
+/// anywhere. Also returns how many actions shared that reward.
+pub fn select_greedy<
+    T: Task,
+    G: rand_core::RngCore,
+    const N: usize,
+    const R: usize,
+    const E: usize,
+>(
     belief: &Belief<N>,
     objects: &ObjectSet,
     camera: &Camera,
     task: &T,
     cfg: &PlannerConfig,
     s: &mut Scratch<N, R, E>,
-) -> Result<Option<Scored>, PlanError> {
+    mut tie: TieBreak<'_, G>,
+) -> Result<Option<(Scored, usize)>, PlanError> {
     let mut best: Option<Scored> = None;
-    evaluate_actions(belief, objects, camera, task, cfg, s, |a| {
-        if best.as_ref().is_none_or(|b| a.reward > b.reward) {
+    let mut equals = 0usize;
+    evaluate_actions(belief, objects, camera, task, cfg, s, |a| match &best {
+        Some(b) if a.reward < b.reward => {}
+        Some(b) if a.reward == b.reward => {
+            equals += 1;
+            if let TieBreak::Random(rng) = &mut tie {
+                if uniform_below(*rng, equals) == 0 {
+                    best = Some(*a);
+                }
+            }
+        }
+        _ => {
             best = Some(*a);
+            equals = 1;
         }
     })?;
-    Ok(best)
+    Ok(best.map(|b| (b, equals)))
 }
 
 /// Number of actions available for each object (its safe placements); returns the total.

@@ -1,8 +1,12 @@
 //! `gpmp-hil`: stand-ins for gpmp's hardware and world — the scene simulator of the thesis's
 //! study (4.2), its experiments, reports and pictures.
 
+pub mod experiment;
+pub mod picture;
+pub mod plot;
 pub mod scene;
 pub mod sim;
+pub mod stats;
 pub mod study;
 
 /// Cells the study's beliefs hold: the large task space at 2 cm is 50 × 25 × 25 = 31 250.

@@ -1,47 +1,315 @@
-use anyhow::Result;
+//! `gpmp-hil`: the simulated world of the thesis's study and its experiments.
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+use std::time::Instant;
+
+use anyhow::{bail, Context, Result};
+use clap::{Parser, Subcommand, ValueEnum};
 use gpmp_core::planner::Scratch;
-use gpmp_hil::sim::{run_episode, EpisodeConfig, Method};
-use gpmp_hil::study::{random_scene, Size};
+use gpmp_core::study::Size;
+use gpmp_hil::experiment::{run_study, write_outputs, StudyConfig};
+use gpmp_hil::picture::write_belief_png;
+use gpmp_hil::scene::Scene;
+use gpmp_hil::sim::{check_coverage, run_episode, EpisodeConfig, Method, World};
+use gpmp_hil::study::random_scene;
 use gpmp_hil::{CELLS, RAYS};
 use rand::SeedableRng;
 
-fn main() -> Result<()> {
-    let mut scratch: Box<Scratch<CELLS, RAYS>> = Box::new(Scratch::new());
-    for size in [Size::Large, Size::Small] {
-        for method in [Method::Gpmp, Method::Random] {
-            let s = random_scene(size, 6, 0, 1)?;
-            let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(1);
-            let t = std::time::Instant::now();
-            let out = run_episode(
-                &s,
-                method,
-                &EpisodeConfig::default(),
-                &mut rng,
-                &mut scratch,
-                |w, st| {
-                    if method == Method::Gpmp {
-                        println!(
-                            "  {} rv {} deff {:.3} occ {} {:.1}ms",
-                            st.name,
-                            st.revealed,
-                            st.d_eff,
-                            w.belief.occluded_count(),
-                            st.select_ms
-                        );
-                    }
-                },
-            )?;
-            println!(
-                "{:?} {:?}: actions {} solved {} {:?} mean ms {:.2} total {:?}",
-                size,
-                method,
-                out.actions,
-                out.solved,
-                out.stopped,
-                out.select_ms.iter().sum::<f64>() / out.select_ms.len().max(1) as f64,
-                t.elapsed()
+#[derive(Parser)]
+#[command(
+    name = "gpmp-hil",
+    version,
+    about = "gpmp's simulated world: the singulation study of the thesis (4.2) and single scenes"
+)]
+struct Cli {
+    #[command(subcommand)]
+    cmd: Cmd,
+}
+
+#[derive(Clone, Copy, ValueEnum)]
+enum SizeArg {
+    Large,
+    Small,
+}
+
+impl From<SizeArg> for Size {
+    fn from(s: SizeArg) -> Size {
+        match s {
+            SizeArg::Large => Size::Large,
+            SizeArg::Small => Size::Small,
+        }
+    }
+}
+
+#[derive(clap::Args, Clone)]
+struct TaskArgs {
+    /// Singulation distance e_s (m).
+    #[arg(long, default_value_t = 0.05)]
+    e_s: f32,
+    /// Weight β of the revealed volume (per voxel).
+    #[arg(long, default_value_t = 1.0)]
+    beta: f32,
+    /// Occluded voxels below which the scene counts as known.
+    #[arg(long, default_value_t = 5)]
+    v_max_unknown: u32,
+    /// Standard deviation of the placement error in x and y (m).
+    #[arg(long, default_value_t = 0.005)]
+    place_sigma: f32,
+    /// Obstacle dilation before placement (cells).
+    #[arg(long, default_value_t = 1)]
+    margin: u8,
+    /// Actions after which a run counts as unsolved.
+    #[arg(long, default_value_t = 100)]
+    max_actions: usize,
+    /// GPMP takes the first of equally rewarded actions (deterministic) instead of a random one.
+    #[arg(long)]
+    ties_first: bool,
+}
+
+impl TaskArgs {
+    fn episode(&self) -> Result<EpisodeConfig> {
+        if !(self.e_s.is_finite() && self.e_s > 0.0) {
+            bail!(
+                "--e-s: must be a finite positive distance (got {})",
+                self.e_s
             );
         }
+        if !(self.beta.is_finite() && self.beta >= 0.0) {
+            bail!(
+                "--beta: must be finite and not negative (got {})",
+                self.beta
+            );
+        }
+        if !(self.place_sigma.is_finite() && self.place_sigma >= 0.0) {
+            bail!(
+                "--place-sigma: must be finite and not negative (got {})",
+                self.place_sigma
+            );
+        }
+        if self.max_actions == 0 {
+            bail!("--max-actions: must be at least 1");
+        }
+        let mut e = EpisodeConfig::default();
+        e.task.e_s = self.e_s;
+        e.task.beta = self.beta;
+        e.task.v_max_unknown = self.v_max_unknown;
+        e.place_sigma = self.place_sigma;
+        e.planner.margin_cells = self.margin;
+        e.max_actions = self.max_actions;
+        e.ties_first = self.ties_first;
+        Ok(e)
+    }
+}
+
+#[derive(Subcommand)]
+enum Cmd {
+    /// The full-factorial study of 4.2: 2 sizes × 3 object counts × 5 scenes × reps × 2 methods.
+    Experiment {
+        /// Repetitions of each (scene, method).
+        #[arg(long, default_value_t = 5)]
+        reps: usize,
+        /// Seed of the scenes and runs.
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        /// Output folder (results.csv, summary.md, PNG plots).
+        #[arg(long)]
+        out: PathBuf,
+        /// Worker threads (default: all cores).
+        #[arg(long)]
+        jobs: Option<usize>,
+        #[command(flatten)]
+        task: TaskArgs,
+    },
+    /// Solve one scene, printing every action and writing a picture per step.
+    Singulate {
+        #[arg(long, value_enum, default_value = "large")]
+        size: SizeArg,
+        /// Objects in a study scene (1 to 6).
+        #[arg(long, default_value_t = 6)]
+        objects: usize,
+        /// Seed of the scene (as in the experiment).
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        /// Seed of the run's placement errors and random choices (default: --seed).
+        #[arg(long)]
+        run_seed: Option<u64>,
+        /// Which of the study's scenes for this size and count.
+        #[arg(long, default_value_t = 0)]
+        index: usize,
+        /// Read the scene from a TOML scene file instead.
+        #[arg(long)]
+        scene: Option<PathBuf>,
+        /// Output folder for the step pictures.
+        #[arg(long)]
+        out: Option<PathBuf>,
+        #[arg(long, value_enum, default_value = "gpmp")]
+        method: Method,
+        #[command(flatten)]
+        task: TaskArgs,
+    },
+    /// Write one of the study's scenes as a TOML scene file (a template for your own).
+    Scene {
+        #[arg(long, value_enum, default_value = "large")]
+        size: SizeArg,
+        #[arg(long, default_value_t = 6)]
+        objects: usize,
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        #[arg(long, default_value_t = 0)]
+        index: usize,
+        /// Where to write it (stdout if absent).
+        #[arg(long)]
+        out: Option<PathBuf>,
+    },
+}
+
+fn main() -> ExitCode {
+    match run(Cli::parse()) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {e:#}");
+            ExitCode::FAILURE
+        }
+    }
+}
+
+fn run(cli: Cli) -> Result<()> {
+    match cli.cmd {
+        Cmd::Experiment {
+            reps,
+            seed,
+            out,
+            jobs,
+            task,
+        } => {
+            if reps == 0 {
+                bail!("--reps: must be at least 1");
+            }
+            let jobs = jobs
+                .unwrap_or_else(|| {
+                    std::thread::available_parallelism()
+                        .map(|n| n.get())
+                        .unwrap_or(1)
+                })
+                .max(1);
+            let cfg = StudyConfig {
+                reps,
+                seed,
+                jobs,
+                episode: task.episode()?,
+                progress: true,
+            };
+            let t0 = Instant::now();
+            let runs = run_study(&cfg)?;
+            let wall = t0.elapsed().as_secs_f64();
+            let summary = write_outputs(&runs, &cfg, &out, wall)?;
+            let findings = summary
+                .split("## The thesis's findings on these runs")
+                .nth(1)
+                .unwrap_or("");
+            println!(
+                "{} runs in {wall:.1} s; results in {}",
+                runs.len(),
+                out.display()
+            );
+            println!(
+                "{}",
+                findings.split("## Figures").next().unwrap_or("").trim()
+            );
+            Ok(())
+        }
+        Cmd::Singulate {
+            size,
+            objects,
+            seed,
+            run_seed,
+            index,
+            scene,
+            out,
+            method,
+            task,
+        } => {
+            let sc = match &scene {
+                Some(p) => Scene::from_file(p)?,
+                None => random_scene(size.into(), objects, index, seed)?,
+            };
+            check_coverage(&sc)?;
+            singulate(&sc, method, run_seed.unwrap_or(seed), out, &task.episode()?)
+        }
+        Cmd::Scene {
+            size,
+            objects,
+            seed,
+            index,
+            out,
+        } => {
+            let sc = random_scene(size.into(), objects, index, seed)?;
+            let text = format!("# gpmp scene file: study scene {index} of the {} task space with {objects} objects (seed {seed})\n{}", Size::from(size).name(), sc.to_toml());
+            match out {
+                Some(p) => {
+                    std::fs::write(&p, text).with_context(|| format!("writing {}", p.display()))?
+                }
+                None => print!("{text}"),
+            }
+            Ok(())
+        }
+    }
+}
+
+fn singulate(
+    scene: &Scene,
+    method: Method,
+    seed: u64,
+    out: Option<PathBuf>,
+    cfg: &EpisodeConfig,
+) -> Result<()> {
+    if let Some(d) = &out {
+        std::fs::create_dir_all(d).with_context(|| format!("creating {}", d.display()))?;
+        write_belief_png(&World::new(scene)?.belief, &d.join("step_000.png"))?;
+    }
+    println!(
+        "{} objects; occluded voxels at the start: {}",
+        scene.objects.len(),
+        World::new(scene)?.belief.occluded_count()
+    );
+    let mut scratch: Box<Scratch<CELLS, RAYS>> = Box::new(Scratch::new());
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+    let mut n = 0;
+    let mut err = None;
+    let outcome = run_episode(scene, method, cfg, &mut rng, &mut scratch, |world, st| {
+        n += 1;
+        let v = |p: &gpmp_core::math::Vec3| format!("({:.3}, {:.3}, {:.3})", p.x, p.y, p.z);
+        println!(
+            "{n:3}: {} [{}] from {} to {} (planned {}) reward {:.3} R_v {} d_eff {:.3} select {:.2} ms; occluded now {}",
+            st.name,
+            st.object,
+            v(&st.from),
+            v(&st.to),
+            v(&st.planned),
+            st.reward,
+            st.revealed,
+            st.d_eff,
+            st.select_ms,
+            st.occluded_after
+        );
+        if let Some(d) = &out {
+            if let Err(e) = write_belief_png(&world.belief, &d.join(format!("step_{n:03}.png"))) {
+                err.get_or_insert(e);
+            }
+        }
+    })?;
+    if let Some(e) = err {
+        return Err(e);
+    }
+    if outcome.solved {
+        println!("solved in {} actions", outcome.actions);
+    } else {
+        println!(
+            "not solved after {} actions: {}",
+            outcome.actions,
+            outcome.stopped.unwrap_or_default()
+        );
     }
     Ok(())
 }

@@ -12,7 +12,7 @@ use gpmp_core::belief::Belief;
 use gpmp_core::distance::gjk_distance;
 use gpmp_core::math::Vec3;
 use gpmp_core::object::{Object, ObjectId, ObjectSet};
-use gpmp_core::planner::{select_greedy, select_random, Action, PlannerConfig, Scratch};
+use gpmp_core::planner::{select_greedy, select_random, Action, PlannerConfig, Scratch, TieBreak};
 use gpmp_core::singulation::Singulation;
 use gpmp_core::task::{Prediction, Task};
 use rand::Rng;
@@ -51,6 +51,8 @@ pub struct EpisodeConfig {
     pub place_sigma: f32,
     /// Actions after which a run counts as unsolved.
     pub max_actions: usize,
+    /// GPMP takes the first of equally rewarded actions instead of a random one.
+    pub ties_first: bool,
 }
 
 impl Default for EpisodeConfig {
@@ -60,6 +62,7 @@ impl Default for EpisodeConfig {
             planner: PlannerConfig::default(),
             place_sigma: 0.005,
             max_actions: 100,
+            ties_first: false,
         }
     }
 }
@@ -196,7 +199,7 @@ pub fn run_episode(
     scene: &Scene,
     method: Method,
     cfg: &EpisodeConfig,
-    rng: &mut impl Rng,
+    rng: &mut (impl Rng + rand::RngCore),
     scratch: &mut Scratch<CELLS, RAYS>,
     mut on_step: impl FnMut(&World, &Step),
 ) -> Result<Outcome> {
@@ -219,16 +222,24 @@ pub fn run_episode(
         }
         let t0 = Instant::now();
         let choice = match method {
-            Method::Gpmp => select_greedy(
-                &world.belief,
-                &world.known,
-                &scene.camera,
-                &cfg.task,
-                &cfg.planner,
-                scratch,
-            )
-            .map_err(|e| anyhow::anyhow!("{e}"))?
-            .map(|s| (s.action, s.reward, s.revealed)),
+            Method::Gpmp => {
+                let tie = if cfg.ties_first {
+                    TieBreak::First
+                } else {
+                    TieBreak::Random(&mut *rng)
+                };
+                select_greedy(
+                    &world.belief,
+                    &world.known,
+                    &scene.camera,
+                    &cfg.task,
+                    &cfg.planner,
+                    scratch,
+                    tie,
+                )
+                .map_err(|e| anyhow::anyhow!("{e}"))?
+                .map(|(s, _)| (s.action, s.reward, s.revealed))
+            }
             Method::Random => {
                 select_random(&world.belief, &world.known, &cfg.planner, scratch, rng)
                     .map_err(|e| anyhow::anyhow!("{e}"))?
