@@ -8,7 +8,9 @@ use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Through
 use gpmp_core::belief::Belief;
 use gpmp_core::camera::Camera;
 use gpmp_core::object::{Object, ObjectSet};
-use gpmp_core::planner::{evaluate_actions, select_greedy, PlannerConfig, Scored, Scratch};
+use gpmp_core::planner::{
+    evaluate_actions, select_greedy, PlannerConfig, Scored, Scratch, TieBreak,
+};
 use gpmp_core::reference;
 use gpmp_core::singulation::Singulation;
 use gpmp_core::study::{camera_for, grid_for, random_objects, scene_seed, Size};
@@ -85,8 +87,16 @@ fn bench(c: &mut Criterion) {
         g.bench_with_input(BenchmarkId::new("gpmp", i), cs, |b, cs| {
             b.iter(|| {
                 black_box(
-                    select_greedy(&cs.belief, &cs.known, &cs.camera, &task, &cfg, &mut scratch)
-                        .unwrap(),
+                    select_greedy(
+                        &cs.belief,
+                        &cs.known,
+                        &cs.camera,
+                        &task,
+                        &cfg,
+                        &mut scratch,
+                        TieBreak::<rand_chacha::ChaCha8Rng>::First,
+                    )
+                    .unwrap(),
                 )
             })
         });

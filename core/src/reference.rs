@@ -55,8 +55,9 @@ pub fn is_closed<const N: usize>(belief: &Belief<N>, objects: &ObjectSet, camera
     b.occluded_count() == belief.occluded_count()
 }
 
-/// The greedy choice made with reference rewards: every action the fast planner enumerates,
-/// scored by [`reward`]. Returns (action, reward, revealed) of the first maximum.
+/// The greedy choice made with reference rewards: every action the planner enumerates (the
+/// placements are the same; only the scoring differs), scored by [`reward`]. Returns
+/// (action, reward, revealed) of the first maximum.
 pub fn select_greedy<T: Task, const N: usize, const R: usize, const E: usize>(
     belief: &Belief<N>,
     objects: &ObjectSet,
@@ -64,14 +65,9 @@ pub fn select_greedy<T: Task, const N: usize, const R: usize, const E: usize>(
     task: &T,
     cfg: &PlannerConfig,
     s: &mut Scratch<N, R, E>,
-    mut limit: usize,
 ) -> Result<Option<(Action, f32, u32)>, PlanError> {
     let mut best: Option<(Action, f32, u32)> = None;
     evaluate_actions(belief, objects, camera, task, cfg, s, |a| {
-        if limit == 0 {
-            return;
-        }
-        limit -= 1;
         let (r, v) = reward(belief, objects, camera, task, &a.action);
         if best.as_ref().is_none_or(|b| r > b.1) {
             best = Some((a.action, r, v));

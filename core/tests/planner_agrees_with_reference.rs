@@ -5,7 +5,9 @@ mod common;
 
 use common::*;
 use gpmp_core::belief::Belief;
-use gpmp_core::planner::{evaluate_actions, PlannerConfig, Scored, Scratch};
+use gpmp_core::planner::{
+    evaluate_actions, select_greedy, PlannerConfig, Scored, Scratch, TieBreak,
+};
 use gpmp_core::reference;
 use gpmp_core::singulation::Singulation;
 
@@ -106,21 +108,14 @@ fn greedy_choice_matches_reference_choice() {
         let mut rng = Rng::new(seed);
         let objects = random_objects(&mut rng, 3, &grid);
         let (belief, _) = Belief::<CELLS>::init(grid, &cam, &objects).unwrap();
-        let fast =
-            gpmp_core::planner::select_greedy(&belief, &objects, &cam, &task, &cfg, &mut scratch)
+        let first = TieBreak::<rand_chacha::ChaCha8Rng>::First;
+        let (fast, _) = select_greedy(&belief, &objects, &cam, &task, &cfg, &mut scratch, first)
+            .unwrap()
+            .unwrap();
+        let (_, r, _) =
+            reference::select_greedy(&belief, &objects, &cam, &task, &cfg, &mut scratch)
                 .unwrap()
                 .unwrap();
-        let (_, r, _) = reference::select_greedy(
-            &belief,
-            &objects,
-            &cam,
-            &task,
-            &cfg,
-            &mut scratch,
-            usize::MAX,
-        )
-        .unwrap()
-        .unwrap();
         assert!(
             (fast.reward - r).abs() <= 1e-4 * r.abs().max(1.0),
             "seed {seed}: fast best {} vs reference best {r}",
