@@ -96,8 +96,8 @@ pub fn intrinsics() -> Intrinsics {
 /// The study's camera for a task space (the thesis states none): in front of the table's
 /// long side, centred on it, 0.9 m in front of the task space's front edge and 0.8 m above the
 /// table, looking at the point 0.15 m above the table's centre (about 30° down). From there
-/// every cell of the empty task space is crossed by a ray — with margin: aiming 0.1 m higher
-/// or lower still covers it — while six objects hide 700–1000 voxels behind them.
+/// every cell of the empty task space is crossed by a ray — with margin: aiming 0.05 m higher
+/// or 0.1 m lower still covers it — while six objects hide 700–1100 voxels behind them.
 pub fn camera_for(grid: &GridSpec) -> Camera {
     let bb = grid.aabb();
     let cx = 0.5 * (bb.min.x + bb.max.x);

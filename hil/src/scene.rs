@@ -12,7 +12,7 @@ use gpmp_core::primitive::{Primitive, Shape};
 use nalgebra::{Quaternion, Translation3, UnitQuaternion};
 use serde::{Deserialize, Serialize};
 
-use crate::CELLS;
+use crate::{CELLS, RAYS};
 
 /// A named object of one primitive.
 #[derive(Clone, Debug, PartialEq)]
@@ -234,6 +234,13 @@ impl SceneFile {
             None => gpmp_core::study::camera_for(&grid),
             Some(c) => c.build()?,
         };
+        if camera.pixels() > RAYS {
+            bail!(
+                "camera.width, camera.height: {} × {} rays, more than the planner's capacity of {RAYS}",
+                camera.intrinsics.width,
+                camera.intrinsics.height
+            );
+        }
         if self.object.len() > MAX_OBJECTS {
             bail!(
                 "object: {} objects, more than the capacity of {MAX_OBJECTS}",
