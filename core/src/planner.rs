@@ -410,19 +410,23 @@ fn lost_cells<const N: usize, const R: usize, const E: usize>(
                 if s.entry_t[e] <= tp {
                     break;
                 }
-                let c = s.entry_cell[e] as usize;
-                if undo {
-                    s.counts[c] += 1;
-                } else {
-                    s.counts[c] -= 1;
-                    if s.counts[c] == 0 {
-                        lost += 1;
-                    }
-                }
+                lost += release(&mut s.counts, s.entry_cell[e] as usize, undo);
             }
         }
     }
     lost
+}
+
+/// Takes one blocked ray off cell `c` (gives it back with `undo`); 1 when that leaves the cell
+/// seen by no ray.
+fn release(counts: &mut [u16], c: usize, undo: bool) -> u32 {
+    if undo {
+        counts[c] += 1;
+        0
+    } else {
+        counts[c] -= 1;
+        (counts[c] == 0) as u32
+    }
 }
 
 /// [`lost_cells`] for a ray whose entries did not fit: walk it again through the grid.
@@ -450,14 +454,7 @@ fn retrace_tail<const N: usize, const R: usize, const E: usize>(
             return false;
         }
         if t_exit > tp && belief.label(c) == OCCLUDED {
-            if undo {
-                counts[c] += 1;
-            } else {
-                counts[c] -= 1;
-                if counts[c] == 0 {
-                    lost += 1;
-                }
-            }
+            lost += release(counts, c, undo);
         }
         true
     });
