@@ -6,8 +6,6 @@ pub type Vec3 = nalgebra::Vector3<f32>;
 pub type Point3 = nalgebra::Point3<f32>;
 /// A rigid transform (SE(3)): `parent_from_child`.
 pub type Pose = nalgebra::Isometry3<f32>;
-/// A unit quaternion rotation.
-pub type Rotation = nalgebra::UnitQuaternion<f32>;
 
 /// An axis-aligned box `[min, max]`.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -86,9 +84,4 @@ impl Aabb {
             max: self.max + d,
         }
     }
-}
-
-/// Whether every component of `v` is finite.
-pub fn finite3(v: &Vec3) -> bool {
-    v.iter().all(|x| x.is_finite())
 }

@@ -11,7 +11,7 @@
 use crate::belief::{label_object, Belief, FREE};
 use crate::distance::gjk_distance;
 use crate::grid::GridSpec;
-use crate::math::{Aabb, Point3, Pose, Vec3};
+use crate::math::{Point3, Pose, Vec3};
 use crate::object::{Object, ObjectId};
 use crate::primitive::{Primitive, Shape};
 
@@ -195,15 +195,6 @@ impl Footprint {
             0.0,
         )
     }
-
-    /// The column position `(i, j)` the object's current pose corresponds to, if it is aligned.
-    pub fn current_column(&self, grid: &GridSpec) -> (f32, f32) {
-        let o = grid.origin();
-        (
-            (self.anchor.x - o.x) / grid.voxel(),
-            (self.anchor.y - o.y) / grid.voxel(),
-        )
-    }
 }
 
 fn column_box(lo: Point3, v: f32, zh: f32) -> Primitive {
@@ -250,11 +241,6 @@ pub fn is_safe(
     j: usize,
 ) -> bool {
     i + fp.w <= free.nx && j + fp.h <= free.ny && conv[i + free.nx * j] as u32 == fp.count
-}
-
-/// The world box an object would occupy after translation `d`.
-pub fn placed_aabb(object: &Object, d: &Vec3) -> Aabb {
-    object.aabb().translated(d)
 }
 
 #[cfg(test)]

@@ -67,16 +67,20 @@ impl Shape {
 
     /// The shape a φ vector describes, checked.
     pub fn from_phi(phi: &[f32; PHI_LEN]) -> Result<Shape, ShapeError> {
-        let s = match phi[0] {
-            t if t == 0.0 => Shape::Sphere { radius: phi[1] },
-            t if t == 1.0 => Shape::Cylinder {
+        let t = phi[0];
+        let s = if t == 0.0 {
+            Shape::Sphere { radius: phi[1] }
+        } else if t == 1.0 {
+            Shape::Cylinder {
                 radius: phi[1],
                 height: phi[2],
-            },
-            t if t == 2.0 => Shape::Box {
+            }
+        } else if t == 2.0 {
+            Shape::Box {
                 size: [phi[1], phi[2], phi[3]],
-            },
-            _ => return Err(ShapeError::UnknownType),
+            }
+        } else {
+            return Err(ShapeError::UnknownType);
         };
         s.validate()?;
         Ok(s)

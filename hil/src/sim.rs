@@ -199,7 +199,7 @@ pub fn run_episode(
     scene: &Scene,
     method: Method,
     cfg: &EpisodeConfig,
-    rng: &mut (impl Rng + rand::RngCore),
+    rng: &mut impl Rng,
     scratch: &mut Scratch<CELLS, RAYS>,
     mut on_step: impl FnMut(&World, &Step),
 ) -> Result<Outcome> {
