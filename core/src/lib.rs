@@ -18,17 +18,22 @@
 #![forbid(unsafe_code)]
 #![warn(missing_docs)]
 
+#[cfg(feature = "std-debug")]
+extern crate std;
+
 pub mod belief;
 pub mod camera;
 pub mod distance;
 pub mod grid;
 pub mod math;
 pub mod object;
+pub mod perception;
 pub mod placement;
 pub mod planner;
 pub mod primitive;
 pub mod ray;
 pub mod reference;
+pub mod sensor;
 pub mod singulation;
 pub mod study;
 pub mod task;

@@ -289,6 +289,44 @@ impl Primitive {
             .contains_local(&self.pose.inverse_transform_point(p))
     }
 
+    /// The outward unit normal of the surface nearest to the world point `p` (at a hit point:
+    /// the surface normal there).
+    pub fn surface_normal(&self, p: &Point3) -> Vec3 {
+        let l = self.pose.inverse_transform_point(p);
+        let n = match self.shape {
+            Shape::Sphere { .. } => l.coords.try_normalize(1e-12).unwrap_or_else(Vec3::z),
+            Shape::Cylinder { radius, height } => {
+                let rho = libm::sqrtf(l.x * l.x + l.y * l.y);
+                let (side, bottom, top) = ((rho - radius).abs(), l.z.abs(), (l.z - height).abs());
+                if bottom < side && bottom <= top {
+                    -Vec3::z()
+                } else if top < side {
+                    Vec3::z()
+                } else if rho > 0.0 {
+                    Vec3::new(l.x / rho, l.y / rho, 0.0)
+                } else {
+                    Vec3::x()
+                }
+            }
+            Shape::Box { size } => {
+                let mut best = (f32::INFINITY, Vec3::x());
+                for a in 0..3 {
+                    let h = size[a] * 0.5;
+                    for sgn in [-1.0f32, 1.0] {
+                        let d = (l[a] - sgn * h).abs();
+                        if d < best.0 {
+                            let mut n = Vec3::zeros();
+                            n[a] = sgn;
+                            best = (d, n);
+                        }
+                    }
+                }
+                best.1
+            }
+        };
+        self.pose.rotation * n
+    }
+
     /// The primitive moved by a world translation.
     pub fn translated(&self, d: &Vec3) -> Primitive {
         let mut p = *self;

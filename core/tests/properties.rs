@@ -9,15 +9,32 @@ use proptest::prelude::*;
 fn shape() -> impl Strategy<Value = Shape> {
     prop_oneof![
         (0.01f32..0.2).prop_map(|radius| Shape::Sphere { radius }),
-        (0.01f32..0.15, 0.02f32..0.3).prop_map(|(radius, height)| Shape::Cylinder { radius, height }),
-        (0.01f32..0.3, 0.01f32..0.3, 0.01f32..0.3).prop_map(|(x, y, z)| Shape::Box { size: [x, y, z] }),
+        (0.01f32..0.15, 0.02f32..0.3)
+            .prop_map(|(radius, height)| Shape::Cylinder { radius, height }),
+        (0.01f32..0.3, 0.01f32..0.3, 0.01f32..0.3)
+            .prop_map(|(x, y, z)| Shape::Box { size: [x, y, z] }),
     ]
 }
 
 fn primitive() -> impl Strategy<Value = Primitive> {
-    (shape(), -0.5f32..0.5, -0.5f32..0.5, -0.5f32..0.5, -3.2f32..3.2, -1.6f32..1.6, -3.2f32..3.2).prop_map(|(s, x, y, z, r, p, w)| {
-        Primitive::new(s, Pose::from_parts(Translation3::new(x, y, z), UnitQuaternion::from_euler_angles(r, p, w)))
-    })
+    (
+        shape(),
+        -0.5f32..0.5,
+        -0.5f32..0.5,
+        -0.5f32..0.5,
+        -3.2f32..3.2,
+        -1.6f32..1.6,
+        -3.2f32..3.2,
+    )
+        .prop_map(|(s, x, y, z, r, p, w)| {
+            Primitive::new(
+                s,
+                Pose::from_parts(
+                    Translation3::new(x, y, z),
+                    UnitQuaternion::from_euler_angles(r, p, w),
+                ),
+            )
+        })
 }
 
 proptest! {

@@ -2,8 +2,10 @@
 //! study (4.2), its experiments, reports and pictures.
 
 pub mod experiment;
+pub mod perception;
 pub mod picture;
 pub mod plot;
+pub mod render;
 pub mod scene;
 pub mod sim;
 pub mod stats;

@@ -1,0 +1,272 @@
+//! Depth image → organised point cloud in the world frame, and per-point surface normals.
+
+use super::{need, PerceptionError};
+use crate::camera::Camera;
+use crate::math::{Point3, Vec3};
+
+/// A depth frame: u16 depth along the optical axis (0 = no return), row-major, and the
+/// camera that took it.
+#[derive(Clone, Copy, Debug)]
+pub struct DepthFrame<'a> {
+    /// Depth values, `width × height`.
+    pub depth: &'a [u16],
+    /// Intrinsics and `world_from_optical`.
+    pub camera: Camera,
+    /// Metres per depth unit (0.001 for millimetres).
+    pub scale: f32,
+}
+
+impl DepthFrame<'_> {
+    /// Checks size, camera and scale.
+    pub fn validate(&self) -> Result<(), PerceptionError> {
+        Camera::new(self.camera.intrinsics, self.camera.pose).map_err(PerceptionError::Camera)?;
+        let n = self.camera.pixels();
+        if self.depth.len() != n {
+            return Err(PerceptionError::WrongSize {
+                expected: n,
+                got: self.depth.len(),
+            });
+        }
+        if !(self.scale.is_finite() && self.scale > 0.0) {
+            return Err(PerceptionError::BadScale);
+        }
+        Ok(())
+    }
+
+    /// Depth of pixel `i` in metres (0 for none).
+    pub fn z(&self, i: usize) -> f32 {
+        self.depth[i] as f32 * self.scale
+    }
+}
+
+/// A point that is not there.
+pub const NO_POINT: Point3 = Point3::new(f32::NAN, f32::NAN, f32::NAN);
+
+/// Back-projects every pixel through the pinhole model into the world frame; pixels without a
+/// return become [`NO_POINT`]. Returns the number of valid points.
+pub fn backproject(
+    frame: &DepthFrame<'_>,
+    points: &mut [Point3],
+) -> Result<usize, PerceptionError> {
+    frame.validate()?;
+    let k = frame.camera.intrinsics;
+    let n = frame.camera.pixels();
+    need(points, n, "points")?;
+    let mut valid = 0;
+    for v in 0..k.height as usize {
+        for u in 0..k.width as usize {
+            let i = u + k.width as usize * v;
+            let z = frame.z(i);
+            points[i] = if z > 0.0 {
+                valid += 1;
+                let c = Point3::new(
+                    (u as f32 - k.cx) / k.fx * z,
+                    (v as f32 - k.cy) / k.fy * z,
+                    z,
+                );
+                frame.camera.pose * c
+            } else {
+                NO_POINT
+            };
+        }
+    }
+    Ok(valid)
+}
+
+/// How normals are estimated.
+#[derive(Clone, Copy, Debug, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+pub struct NormalConfig {
+    /// Edge-preserving: the window never reaches across a depth edge and scales with depth
+    /// (PCL's integral-image normals with a depth-change map). Off: a fixed window.
+    pub edge_aware: bool,
+    /// Half-window (m) at the surface, edge-aware mode.
+    pub window: f32,
+    /// Half-window (px) in fixed mode and the largest in edge-aware mode.
+    pub max_px: u16,
+    /// A depth step larger than this fraction of the depth is an edge.
+    pub edge_fraction: f32,
+}
+
+impl Default for NormalConfig {
+    fn default() -> Self {
+        Self {
+            edge_aware: true,
+            window: 0.012,
+            max_px: 8,
+            edge_fraction: 0.02,
+        }
+    }
+}
+
+impl NormalConfig {
+    /// The thesis's plain estimate: a fixed 5 × 5 window, edges ignored.
+    pub fn plain() -> Self {
+        Self {
+            edge_aware: false,
+            window: 0.0,
+            max_px: 2,
+            edge_fraction: 0.0,
+        }
+    }
+}
+
+/// Work space of [`estimate_normals`]: `integral` of length 4·(w+1)·(h+1), `edge_dist` of w·h.
+pub struct NormalBuffers<'a> {
+    /// Integral images of x, y, z and the valid count.
+    pub integral: &'a mut [f64],
+    /// City-block distance (px) to the nearest depth edge.
+    pub edge_dist: &'a mut [u16],
+}
+
+/// Surface normals from averaged 3-D gradients: the mean point of the window's right half
+/// minus its left half, and of its lower half minus its upper half, crossed, oriented towards
+/// the camera. A pixel whose window holds no valid points on some side has no normal (NaN).
+pub fn estimate_normals(
+    frame: &DepthFrame<'_>,
+    points: &[Point3],
+    cfg: &NormalConfig,
+    bufs: NormalBuffers<'_>,
+    normals: &mut [Vec3],
+) -> Result<usize, PerceptionError> {
+    frame.validate()?;
+    let k = frame.camera.intrinsics;
+    let (w, h) = (k.width as usize, k.height as usize);
+    let n = w * h;
+    let stride = w + 1;
+    need(points, n, "points")?;
+    need(normals, n, "normals")?;
+    need(bufs.integral, 4 * stride * (h + 1), "integral")?;
+    need(bufs.edge_dist, n, "edge_dist")?;
+    let integral = bufs.integral;
+    let dist = bufs.edge_dist;
+    // Integral images, four planes of (w+1)(h+1).
+    let plane = stride * (h + 1);
+    integral[..4 * plane].fill(0.0);
+    for v in 0..h {
+        let mut row = [0f64; 4];
+        for u in 0..w {
+            let p = points[u + w * v];
+            if p.x.is_finite() {
+                row[0] += p.x as f64;
+                row[1] += p.y as f64;
+                row[2] += p.z as f64;
+                row[3] += 1.0;
+            }
+            for c in 0..4 {
+                integral[c * plane + (u + 1) + stride * (v + 1)] =
+                    integral[c * plane + (u + 1) + stride * v] + row[c];
+            }
+        }
+    }
+    // Distance to the nearest depth edge (two-pass city-block transform).
+    if cfg.edge_aware {
+        for v in 0..h {
+            for u in 0..w {
+                let i = u + w * v;
+                let z = frame.z(i);
+                // A depth jump to a neighbour that has a return: missing returns are not edges
+                // (their pixels just add nothing to the window's means).
+                let jump = |j: usize| {
+                    let zj = frame.z(j);
+                    zj > 0.0 && (zj - z).abs() > cfg.edge_fraction * z
+                };
+                let edge = z > 0.0
+                    && ((u + 1 < w && jump(i + 1))
+                        || (v + 1 < h && jump(i + w))
+                        || (u > 0 && jump(i - 1))
+                        || (v > 0 && jump(i - w)));
+                dist[i] = if edge { 0 } else { u16::MAX };
+            }
+        }
+        for v in 0..h {
+            for u in 0..w {
+                let i = u + w * v;
+                let mut d = dist[i];
+                if u > 0 {
+                    d = d.min(dist[i - 1].saturating_add(1));
+                }
+                if v > 0 {
+                    d = d.min(dist[i - w].saturating_add(1));
+                }
+                dist[i] = d;
+            }
+        }
+        for v in (0..h).rev() {
+            for u in (0..w).rev() {
+                let i = u + w * v;
+                let mut d = dist[i];
+                if u + 1 < w {
+                    d = d.min(dist[i + 1].saturating_add(1));
+                }
+                if v + 1 < h {
+                    d = d.min(dist[i + w].saturating_add(1));
+                }
+                dist[i] = d;
+            }
+        }
+    }
+    let sum = |c: usize, u0: usize, v0: usize, u1: usize, v1: usize| -> f64 {
+        // Sum over [u0, u1) × [v0, v1).
+        integral[c * plane + u1 + stride * v1]
+            - integral[c * plane + u0 + stride * v1]
+            - integral[c * plane + u1 + stride * v0]
+            + integral[c * plane + u0 + stride * v0]
+    };
+    let mean = |u0: usize, v0: usize, u1: usize, v1: usize| -> Option<Vec3> {
+        let cnt = sum(3, u0, v0, u1, v1);
+        (cnt > 0.0).then(|| {
+            Vec3::new(
+                (sum(0, u0, v0, u1, v1) / cnt) as f32,
+                (sum(1, u0, v0, u1, v1) / cnt) as f32,
+                (sum(2, u0, v0, u1, v1) / cnt) as f32,
+            )
+        })
+    };
+    let eye = frame.camera.position();
+    let mut count = 0;
+    for v in 0..h {
+        for u in 0..w {
+            let i = u + w * v;
+            normals[i] = Vec3::new(f32::NAN, f32::NAN, f32::NAN);
+            let p = points[i];
+            if !p.x.is_finite() {
+                continue;
+            }
+            let s = if cfg.edge_aware {
+                let z = frame.z(i);
+                let want = libm::roundf(cfg.window * k.fx / z) as usize;
+                let s = want
+                    .min(cfg.max_px as usize)
+                    .min((dist[i] as usize).saturating_sub(1));
+                if s < 1 {
+                    continue;
+                }
+                s
+            } else {
+                cfg.max_px as usize
+            };
+            if u < s || v < s || u + s >= w || v + s >= h {
+                continue;
+            }
+            let (Some(r), Some(l), Some(d), Some(t)) = (
+                mean(u + 1, v - s, u + s + 1, v + s + 1),
+                mean(u - s, v - s, u, v + s + 1),
+                mean(u - s, v + 1, u + s + 1, v + s + 1),
+                mean(u - s, v - s, u + s + 1, v),
+            ) else {
+                continue;
+            };
+            let nrm = (r - l).cross(&(d - t));
+            let Some(mut nrm) = nrm.try_normalize(1e-12) else {
+                continue;
+            };
+            if nrm.dot(&(eye - p)) < 0.0 {
+                nrm = -nrm;
+            }
+            normals[i] = nrm;
+            count += 1;
+        }
+    }
+    Ok(count)
+}

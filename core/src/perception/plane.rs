@@ -1,0 +1,196 @@
+//! filter_cloud (3.3): a RANSAC plane fit of the table, then only points above it and within
+//! range are kept.
+
+use crate::math::{Point3, Vec3};
+use crate::planner::uniform_below;
+
+/// A plane `n·x + d = 0` with unit normal `n` pointing up, away from the table.
+#[derive(Clone, Copy, Debug, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+pub struct Plane {
+    /// Unit normal.
+    pub n: Vec3,
+    /// Offset.
+    pub d: f32,
+}
+
+impl Plane {
+    /// Signed distance of `p` (positive above).
+    pub fn height(&self, p: &Point3) -> f32 {
+        self.n.dot(&p.coords) + self.d
+    }
+}
+
+/// Parameters of the table fit and the filter.
+#[derive(Clone, Copy, Debug, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+pub struct TableConfig {
+    /// Inlier distance of the plane fit (m).
+    pub tolerance: f32,
+    /// The table's normal must be within this angle of world up (rad).
+    pub max_tilt: f32,
+    /// Points lower than this above the table are the table (m).
+    pub clearance: f32,
+    /// Points farther than this from the camera are dropped (m).
+    pub z_max: f32,
+    /// Hypotheses to try (bounded).
+    pub iterations: u32,
+    /// Least fraction of the frame's valid points the table must hold.
+    pub min_support: f32,
+}
+
+impl Default for TableConfig {
+    fn default() -> Self {
+        Self {
+            tolerance: 0.008,
+            max_tilt: 0.35,
+            clearance: 0.012,
+            z_max: 2.5,
+            iterations: 200,
+            min_support: 0.05,
+        }
+    }
+}
+
+/// What a pixel is after filtering.
+pub const DROPPED: u8 = 0;
+/// A point above the table, a candidate for primitives.
+pub const CANDIDATE: u8 = 1;
+/// A point of the table.
+pub const TABLE: u8 = 2;
+
+fn random_valid(points: &[Point3], rng: &mut impl rand_core::RngCore) -> Option<usize> {
+    for _ in 0..64 {
+        let i = uniform_below(rng, points.len());
+        if points[i].x.is_finite() {
+            return Some(i);
+        }
+    }
+    None
+}
+
+/// RANSAC for the table: planes through three random points, within `max_tilt` of world up,
+/// scored on every 16th point; the best refined by least squares on its inliers. `None` when
+/// no near-horizontal plane holds `min_support` of the points (a camera looking away).
+pub fn fit_table(
+    points: &[Point3],
+    cfg: &TableConfig,
+    rng: &mut impl rand_core::RngCore,
+) -> Option<Plane> {
+    const STRIDE: usize = 16;
+    let valid = points
+        .iter()
+        .step_by(STRIDE)
+        .filter(|p| p.x.is_finite())
+        .count();
+    if valid < 3 {
+        return None;
+    }
+    let cos_tilt = libm::cosf(cfg.max_tilt);
+    let mut best: Option<(Plane, usize)> = None;
+    for _ in 0..cfg.iterations {
+        let (Some(a), Some(b), Some(c)) = (
+            random_valid(points, rng),
+            random_valid(points, rng),
+            random_valid(points, rng),
+        ) else {
+            return None;
+        };
+        let Some(mut n) = (points[b] - points[a])
+            .cross(&(points[c] - points[a]))
+            .try_normalize(1e-9)
+        else {
+            continue;
+        };
+        if n.z < 0.0 {
+            n = -n;
+        }
+        if n.z < cos_tilt {
+            continue;
+        }
+        let pl = Plane {
+            n,
+            d: -n.dot(&points[a].coords),
+        };
+        let score = points
+            .iter()
+            .step_by(STRIDE)
+            .filter(|p| p.x.is_finite() && pl.height(p).abs() < cfg.tolerance)
+            .count();
+        if best.as_ref().is_none_or(|b| score > b.1) {
+            best = Some((pl, score));
+        }
+    }
+    let (pl, score) = best?;
+    if (score as f32) < cfg.min_support * valid as f32 {
+        return None;
+    }
+    refine(points, &pl, cfg.tolerance)
+}
+
+/// Least-squares plane through the inliers of `pl` (smallest eigenvector of their scatter).
+fn refine(points: &[Point3], pl: &Plane, tol: f32) -> Option<Plane> {
+    let mut n = 0f64;
+    let mut mean = nalgebra::Vector3::<f64>::zeros();
+    for p in points.iter().step_by(4) {
+        if p.x.is_finite() && pl.height(p).abs() < tol {
+            mean += nalgebra::Vector3::new(p.x as f64, p.y as f64, p.z as f64);
+            n += 1.0;
+        }
+    }
+    if n < 3.0 {
+        return Some(*pl);
+    }
+    mean /= n;
+    let mut cov = nalgebra::Matrix3::<f64>::zeros();
+    for p in points.iter().step_by(4) {
+        if p.x.is_finite() && pl.height(p).abs() < tol {
+            let d = nalgebra::Vector3::new(p.x as f64, p.y as f64, p.z as f64) - mean;
+            cov += d * d.transpose();
+        }
+    }
+    let eig = nalgebra::SymmetricEigen::new(cov);
+    let (mut imin, mut vmin) = (0, f64::INFINITY);
+    for i in 0..3 {
+        if eig.eigenvalues[i] < vmin {
+            vmin = eig.eigenvalues[i];
+            imin = i;
+        }
+    }
+    let e = eig.eigenvectors.column(imin);
+    let mut nn = Vec3::new(e[0] as f32, e[1] as f32, e[2] as f32).try_normalize(1e-9)?;
+    if nn.z < 0.0 {
+        nn = -nn;
+    }
+    let c = Vec3::new(mean.x as f32, mean.y as f32, mean.z as f32);
+    Some(Plane {
+        n: nn,
+        d: -nn.dot(&c),
+    })
+}
+
+/// Labels each pixel [`CANDIDATE`], [`TABLE`] or [`DROPPED`] (no return, below the table, or
+/// beyond `z_max` from `eye`). Returns the number of candidates.
+pub fn filter_cloud(
+    points: &[Point3],
+    eye: &Point3,
+    table: &Plane,
+    cfg: &TableConfig,
+    mask: &mut [u8],
+) -> usize {
+    let mut n = 0;
+    for (p, m) in points.iter().zip(mask.iter_mut()) {
+        *m = DROPPED;
+        if !p.x.is_finite() || (p - eye).norm() > cfg.z_max {
+            continue;
+        }
+        let h = table.height(p);
+        if h > cfg.clearance {
+            *m = CANDIDATE;
+            n += 1;
+        } else if h > -cfg.tolerance {
+            *m = TABLE;
+        }
+    }
+    n
+}
