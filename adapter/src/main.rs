@@ -1,16 +1,21 @@
-//! `gpmp`: the process that runs on the robot's onboard computer.
-//!
-//! This first version reports the planner's fixed working memory; the camera input, CAN output
-//! and task loop come with the adapter issue.
+//! `gpmp`: the process that runs on the robot's onboard computer, and its offline tools.
 
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use anyhow::{anyhow, Result};
 use clap::{Parser, Subcommand};
+use gpmp_adapter::segment_tool::{
+    belief_json, frame_belief, load_frame, overlay, parse_grid, write_or_print, Buffers, CELLS,
+};
 use gpmp_core::belief::Belief;
 use gpmp_core::object::ObjectSet;
+use gpmp_core::perception::cloud::DepthFrame;
+use gpmp_core::perception::segment::SegmentConfig;
 use gpmp_core::planner::Scratch;
+use rand::SeedableRng;
 
-/// Capacities the adapter builds its planner with: the large study task space (50 × 25 × 25
-/// cells of 2 cm) fits, and a 160 × 120 ray camera.
-const CELLS: usize = 32_768;
+/// Rays of the planner's camera (160 × 120).
 const RAYS: usize = 160 * 120;
 
 #[derive(Parser)]
@@ -24,14 +29,65 @@ struct Cli {
     cmd: Cmd,
 }
 
+#[derive(clap::Args)]
+struct FrameArgs {
+    /// 16-bit PNG depth image, millimetres, 0 = no return.
+    #[arg(long)]
+    depth: PathBuf,
+    /// Intrinsics in the ROS camera_info YAML format.
+    #[arg(long)]
+    camera_info: PathBuf,
+    /// The camera's optical frame in the world (z up): x,y,z,qx,qy,qz,qw.
+    #[arg(long, allow_hyphen_values = true)]
+    camera_pose: String,
+    /// Seed of RANSAC's sampling.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+}
+
 #[derive(Subcommand)]
 enum Cmd {
     /// Print the size of the planner's whole working state (fixed storage, no heap).
     Memory,
+    /// Fit geometric primitives to one depth frame (Algorithm 2).
+    Segment {
+        #[command(flatten)]
+        frame: FrameArgs,
+        /// Write the primitives here as JSON (stdout if absent).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Write the segmentation overlay (Figs. 3.4/4.1) as PNG.
+        #[arg(long)]
+        overlay: Option<PathBuf>,
+        /// Run plain Algorithm 2, without gpmp's improvements.
+        #[arg(long)]
+        plain: bool,
+    },
+    /// The belief of one depth frame on a voxel grid, as JSON.
+    Belief {
+        #[command(flatten)]
+        frame: FrameArgs,
+        /// The grid: x0,y0,z0,x1,y1,z1,voxel (m).
+        #[arg(long, allow_hyphen_values = true)]
+        grid: String,
+        /// Output JSON.
+        #[arg(long)]
+        out: PathBuf,
+    },
 }
 
-fn main() {
-    match Cli::parse().cmd {
+fn main() -> ExitCode {
+    match run(Cli::parse()) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {e:#}");
+            ExitCode::FAILURE
+        }
+    }
+}
+
+fn run(cli: Cli) -> Result<()> {
+    match cli.cmd {
         Cmd::Memory => {
             let belief = core::mem::size_of::<Belief<CELLS>>();
             let scratch = core::mem::size_of::<Scratch<CELLS, RAYS>>();
@@ -48,6 +104,60 @@ fn main() {
                 "total           {total:>8} B ({:.1} KiB)",
                 total as f64 / 1024.0
             );
+            Ok(())
+        }
+        Cmd::Segment {
+            frame,
+            out,
+            overlay: ov,
+            plain,
+        } => {
+            let (depth, cam) = load_frame(&frame.depth, &frame.camera_info, &frame.camera_pose)?;
+            let df = DepthFrame {
+                depth: &depth,
+                camera: cam,
+                scale: 0.001,
+            };
+            let mut bufs = Buffers::new(
+                cam.intrinsics.width as usize,
+                cam.intrinsics.height as usize,
+            );
+            let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(frame.seed);
+            let cfg = if plain {
+                SegmentConfig::plain()
+            } else {
+                SegmentConfig::default()
+            };
+            let (fits, rep) = bufs
+                .segment(&df, &cfg, &mut rng)
+                .map_err(|e| anyhow!("{e}"))?;
+            if rep.table.is_none() {
+                eprintln!("no table in view: no primitives");
+            }
+            let prims: Vec<_> = fits.iter().map(|f| (f.primitive, f.inliers)).collect();
+            write_or_print(
+                out.as_deref(),
+                &gpmp_adapter::primitives_json::to_json(&prims),
+            )?;
+            if let Some(p) = ov {
+                let k = cam.intrinsics;
+                overlay(
+                    k.width as u32,
+                    k.height as u32,
+                    &depth,
+                    &bufs.segment_of,
+                    &fits,
+                )
+                .save(&p)
+                .map_err(|e| anyhow!("writing {}: {e}", p.display()))?;
+            }
+            Ok(())
+        }
+        Cmd::Belief { frame, grid, out } => {
+            let g = parse_grid(&grid)?;
+            let (depth, cam) = load_frame(&frame.depth, &frame.camera_info, &frame.camera_pose)?;
+            let (b, _) = frame_belief(&depth, &cam, g, frame.seed)?;
+            write_or_print(Some(&out), &belief_json(&b))
         }
     }
 }

@@ -167,6 +167,27 @@ enum Cmd {
         #[arg(long)]
         out: Option<PathBuf>,
     },
+    /// Render one depth frame of a scene (the simulated camera) into a folder: depth.png,
+    /// camera_info.yaml, camera_pose.txt and the true primitives as truth.json.
+    Render {
+        #[arg(long, value_enum, default_value = "large")]
+        size: SizeArg,
+        #[arg(long, default_value_t = 6)]
+        objects: usize,
+        /// Seed of the scene and of the noise.
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        #[arg(long, default_value_t = 0)]
+        index: usize,
+        /// Read the scene from a TOML scene file instead.
+        #[arg(long)]
+        scene: Option<PathBuf>,
+        /// The ideal depth, without the sensor's errors.
+        #[arg(long)]
+        no_noise: bool,
+        #[arg(long)]
+        out: PathBuf,
+    },
     /// Write one of the study's scenes as a TOML scene file (a template for your own).
     Scene {
         #[arg(long, value_enum, default_value = "large")]
@@ -305,6 +326,64 @@ fn run(cli: Cli) -> Result<()> {
             if let Some(p) = out {
                 std::fs::write(&p, &text).with_context(|| format!("writing {}", p.display()))?;
             }
+            Ok(())
+        }
+        Cmd::Render {
+            size,
+            objects,
+            seed,
+            index,
+            scene,
+            no_noise,
+            out,
+        } => {
+            let sc = match &scene {
+                Some(p) => Scene::from_file(p)?,
+                None => random_scene(size.into(), objects, index, seed)?,
+            };
+            std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
+            let cam = gpmp_hil::render::full_camera(&sc);
+            let truth = sc.object_set();
+            let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+            let model = gpmp_core::sensor::SensorModel::default();
+            let noise: Option<&mut dyn rand::RngCore> =
+                if no_noise { None } else { Some(&mut rng) };
+            let frame = gpmp_hil::render::render(&sc, &truth, &cam, noise, &model);
+            let k = cam.intrinsics;
+            gpmp_adapter::depth_png::write(
+                &out.join("depth.png"),
+                k.width as u32,
+                k.height as u32,
+                &frame.depth,
+            )?;
+            std::fs::write(
+                out.join("camera_info.yaml"),
+                gpmp_adapter::camera_info::to_yaml(&k, "gpmp_sim"),
+            )?;
+            std::fs::write(
+                out.join("camera_pose.txt"),
+                gpmp_adapter::pose_arg::format(&cam.pose) + "\n",
+            )?;
+            let prims: Vec<_> = sc
+                .objects
+                .iter()
+                .enumerate()
+                .map(|(i, o)| {
+                    (
+                        o.primitive,
+                        frame.truth.iter().filter(|&&t| t as usize == i).count() as u32,
+                    )
+                })
+                .collect();
+            std::fs::write(
+                out.join("truth.json"),
+                gpmp_adapter::primitives_json::to_json(&prims),
+            )?;
+            println!(
+                "wrote {} (camera pose {})",
+                out.display(),
+                gpmp_adapter::pose_arg::format(&cam.pose)
+            );
             Ok(())
         }
         Cmd::Scene {

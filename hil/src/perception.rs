@@ -1,80 +1,15 @@
 //! Perception in the simulated world: frames rendered with the sensor model, segmented by
 //! core's Algorithm 2, matched against the true objects — the report of the perception issue.
 
-use gpmp_core::math::Vec3;
 use gpmp_core::object::ObjectSet;
 use gpmp_core::perception::cloud::DepthFrame;
 use gpmp_core::perception::models::Kind;
-use gpmp_core::perception::segment::{
-    segment, Fit, SegmentConfig, SegmentReport, Work, MAX_FITS, NO_SEGMENT,
-};
-use gpmp_core::perception::PerceptionError;
+use gpmp_core::perception::segment::{Fit, SegmentConfig, NO_SEGMENT};
 use gpmp_core::primitive::{Primitive, Shape};
 
 use crate::render::Frame;
 
-/// Owned per-pixel buffers for [`segment`].
-pub struct Buffers {
-    points: Vec<gpmp_core::math::Point3>,
-    normals: Vec<Vec3>,
-    integral: Vec<f64>,
-    edge_dist: Vec<u16>,
-    /// Filter labels ([`gpmp_core::perception::plane::TABLE`] …) after a run.
-    pub mask: Vec<u8>,
-    active: Vec<u32>,
-    queue: Vec<u32>,
-    /// Fit index of each pixel after a run.
-    pub segment_of: Vec<u8>,
-}
-
-impl Buffers {
-    /// Buffers for a `w × h` image.
-    pub fn new(w: usize, h: usize) -> Self {
-        let n = w * h;
-        Self {
-            points: vec![gpmp_core::perception::cloud::NO_POINT; n],
-            normals: vec![Vec3::zeros(); n],
-            integral: vec![0.0; 4 * (w + 1) * (h + 1)],
-            edge_dist: vec![0; n],
-            mask: vec![0; n],
-            active: vec![0; n],
-            queue: vec![0; n],
-            segment_of: vec![NO_SEGMENT; n],
-        }
-    }
-
-    /// The normals of the last run.
-    pub fn normals(&self) -> &[Vec3] {
-        &self.normals
-    }
-
-    /// The world points of the last run.
-    pub fn points(&self) -> &[gpmp_core::math::Point3] {
-        &self.points
-    }
-
-    /// Runs Algorithm 2 on a frame.
-    pub fn segment(
-        &mut self,
-        frame: &DepthFrame<'_>,
-        cfg: &SegmentConfig,
-        rng: &mut impl rand::RngCore,
-    ) -> Result<(heapless::Vec<Fit, MAX_FITS>, SegmentReport), PerceptionError> {
-        let mut fits = heapless::Vec::new();
-        let work = Work {
-            points: &mut self.points,
-            normals: &mut self.normals,
-            integral: &mut self.integral,
-            edge_dist: &mut self.edge_dist,
-            mask: &mut self.mask,
-            active: &mut self.active,
-            queue: &mut self.queue,
-            segment_of: &mut self.segment_of,
-        };
-        let rep = segment(frame, cfg, work, rng, &mut fits)?;
-        Ok((fits, rep))
-    }
-}
+pub use gpmp_adapter::segment_tool::Buffers;
 
 /// The kind of a shape.
 pub fn kind_of(s: &Shape) -> Kind {
