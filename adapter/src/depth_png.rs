@@ -4,6 +4,7 @@
 use anyhow::{bail, Context, Result};
 
 /// A depth image read from a PNG.
+#[derive(Debug)]
 pub struct DepthImage {
     /// Width (px).
     pub width: u32,

@@ -32,6 +32,7 @@ pub struct Buffers {
     queue: Vec<u32>,
     /// Fit index of each pixel after a run, or `NO_SEGMENT`.
     pub segment_of: Vec<u8>,
+    tolerance: Vec<f32>,
 }
 
 impl Buffers {
@@ -47,6 +48,7 @@ impl Buffers {
             active: vec![0; n],
             queue: vec![0; n],
             segment_of: vec![NO_SEGMENT; n],
+            tolerance: vec![0.0; n],
         }
     }
 
@@ -84,6 +86,7 @@ impl Buffers {
             active: &mut self.active,
             queue: &mut self.queue,
             segment_of: &mut self.segment_of,
+            tolerance: &mut self.tolerance,
         };
         let rep = segment(frame, cfg, work, rng, &mut fits)?;
         Ok((fits, rep))

@@ -78,10 +78,9 @@ pub const CATALOGUE: [(&str, Shape); 6] = [
     ),
 ];
 
-/// The Kinect / Xtion-class depth camera (640 × 480, fx = fy = 570.3 px: 58.6° × 45.6°),
-/// decimated 4× for the belief's rays: 160 × 120 rays, 0.4° apart, so a 2 cm cell 1.6 m away
-/// is still crossed by two.
-pub fn intrinsics() -> Intrinsics {
+/// The Kinect / Xtion-class depth camera of the study: 640 × 480, fx = fy = 570.3 px
+/// (58.6° × 45.6°).
+pub fn depth_intrinsics() -> Intrinsics {
     Intrinsics {
         width: 640,
         height: 480,
@@ -90,7 +89,12 @@ pub fn intrinsics() -> Intrinsics {
         cx: 319.5,
         cy: 239.5,
     }
-    .decimated(4)
+}
+
+/// The same camera decimated 4× for the belief's rays: 160 × 120 rays, 0.4° apart, so a 2 cm
+/// cell 1.6 m away is still crossed by two.
+pub fn intrinsics() -> Intrinsics {
+    depth_intrinsics().decimated(4)
 }
 
 /// The study's camera for a task space (the thesis states none): in front of the table's

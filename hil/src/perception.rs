@@ -193,17 +193,18 @@ pub fn figures(
     f
 }
 
-/// The configurations the report compares: gpmp's, the thesis's plain Algorithm 2, and gpmp's
-/// with each improvement taken out in turn.
+/// The configurations the report compares: gpmp's, the thesis's plain Algorithm 2, gpmp's with
+/// the edge-preserving normal window (measured worse, so not the default), and gpmp's with each
+/// of its other improvements taken out in turn.
 pub fn report_configs() -> Vec<(&'static str, SegmentConfig)> {
     let full = SegmentConfig::default();
     vec![
-        ("gpmp (all improvements)", full),
+        ("gpmp", full),
         ("plain Algorithm 2", SegmentConfig::plain()),
         (
-            "without edge-preserving normals",
+            "gpmp with edge-preserving normals",
             SegmentConfig {
-                normals: gpmp_core::perception::cloud::NormalConfig::plain(),
+                normals: gpmp_core::perception::cloud::NormalConfig::default(),
                 ..full
             },
         ),
@@ -273,7 +274,11 @@ pub fn run_report(
                     let mut per = Vec::new();
                     for (_, cfg) in configs {
                         let t0 = std::time::Instant::now();
-                        let got = bufs.segment(&df, cfg, &mut rng);
+                        // Every configuration samples from the same stream.
+                        let mut srng = rand_chacha::ChaCha8Rng::seed_from_u64(
+                            seed ^ 0x5eed ^ ((s as u64) << 20) ^ d as u64,
+                        );
+                        let got = bufs.segment(&df, cfg, &mut srng);
                         let ms = t0.elapsed().as_secs_f64() * 1e3;
                         let fits = got.map(|g| g.0).unwrap_or_default();
                         per.push((match_fits(&frame, &truth, &fits, &bufs.segment_of), ms));

@@ -4,7 +4,7 @@
 //! Elberink 2012 for disparity quantisation), no return at grazing incidence, beyond the range
 //! limits, and — as structured-light sensors do — at many depth edges.
 
-use gpmp_core::camera::{Camera, Intrinsics};
+use gpmp_core::camera::Camera;
 use gpmp_core::math::{Point3, Vec3};
 use gpmp_core::object::ObjectSet;
 use gpmp_core::ray::Ray;
@@ -33,14 +33,7 @@ pub struct Frame {
 /// The full-resolution camera of the study: the same pose as the belief's rays, 640 × 480.
 pub fn full_camera(scene: &Scene) -> Camera {
     Camera {
-        intrinsics: Intrinsics {
-            width: 640,
-            height: 480,
-            fx: 570.3,
-            fy: 570.3,
-            cx: 319.5,
-            cy: 239.5,
-        },
+        intrinsics: gpmp_core::study::depth_intrinsics(),
         pose: scene.camera.pose,
     }
 }

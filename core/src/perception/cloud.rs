@@ -122,12 +122,15 @@ pub struct NormalBuffers<'a> {
 /// Surface normals from averaged 3-D gradients: the mean point of the window's right half
 /// minus its left half, and of its lower half minus its upper half, crossed, oriented towards
 /// the camera. A pixel whose window holds no valid points on some side has no normal (NaN).
+/// `only`, when given as `(labels, value)`, restricts the work to the pixels whose label is
+/// `value` (the others get no normal).
 pub fn estimate_normals(
     frame: &DepthFrame<'_>,
     points: &[Point3],
     cfg: &NormalConfig,
     bufs: NormalBuffers<'_>,
     normals: &mut [Vec3],
+    only: Option<(&[u8], u8)>,
 ) -> Result<usize, PerceptionError> {
     frame.validate()?;
     let k = frame.camera.intrinsics;
@@ -230,7 +233,7 @@ pub fn estimate_normals(
             let i = u + w * v;
             normals[i] = Vec3::new(f32::NAN, f32::NAN, f32::NAN);
             let p = points[i];
-            if !p.x.is_finite() {
+            if !p.x.is_finite() || only.is_some_and(|(l, want)| l.get(i) != Some(&want)) {
                 continue;
             }
             let s = if cfg.edge_aware {

@@ -248,8 +248,8 @@ const MIN_TURN_COS: f32 = 0.9848;
 const BOX_REACH: f32 = 0.35;
 
 /// Eq. 3.11 / 3.12 for `(p, n)`: whether it is an inlier of the model (bounded or not).
-pub fn is_inlier(m: &Model, ctx: &Context, p: &Point3, n: &Vec3) -> bool {
-    let tol = ctx.tolerance(p, n);
+/// `tol` is the point's distance tolerance ([`Context::tolerance`], computed once per point).
+pub fn is_inlier(m: &Model, ctx: &Context, p: &Point3, n: &Vec3, tol: f32) -> bool {
     match m.kind {
         Kind::Sphere => {
             let d = p - m.origin;
@@ -322,13 +322,45 @@ pub fn is_inlier(m: &Model, ctx: &Context, p: &Point3, n: &Vec3) -> bool {
 
 /// Whether a bounded model explains point `p` regardless of its normal: it lies inside the
 /// primitive or within twice the tolerance of its surface. Used to take a fit's points out.
-pub fn explains(m: &Model, ctx: &Context, p: &Point3, n: &Vec3) -> bool {
-    let tol = 2.0 * ctx.tolerance(p, n);
-    let grown = Primitive::new(to_primitive(m).shape.offset(tol), to_primitive(m).pose);
-    grown.contains(p)
+pub fn explains(m: &Model, p: &Point3, tol: f32) -> bool {
+    surface_gap(m, p) <= 2.0 * tol
 }
 
-/// Oriented points given by index into a frame's point and normal buffers.
+/// How far `p` lies outside the bounded model's solid (≤ 0 inside).
+pub fn surface_gap(m: &Model, p: &Point3) -> f32 {
+    match m.kind {
+        Kind::Sphere => (p - m.origin).norm() - m.radius,
+        Kind::Cylinder => {
+            let axis = m.rot * Vec3::z();
+            let d = p - m.origin;
+            let t = d.dot(&axis);
+            let rho = (d - axis * t).norm();
+            let radial = rho - m.radius;
+            let axial = (-t).max(t - m.size[2]);
+            if radial <= 0.0 && axial <= 0.0 {
+                radial.max(axial)
+            } else {
+                libm::hypotf(radial.max(0.0), axial.max(0.0))
+            }
+        }
+        Kind::Box => {
+            let q = m.rot.inverse_transform_vector(&(p - m.origin));
+            let e = Vec3::new(
+                q.x.abs() - m.size[0] * 0.5,
+                q.y.abs() - m.size[1] * 0.5,
+                q.z.abs() - m.size[2] * 0.5,
+            );
+            let outside = Vec3::new(e.x.max(0.0), e.y.max(0.0), e.z.max(0.0)).norm();
+            if outside > 0.0 {
+                outside
+            } else {
+                e.x.max(e.y).max(e.z)
+            }
+        }
+    }
+}
+
+/// Oriented points given by index into a frame's point, normal and tolerance buffers.
 #[derive(Clone, Copy)]
 pub struct Points<'a> {
     /// Pixel indices.
@@ -337,6 +369,8 @@ pub struct Points<'a> {
     pub points: &'a [Point3],
     /// The frame's normals.
     pub normals: &'a [Vec3],
+    /// Each point's distance tolerance.
+    pub tol: &'a [f32],
 }
 
 impl Points<'_> {
@@ -344,6 +378,15 @@ impl Points<'_> {
         self.idx
             .iter()
             .map(|&i| (self.points[i as usize], self.normals[i as usize]))
+    }
+    fn iter_tol(&self) -> impl Iterator<Item = (Point3, Vec3, f32)> + Clone + '_ {
+        self.idx.iter().map(|&i| {
+            (
+                self.points[i as usize],
+                self.normals[i as usize],
+                self.tol[i as usize],
+            )
+        })
     }
 }
 
@@ -367,11 +410,11 @@ pub fn refine(m: &Model, ctx: &Context, pts: Points<'_>) -> Option<Model> {
             for _ in 0..6 {
                 let (mut jtj, mut jtr, mut used) =
                     (Matrix4::<f64>::zeros(), Vector4::<f64>::zeros(), 0);
-                for (p, nrm) in pts.iter() {
+                for (p, _, tol) in pts.iter_tol() {
                     let d = p - c;
                     let dist = d.norm();
                     let res = dist - r;
-                    if dist <= 0.0 || res.abs() > 3.0 * ctx.tolerance(&p, &nrm) {
+                    if dist <= 0.0 || res.abs() > 3.0 * tol {
                         continue;
                     }
                     let g = -d / dist;
@@ -408,7 +451,7 @@ pub fn refine(m: &Model, ctx: &Context, pts: Points<'_>) -> Option<Model> {
             for _ in 0..6 {
                 let (mut jtj, mut jtr, mut used) =
                     (Matrix3::<f64>::zeros(), Vector3::<f64>::zeros(), 0);
-                for (p, nrm) in pts.iter() {
+                for (p, nrm, tol) in pts.iter_tol() {
                     if nrm.dot(&axis).abs() >= 0.5 {
                         continue;
                     }
@@ -416,7 +459,7 @@ pub fn refine(m: &Model, ctx: &Context, pts: Points<'_>) -> Option<Model> {
                     let (x, y) = (d.dot(&e1) - a, d.dot(&e2) - b);
                     let rho = libm::sqrtf(x * x + y * y);
                     let res = rho - r;
-                    if rho <= 0.0 || res.abs() > 3.0 * ctx.tolerance(&p, &nrm) {
+                    if rho <= 0.0 || res.abs() > 3.0 * tol {
                         continue;
                     }
                     let row = Vector3::new((-x / rho) as f64, (-y / rho) as f64, -1.0);
@@ -433,11 +476,11 @@ pub fn refine(m: &Model, ctx: &Context, pts: Points<'_>) -> Option<Model> {
                 r += step[2] as f32;
             }
             let (mut tmin, mut tmax) = (f32::INFINITY, f32::NEG_INFINITY);
-            for (p, nrm) in pts.iter() {
+            for (p, _, tol) in pts.iter_tol() {
                 let d = p - o;
                 let (x, y) = (d.dot(&e1) - a, d.dot(&e2) - b);
                 let rho = libm::sqrtf(x * x + y * y);
-                if rho <= r + 2.0 * ctx.tolerance(&p, &nrm) {
+                if rho <= r + 2.0 * tol {
                     let t = d.dot(&axis);
                     tmin = tmin.min(t);
                     tmax = tmax.max(t);
@@ -581,8 +624,8 @@ pub fn side_arc(m: &Model, ctx: &Context, pts: Points<'_>) -> f32 {
     let mut hist = [0u16; BINS];
     let axis = m.rot * Vec3::z();
     let (e1, e2) = (m.rot * Vec3::x(), m.rot * Vec3::y());
-    for (p, n) in pts.iter() {
-        if n.dot(&axis).abs() < 0.5 && is_inlier(m, ctx, &p, &n) {
+    for (p, n, tol) in pts.iter_tol() {
+        if n.dot(&axis).abs() < 0.5 && is_inlier(m, ctx, &p, &n, tol) {
             let a = libm::atan2f(n.dot(&e2), n.dot(&e1));
             let b = (((a + core::f32::consts::PI) / core::f32::consts::TAU * BINS as f32) as usize)
                 .min(BINS - 1);
@@ -670,6 +713,7 @@ mod tests {
         let c = ctx();
         let hyp = hypothesize(Kind::Cylinder, &c, &[(pts[5], nrm[5]), (pts[25], nrm[25])]).unwrap();
         assert!((hyp.radius - r).abs() < 1e-3, "hypothesis r {}", hyp.radius);
+        let tol = [0.004f32; 400];
         let m = refine(
             &hyp,
             &c,
@@ -677,6 +721,7 @@ mod tests {
                 idx: &idx,
                 points: &pts,
                 normals: &nrm,
+                tol: &tol,
             },
         )
         .unwrap();

@@ -56,8 +56,8 @@ impl Default for TableConfig {
 pub const DROPPED: u8 = 0;
 /// A point above the table, a candidate for primitives.
 pub const CANDIDATE: u8 = 1;
-/// A point of the table.
-pub const TABLE: u8 = 2;
+/// A point of the table (a value the segmentation's own marks never take).
+pub const TABLE: u8 = 100;
 
 fn random_valid(points: &[Point3], rng: &mut impl rand_core::RngCore) -> Option<usize> {
     for _ in 0..64 {

@@ -7,7 +7,7 @@ use super::models::{
     explains, hypothesize, is_inlier, plausible, refine, sample_size, side_arc, to_primitive,
     Context, Kind, Model, Points, KINDS,
 };
-use super::plane::{filter_cloud, fit_table, Plane, TableConfig, CANDIDATE};
+use super::plane::{filter_cloud, fit_table, Plane, TableConfig, CANDIDATE, TABLE};
 use super::{need, PerceptionError};
 use crate::math::{Point3, Vec3};
 use crate::planner::uniform_below;
@@ -27,8 +27,9 @@ const MIN_ITERATIONS: usize = 20;
 /// Most primitives one frame yields.
 pub const MAX_FITS: usize = 32;
 
-/// Parameters of segmentation. [`SegmentConfig::default`] is gpmp's, with the improvements
-/// chapter 6 of the thesis proposes; [`SegmentConfig::plain`] is Algorithm 2 as the thesis ran it.
+/// Parameters of segmentation. [`SegmentConfig::default`] is gpmp's, with those of the
+/// improvements chapter 6 of the thesis proposes that measured better (see the perception
+/// report); [`SegmentConfig::plain`] is Algorithm 2 as the thesis ran it.
 #[derive(Clone, Copy, Debug, PartialEq)]
 #[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub struct SegmentConfig {
@@ -65,7 +66,9 @@ pub struct SegmentConfig {
 impl Default for SegmentConfig {
     fn default() -> Self {
         Self {
-            normals: NormalConfig::default(),
+            // Measured (perception report): the edge-preserving window scored worse than a fixed
+            // 5 × 5 one on the simulated sensor, whose edges drop out rather than blur.
+            normals: NormalConfig::plain(),
             table: TableConfig::default(),
             constrained: true,
             sensor_inliers: true,
@@ -128,6 +131,8 @@ pub struct Work<'a> {
     pub queue: &'a mut [u32],
     /// Fit index per pixel.
     pub segment_of: &'a mut [u8],
+    /// Each point's inlier tolerance.
+    pub tolerance: &'a mut [f32],
 }
 
 /// `segment_of` value of a pixel no fit took.
@@ -165,17 +170,8 @@ pub fn segment(
     need(w.active, n, "active")?;
     need(w.queue, n, "queue")?;
     need(w.segment_of, n, "segment_of")?;
+    need(w.tolerance, n, "tolerance")?;
     backproject(frame, w.points)?;
-    estimate_normals(
-        frame,
-        w.points,
-        &cfg.normals,
-        NormalBuffers {
-            integral: w.integral,
-            edge_dist: w.edge_dist,
-        },
-        w.normals,
-    )?;
     w.segment_of[..n].fill(NO_SEGMENT);
     let mut report = SegmentReport {
         table: None,
@@ -189,6 +185,19 @@ pub fn segment(
     report.table = Some(table);
     let eye = frame.camera.position();
     report.candidates = filter_cloud(&w.points[..n], &eye, &table, &cfg.table, w.mask);
+    // Normals only where they are needed: the points above the table.
+    let nb = NormalBuffers {
+        integral: w.integral,
+        edge_dist: w.edge_dist,
+    };
+    estimate_normals(
+        frame,
+        w.points,
+        &cfg.normals,
+        nb,
+        w.normals,
+        Some((&w.mask[..n], CANDIDATE)),
+    )?;
     // Active: candidates with a normal.
     let mut na = 0;
     for i in 0..n {
@@ -196,7 +205,7 @@ pub fn segment(
             w.active[na] = i as u32;
             w.mask[i] = ACTIVE;
             na += 1;
-        } else {
+        } else if w.mask[i] != TABLE {
             w.mask[i] = 0;
         }
     }
@@ -212,7 +221,11 @@ pub fn segment(
         min_size: 0.015,
         max_size: 0.15,
     };
-    let (points, normals) = (&*w.points, &*w.normals);
+    for &i in &w.active[..na] {
+        let i = i as usize;
+        w.tolerance[i] = ctx.tolerance(&w.points[i], &w.normals[i]);
+    }
+    let (points, normals, tols) = (&*w.points, &*w.normals, &*w.tolerance);
     while na >= cfg.min_primitive_size && fits.len() < MAX_FITS {
         let mut best: Option<(Model, u32, u32)> = None;
         for kind in KINDS {
@@ -222,6 +235,7 @@ pub fn segment(
                 cfg,
                 points,
                 normals,
+                tols,
                 &w.active[..na],
                 w.mask,
                 width,
@@ -236,6 +250,7 @@ pub fn segment(
                 frame,
                 points,
                 normals,
+                tols,
                 &w.active[..na],
                 w.mask,
                 width,
@@ -264,7 +279,7 @@ pub fn segment(
         // their normals), as far as they connect to its inliers.
         let id = fits.len() as u8;
         let mut taken = 0;
-        let explained = |i: usize| explains(&model, &ctx, &points[i], &normals[i]);
+        let explained = |i: usize| explains(&model, &points[i], tols[i]);
         for a in 0..na {
             let i = w.active[a] as usize;
             w.mask[i] = if explained(i) { INLIER } else { ACTIVE + 10 };
@@ -318,6 +333,7 @@ fn ransac(
     cfg: &SegmentConfig,
     points: &[Point3],
     normals: &[Vec3],
+    tols: &[f32],
     active: &[u32],
     mask: &[u8],
     width: usize,
@@ -345,7 +361,15 @@ fn ransac(
         let score = active
             .iter()
             .step_by(step)
-            .filter(|&&i| is_inlier(&h, ctx, &points[i as usize], &normals[i as usize]))
+            .filter(|&&i| {
+                is_inlier(
+                    &h,
+                    ctx,
+                    &points[i as usize],
+                    &normals[i as usize],
+                    tols[i as usize],
+                )
+            })
             .count();
         if best.as_ref().is_none_or(|b| score > b.1) {
             best = Some((h, score));
@@ -411,6 +435,7 @@ fn component_of(
     frame: &DepthFrame<'_>,
     points: &[Point3],
     normals: &[Vec3],
+    tols: &[f32],
     active: &[u32],
     mask: &mut [u8],
     width: usize,
@@ -419,7 +444,7 @@ fn component_of(
 ) -> usize {
     for &i in active {
         let i = i as usize;
-        mask[i] = if is_inlier(m, ctx, &points[i], &normals[i]) {
+        mask[i] = if is_inlier(m, ctx, &points[i], &normals[i], tols[i]) {
             INLIER
         } else {
             ACTIVE + 10
@@ -445,6 +470,7 @@ fn bound(
     frame: &DepthFrame<'_>,
     points: &[Point3],
     normals: &[Vec3],
+    tols: &[f32],
     active: &[u32],
     mask: &mut [u8],
     width: usize,
@@ -457,6 +483,7 @@ fn bound(
         frame,
         points,
         normals,
+        tols,
         active,
         mask,
         width,
@@ -477,6 +504,7 @@ fn bound(
             idx: &queue[..len],
             points,
             normals,
+            tol: tols,
         },
     )?;
     #[cfg(feature = "std-debug")]
@@ -500,7 +528,7 @@ fn bound(
     // by the points it fits with their normals too.
     for &i in active {
         let i = i as usize;
-        mask[i] = if explains(&m, ctx, &points[i], &normals[i]) {
+        mask[i] = if explains(&m, &points[i], tols[i]) {
             INLIER
         } else {
             ACTIVE + 10
@@ -509,7 +537,7 @@ fn bound(
     let len = largest_component(mask, frame.depth, width, active, cfg.depth_jump, queue);
     for &q in &queue[..len] {
         let i = q as usize;
-        if is_inlier(&m, ctx, &points[i], &normals[i]) {
+        if is_inlier(&m, ctx, &points[i], &normals[i], tols[i]) {
             if normals[i].dot(&up) < ctx.cos_normal {
                 sides += 1;
             } else {
@@ -534,6 +562,7 @@ fn bound(
                 idx: &queue[..len],
                 points,
                 normals,
+                tol: tols,
             },
         ) < MIN_ARC
     {
