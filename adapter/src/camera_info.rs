@@ -123,15 +123,15 @@ mod tests {
         let k = Intrinsics {
             width: 640,
             height: 480,
-            fx: 570.3,
-            fy: 570.3,
+            fx: 570.5,
+            fy: 570.5,
             cx: 319.5,
             cy: 239.5,
         };
         assert_eq!(parse(&to_yaml(&k, "x")).unwrap(), k);
-        let bad = to_yaml(&k, "x").replace("570.3", "-570.3");
+        let bad = to_yaml(&k, "x").replace("570.5", "-570.5");
         assert!(format!("{:#}", parse(&bad).unwrap_err()).contains("camera_matrix"));
-        let nan = to_yaml(&k, "x").replacen("570.3", ".nan", 1);
+        let nan = to_yaml(&k, "x").replacen("570.5", ".nan", 1);
         assert!(parse(&nan).is_err());
         assert!(parse("hello: world").is_err());
     }

@@ -214,7 +214,7 @@ pub fn frame_belief(
     let (fits, _) = bufs
         .segment(&frame, &SegmentConfig::default(), &mut rng)
         .map_err(|e| anyhow!("{e}"))?;
-    let b = belief_from_depth::<CELLS>(&frame, bufs.points(), &bufs.mask, None, grid, &fits)
+    let b = belief_from_depth::<CELLS>(&frame, &bufs.mask, grid, &fits)
         .map_err(|e| anyhow!("{e:?}"))?;
     Ok((b, fits.to_vec()))
 }

@@ -9,7 +9,7 @@ use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion};
 use gpmp_core::camera::Camera;
 use gpmp_core::math::{Point3, Pose, Vec3};
 use gpmp_core::perception::cloud::{DepthFrame, NO_POINT};
-use gpmp_core::perception::free_space::belief_from_depth;
+use gpmp_core::perception::free_space::{belief_from_depth, belief_from_depth_reference};
 use gpmp_core::perception::segment::{segment, SegmentConfig, Work, NO_SEGMENT};
 use gpmp_core::study::{depth_intrinsics, grid_for, Size};
 use rand_chacha::rand_core::SeedableRng;
@@ -128,20 +128,43 @@ fn bench(c: &mut Criterion) {
         .unwrap();
         g.bench_function(BenchmarkId::from_parameter(i), |b| {
             b.iter(|| {
-                black_box(
-                    belief_from_depth::<32_768>(
-                        &frame,
-                        &bufs.points,
-                        &bufs.mask,
-                        None,
-                        grid,
-                        &fits,
-                    )
-                    .unwrap(),
-                )
+                black_box(belief_from_depth::<32_768>(&frame, &bufs.mask, grid, &fits).unwrap())
             })
         });
     }
+    g.finish();
+    let mut g = c.benchmark_group("belief_from_depth_reference_large6");
+    g.sample_size(10);
+    let (depth, cam) = &frames[0];
+    let frame = DepthFrame {
+        depth,
+        camera: *cam,
+        scale: 0.001,
+    };
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(1);
+    let mut fits = heapless::Vec::new();
+    segment(
+        &frame,
+        &SegmentConfig::default(),
+        bufs.work(),
+        &mut rng,
+        &mut fits,
+    )
+    .unwrap();
+    g.bench_function("0", |b| {
+        b.iter(|| {
+            black_box(
+                belief_from_depth_reference::<32_768>(
+                    &frame,
+                    &bufs.points,
+                    &bufs.mask,
+                    grid,
+                    &fits,
+                )
+                .unwrap(),
+            )
+        })
+    });
     g.finish();
 }
 

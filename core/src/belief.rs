@@ -159,6 +159,17 @@ impl<const N: usize> Belief<N> {
         }
     }
 
+    /// Frees cell `idx` if it is occluded (something saw through it); returns whether it did.
+    pub fn mark_seen(&mut self, idx: usize) -> bool {
+        if self.labels[idx] == OCCLUDED {
+            self.labels[idx] = FREE;
+            self.occluded -= 1;
+            true
+        } else {
+            false
+        }
+    }
+
     /// Frees every occluded cell that `ray` crosses whole before distance `t_hit`; returns how
     /// many it freed.
     pub fn reveal_along(&mut self, ray: &Ray, t_hit: f32) -> u32 {

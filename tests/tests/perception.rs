@@ -1,0 +1,313 @@
+//! Perception across crates: hil's simulated camera, core's segmentation and belief, the
+//! adapter's tools.
+
+use gpmp_adapter::segment_tool::{Buffers, CELLS};
+use gpmp_core::belief::Cell;
+use gpmp_core::camera::{Camera, Intrinsics};
+use gpmp_core::math::{Point3, Vec3};
+use gpmp_core::perception::cloud::DepthFrame;
+use gpmp_core::perception::free_space::{belief_from_depth, belief_from_depth_reference};
+use gpmp_core::perception::segment::SegmentConfig;
+use gpmp_core::perception::PerceptionError;
+use gpmp_core::sensor::SensorModel;
+use gpmp_hil::perception::{kind_of, match_fits};
+use gpmp_hil::render::{full_camera, render};
+use gpmp_hil::study::{random_scene, Size};
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+
+/// On ideal frames every visible object comes out with its type, within a centimetre.
+#[test]
+fn noise_free_frames_give_every_visible_object_its_type() {
+    let mut bufs = Buffers::new(640, 480);
+    let mut seen = 0;
+    for (size, n, index) in [
+        (Size::Large, 6, 0),
+        (Size::Large, 4, 1),
+        (Size::Small, 5, 2),
+    ] {
+        let scene = random_scene(size, n, index, 1).unwrap();
+        let truth = scene.object_set();
+        let frame = render(
+            &scene,
+            &truth,
+            &full_camera(&scene),
+            None,
+            &SensorModel::default(),
+        );
+        let df = DepthFrame {
+            depth: &frame.depth,
+            camera: frame.camera,
+            scale: 0.001,
+        };
+        let (fits, rep) = bufs
+            .segment(
+                &df,
+                &SegmentConfig::default(),
+                &mut ChaCha8Rng::seed_from_u64(3),
+            )
+            .unwrap();
+        assert!(rep.table.is_some());
+        for m in match_fits(&frame, &truth, &fits, &bufs.segment_of) {
+            if m.visible < 1000 {
+                continue;
+            }
+            let want = kind_of(&scene.objects[m.object].primitive.shape);
+            assert_eq!(
+                m.kind,
+                Some(want),
+                "{:?} N={n} scene {index}: {}",
+                size,
+                scene.objects[m.object].name
+            );
+            assert!(
+                m.centre_error.unwrap() < 0.01,
+                "centre off by {:?}",
+                m.centre_error
+            );
+            seen += 1;
+        }
+    }
+    assert!(seen >= 10);
+}
+
+/// The cell-by-cell belief equals the ray-by-ray one on noisy frames of random scenes.
+#[test]
+fn fast_belief_from_depth_equals_the_ray_by_ray_one() {
+    let mut bufs = Buffers::new(640, 480);
+    for index in 0..4 {
+        let scene = random_scene(
+            if index % 2 == 0 {
+                Size::Large
+            } else {
+                Size::Small
+            },
+            4 + index % 3,
+            index,
+            9,
+        )
+        .unwrap();
+        let truth = scene.object_set();
+        let mut rng = ChaCha8Rng::seed_from_u64(index as u64);
+        let frame = render(
+            &scene,
+            &truth,
+            &full_camera(&scene),
+            Some(&mut rng),
+            &SensorModel::default(),
+        );
+        let df = DepthFrame {
+            depth: &frame.depth,
+            camera: frame.camera,
+            scale: 0.001,
+        };
+        let (fits, _) = bufs
+            .segment(&df, &SegmentConfig::default(), &mut rng)
+            .unwrap();
+        let fast = belief_from_depth::<CELLS>(&df, &bufs.mask, scene.grid, &fits).unwrap();
+        let slow =
+            belief_from_depth_reference::<CELLS>(&df, bufs.points(), &bufs.mask, scene.grid, &fits)
+                .unwrap();
+        let differ = (0..scene.grid.cells())
+            .filter(|&c| fast.cell(c) != slow.cell(c))
+            .count();
+        // Only a ray that grazes a cell face can be judged differently by the two roundings.
+        assert!(
+            differ * 2000 <= scene.grid.cells(),
+            "scene {index}: {differ} of {} cells differ",
+            scene.grid.cells()
+        );
+        assert!(fast.occluded_count() > 0 && fast.occluded_count() < scene.grid.cells() as u32);
+        // An object that no primitive fits is never free space: its cells stay occluded.
+        for (o, obj) in truth.iter().enumerate() {
+            let p = obj.primitive(0);
+            let bb = scene.grid.cell_range(&p.aabb());
+            for k in bb[2].0..bb[2].1 {
+                for j in bb[1].0..bb[1].1 {
+                    for i in bb[0].0..bb[0].1 {
+                        let c = scene.grid.center(i, j, k);
+                        if p.shape
+                            .offset(-0.015)
+                            .contains_local(&p.pose.inverse_transform_point(&c))
+                        {
+                            assert_ne!(
+                                fast.cell(scene.grid.index(i, j, k)),
+                                Cell::Free,
+                                "object {o} cell taken for free space"
+                            );
+                        }
+                    }
+                }
+            }
+        }
+    }
+}
+
+#[test]
+fn bad_frames_get_errors_or_empty_results() {
+    let scene = random_scene(Size::Large, 4, 0, 1).unwrap();
+    let cam = full_camera(&scene);
+    let mut bufs = Buffers::new(640, 480);
+    let mut rng = ChaCha8Rng::seed_from_u64(1);
+    let cfg = SegmentConfig::default();
+    // Wrong size.
+    let short = vec![1000u16; 100];
+    let e = bufs
+        .segment(
+            &DepthFrame {
+                depth: &short,
+                camera: cam,
+                scale: 0.001,
+            },
+            &cfg,
+            &mut rng,
+        )
+        .unwrap_err();
+    assert_eq!(
+        e,
+        PerceptionError::WrongSize {
+            expected: 640 * 480,
+            got: 100
+        }
+    );
+    // All zero: no table, nothing fitted.
+    let zero = vec![0u16; 640 * 480];
+    let (fits, rep) = bufs
+        .segment(
+            &DepthFrame {
+                depth: &zero,
+                camera: cam,
+                scale: 0.001,
+            },
+            &cfg,
+            &mut rng,
+        )
+        .unwrap();
+    assert!(fits.is_empty() && rep.table.is_none());
+    // NaN intrinsics, nonsense scale.
+    let mut k: Intrinsics = cam.intrinsics;
+    k.fx = f32::NAN;
+    let bad = Camera {
+        intrinsics: k,
+        pose: cam.pose,
+    };
+    assert!(matches!(
+        bufs.segment(
+            &DepthFrame {
+                depth: &zero,
+                camera: bad,
+                scale: 0.001
+            },
+            &cfg,
+            &mut rng
+        ),
+        Err(PerceptionError::Camera(_))
+    ));
+    assert_eq!(
+        bufs.segment(
+            &DepthFrame {
+                depth: &zero,
+                camera: cam,
+                scale: -1.0
+            },
+            &cfg,
+            &mut rng
+        )
+        .unwrap_err(),
+        PerceptionError::BadScale
+    );
+    // A camera that looks away from the table (at the ceiling): a frame, but no table in it.
+    let up = Camera {
+        intrinsics: cam.intrinsics,
+        pose: Camera::look_at(
+            Point3::new(0.5, -0.9, 0.8),
+            Point3::new(0.5, -0.9, 3.0),
+            Vec3::y(),
+        )
+        .unwrap(),
+    };
+    let truth = scene.object_set();
+    let frame = render(&scene, &truth, &up, Some(&mut rng), &SensorModel::default());
+    let (fits, rep) = bufs
+        .segment(
+            &DepthFrame {
+                depth: &frame.depth,
+                camera: up,
+                scale: 0.001,
+            },
+            &cfg,
+            &mut rng,
+        )
+        .unwrap();
+    assert!(fits.is_empty() && rep.table.is_none());
+    // A frame of random garbage ends, with whatever it finds, in bounded time.
+    let noise: Vec<u16> = (0..640 * 480)
+        .map(|i| ((i as u64 * 2654435761) % 4000) as u16)
+        .collect();
+    let _ = bufs
+        .segment(
+            &DepthFrame {
+                depth: &noise,
+                camera: cam,
+                scale: 0.001,
+            },
+            &cfg,
+            &mut rng,
+        )
+        .unwrap();
+}
+
+/// `gpmp segment` and `gpmp belief` chain with `gpmp-hil render`, and refuse bad input files
+/// with a message, not a panic.
+#[test]
+fn the_tools_chain_and_refuse_bad_files() {
+    let dir = std::env::temp_dir().join(format!("gpmp-tools-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let scene = random_scene(Size::Small, 4, 0, 1).unwrap();
+    let truth = scene.object_set();
+    let cam = full_camera(&scene);
+    let frame = render(
+        &scene,
+        &truth,
+        &cam,
+        Some(&mut ChaCha8Rng::seed_from_u64(2)),
+        &SensorModel::default(),
+    );
+    std::fs::create_dir_all(&dir).unwrap();
+    gpmp_adapter::depth_png::write(&dir.join("depth.png"), 640, 480, &frame.depth).unwrap();
+    std::fs::write(
+        dir.join("camera_info.yaml"),
+        gpmp_adapter::camera_info::to_yaml(&cam.intrinsics, "t"),
+    )
+    .unwrap();
+    let pose = gpmp_adapter::pose_arg::format(&cam.pose);
+    let (depth, cam2) = gpmp_adapter::segment_tool::load_frame(
+        &dir.join("depth.png"),
+        &dir.join("camera_info.yaml"),
+        &pose,
+    )
+    .unwrap();
+    assert_eq!(depth, frame.depth);
+    assert!((cam2.position() - cam.position()).norm() < 1e-5);
+    // A 320 × 240 camera_info for a 640 × 480 image.
+    let mut small = cam.intrinsics;
+    small.width = 320;
+    small.height = 240;
+    std::fs::write(
+        dir.join("small.yaml"),
+        gpmp_adapter::camera_info::to_yaml(&small, "t"),
+    )
+    .unwrap();
+    let e = gpmp_adapter::segment_tool::load_frame(
+        &dir.join("depth.png"),
+        &dir.join("small.yaml"),
+        &pose,
+    )
+    .unwrap_err();
+    assert!(format!("{e:#}").contains("640 × 480"));
+    assert!(gpmp_adapter::pose_arg::parse("1,2,3").is_err());
+    assert!(gpmp_adapter::pose_arg::parse("0,0,0,0,0,0,2").is_err());
+    assert!(gpmp_adapter::segment_tool::parse_grid("0,0,0,1,0.5,0.5,0").is_err());
+    assert!(gpmp_adapter::segment_tool::parse_grid("0,0,0,10,10,10,0.01").is_err());
+    let _ = std::fs::remove_dir_all(&dir);
+}
