@@ -632,7 +632,10 @@ pub fn side_arc(m: &Model, ctx: &Context, pts: Points<'_>) -> f32 {
             hist[b] = hist[b].saturating_add(1);
         }
     }
-    let filled = |i: usize| hist[i % BINS] >= 3;
+    // A bin counts when it holds a fair share of the side points, not a few noisy normals.
+    let total: u32 = hist.iter().map(|&h| h as u32).sum();
+    let need = (total / 50).max(3) as u16;
+    let filled = |i: usize| hist[i % BINS] >= need;
     let mut best = 0;
     for start in 0..BINS {
         if filled(start) && !filled(start + BINS - 1) {
@@ -652,10 +655,12 @@ pub fn side_arc(m: &Model, ctx: &Context, pts: Points<'_>) -> f32 {
 /// Whether a bounded model is a plausible object.
 pub fn plausible(m: &Model, ctx: &Context) -> bool {
     let ok = |x: f32| x.is_finite() && x >= ctx.min_size * 0.5 && x <= ctx.max_size * 2.5;
+    let radius_ok =
+        m.radius.is_finite() && m.radius >= ctx.min_size * 0.5 && m.radius <= ctx.max_size;
     m.bounded
         && match m.kind {
-            Kind::Sphere => ok(m.radius),
-            Kind::Cylinder => ok(m.radius) && ok(m.size[2]),
+            Kind::Sphere => radius_ok,
+            Kind::Cylinder => radius_ok && ok(m.size[2]),
             Kind::Box => m.size.iter().all(|&s| ok(s)),
         }
 }

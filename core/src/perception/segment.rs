@@ -20,6 +20,9 @@ const MIN_ARC: f32 = 0.8727;
 /// In choosing the type, a point facing up counts this many times less than one on a side.
 const TOP_WEIGHT: u32 = 4;
 
+/// Hypotheses per type that RANSAC hands on to be bounded and scored in full.
+const TOP_HYPOTHESES: usize = 3;
+
 /// RANSAC tries at least this many hypotheses per type, whatever Eq. 3.10 says: the inlier
 /// ratio it is fed is an estimate.
 const MIN_ITERATIONS: usize = 20;
@@ -229,7 +232,7 @@ pub fn segment(
     while na >= cfg.min_primitive_size && fits.len() < MAX_FITS {
         let mut best: Option<(Model, u32, u32)> = None;
         for kind in KINDS {
-            let Some(hyp) = ransac(
+            for hyp in ransac(
                 kind,
                 &ctx,
                 cfg,
@@ -240,35 +243,34 @@ pub fn segment(
                 w.mask,
                 width,
                 rng,
-            ) else {
-                continue;
-            };
-            let Some((model, count, score)) = bound(
-                &hyp,
-                &ctx,
-                cfg,
-                frame,
-                points,
-                normals,
-                tols,
-                &w.active[..na],
-                w.mask,
-                width,
-                w.queue,
-            ) else {
-                continue;
-            };
-            #[cfg(feature = "std-debug")]
-            std::eprintln!(
-                "  {:?}: count {} origin {:?} r {} size {:?}",
-                kind,
-                count,
-                model.origin,
-                model.radius,
-                model.size
-            );
-            if best.as_ref().is_none_or(|b| score > b.2) {
-                best = Some((model, count, score));
+            ) {
+                let Some((model, count, score)) = bound(
+                    &hyp,
+                    &ctx,
+                    cfg,
+                    frame,
+                    points,
+                    normals,
+                    tols,
+                    &w.active[..na],
+                    w.mask,
+                    width,
+                    w.queue,
+                ) else {
+                    continue;
+                };
+                #[cfg(feature = "std-debug")]
+                std::eprintln!(
+                    "  {:?}: count {} origin {:?} r {} size {:?}",
+                    kind,
+                    count,
+                    model.origin,
+                    model.radius,
+                    model.size
+                );
+                if best.as_ref().is_none_or(|b| score > b.2) {
+                    best = Some((model, count, score));
+                }
             }
         }
         let Some((model, count, _)) = best.filter(|b| b.1 as usize >= cfg.min_primitive_size)
@@ -338,11 +340,12 @@ fn ransac(
     mask: &[u8],
     width: usize,
     rng: &mut impl rand_core::RngCore,
-) -> Option<Model> {
+) -> heapless::Vec<Model, TOP_HYPOTHESES> {
     let ns = sample_size(kind, ctx.constrained);
     let step = (active.len() / cfg.subset.max(1)).max(1);
     let scored = active.len().div_ceil(step);
     let mut best: Option<(Model, usize)> = None;
+    let mut top: heapless::Vec<(Model, usize), TOP_HYPOTHESES> = heapless::Vec::new();
     let mut needed = cfg.max_iterations as usize;
     let mut it = 0;
     while it < needed.max(MIN_ITERATIONS).min(cfg.max_iterations as usize) {
@@ -371,6 +374,7 @@ fn ransac(
                 )
             })
             .count();
+        keep_top(&mut top, h, score);
         if best.as_ref().is_none_or(|b| score > b.1) {
             best = Some((h, score));
             let w = score as f32 / scored as f32;
@@ -397,7 +401,26 @@ fn ransac(
         it,
         best.as_ref().map(|b| (b.1, b.0.origin, b.0.radius))
     );
-    best.map(|b| b.0)
+    top.iter().map(|t| t.0).collect()
+}
+
+/// Keeps the best distinct hypotheses, best first: one within 2 cm (and, for round ones, 1 cm
+/// of radius) of a kept one replaces it if it scores better.
+fn keep_top(top: &mut heapless::Vec<(Model, usize), TOP_HYPOTHESES>, h: Model, score: usize) {
+    let same =
+        |a: &Model| (a.origin - h.origin).norm() < 0.02 && (a.radius - h.radius).abs() < 0.01;
+    if let Some(pos) = top.iter().position(|t| same(&t.0)) {
+        if score > top[pos].1 {
+            top[pos] = (h, score);
+        }
+    } else if top.len() < TOP_HYPOTHESES {
+        let _ = top.push((h, score));
+    } else if let Some(last) = top.last_mut() {
+        if score > last.1 {
+            *last = (h, score);
+        }
+    }
+    top.sort_unstable_by(|a, b| b.1.cmp(&a.1));
 }
 
 fn second_sample(
