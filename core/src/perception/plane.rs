@@ -88,7 +88,11 @@ pub fn fit_table(
     }
     let cos_tilt = libm::cosf(cfg.max_tilt);
     let mut best: Option<(Plane, usize)> = None;
-    for _ in 0..cfg.iterations {
+    // As many hypotheses as Eq. 3.10 asks for the best support so far (at least 10).
+    let mut needed = cfg.iterations as usize;
+    let mut it = 0;
+    while it < needed.clamp(10, cfg.iterations as usize) {
+        it += 1;
         let (Some(a), Some(b), Some(c)) = (
             random_valid(points, rng),
             random_valid(points, rng),
@@ -119,6 +123,10 @@ pub fn fit_table(
             .count();
         if best.as_ref().is_none_or(|b| score > b.1) {
             best = Some((pl, score));
+            let w3 = libm::powf(score as f32 / valid as f32, 3.0).min(0.999_999);
+            if w3 > 0.0 {
+                needed = (libm::ceilf(libm::logf(0.01) / libm::logf(1.0 - w3)) as usize).max(1);
+            }
         }
     }
     let (pl, score) = best?;

@@ -80,7 +80,7 @@ impl Default for SegmentConfig {
             normal_angle: 25f32.to_radians(),
             confidence: 0.99,
             max_iterations: 200,
-            subset: 1500,
+            subset: 800,
             min_primitive_size: 150,
             depth_jump: 0.02,
             local_radius: 20,
@@ -401,7 +401,12 @@ fn ransac(
         it,
         best.as_ref().map(|b| (b.1, b.0.origin, b.0.radius))
     );
-    top.iter().map(|t| t.0).collect()
+    // Runners-up worth bounding: within half of the best's support.
+    let best_score = top.first().map(|t| t.1).unwrap_or(0);
+    top.iter()
+        .filter(|t| 2 * t.1 >= best_score)
+        .map(|t| t.0)
+        .collect()
 }
 
 /// Keeps the best distinct hypotheses, best first: one within 2 cm (and, for round ones, 1 cm
