@@ -73,6 +73,10 @@ enum Cmd {
         /// Output JSON.
         #[arg(long)]
         out: PathBuf,
+        /// Also write the frame's world points, one `x y z` line each after a first line with
+        /// the camera position (for other mapping tools, e.g. OctoMap).
+        #[arg(long)]
+        cloud: Option<PathBuf>,
     },
 }
 
@@ -153,10 +157,33 @@ fn run(cli: Cli) -> Result<()> {
             }
             Ok(())
         }
-        Cmd::Belief { frame, grid, out } => {
+        Cmd::Belief {
+            frame,
+            grid,
+            out,
+            cloud,
+        } => {
             let g = parse_grid(&grid)?;
             let (depth, cam) = load_frame(&frame.depth, &frame.camera_info, &frame.camera_pose)?;
             let (b, _) = frame_belief(&depth, &cam, g, frame.seed)?;
+            if let Some(path) = cloud {
+                let mut pts = vec![gpmp_core::perception::cloud::NO_POINT; cam.pixels()];
+                gpmp_core::perception::cloud::backproject(
+                    &DepthFrame {
+                        depth: &depth,
+                        camera: cam,
+                        scale: 0.001,
+                    },
+                    &mut pts,
+                )
+                .map_err(|e| anyhow!("{e}"))?;
+                let e = cam.position();
+                let mut text = format!("{} {} {}\n", e.x, e.y, e.z);
+                for p in pts.iter().filter(|p| p.x.is_finite()) {
+                    text += &format!("{} {} {}\n", p.x, p.y, p.z);
+                }
+                write_or_print(Some(&path), &text)?;
+            }
             write_or_print(Some(&out), &belief_json(&b))
         }
     }
