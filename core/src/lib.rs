@@ -18,9 +18,6 @@
 #![forbid(unsafe_code)]
 #![warn(missing_docs)]
 
-#[cfg(feature = "std-debug")]
-extern crate std;
-
 pub mod belief;
 pub mod camera;
 pub mod distance;

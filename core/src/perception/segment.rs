@@ -259,15 +259,6 @@ pub fn segment(
                 ) else {
                     continue;
                 };
-                #[cfg(feature = "std-debug")]
-                std::eprintln!(
-                    "  {:?}: count {} origin {:?} r {} size {:?}",
-                    kind,
-                    count,
-                    model.origin,
-                    model.radius,
-                    model.size
-                );
                 if best.as_ref().is_none_or(|b| score > b.2) {
                     best = Some((model, count, score));
                 }
@@ -394,13 +385,6 @@ fn ransac(
             };
         }
     }
-    #[cfg(feature = "std-debug")]
-    std::eprintln!(
-        "    ransac {:?}: {} iterations, best {:?}",
-        kind,
-        it,
-        best.as_ref().map(|b| (b.1, b.0.origin, b.0.radius))
-    );
     // Runners-up worth bounding: within half of the best's support.
     let best_score = top.first().map(|t| t.1).unwrap_or(0);
     top.iter()
@@ -518,8 +502,6 @@ fn bound(
         queue,
         |_| {},
     );
-    #[cfg(feature = "std-debug")]
-    std::eprintln!("    component {len}");
     // The rough component may be only the sides (a cylinder's cap joins once bounded): the size
     // test is on the bounded fit's points, in the caller.
     if len < cfg.min_primitive_size / 4 {
@@ -535,14 +517,6 @@ fn bound(
             tol: tols,
         },
     )?;
-    #[cfg(feature = "std-debug")]
-    std::eprintln!(
-        "    refined {:?} {} {:?} plausible {}",
-        m.origin,
-        m.radius,
-        m.size,
-        plausible(&m, ctx)
-    );
     if !plausible(&m, ctx) {
         return None;
     }
@@ -576,11 +550,6 @@ fn bound(
     for &i in active {
         mask[i as usize] = ACTIVE;
     }
-    #[cfg(feature = "std-debug")]
-    std::eprintln!(
-        "    bounded {:?}: sides {sides} tops {tops} (explained component {len})",
-        m.kind
-    );
     if cfg.constrained
         && m.kind == Kind::Cylinder
         && side_arc(

@@ -67,7 +67,7 @@ pub fn random_objects(rng: &mut Rng, n: usize, grid: &GridSpec) -> ObjectSet {
             Shape::Box { size } => size[2] * 0.5,
         };
         let yaw = if matches!(shape, Shape::Box { .. }) {
-            rng.range(0.0, 3.14)
+            rng.range(0.0, std::f32::consts::PI)
         } else {
             0.0
         };
