@@ -272,25 +272,18 @@ pub fn segment(
         // their normals), as far as they connect to its inliers.
         let id = fits.len() as u8;
         let mut taken = 0;
-        let explained = |i: usize| explains(&model, &points[i], tols[i]);
-        for a in 0..na {
-            let i = w.active[a] as usize;
-            w.mask[i] = if explained(i) { INLIER } else { ACTIVE + 10 };
-        }
-        let len = largest_component(
-            w.mask,
-            frame.depth,
-            width,
+        let len = connected(
+            |i| explains(&model, &points[i], tols[i]),
+            frame,
+            cfg,
             &w.active[..na],
-            cfg.depth_jump,
+            w.mask,
+            width,
             w.queue,
         );
         for &q in &w.queue[..len] {
             w.segment_of[q as usize] = id;
             taken += 1;
-        }
-        for a in 0..na {
-            w.mask[w.active[a] as usize] = ACTIVE;
         }
         let _ = fits.push(Fit {
             kind: model.kind,
@@ -437,35 +430,22 @@ fn second_sample(
     None
 }
 
-/// Marks the model's inliers among the active points, takes their largest connected
-/// component and calls `take` for each of its pixels.
-#[allow(clippy::too_many_arguments)]
-fn component_of(
-    m: &Model,
-    ctx: &Context,
-    cfg: &SegmentConfig,
+/// The largest connected set of active points that satisfy `member`, written to the front of
+/// `queue`; returns its size. The mask is left as it was (every active point `ACTIVE`).
+fn connected(
+    member: impl Fn(usize) -> bool,
     frame: &DepthFrame<'_>,
-    points: &[Point3],
-    normals: &[Vec3],
-    tols: &[f32],
+    cfg: &SegmentConfig,
     active: &[u32],
     mask: &mut [u8],
     width: usize,
     queue: &mut [u32],
-    mut take: impl FnMut(usize),
 ) -> usize {
     for &i in active {
         let i = i as usize;
-        mask[i] = if is_inlier(m, ctx, &points[i], &normals[i], tols[i]) {
-            INLIER
-        } else {
-            ACTIVE + 10
-        };
+        mask[i] = if member(i) { INLIER } else { ACTIVE + 10 };
     }
     let len = largest_component(mask, frame.depth, width, active, cfg.depth_jump, queue);
-    for &q in &queue[..len] {
-        take(q as usize);
-    }
     for &i in active {
         mask[i as usize] = ACTIVE;
     }
@@ -488,19 +468,14 @@ fn bound(
     width: usize,
     queue: &mut [u32],
 ) -> Option<(Model, u32, u32)> {
-    let len = component_of(
-        h,
-        ctx,
-        cfg,
+    let len = connected(
+        |i| is_inlier(h, ctx, &points[i], &normals[i], tols[i]),
         frame,
-        points,
-        normals,
-        tols,
+        cfg,
         active,
         mask,
         width,
         queue,
-        |_| {},
     );
     // The rough component may be only the sides (a cylinder's cap joins once bounded): the size
     // test is on the bounded fit's points, in the caller.
@@ -528,15 +503,15 @@ fn bound(
     let (mut sides, mut tops) = (0u32, 0u32);
     // Connected through everything the model explains (edges between faces included), counted
     // by the points it fits with their normals too.
-    for &i in active {
-        let i = i as usize;
-        mask[i] = if explains(&m, &points[i], tols[i]) {
-            INLIER
-        } else {
-            ACTIVE + 10
-        };
-    }
-    let len = largest_component(mask, frame.depth, width, active, cfg.depth_jump, queue);
+    let len = connected(
+        |i| explains(&m, &points[i], tols[i]),
+        frame,
+        cfg,
+        active,
+        mask,
+        width,
+        queue,
+    );
     for &q in &queue[..len] {
         let i = q as usize;
         if is_inlier(&m, ctx, &points[i], &normals[i], tols[i]) {
@@ -546,9 +521,6 @@ fn bound(
                 tops += 1;
             }
         }
-    }
-    for &i in active {
-        mask[i as usize] = ACTIVE;
     }
     if cfg.constrained
         && m.kind == Kind::Cylinder
