@@ -21,6 +21,7 @@
 pub mod belief;
 pub mod camera;
 pub mod distance;
+pub mod grasp;
 pub mod grid;
 pub mod math;
 pub mod object;
