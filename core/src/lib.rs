@@ -23,6 +23,7 @@ pub mod camera;
 pub mod distance;
 pub mod grasp;
 pub mod grid;
+pub mod kinematics;
 pub mod math;
 pub mod object;
 pub mod perception;
