@@ -285,9 +285,9 @@ pub fn ur5e(base: Pose, tool: Pose) -> Chain {
         kind: JointKind::Revolute,
         origin: Pose::identity(),
         axis: Vec3::z(),
-        lower: -6.2832,
-        upper: 6.2832,
-        max_velocity: 3.1416,
+        lower: -core::f32::consts::TAU,
+        upper: core::f32::consts::TAU,
+        max_velocity: core::f32::consts::PI,
     }; 6];
     // Standard DH: T_i = Rz(θ_i) Tz(d_i) Tx(a_i) Rx(α_i). As URDF joints (origin, then rotation
     // about z), joint i's origin is the previous DH link's Tz(d) Tx(a) Rx(α) tail.
@@ -300,7 +300,7 @@ pub fn ur5e(base: Pose, tool: Pose) -> Chain {
     }
     for (i, j) in joints.iter_mut().enumerate() {
         if i >= 3 {
-            j.max_velocity = 6.2832;
+            j.max_velocity = core::f32::consts::TAU;
         }
     }
     Chain::new(base, &joints, prev * tool)
