@@ -6,3 +6,4 @@ pub mod depth_png;
 pub mod pose_arg;
 pub mod primitives_json;
 pub mod segment_tool;
+pub mod urdf_chain;
