@@ -20,6 +20,7 @@
 
 pub mod belief;
 pub mod camera;
+pub mod collision;
 pub mod distance;
 pub mod grasp;
 pub mod grid;

@@ -1,0 +1,283 @@
+//! The arm against the belief (3.5): links as capsules between successive joint frames, the
+//! carried object with them, and every occupied *or occluded* cell an obstacle, kept at a
+//! margin. A cell is tested exactly (GJK against its box) only when its centre's distance to
+//! the capsule does not already decide it.
+
+use crate::belief::{label_object, Belief, FREE};
+use crate::distance::{gjk_distance, Support};
+use crate::kinematics::{Chain, MAX_JOINTS};
+use crate::math::{Aabb, Point3, Pose, Vec3};
+use crate::object::{Object, ObjectId};
+use crate::primitive::{Primitive, Shape};
+
+/// A segment swept by a ball.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Capsule {
+    /// One end of the axis.
+    pub a: Point3,
+    /// The other end.
+    pub b: Point3,
+    /// Radius (m).
+    pub radius: f32,
+}
+
+impl Support for Capsule {
+    fn support(&self, d: &Vec3) -> Point3 {
+        let end = if d.dot(&(self.b - self.a)) >= 0.0 {
+            self.b
+        } else {
+            self.a
+        };
+        let n = d.norm();
+        if n > 0.0 {
+            end + d * (self.radius / n)
+        } else {
+            end
+        }
+    }
+    fn inner_point(&self) -> Point3 {
+        nalgebra::center(&self.a, &self.b)
+    }
+}
+
+impl Capsule {
+    /// Distance from `p` to the axis segment.
+    pub fn axis_distance(&self, p: &Point3) -> f32 {
+        let ab = self.b - self.a;
+        let l2 = ab.norm_squared();
+        let t = if l2 > 0.0 {
+            ((p - self.a).dot(&ab) / l2).clamp(0.0, 1.0)
+        } else {
+            0.0
+        };
+        (p - (self.a + ab * t)).norm()
+    }
+
+    fn aabb(&self, grow: f32) -> Aabb {
+        let r = Vec3::repeat(self.radius + grow);
+        let mut b = Aabb::from_points([self.a, self.b]);
+        b.min -= r;
+        b.max += r;
+        b
+    }
+}
+
+/// The arm's collision shape: the radius of the capsule from joint frame `i` to joint frame
+/// `i + 1` (the last one ends at the tool frame).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ArmShape {
+    /// Capsule radii, base first (m).
+    pub radii: [f32; MAX_JOINTS + 1],
+    /// Capsules from this index on must also stay above the table.
+    pub above_table_from: usize,
+}
+
+impl ArmShape {
+    /// The UR5e-class arm with its gripper: 7.5 cm shoulder and elbow links, 5 cm wrists, a
+    /// 6 cm gripper body.
+    pub fn ur5e() -> Self {
+        let mut radii = [0.0; MAX_JOINTS + 1];
+        radii[..7].copy_from_slice(&[0.075, 0.075, 0.06, 0.05, 0.05, 0.05, 0.06]);
+        Self {
+            radii,
+            above_table_from: 2,
+        }
+    }
+}
+
+/// What the arm must not touch.
+#[derive(Clone, Copy, Debug)]
+pub struct Obstacles<'a, const N: usize> {
+    /// The belief: occupied and occluded cells are obstacles.
+    pub belief: &'a Belief<N>,
+    /// An object whose cells do not count (the one being carried or grasped).
+    pub ignore: Option<ObjectId>,
+    /// Clearance kept from every obstacle (m).
+    pub margin: f32,
+}
+
+impl<const N: usize> Obstacles<'_, N> {
+    fn blocked(&self, label: u8) -> bool {
+        label != FREE && (label_object(label).is_none() || label_object(label) != self.ignore)
+    }
+
+    /// Whether the shape (given by its support mapping and a ball `(centre, radius)` around
+    /// it, or the capsule test) comes within the margin of a blocked cell.
+    fn hits_cells<S: Support>(
+        &self,
+        shape: &S,
+        bounds: &Aabb,
+        near: impl Fn(&Point3) -> Option<bool>,
+    ) -> bool {
+        let g = self.belief.grid();
+        let [(x0, x1), (y0, y1), (z0, z1)] = g.cell_range(bounds);
+        let half = g.voxel() * 0.5;
+        for k in z0..z1 {
+            for j in y0..y1 {
+                for i in x0..x1 {
+                    if !self.blocked(self.belief.label(g.index(i, j, k))) {
+                        continue;
+                    }
+                    let c = g.center(i, j, k);
+                    match near(&c) {
+                        Some(true) => return true,
+                        Some(false) => {}
+                        None => {
+                            let cell = Primitive::new(
+                                Shape::Box {
+                                    size: [2.0 * half; 3],
+                                },
+                                Pose::translation(c.x, c.y, c.z),
+                            );
+                            if gjk_distance(shape, &cell) <= self.margin {
+                                return true;
+                            }
+                        }
+                    }
+                }
+            }
+        }
+        false
+    }
+
+    /// Whether a capsule comes within the margin of a blocked cell.
+    pub fn capsule_hits(&self, cap: &Capsule) -> bool {
+        let half_diag = self.belief.grid().voxel() * 0.5 * 1.732_051;
+        let (r, m) = (cap.radius, self.margin);
+        self.hits_cells(cap, &cap.aabb(m), |c| {
+            let d = cap.axis_distance(c);
+            if d > r + m + half_diag {
+                Some(false)
+            } else if d <= r + m {
+                Some(true)
+            } else {
+                None
+            }
+        })
+    }
+
+    /// Whether a primitive comes within the margin of a blocked cell.
+    pub fn primitive_hits(&self, p: &Primitive) -> bool {
+        let mut bb = p.aabb();
+        bb.min -= Vec3::repeat(self.margin);
+        bb.max += Vec3::repeat(self.margin);
+        let (bc, br) = p.bounding_ball();
+        let half_diag = self.belief.grid().voxel() * 0.5 * 1.732_051;
+        let m = self.margin;
+        self.hits_cells(p, &bb, |c| {
+            if (c - bc).norm() > br + m + half_diag {
+                Some(false)
+            } else {
+                None
+            }
+        })
+    }
+}
+
+/// The arm's capsules at `q`.
+pub fn capsules(
+    chain: &Chain,
+    shape: &ArmShape,
+    q: &[f32],
+    out: &mut [Capsule; MAX_JOINTS + 1],
+) -> usize {
+    let mut frames = [Pose::identity(); MAX_JOINTS + 1];
+    chain.frames(q, &mut frames);
+    let n = chain.dof();
+    let mut prev = Point3::from(chain.base.translation.vector);
+    for i in 0..=n {
+        let p = Point3::from(frames[i].translation.vector);
+        out[i] = Capsule {
+            a: prev,
+            b: p,
+            radius: shape.radii[i],
+        };
+        prev = p;
+    }
+    n + 1
+}
+
+/// Whether the arm at `q` — with `carried` (an object and `tool_from_object`) in its gripper —
+/// touches an obstacle or, past `above_table_from`, dips below `table_z` + margin.
+pub fn config_collides<const N: usize>(
+    chain: &Chain,
+    shape: &ArmShape,
+    q: &[f32],
+    obstacles: &Obstacles<'_, N>,
+    table_z: f32,
+    carried: Option<(&Object, &Pose)>,
+) -> bool {
+    let mut caps = [Capsule {
+        a: Point3::origin(),
+        b: Point3::origin(),
+        radius: 0.0,
+    }; MAX_JOINTS + 1];
+    let n = capsules(chain, shape, q, &mut caps);
+    for (i, c) in caps[..n].iter().enumerate() {
+        if i >= shape.above_table_from && c.a.z.min(c.b.z) - c.radius < table_z + obstacles.margin {
+            return true;
+        }
+        if obstacles.capsule_hits(c) {
+            return true;
+        }
+    }
+    if let Some((obj, tool_from_object)) = carried {
+        let world = chain.fk(q) * tool_from_object;
+        let mut moved = obj.clone();
+        moved.pose = world;
+        for p in moved.primitives() {
+            if p.aabb().min.z < table_z || obstacles.primitive_hits(&p) {
+                return true;
+            }
+        }
+    }
+    false
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::grid::GridSpec;
+
+    #[test]
+    fn capsule_test_matches_exact_distances() {
+        use rand_chacha::rand_core::{RngCore, SeedableRng};
+        let grid = GridSpec::new(Point3::origin(), [12, 12, 8], 0.02).unwrap();
+        let mut b = Belief::<2048>::unseen(grid).unwrap();
+        // Free everything except a block of cells in the middle.
+        for idx in 0..grid.cells() {
+            let [i, j, k] = grid.coords(idx);
+            if !(4..7).contains(&i) || !(4..7).contains(&j) || k > 3 {
+                b.mark_seen(idx);
+            }
+        }
+        let obs = Obstacles {
+            belief: &b,
+            ignore: None,
+            margin: 0.01,
+        };
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(8);
+        let mut u = move || rng.next_u32() as f32 / u32::MAX as f32;
+        for _ in 0..300 {
+            let cap = Capsule {
+                a: Point3::new(u() * 0.24, u() * 0.24, u() * 0.16),
+                b: Point3::new(u() * 0.24, u() * 0.24, u() * 0.16),
+                radius: 0.005 + 0.03 * u(),
+            };
+            // Brute force: exact distance to every blocked cell.
+            let mut exact = false;
+            for idx in 0..grid.cells() {
+                if b.label(idx) != FREE {
+                    let [i, j, k] = grid.coords(idx);
+                    let c = grid.center(i, j, k);
+                    let cell = Primitive::new(
+                        Shape::Box { size: [0.02; 3] },
+                        Pose::translation(c.x, c.y, c.z),
+                    );
+                    exact |= gjk_distance(&cap, &cell) <= 0.01;
+                }
+            }
+            assert_eq!(obs.capsule_hits(&cap), exact, "{cap:?}");
+        }
+    }
+}
