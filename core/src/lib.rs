@@ -33,6 +33,7 @@ pub mod planner;
 pub mod primitive;
 pub mod ray;
 pub mod reference;
+pub mod rrt;
 pub mod sensor;
 pub mod singulation;
 pub mod study;
