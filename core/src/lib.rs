@@ -38,6 +38,7 @@ pub mod sensor;
 pub mod singulation;
 pub mod study;
 pub mod task;
+pub mod trajectory;
 
 pub use belief::{Belief, Cell};
 pub use camera::{Camera, Intrinsics};
