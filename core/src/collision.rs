@@ -70,17 +70,21 @@ pub struct ArmShape {
     pub radii: [f32; MAX_JOINTS + 1],
     /// Capsules from this index on must also stay above the table.
     pub above_table_from: usize,
+    /// The last capsule (the gripper body) stops this far short of the tool frame: the
+    /// fingers, thin and straddling the object, are not part of it (m).
+    pub finger_length: f32,
 }
 
 impl ArmShape {
     /// The UR5e-class arm with its gripper: 7.5 cm shoulder and elbow links, 5 cm wrists, a
-    /// 6 cm gripper body.
+    /// 6 cm gripper body ending 6 cm short of the fingertips.
     pub fn ur5e() -> Self {
         let mut radii = [0.0; MAX_JOINTS + 1];
         radii[..7].copy_from_slice(&[0.075, 0.075, 0.06, 0.05, 0.05, 0.05, 0.06]);
         Self {
             radii,
             above_table_from: 2,
+            finger_length: 0.06,
         }
     }
 }
@@ -94,11 +98,17 @@ pub struct Obstacles<'a, const N: usize> {
     pub ignore: Option<ObjectId>,
     /// Clearance kept from every obstacle (m).
     pub margin: f32,
+    /// Cells inside this box do not count either (where the jaws close round the object).
+    pub ignore_box: Option<Aabb>,
 }
 
 impl<const N: usize> Obstacles<'_, N> {
-    fn blocked(&self, label: u8) -> bool {
-        label != FREE && (label_object(label).is_none() || label_object(label) != self.ignore)
+    fn blocked(&self, label: u8, centre: &Point3) -> bool {
+        label != FREE
+            && (label_object(label).is_none() || label_object(label) != self.ignore)
+            && !self
+                .ignore_box
+                .is_some_and(|b| (0..3).all(|a| centre[a] >= b.min[a] && centre[a] <= b.max[a]))
     }
 
     /// Whether the shape (given by its support mapping and a ball `(centre, radius)` around
@@ -115,10 +125,10 @@ impl<const N: usize> Obstacles<'_, N> {
         for k in z0..z1 {
             for j in y0..y1 {
                 for i in x0..x1 {
-                    if !self.blocked(self.belief.label(g.index(i, j, k))) {
+                    let c = g.center(i, j, k);
+                    if !self.blocked(self.belief.label(g.index(i, j, k)), &c) {
                         continue;
                     }
-                    let c = g.center(i, j, k);
                     match near(&c) {
                         Some(true) => return true,
                         Some(false) => {}
@@ -186,7 +196,11 @@ pub fn capsules(
     let n = chain.dof();
     let mut prev = Point3::from(chain.base.translation.vector);
     for i in 0..=n {
-        let p = Point3::from(frames[i].translation.vector);
+        let mut p = Point3::from(frames[i].translation.vector);
+        if i == n {
+            // The gripper body stops where the fingers begin.
+            p -= frames[n].rotation * Vec3::new(0.0, 0.0, shape.finger_length);
+        }
         out[i] = Capsule {
             a: prev,
             b: p,
@@ -255,6 +269,7 @@ mod tests {
             belief: &b,
             ignore: None,
             margin: 0.01,
+            ignore_box: None,
         };
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(8);
         let mut u = move || rng.next_u32() as f32 / u32::MAX as f32;

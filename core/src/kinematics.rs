@@ -237,6 +237,19 @@ pub fn ik(
     p: &IkParams,
     rng: &mut impl rand_core::RngCore,
 ) -> Result<Config, Unreachable> {
+    ik_accepting(chain, target, seed, p, rng, |_| true)
+}
+
+/// [`ik`], keeping only solutions `accept` takes (e.g. collision-free ones): an attempt that
+/// converges to a refused solution gives way to the next start.
+pub fn ik_accepting(
+    chain: &Chain,
+    target: &Pose,
+    seed: &[f32],
+    p: &IkParams,
+    rng: &mut impl rand_core::RngCore,
+    mut accept: impl FnMut(&[f32]) -> bool,
+) -> Result<Config, Unreachable> {
     let n = chain.dof();
     let mut best = f32::INFINITY;
     for attempt in 0..p.attempts.max(1) {
@@ -258,7 +271,10 @@ pub fn ik(
             );
             best = best.min(ep);
             if ep <= p.position_tol && er <= p.angle_tol {
-                return Ok(q);
+                if accept(&q) {
+                    return Ok(q);
+                }
+                break;
             }
             let j = chain.jacobian(&q);
             // dq = Jᵀ (J Jᵀ + λ² I)⁻¹ e

@@ -198,14 +198,26 @@ pub fn rrt_connect<const M: usize>(
     if !valid(goal) {
         return Err(MotionError::GoalInCollision);
     }
+    // The straight move first: often it is free.
+    if motion_valid(start, goal, dof, p.check, valid) {
+        let mut path = Path::new();
+        let _ = path.push(*start);
+        let _ = path.push(*goal);
+        return Ok(path);
+    }
     ta.reset(start);
     tb.reset(goal);
     let mut a_is_start = true;
     for _ in 0..p.max_iterations {
         let mut target = [0.0; MAX_JOINTS];
-        for (i, j) in chain.joints().iter().enumerate() {
-            let u = (rng.next_u32() >> 8) as f32 / (1u32 << 24) as f32;
-            target[i] = j.lower + (j.upper - j.lower) * u;
+        if rng.next_u32() % 10 == 0 {
+            // Goal bias: one sample in ten is the other tree's root.
+            target = if a_is_start { *goal } else { *start };
+        } else {
+            for (i, j) in chain.joints().iter().enumerate() {
+                let u = (rng.next_u32() >> 8) as f32 / (1u32 << 24) as f32;
+                target[i] = j.lower + (j.upper - j.lower) * u;
+            }
         }
         let (grow, other) = if a_is_start {
             (&mut *ta, &mut *tb)
