@@ -240,7 +240,8 @@ pub fn config_collides<const N: usize>(
         let mut moved = obj.clone();
         moved.pose = world;
         for p in moved.primitives() {
-            if p.aabb().min.z < table_z || obstacles.primitive_hits(&p) {
+            // It may rest on the table (it is put down there), not sink into it.
+            if p.aabb().min.z < table_z - 0.002 || obstacles.primitive_hits(&p) {
                 return true;
             }
         }

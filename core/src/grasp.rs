@@ -27,6 +27,9 @@ pub struct GraspParams {
     pub flip_grasp: bool,
     /// Distance from the grasp target back to the tool frame along the approach (m).
     pub offset: f32,
+    /// How far the fingertips reach past the surface the approach meets first (m): the grasp
+    /// target is that deep into the object, never past its centre line.
+    pub depth: f32,
     /// Widest the jaws open (m).
     pub max_opening: f32,
 }
@@ -39,6 +42,7 @@ impl Default for GraspParams {
             n_p: 3,
             flip_grasp: true,
             offset: 0.0,
+            depth: 0.04,
             max_opening: 0.085,
         }
     }
@@ -108,8 +112,9 @@ pub fn candidates(prim: &Primitive, p: &GraspParams) -> Grasps {
                         let y = spin * y0;
                         // Without flips here: a sphere is symmetric, flips add nothing new.
                         if 2.0 * radius <= p.max_opening {
+                            let target = c - z * (radius - p.depth.min(radius)).max(0.0);
                             let _ = out.push(Grasp {
-                                pose: frame(&c, &z, &y, p.offset),
+                                pose: frame(&target, &z, &y, p.offset),
                                 width: 2.0 * radius,
                             });
                         }
@@ -136,12 +141,15 @@ pub fn candidates(prim: &Primitive, p: &GraspParams) -> Grasps {
                         al[along] = 1.0;
                         let (y, a) = (rot * yl, rot * al);
                         let l = size[along];
+                        let half = size[axis] * 0.5;
+                        let back = (half - p.depth.min(half)).max(0.0);
                         for k in 0..p.n_p.max(1) {
                             let s = l * ((k as f32 + 0.5) / p.n_p.max(1) as f32 - 0.5);
+                            let target = c + a * s - z * back;
                             push(
                                 &mut out,
                                 Grasp {
-                                    pose: frame(&(c + a * s), &z, &y, p.offset),
+                                    pose: frame(&target, &z, &y, p.offset),
                                     width: size[jaw],
                                 },
                                 p,
@@ -156,7 +164,7 @@ pub fn candidates(prim: &Primitive, p: &GraspParams) -> Grasps {
             let axis = rot * Vec3::z();
             let x0 = rot * Vec3::x();
             // Overhead: down the axis onto the top, turned n_gr times about it.
-            let top = base + axis * height;
+            let top = base + axis * (height - p.depth.min(height * 0.5));
             for g in 0..p.n_gr {
                 let spin = UnitQuaternion::from_axis_angle(
                     &Unit::new_normalize(axis),
@@ -175,13 +183,14 @@ pub fn candidates(prim: &Primitive, p: &GraspParams) -> Grasps {
             // jaws close across the diameter.
             for k in 0..p.n_p.max(1) {
                 let h = height * (k as f32 + 0.5) / p.n_p.max(1) as f32;
-                let target = base + axis * h;
+                let centre = base + axis * h;
                 for g in 0..p.n_gr {
                     let spin = UnitQuaternion::from_axis_angle(
                         &Unit::new_normalize(axis),
                         tau * g as f32 / p.n_gr.max(1) as f32,
                     );
                     let z = spin * -x0;
+                    let target = centre - z * (radius - p.depth.min(radius)).max(0.0);
                     let y = axis.cross(&z);
                     push(
                         &mut out,
@@ -228,6 +237,7 @@ mod tests {
             n_p: 3,
             flip_grasp: true,
             offset: 0.02,
+            depth: 0.04,
             max_opening: 0.2,
         };
         assert_eq!(
@@ -286,8 +296,8 @@ mod tests {
                     .shape
                     .offset(1e-4)
                     .contains_local(&pr.pose.inverse_transform_point(&target)));
-                // The jaws close across exactly `width` of the object just past the target (an
-                // overhead target lies on the cylinder's top face).
+                // The jaws close across `width` of the object through the target: exactly for a
+                // box, at most for round shapes gripped off their centre line.
                 let target = target + z * 1e-3;
                 let a = pr.ray_entry(&gpmp_ray(target - y * 1.0, y)).unwrap();
                 let b = pr.ray_entry(&gpmp_ray(target + y * 1.0, -y)).unwrap();

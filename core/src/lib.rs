@@ -28,6 +28,7 @@ pub mod kinematics;
 pub mod math;
 pub mod object;
 pub mod perception;
+pub mod pickplace;
 pub mod placement;
 pub mod planner;
 pub mod primitive;
