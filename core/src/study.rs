@@ -214,3 +214,52 @@ pub fn random_objects(
 pub fn scene_seed(seed: u64, size: Size, n: usize, index: usize) -> u64 {
     seed ^ ((size as u64) << 40) ^ ((n as u64) << 32) ^ index as u64
 }
+
+/// The study's arm: the UR5e-class arm with its parallel-jaw gripper (tool frame 0.15 m past
+/// the flange), standing on the floor plane of the table 0.25 m behind the task space's back
+/// edge, centred on it and facing it; home is the tool 0.45 m above the table's centre,
+/// pointing down. `None` if that home cannot be reached (a task space too large for the arm).
+pub fn arm_for(
+    grid: &GridSpec,
+    rng: &mut impl rand_core::RngCore,
+) -> Option<crate::pickplace::ArmSetup> {
+    use crate::kinematics::{ik, ur5e, IkParams, MAX_JOINTS};
+    let bb = grid.aabb();
+    let cx = 0.5 * (bb.min.x + bb.max.x);
+    let cy = 0.5 * (bb.min.y + bb.max.y);
+    let base = Pose::from_parts(
+        nalgebra::Translation3::new(cx, bb.max.y + 0.25, bb.min.z),
+        nalgebra::UnitQuaternion::from_euler_angles(0.0, 0.0, -core::f32::consts::FRAC_PI_2),
+    );
+    let chain = ur5e(base, Pose::translation(0.0, 0.0, 0.15));
+    let down = Pose::from_parts(
+        nalgebra::Translation3::new(cx, cy, bb.min.z + 0.45),
+        nalgebra::UnitQuaternion::from_euler_angles(core::f32::consts::PI, 0.0, 0.0),
+    );
+    let q = ik(
+        &chain,
+        &down,
+        &[0.0, -1.57, 1.57, -1.57, -1.57, 0.0],
+        &IkParams {
+            attempts: 30,
+            ..IkParams::default()
+        },
+        rng,
+    )
+    .ok()?;
+    let mut home = [0.0; MAX_JOINTS];
+    home[..6].copy_from_slice(&q);
+    Some(crate::pickplace::ArmSetup {
+        chain,
+        shape: crate::collision::ArmShape::ur5e(),
+        home,
+        grasp: crate::grasp::GraspParams::default(),
+        ik: IkParams::default(),
+        rrt: crate::rrt::RrtParams::default(),
+        approach: 0.08,
+        lift: 0.12,
+        margin: 0.01,
+        table_z: bb.min.z,
+        max_candidates: 40,
+    })
+}

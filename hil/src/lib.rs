@@ -2,6 +2,7 @@
 //! study (4.2), its experiments, reports and pictures.
 
 pub mod experiment;
+pub mod motion;
 pub mod perception;
 pub mod picture;
 pub mod plot;

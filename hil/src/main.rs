@@ -65,6 +65,16 @@ struct TaskArgs {
     /// GPMP takes the first of equally rewarded actions (deterministic) instead of a random one.
     #[arg(long)]
     ties_first: bool,
+    /// Plan and execute every pick-and-place with the arm (on), or assume every action can be
+    /// carried out (off: the thesis's idealised study).
+    #[arg(long, value_enum, default_value = "off")]
+    kinematics: OnOff,
+}
+
+#[derive(Clone, Copy, PartialEq, Eq, ValueEnum)]
+enum OnOff {
+    On,
+    Off,
 }
 
 impl TaskArgs {
@@ -98,6 +108,7 @@ impl TaskArgs {
         e.planner.margin_cells = self.margin;
         e.max_actions = self.max_actions;
         e.ties_first = self.ties_first;
+        e.kinematics = self.kinematics == OnOff::On;
         Ok(e)
     }
 }
@@ -442,6 +453,12 @@ fn singulate(
             st.select_ms,
             st.occluded_after
         );
+        if let Some(m) = &st.motion {
+            println!(
+                "     arm: planned in {:.1} ms ({} action(s) tried), path {:.2} rad, {:.2} s at 4 ms, {} colliding samples",
+                m.plan_ms, m.tried, m.path_rad, m.duration_s, m.collisions
+            );
+        }
         if let Some(d) = &out {
             if let Err(e) = write_belief_png(&world.belief, &d.join(format!("step_{n:03}.png"))) {
                 err.get_or_insert(e);
@@ -450,6 +467,12 @@ fn singulate(
     })?;
     if let Some(e) = err {
         return Err(e);
+    }
+    if cfg.kinematics {
+        println!(
+            "arm: {} trajectory samples met a true object",
+            outcome.collisions
+        );
     }
     if outcome.solved {
         println!("solved in {} actions", outcome.actions);

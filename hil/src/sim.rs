@@ -53,6 +53,9 @@ pub struct EpisodeConfig {
     pub max_actions: usize,
     /// GPMP takes the first of equally rewarded actions instead of a random one.
     pub ties_first: bool,
+    /// Plan and execute every pick-and-place with the arm (3.5); off: the thesis's idealised
+    /// study, where every action can be carried out.
+    pub kinematics: bool,
 }
 
 impl Default for EpisodeConfig {
@@ -63,6 +66,7 @@ impl Default for EpisodeConfig {
             place_sigma: 0.005,
             max_actions: 100,
             ties_first: false,
+            kinematics: false,
         }
     }
 }
@@ -90,6 +94,8 @@ pub struct Step {
     pub select_ms: f64,
     /// Occluded voxels after the action was executed and observed.
     pub occluded_after: u32,
+    /// With kinematics: how planning and executing the arm's motion went.
+    pub motion: Option<crate::motion::Executed>,
 }
 
 /// How an episode ended.
@@ -105,6 +111,8 @@ pub struct Outcome {
     pub select_ms: Vec<f64>,
     /// Executed actions.
     pub steps: Vec<Step>,
+    /// With kinematics: trajectory samples in which the arm met a true object.
+    pub collisions: usize,
 }
 
 /// The live state of the simulated world and the robot's belief about it.
@@ -210,6 +218,15 @@ pub fn run_episode(
         stopped: None,
         select_ms: Vec::new(),
         steps: Vec::new(),
+        collisions: 0,
+    };
+    let mut rig = if cfg.kinematics {
+        let arm = gpmp_core::study::arm_for(&scene.grid, rng).ok_or_else(|| {
+            anyhow::anyhow!("kinematics: the arm cannot reach its home over this task space")
+        })?;
+        Some(crate::motion::ArmRig::new(arm))
+    } else {
+        None
     };
     loop {
         if cfg.task.is_complete(&world.belief, &world.known) {
@@ -221,35 +238,94 @@ pub fn run_episode(
             return Ok(out);
         }
         let t0 = Instant::now();
-        let choice = match method {
-            Method::Gpmp => {
-                let tie = if cfg.ties_first {
-                    TieBreak::First
-                } else {
-                    TieBreak::Random(&mut *rng)
-                };
-                select_greedy(
-                    &world.belief,
-                    &world.known,
-                    &scene.camera,
-                    &cfg.task,
-                    &cfg.planner,
-                    scratch,
-                    tie,
-                )
-                .map_err(|e| anyhow::anyhow!("{e}"))?
-                .map(|(s, _)| (s.action, s.reward, s.revealed))
+        let mut planned = None;
+        let choice = if let Some(rig) = rig.as_mut() {
+            // Rank every action (GPMP by reward, ties in random order; random: shuffled), then
+            // take the first the arm can carry out.
+            use rand::seq::SliceRandom;
+            let mut scored: Vec<gpmp_core::planner::Scored> = Vec::new();
+            gpmp_core::planner::evaluate_actions(
+                &world.belief,
+                &world.known,
+                &scene.camera,
+                &cfg.task,
+                &cfg.planner,
+                scratch,
+                |a| scored.push(*a),
+            )
+            .map_err(|e| anyhow::anyhow!("{e}"))?;
+            scored.shuffle(rng);
+            if method == Method::Gpmp {
+                scored.sort_by(|a, b| {
+                    b.reward
+                        .partial_cmp(&a.reward)
+                        .unwrap_or(std::cmp::Ordering::Equal)
+                });
             }
-            Method::Random => {
-                select_random(&world.belief, &world.known, &cfg.planner, scratch, rng)
+            let ranked: Vec<Action> = scored.iter().map(|s| s.action).collect();
+            let (found, ex) = rig.plan_first(&world.belief, &world.known, &ranked, rng);
+            found.map(|(a, plan)| {
+                let s = scored.iter().find(|s| s.action == a).copied();
+                planned = Some((plan, ex));
+                (
+                    a,
+                    if method == Method::Gpmp {
+                        s.map(|s| s.reward).unwrap_or(f32::NAN)
+                    } else {
+                        f32::NAN
+                    },
+                    s.map(|s| s.revealed).unwrap_or(0),
+                )
+            })
+        } else {
+            match method {
+                Method::Gpmp => {
+                    let tie = if cfg.ties_first {
+                        TieBreak::First
+                    } else {
+                        TieBreak::Random(&mut *rng)
+                    };
+                    select_greedy(
+                        &world.belief,
+                        &world.known,
+                        &scene.camera,
+                        &cfg.task,
+                        &cfg.planner,
+                        scratch,
+                        tie,
+                    )
                     .map_err(|e| anyhow::anyhow!("{e}"))?
-                    .map(|a| (a, f32::NAN, 0))
+                    .map(|(s, _)| (s.action, s.reward, s.revealed))
+                }
+                Method::Random => {
+                    select_random(&world.belief, &world.known, &cfg.planner, scratch, rng)
+                        .map_err(|e| anyhow::anyhow!("{e}"))?
+                        .map(|a| (a, f32::NAN, 0))
+                }
             }
         };
         let ms = t0.elapsed().as_secs_f64() * 1e3;
         let Some((action, reward, revealed)) = choice else {
-            out.stopped = Some("no object can be placed anywhere".into());
+            out.stopped = Some(if cfg.kinematics {
+                "no action can be carried out by the arm".into()
+            } else {
+                "no object can be placed anywhere".into()
+            });
             return Ok(out);
+        };
+        // Execute the arm's motion in the true world (before the world changes).
+        let motion = match (planned, rig.as_mut()) {
+            (Some((plan, mut ex)), Some(rig)) => {
+                rig.execute(
+                    &plan,
+                    &world.truth,
+                    world.known_to_scene[action.object],
+                    &mut ex,
+                );
+                out.collisions += ex.collisions;
+                Some(ex)
+            }
+            _ => None,
         };
         out.select_ms.push(ms);
         let k = action.object;
@@ -279,6 +355,7 @@ pub fn run_episode(
             d_eff,
             select_ms: ms,
             occluded_after: world.belief.occluded_count(),
+            motion,
         };
         on_step(&world, &step);
         out.steps.push(step);

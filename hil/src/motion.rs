@@ -1,0 +1,174 @@
+//! The arm in the simulated world: plans each chosen pick-and-place with core's motion planner
+//! and executes it by sampling its trajectory at the drive cycle, checking every sample against
+//! the true objects.
+
+use std::time::Instant;
+
+use gpmp_core::belief::Belief;
+use gpmp_core::collision::{capsules, Capsule};
+use gpmp_core::distance::gjk_distance;
+use gpmp_core::kinematics::MAX_JOINTS;
+use gpmp_core::math::Point3;
+use gpmp_core::object::{ObjectId, ObjectSet};
+use gpmp_core::pickplace::{plan_pick_place, ArmSetup, PickPlaceError, PickPlacePlan};
+use gpmp_core::planner::Action;
+use gpmp_core::rrt::{Tree, Q};
+use gpmp_core::trajectory::{parameterise, TimingLimits};
+
+use crate::CELLS;
+
+/// Nodes per search tree.
+pub const TREE: usize = 4096;
+/// Drive cycle (s).
+pub const DT: f32 = 0.004;
+/// Actions tried, best first, before a step gives up.
+pub const MAX_TRIES: usize = 60;
+
+/// The arm, its planner's trees and a trajectory buffer.
+pub struct ArmRig {
+    /// The arm.
+    pub arm: ArmSetup,
+    ta: Box<Tree<TREE>>,
+    tb: Box<Tree<TREE>>,
+    samples: Vec<Q>,
+}
+
+/// What executing one pick-and-place did.
+#[derive(Clone, Debug, Default)]
+pub struct Executed {
+    /// Time to plan it, including the actions tried before (ms).
+    pub plan_ms: f64,
+    /// Actions tried until one could be planned.
+    pub tried: usize,
+    /// Joint-space length of the path (rad).
+    pub path_rad: f32,
+    /// Duration of the trajectory (s).
+    pub duration_s: f32,
+    /// Trajectory samples in which the arm or the carried object met a true object.
+    pub collisions: usize,
+}
+
+impl ArmRig {
+    /// The rig for an arm.
+    pub fn new(arm: ArmSetup) -> Self {
+        Self {
+            arm,
+            ta: Box::new(Tree::new()),
+            tb: Box::new(Tree::new()),
+            samples: vec![[0.0; MAX_JOINTS]; 200_000],
+        }
+    }
+
+    /// Plans the first action of `ranked` (best first) that can be carried out; an object found
+    /// not graspable (3.5) loses all its actions this step. `None`: none could.
+    pub fn plan_first(
+        &mut self,
+        belief: &Belief<CELLS>,
+        known: &ObjectSet,
+        ranked: &[Action],
+        rng: &mut impl rand::RngCore,
+    ) -> (Option<(Action, PickPlacePlan)>, Executed) {
+        let t0 = Instant::now();
+        let mut ungraspable = vec![false; known.len()];
+        let mut ex = Executed::default();
+        for a in ranked {
+            if ex.tried >= MAX_TRIES {
+                break;
+            }
+            if ungraspable[a.object] {
+                continue;
+            }
+            ex.tried += 1;
+            match plan_pick_place(
+                &self.arm,
+                belief,
+                known,
+                a.object,
+                &a.translation,
+                rng,
+                &mut self.ta,
+                &mut self.tb,
+            ) {
+                Ok(p) => {
+                    ex.plan_ms = t0.elapsed().as_secs_f64() * 1e3;
+                    return (Some((*a, p)), ex);
+                }
+                Err(PickPlaceError::NoGrasp) | Err(PickPlaceError::NotGraspable(_)) => {
+                    ungraspable[a.object] = true
+                }
+                Err(_) => {}
+            }
+        }
+        ex.plan_ms = t0.elapsed().as_secs_f64() * 1e3;
+        (None, ex)
+    }
+
+    /// Samples the plan's trajectory and checks each sample against the true objects: the arm
+    /// against all but the one it handles, the object in the gripper against the others.
+    pub fn execute(
+        &mut self,
+        plan: &PickPlacePlan,
+        truth: &ObjectSet,
+        handled: ObjectId,
+        ex: &mut Executed,
+    ) {
+        let chain = &self.arm.chain;
+        let dof = chain.dof();
+        let mut limits = TimingLimits {
+            velocity: [1.0; MAX_JOINTS],
+            acceleration: [1.0; MAX_JOINTS],
+            dt: DT,
+        };
+        for (i, j) in chain.joints().iter().enumerate() {
+            limits.velocity[i] = j.max_velocity;
+            limits.acceleration[i] = 2.0 * j.max_velocity;
+        }
+        let obj = truth.get(handled).clone();
+        let tool_from_object = plan.grasp.pose.inverse() * obj.pose;
+        ex.path_rad = plan
+            .waypoints
+            .windows(2)
+            .map(|w| {
+                (0..dof)
+                    .map(|i| (w[1][i] - w[0][i]).powi(2))
+                    .sum::<f32>()
+                    .sqrt()
+            })
+            .sum();
+        // Segment by segment, to know when the object is in the gripper.
+        for (s, w) in plan.waypoints.windows(2).enumerate() {
+            let carrying = s >= plan.close_at && s < plan.open_at;
+            let Ok((n, t)) = parameterise(w, dof, &limits, &mut self.samples) else {
+                continue;
+            };
+            ex.duration_s += t;
+            for q in &self.samples[..n] {
+                let mut caps = [Capsule {
+                    a: Point3::origin(),
+                    b: Point3::origin(),
+                    radius: 0.0,
+                }; MAX_JOINTS + 1];
+                let nc = capsules(chain, &self.arm.shape, &q[..dof], &mut caps);
+                let mut hit = (0..truth.len()).filter(|&o| o != handled).any(|o| {
+                    truth
+                        .get(o)
+                        .primitives()
+                        .any(|p| caps[..nc].iter().any(|c| gjk_distance(c, &p) <= 0.0))
+                });
+                if carrying && !hit {
+                    let mut held = obj.clone();
+                    held.pose = chain.fk(&q[..dof]) * tool_from_object;
+                    hit = (0..truth.len()).filter(|&o| o != handled).any(|o| {
+                        truth
+                            .get(o)
+                            .primitives()
+                            .any(|p| held.primitives().any(|h| gjk_distance(&h, &p) <= 0.0))
+                    });
+                }
+                if hit {
+                    ex.collisions += 1;
+                }
+            }
+        }
+    }
+}
