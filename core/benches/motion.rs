@@ -1,0 +1,99 @@
+//! Planning one pick-and-place (grasp candidates, IK, RRT-connect, shortcuts) on the study's
+//! large N = 6 scenes: for each scene, GPMP's first choice, planned from the arm's home.
+//!
+//! `cargo bench -p gpmp-core --bench motion`
+
+use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion};
+use gpmp_core::belief::Belief;
+use gpmp_core::object::{Object, ObjectSet};
+use gpmp_core::pickplace::plan_pick_place;
+use gpmp_core::planner::{select_greedy, PlannerConfig, Scratch, TieBreak};
+use gpmp_core::rrt::Tree;
+use gpmp_core::singulation::Singulation;
+use gpmp_core::study::{arm_for, camera_for, grid_for, random_objects, scene_seed, Size};
+use rand_chacha::rand_core::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use std::hint::black_box;
+
+const CELLS: usize = 32_768;
+const RAYS: usize = 160 * 120;
+
+fn bench(c: &mut Criterion) {
+    let grid = grid_for(Size::Large);
+    let camera = camera_for(&grid);
+    let arm = arm_for(&grid, &mut ChaCha8Rng::seed_from_u64(1)).expect("home reachable");
+    let mut scratch: Box<Scratch<CELLS, RAYS>> = Box::new(Scratch::new());
+    let (mut ta, mut tb) = (Box::new(Tree::<4096>::new()), Box::new(Tree::<4096>::new()));
+    let mut g = c.benchmark_group("pick_place_large6");
+    g.sample_size(20);
+    for index in 0..5 {
+        let objs = random_objects(
+            Size::Large,
+            6,
+            &mut ChaCha8Rng::seed_from_u64(scene_seed(1, Size::Large, 6, index)),
+        )
+        .unwrap();
+        let mut truth = ObjectSet::new();
+        for (_, p) in &objs {
+            truth.push(Object::single(*p)).unwrap();
+        }
+        let mut belief = Box::new(Belief::<CELLS>::unseen(grid).unwrap());
+        let struck = belief.observe(&camera, &truth);
+        let mut known = ObjectSet::new();
+        for (i, o) in truth.iter().enumerate() {
+            if struck & (1 << i) != 0 {
+                let id = known.push(o.clone()).unwrap();
+                belief.stamp(id, o);
+            }
+        }
+        let (best, _) = select_greedy(
+            &belief,
+            &known,
+            &camera,
+            &Singulation::default(),
+            &PlannerConfig::default(),
+            &mut scratch,
+            TieBreak::<ChaCha8Rng>::First,
+        )
+        .unwrap()
+        .unwrap();
+        let a = best.action;
+        let ok = plan_pick_place(
+            &arm,
+            &belief,
+            &known,
+            a.object,
+            &a.translation,
+            &mut ChaCha8Rng::seed_from_u64(2),
+            &mut ta,
+            &mut tb,
+        );
+        eprintln!(
+            "scene {index}: object {} → {:?}",
+            a.object,
+            ok.as_ref().map(|p| (p.tried, p.waypoints.len()))
+        );
+        g.bench_function(BenchmarkId::from_parameter(index), |b| {
+            let mut rng = ChaCha8Rng::seed_from_u64(2);
+            b.iter(|| {
+                black_box(
+                    plan_pick_place(
+                        &arm,
+                        &belief,
+                        &known,
+                        a.object,
+                        &a.translation,
+                        &mut rng,
+                        &mut ta,
+                        &mut tb,
+                    )
+                    .is_ok(),
+                )
+            })
+        });
+    }
+    g.finish();
+}
+
+criterion_group!(benches, bench);
+criterion_main!(benches);
