@@ -122,11 +122,18 @@ impl<const N: usize> Obstacles<'_, N> {
         let g = self.belief.grid();
         let [(x0, x1), (y0, y1), (z0, z1)] = g.cell_range(bounds);
         let half = g.voxel() * 0.5;
+        let labels = self.belief.labels();
         for k in z0..z1 {
             for j in y0..y1 {
+                let row = g.index(0, j, k);
                 for i in x0..x1 {
+                    // Most cells are free: look at the label before anything else.
+                    let label = labels[row + i];
+                    if label == FREE {
+                        continue;
+                    }
                     let c = g.center(i, j, k);
-                    if !self.blocked(self.belief.label(g.index(i, j, k)), &c) {
+                    if !self.blocked(label, &c) {
                         continue;
                     }
                     match near(&c) {
