@@ -24,6 +24,7 @@ fn bench(c: &mut Criterion) {
     let arm = arm_for(&grid, &mut ChaCha8Rng::seed_from_u64(1)).expect("home reachable");
     let mut scratch: Box<Scratch<CELLS, RAYS>> = Box::new(Scratch::new());
     let (mut ta, mut tb) = (Box::new(Tree::<4096>::new()), Box::new(Tree::<4096>::new()));
+    let mut hm = Box::new(gpmp_core::collision::HeightMap::new());
     let mut g = c.benchmark_group("pick_place_large6");
     g.sample_size(20);
     for index in 0..5 {
@@ -67,6 +68,7 @@ fn bench(c: &mut Criterion) {
             &mut ChaCha8Rng::seed_from_u64(2),
             &mut ta,
             &mut tb,
+            &mut hm,
         );
         eprintln!(
             "scene {index}: object {} → {:?}",
@@ -86,6 +88,7 @@ fn bench(c: &mut Criterion) {
                         &mut rng,
                         &mut ta,
                         &mut tb,
+                        &mut hm,
                     )
                     .is_ok(),
                 )

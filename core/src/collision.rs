@@ -89,6 +89,67 @@ impl ArmShape {
     }
 }
 
+/// The top of the highest blocked (occupied or occluded) cell of every column of a belief:
+/// a capsule or object wholly above it needs no cell-by-cell look.
+#[derive(Clone, Debug)]
+pub struct HeightMap {
+    top: [u16; crate::placement::MAX_COLUMNS],
+    nx: usize,
+}
+
+impl HeightMap {
+    /// An empty map.
+    pub const fn new() -> Self {
+        Self {
+            top: [0; crate::placement::MAX_COLUMNS],
+            nx: 0,
+        }
+    }
+
+    /// Fills the map from a belief: `top[c]` = 1 + the highest blocked layer of column `c`, or
+    /// 0 for a column with none. A grid of more columns than the map holds leaves it empty
+    /// (every look then goes cell by cell).
+    pub fn fill<const N: usize>(&mut self, belief: &Belief<N>) {
+        let g = belief.grid();
+        let [nx, ny, nz] = g.dims();
+        self.nx = 0;
+        if nx * ny > self.top.len() {
+            return;
+        }
+        let labels = belief.labels();
+        for j in 0..ny {
+            for i in 0..nx {
+                self.top[i + nx * j] = (0..nz)
+                    .rev()
+                    .find(|&k| labels[g.index(i, j, k)] != FREE)
+                    .map_or(0, |k| k as u16 + 1);
+            }
+        }
+        self.nx = nx;
+    }
+
+    /// The number of layers from the bottom that hold any blocked cell over the columns
+    /// `[x0, x1) × [y0, y1)`; `None` when the map is empty.
+    fn layers(&self, (x0, x1): (usize, usize), (y0, y1): (usize, usize)) -> Option<usize> {
+        if self.nx == 0 {
+            return None;
+        }
+        let mut top = 0;
+        for j in y0..y1 {
+            for i in x0..x1 {
+                top = top.max(self.top[i + self.nx * j] as usize);
+            }
+        }
+        Some(top)
+    }
+}
+
+impl Default for HeightMap {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
 /// What the arm must not touch.
 #[derive(Clone, Copy, Debug)]
 pub struct Obstacles<'a, const N: usize> {
@@ -100,6 +161,8 @@ pub struct Obstacles<'a, const N: usize> {
     pub margin: f32,
     /// Cells inside this box do not count either (where the jaws close round the object).
     pub ignore_box: Option<Aabb>,
+    /// The belief's [`HeightMap`], if filled: looks skip the layers above every blocked cell.
+    pub heights: Option<&'a HeightMap>,
 }
 
 impl<const N: usize> Obstacles<'_, N> {
@@ -120,7 +183,10 @@ impl<const N: usize> Obstacles<'_, N> {
         near: impl Fn(&Point3) -> Option<bool>,
     ) -> bool {
         let g = self.belief.grid();
-        let [(x0, x1), (y0, y1), (z0, z1)] = g.cell_range(bounds);
+        let [(x0, x1), (y0, y1), (z0, mut z1)] = g.cell_range(bounds);
+        if let Some(top) = self.heights.and_then(|h| h.layers((x0, x1), (y0, y1))) {
+            z1 = z1.min(top);
+        }
         let half = g.voxel() * 0.5;
         let labels = self.belief.labels();
         for k in z0..z1 {
@@ -278,6 +344,13 @@ mod tests {
             ignore: None,
             margin: 0.01,
             ignore_box: None,
+            heights: None,
+        };
+        let mut hm = HeightMap::new();
+        hm.fill(&b);
+        let fast = Obstacles {
+            heights: Some(&hm),
+            ..obs
         };
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(8);
         let mut u = move || rng.next_u32() as f32 / u32::MAX as f32;
@@ -301,6 +374,16 @@ mod tests {
                 }
             }
             assert_eq!(obs.capsule_hits(&cap), exact, "{cap:?}");
+            assert_eq!(
+                fast.capsule_hits(&cap),
+                exact,
+                "{cap:?} with the height map"
+            );
+            assert_eq!(
+                fast.capsule_hits(&cap),
+                exact,
+                "{cap:?} with the height map"
+            );
         }
     }
 }

@@ -3,7 +3,7 @@
 //! carried to the placement; if none can, the object is not graspable now.
 
 use crate::belief::Belief;
-use crate::collision::{config_collides, ArmShape, Obstacles};
+use crate::collision::{config_collides, ArmShape, HeightMap, Obstacles};
 use crate::grasp::{candidates, Grasp, GraspParams};
 use crate::kinematics::{ik_accepting, Chain, IkParams, MAX_JOINTS};
 use crate::math::{Pose, Vec3};
@@ -88,7 +88,10 @@ pub fn plan_pick_place<const N: usize, const M: usize>(
     rng: &mut impl rand_core::RngCore,
     ta: &mut Tree<M>,
     tb: &mut Tree<M>,
+    heights: &mut HeightMap,
 ) -> Result<PickPlacePlan, PickPlaceError> {
+    heights.fill(belief);
+    let heights: &HeightMap = heights;
     let obj = objects.get(k);
     let dof = arm.chain.dof();
     let mut reached_any = false;
@@ -115,6 +118,7 @@ pub fn plan_pick_place<const N: usize, const M: usize>(
         ignore: None,
         margin: arm.margin,
         ignore_box: None,
+        heights: Some(heights),
     };
     // Near the object, its own cells and the unseen cells round it where the jaws close (one
     // cell beyond its box) do not count.
@@ -127,6 +131,7 @@ pub fn plan_pick_place<const N: usize, const M: usize>(
         ignore: Some(k),
         margin: arm.margin,
         ignore_box: Some(grip),
+        heights: Some(heights),
     };
     for (tried, g) in grasps.iter().take(arm.max_candidates).enumerate() {
         let grasp = g.pose;

@@ -93,6 +93,7 @@ fn a_box_is_picked_and_placed_along_a_collision_free_path() {
         &mut rng,
         &mut ta,
         &mut tb,
+        &mut gpmp_core::collision::HeightMap::new(),
     )
     .unwrap();
     assert!(plan.close_at < plan.open_at && plan.open_at < plan.waypoints.len());
@@ -106,6 +107,7 @@ fn a_box_is_picked_and_placed_along_a_collision_free_path() {
         ignore: Some(0),
         margin: 0.0,
         ignore_box: Some(grip),
+        heights: None,
     };
     let obj = objects.get(0).clone();
     let tool_from_object = plan.grasp.pose.inverse() * obj.pose;
@@ -154,7 +156,8 @@ fn too_wide_or_out_of_reach_is_refused() {
             &Vec3::x(),
             &mut rng,
             &mut ta,
-            &mut tb
+            &mut tb,
+            &mut gpmp_core::collision::HeightMap::new()
         )
         .unwrap_err(),
         PickPlaceError::NoGrasp
@@ -186,7 +189,8 @@ fn too_wide_or_out_of_reach_is_refused() {
             &Vec3::x(),
             &mut rng,
             &mut ta,
-            &mut tb
+            &mut tb,
+            &mut gpmp_core::collision::HeightMap::new()
         )
         .unwrap_err(),
         PickPlaceError::NotGraspable(0)

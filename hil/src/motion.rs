@@ -30,6 +30,7 @@ pub struct ArmRig {
     pub arm: ArmSetup,
     ta: Box<Tree<TREE>>,
     tb: Box<Tree<TREE>>,
+    heights: Box<gpmp_core::collision::HeightMap>,
     samples: Vec<Q>,
 }
 
@@ -55,6 +56,7 @@ impl ArmRig {
             arm,
             ta: Box::new(Tree::new()),
             tb: Box::new(Tree::new()),
+            heights: Box::new(gpmp_core::collision::HeightMap::new()),
             samples: vec![[0.0; MAX_JOINTS]; 200_000],
         }
     }
@@ -88,6 +90,7 @@ impl ArmRig {
                 rng,
                 &mut self.ta,
                 &mut self.tb,
+                &mut self.heights,
             ) {
                 Ok(p) => {
                     ex.plan_ms = t0.elapsed().as_secs_f64() * 1e3;
