@@ -4,7 +4,6 @@
 //! `cargo bench -p gpmp-core --bench motion`
 
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion};
-use gpmp_core::belief::Belief;
 use gpmp_core::object::{Object, ObjectSet};
 use gpmp_core::pickplace::plan_pick_place;
 use gpmp_core::planner::{select_greedy, PlannerConfig, Scratch, TieBreak};
@@ -38,15 +37,8 @@ fn bench(c: &mut Criterion) {
         for (_, p) in &objs {
             truth.push(Object::single(*p)).unwrap();
         }
-        let mut belief = Box::new(Belief::<CELLS>::unseen(grid).unwrap());
-        let struck = belief.observe(&camera, &truth);
-        let mut known = ObjectSet::new();
-        for (i, o) in truth.iter().enumerate() {
-            if struck & (1 << i) != 0 {
-                let id = known.push(o.clone()).unwrap();
-                belief.stamp(id, o);
-            }
-        }
+        let (belief, known) = gpmp_core::study::first_view::<CELLS>(grid, &camera, &truth).unwrap();
+        let belief = Box::new(belief);
         let (best, _) = select_greedy(
             &belief,
             &known,

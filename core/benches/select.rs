@@ -39,15 +39,8 @@ fn case(index: usize) -> Case {
     for (_, p) in &objects {
         truth.push(Object::single(*p)).unwrap();
     }
-    let mut belief = Box::new(Belief::<CELLS>::unseen(grid).unwrap());
-    let struck = belief.observe(&camera, &truth);
-    let mut known = ObjectSet::new();
-    for (i, o) in truth.iter().enumerate() {
-        if struck & (1 << i) != 0 {
-            let id = known.push(o.clone()).unwrap();
-            belief.stamp(id, o);
-        }
-    }
+    let (belief, known) = gpmp_core::study::first_view::<CELLS>(grid, &camera, &truth).unwrap();
+    let belief = Box::new(belief);
     Case {
         belief,
         known,

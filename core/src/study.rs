@@ -263,3 +263,23 @@ pub fn arm_for(
         max_candidates: 40,
     })
 }
+
+/// The belief after the camera's first look at `truth`, as the simulated world builds it: rays
+/// traced against the true objects, and the objects some ray struck known (in scene order).
+pub fn first_view<const N: usize>(
+    grid: GridSpec,
+    camera: &Camera,
+    truth: &crate::object::ObjectSet,
+) -> Result<(crate::belief::Belief<N>, crate::object::ObjectSet), crate::grid::GridError> {
+    let mut belief = crate::belief::Belief::<N>::unseen(grid)?;
+    let struck = belief.observe(camera, truth);
+    let mut known = crate::object::ObjectSet::new();
+    for (i, o) in truth.iter().enumerate() {
+        if struck & (1 << i) != 0 {
+            if let Ok(id) = known.push(o.clone()) {
+                belief.stamp(id, o);
+            }
+        }
+    }
+    Ok((belief, known))
+}
