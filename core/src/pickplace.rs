@@ -59,7 +59,7 @@ pub struct PickPlacePlan {
     pub grasp: Grasp,
     /// Joint waypoints from home to the retreat, every edge collision-checked.
     pub waypoints: Path,
-    /// Index of the waypoint where the jaws close, and where they open.
+    /// Index of the waypoint where the jaws close.
     pub close_at: usize,
     /// Index of the waypoint where the jaws open.
     pub open_at: usize,

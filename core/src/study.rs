@@ -37,7 +37,8 @@ impl Size {
 
 /// Voxel edge of the study (2 cm).
 pub const VOXEL: f32 = 0.02;
-/// Parameters of 4.2: β = 1, V_max_unknown = 5, e_s = 0.05 m (see [`crate::singulation`]).
+/// The object counts N of 4.2 (its other parameters — β = 1, V_max_unknown = 5, e_s = 0.05 m —
+/// are [`crate::singulation::Singulation`]'s defaults).
 pub const OBJECT_COUNTS: [usize; 3] = [4, 5, 6];
 
 /// The study's objects, YCB-like groceries of one primitive each; a scene of N objects holds

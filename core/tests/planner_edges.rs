@@ -6,7 +6,7 @@ use common::*;
 use gpmp_core::belief::Belief;
 use gpmp_core::camera::{Camera, Intrinsics};
 use gpmp_core::math::{Point3, Vec3};
-use gpmp_core::object::{ObjectSet, MAX_OBJECTS};
+use gpmp_core::object::ObjectSet;
 use gpmp_core::planner::{
     evaluate_actions, select_greedy, select_random, PlanError, PlannerConfig, Scratch, TieBreak,
 };
@@ -165,5 +165,4 @@ fn capacities_are_errors_not_panics() {
         gpmp_core::grid::GridSpec::covering(Point3::origin(), Vec3::new(2.0, 2.0, 1.0), 0.02)
             .unwrap();
     assert!(Belief::<CELLS>::unseen(huge).is_err());
-    assert!(MAX_OBJECTS >= 6);
 }

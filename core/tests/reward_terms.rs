@@ -235,7 +235,6 @@ fn predicted_distance_term_matches_closed_form_for_every_placement() {
 #[test]
 fn free_cells_never_turn_occluded() {
     let (grid, cam) = small_world();
-    let task = Singulation::default();
     let mut scratch: Box<Scratch<CELLS, RAYS>> = Box::new(Scratch::new());
     for seed in 0..6 {
         let mut rng = Rng::new(seed);
@@ -262,6 +261,5 @@ fn free_cells_never_turn_occluded() {
             belief = next;
             objects = after;
         }
-        let _ = task;
     }
 }
