@@ -113,6 +113,47 @@ impl TaskArgs {
     }
 }
 
+/// Which of the study's scenes (4.2): a function of size, object count, index and seed.
+#[derive(clap::Args, Clone, Copy)]
+struct StudySceneArgs {
+    #[arg(long, value_enum, default_value = "large")]
+    size: SizeArg,
+    /// Objects in a study scene (1 to 6).
+    #[arg(long, default_value_t = 6)]
+    objects: usize,
+    /// Seed of the scene (as in the experiment).
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Which of the study's scenes for this size and count.
+    #[arg(long, default_value_t = 0)]
+    index: usize,
+}
+
+impl StudySceneArgs {
+    fn scene(&self) -> Result<Scene> {
+        random_scene(self.size.into(), self.objects, self.index, self.seed)
+    }
+}
+
+/// A study scene, or a scene file instead.
+#[derive(clap::Args, Clone)]
+struct SceneArgs {
+    #[command(flatten)]
+    study: StudySceneArgs,
+    /// Read the scene from a TOML scene file instead.
+    #[arg(long)]
+    scene: Option<PathBuf>,
+}
+
+impl SceneArgs {
+    fn load(&self) -> Result<Scene> {
+        match &self.scene {
+            Some(p) => Scene::from_file(p),
+            None => self.study.scene(),
+        }
+    }
+}
+
 #[derive(Subcommand)]
 enum Cmd {
     /// The full-factorial study of 4.2: 2 sizes × 3 object counts × 5 scenes × reps × 2 methods.
@@ -134,23 +175,11 @@ enum Cmd {
     },
     /// Solve one scene, printing every action and writing a picture per step.
     Singulate {
-        #[arg(long, value_enum, default_value = "large")]
-        size: SizeArg,
-        /// Objects in a study scene (1 to 6).
-        #[arg(long, default_value_t = 6)]
-        objects: usize,
-        /// Seed of the scene (as in the experiment).
-        #[arg(long, default_value_t = 1)]
-        seed: u64,
+        #[command(flatten)]
+        scene: SceneArgs,
         /// Seed of the run's placement errors and random choices (default: --seed).
         #[arg(long)]
         run_seed: Option<u64>,
-        /// Which of the study's scenes for this size and count.
-        #[arg(long, default_value_t = 0)]
-        index: usize,
-        /// Read the scene from a TOML scene file instead.
-        #[arg(long)]
-        scene: Option<PathBuf>,
         /// Output folder for the step pictures.
         #[arg(long)]
         out: Option<PathBuf>,
@@ -181,18 +210,9 @@ enum Cmd {
     /// Render one depth frame of a scene (the simulated camera) into a folder: depth.png,
     /// camera_info.yaml, camera_pose.txt and the true primitives as truth.json.
     Render {
-        #[arg(long, value_enum, default_value = "large")]
-        size: SizeArg,
-        #[arg(long, default_value_t = 6)]
-        objects: usize,
-        /// Seed of the scene and of the noise.
-        #[arg(long, default_value_t = 1)]
-        seed: u64,
-        #[arg(long, default_value_t = 0)]
-        index: usize,
-        /// Read the scene from a TOML scene file instead.
-        #[arg(long)]
-        scene: Option<PathBuf>,
+        /// (`--seed` also seeds the noise.)
+        #[command(flatten)]
+        scene: SceneArgs,
         /// The ideal depth, without the sensor's errors.
         #[arg(long)]
         no_noise: bool,
@@ -201,14 +221,8 @@ enum Cmd {
     },
     /// Write one of the study's scenes as a TOML scene file (a template for your own).
     Scene {
-        #[arg(long, value_enum, default_value = "large")]
-        size: SizeArg,
-        #[arg(long, default_value_t = 6)]
-        objects: usize,
-        #[arg(long, default_value_t = 1)]
-        seed: u64,
-        #[arg(long, default_value_t = 0)]
-        index: usize,
+        #[command(flatten)]
+        study: StudySceneArgs,
         /// Where to write it (stdout if absent).
         #[arg(long)]
         out: Option<PathBuf>,
@@ -271,22 +285,21 @@ fn run(cli: Cli) -> Result<()> {
             Ok(())
         }
         Cmd::Singulate {
-            size,
-            objects,
-            seed,
-            run_seed,
-            index,
             scene,
+            run_seed,
             out,
             method,
             task,
         } => {
-            let sc = match &scene {
-                Some(p) => Scene::from_file(p)?,
-                None => random_scene(size.into(), objects, index, seed)?,
-            };
+            let sc = scene.load()?;
             check_coverage(&sc)?;
-            singulate(&sc, method, run_seed.unwrap_or(seed), out, &task.episode()?)
+            singulate(
+                &sc,
+                method,
+                run_seed.unwrap_or(scene.study.seed),
+                out,
+                &task.episode()?,
+            )
         }
         Cmd::PerceptionReport {
             draws,
@@ -340,18 +353,12 @@ fn run(cli: Cli) -> Result<()> {
             Ok(())
         }
         Cmd::Render {
-            size,
-            objects,
-            seed,
-            index,
             scene,
             no_noise,
             out,
         } => {
-            let sc = match &scene {
-                Some(p) => Scene::from_file(p)?,
-                None => random_scene(size.into(), objects, index, seed)?,
-            };
+            let sc = scene.load()?;
+            let seed = scene.study.seed;
             std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
             let cam = gpmp_hil::render::full_camera(&sc);
             let truth = sc.object_set();
@@ -397,14 +404,14 @@ fn run(cli: Cli) -> Result<()> {
             );
             Ok(())
         }
-        Cmd::Scene {
-            size,
-            objects,
-            seed,
-            index,
-            out,
-        } => {
-            let sc = random_scene(size.into(), objects, index, seed)?;
+        Cmd::Scene { study, out } => {
+            let sc = study.scene()?;
+            let StudySceneArgs {
+                size,
+                objects,
+                seed,
+                index,
+            } = study;
             let text = format!("# gpmp scene file: study scene {index} of the {} task space with {objects} objects (seed {seed})\n{}", Size::from(size).name(), sc.to_toml());
             match out {
                 Some(p) => {
