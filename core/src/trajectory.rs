@@ -115,39 +115,3 @@ pub fn parameterise(
     }
     Ok((n, total_time))
 }
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-    use crate::kinematics::MAX_JOINTS;
-
-    fn limits() -> TimingLimits {
-        let mut v = [0.0; MAX_JOINTS];
-        let mut a = [0.0; MAX_JOINTS];
-        for i in 0..MAX_JOINTS {
-            v[i] = 1.0 + i as f32 * 0.5;
-            a[i] = 2.0 + i as f32;
-        }
-        TimingLimits {
-            velocity: v,
-            acceleration: a,
-            dt: 0.004,
-        }
-    }
-
-    #[test]
-    fn bad_limits_and_small_buffers_are_errors() {
-        let mut l = limits();
-        l.velocity[0] = 0.0;
-        let path = [[0.0; MAX_JOINTS], [1.0; MAX_JOINTS]];
-        let mut out = [[0.0; MAX_JOINTS]; 10];
-        assert_eq!(
-            parameterise(&path, 6, &l, &mut out),
-            Err(TimingError::BadLimits)
-        );
-        assert_eq!(
-            parameterise(&path, 6, &limits(), &mut out),
-            Err(TimingError::Capacity)
-        );
-    }
-}

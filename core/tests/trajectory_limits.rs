@@ -1,8 +1,9 @@
-//! Property: time-parameterised paths respect every joint's speed and acceleration limits.
+//! Time-parameterised paths respect every joint's speed and acceleration limits; bad limits
+//! and small buffers are errors.
 
 use gpmp_core::kinematics::MAX_JOINTS;
 use gpmp_core::rrt::Q;
-use gpmp_core::trajectory::{parameterise, TimingLimits};
+use gpmp_core::trajectory::{parameterise, TimingError, TimingLimits};
 use proptest::prelude::*;
 
 fn limits() -> TimingLimits {
@@ -41,4 +42,20 @@ proptest! {
             }
         }
     }
+}
+
+#[test]
+fn bad_limits_and_small_buffers_are_errors() {
+    let mut l = limits();
+    l.velocity[0] = 0.0;
+    let path = [[0.0; MAX_JOINTS], [1.0; MAX_JOINTS]];
+    let mut out = [[0.0; MAX_JOINTS]; 10];
+    assert_eq!(
+        parameterise(&path, 6, &l, &mut out),
+        Err(TimingError::BadLimits)
+    );
+    assert_eq!(
+        parameterise(&path, 6, &limits(), &mut out),
+        Err(TimingError::Capacity)
+    );
 }
