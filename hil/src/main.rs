@@ -412,7 +412,7 @@ fn run(cli: Cli) -> Result<()> {
                 seed,
                 index,
             } = study;
-            let text = format!("# gpmp scene file: study scene {index} of the {} task space with {objects} objects (seed {seed})\n{}", Size::from(size).name(), sc.to_toml());
+            let text = format!("# gpmp scene file: study scene {index} of the {} task space with {objects} objects (seed {seed})\n{}", Size::from(size).name(), sc.to_toml()?);
             match out {
                 Some(p) => {
                     std::fs::write(&p, text).with_context(|| format!("writing {}", p.display()))?

@@ -60,7 +60,7 @@ impl Scene {
     }
 
     /// The scene as TOML in the scene-file format.
-    pub fn to_toml(&self) -> String {
+    pub fn to_toml(&self) -> Result<String> {
         let o = self.grid.origin();
         let [nx, ny, nz] = self.grid.dims();
         let v = self.grid.voxel();
@@ -110,7 +110,7 @@ impl Scene {
                 })
                 .collect(),
         };
-        toml::to_string(&file).unwrap_or_default()
+        toml::to_string(&file).context("writing the scene as TOML")
     }
 }
 

@@ -44,7 +44,7 @@ fn a_good_file_loads() {
 fn study_scenes_round_trip_through_the_file_format() {
     for (size, n) in [(Size::Large, 6), (Size::Small, 4)] {
         let s = random_scene(size, n, 2, 7).unwrap();
-        let back = Scene::from_toml(&s.to_toml()).unwrap();
+        let back = Scene::from_toml(&s.to_toml().unwrap()).unwrap();
         assert_eq!(back.grid, s.grid);
         for (a, b) in s.objects.iter().zip(&back.objects) {
             assert_eq!(a.name, b.name);
