@@ -5,9 +5,8 @@
 
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion};
 use gpmp_core::object::{Object, ObjectSet};
-use gpmp_core::pickplace::plan_pick_place;
+use gpmp_core::pickplace::{plan_pick_place, PlanScratch};
 use gpmp_core::planner::{select_greedy, PlannerConfig, Scratch, TieBreak};
-use gpmp_core::rrt::Tree;
 use gpmp_core::singulation::Singulation;
 use gpmp_core::study::{arm_for, camera_for, grid_for, random_objects, scene_seed, Size};
 use rand_chacha::rand_core::SeedableRng;
@@ -22,8 +21,7 @@ fn bench(c: &mut Criterion) {
     let camera = camera_for(&grid);
     let arm = arm_for(&grid, &mut ChaCha8Rng::seed_from_u64(1)).expect("home reachable");
     let mut scratch: Box<Scratch<CELLS, RAYS>> = Box::new(Scratch::new());
-    let (mut ta, mut tb) = (Box::new(Tree::<4096>::new()), Box::new(Tree::<4096>::new()));
-    let mut hm = Box::new(gpmp_core::collision::HeightMap::new());
+    let mut plan: Box<PlanScratch<CELLS, 4096>> = Box::new(PlanScratch::new());
     let mut g = c.benchmark_group("pick_place_large6");
     g.sample_size(20);
     for index in 0..5 {
@@ -58,9 +56,7 @@ fn bench(c: &mut Criterion) {
             a.object,
             &a.translation,
             &mut ChaCha8Rng::seed_from_u64(2),
-            &mut ta,
-            &mut tb,
-            &mut hm,
+            &mut plan,
         );
         eprintln!(
             "scene {index}: object {} → {:?}",
@@ -78,9 +74,7 @@ fn bench(c: &mut Criterion) {
                         a.object,
                         &a.translation,
                         &mut rng,
-                        &mut ta,
-                        &mut tb,
-                        &mut hm,
+                        &mut plan,
                     )
                     .is_ok(),
                 )

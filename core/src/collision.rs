@@ -1,14 +1,19 @@
 //! The arm against the belief (3.5): links as capsules between successive joint frames, the
 //! carried object with them, and every occupied *or occluded* cell an obstacle, kept at a
 //! margin. A cell is tested exactly (GJK against its box) only when its centre's distance to
-//! the capsule does not already decide it.
+//! the capsule does not already decide it; before any cell is looked at, a [`DistanceField`]
+//! of the same obstacles, when given, clears a shape that is plainly far from all of them and
+//! says how far it is — which bounds how far the arm may move before the next check
+//! ([`ArmValidity`]).
 
 use crate::belief::{label_object, Belief, FREE};
+use crate::clearance::DistanceField;
 use crate::distance::{gjk_distance, Support};
-use crate::kinematics::{Chain, MAX_JOINTS};
+use crate::kinematics::{Chain, JointKind, MAX_JOINTS};
 use crate::math::{Aabb, Point3, Pose, Vec3};
 use crate::object::{Object, ObjectId};
 use crate::primitive::{Primitive, Shape};
+use crate::rrt::{Validity, Q};
 
 /// A segment swept by a ball.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -163,9 +168,28 @@ pub struct Obstacles<'a, const N: usize> {
     pub ignore_box: Option<Aabb>,
     /// The belief's [`HeightMap`], if filled: looks skip the layers above every blocked cell.
     pub heights: Option<&'a HeightMap>,
+    /// The distance field of exactly these obstacles ([`Obstacles::fill_field`]), if any.
+    pub field: Option<&'a DistanceField<N>>,
 }
 
 impl<const N: usize> Obstacles<'_, N> {
+    /// Whether cell `idx` is an obstacle here.
+    pub fn blocked_cell(&self, idx: usize) -> bool {
+        let label = self.belief.label(idx);
+        if label == FREE {
+            return false;
+        }
+        let g = self.belief.grid();
+        let [i, j, k] = g.coords(idx);
+        self.blocked(label, &g.center(i, j, k))
+    }
+
+    /// Fills `field` with the distances to these obstacles (the field given in `self`, if
+    /// any, is not used).
+    pub fn fill_field(&self, field: &mut DistanceField<N>) {
+        field.fill(self.belief.grid(), |idx| self.blocked_cell(idx));
+    }
+
     fn blocked(&self, label: u8, centre: &Point3) -> bool {
         label != FREE
             && (label_object(label).is_none() || label_object(label) != self.ignore)
@@ -239,6 +263,31 @@ impl<const N: usize> Obstacles<'_, N> {
         })
     }
 
+    /// `None` if the capsule comes within the margin of a blocked cell; otherwise a lower
+    /// bound (≥ the margin) of its distance to every one. The distance field decides where it
+    /// can; the exact test ([`Obstacles::capsule_hits`]) does the rest.
+    pub fn capsule_gap(&self, cap: &Capsule) -> Option<f32> {
+        if let Some(f) = self.field {
+            let lb = capsule_bound(f, cap, self.belief.grid().voxel() * 0.5);
+            if lb > self.margin {
+                return Some(lb);
+            }
+        }
+        (!self.capsule_hits(cap)).then_some(self.margin)
+    }
+
+    /// [`Obstacles::capsule_gap`] for a primitive, bounded by its bounding ball.
+    pub fn primitive_gap(&self, p: &Primitive) -> Option<f32> {
+        if let Some(f) = self.field {
+            let (c, r) = p.bounding_ball();
+            let lb = f.lower_bound(&c) - r;
+            if lb > self.margin {
+                return Some(lb);
+            }
+        }
+        (!self.primitive_hits(p)).then_some(self.margin)
+    }
+
     /// Whether a primitive comes within the margin of a blocked cell.
     pub fn primitive_hits(&self, p: &Primitive) -> bool {
         let mut bb = p.aabb();
@@ -257,6 +306,34 @@ impl<const N: usize> Obstacles<'_, N> {
     }
 }
 
+/// A lower bound of the distance from a capsule's surface to the field's obstacles: its axis
+/// walked from one end to the other in steps of `spacing`, or of a quarter of the bound where
+/// that is longer (far from everything a coarse walk will do). A point between two samples lies
+/// within half the step of one of them, so it is at least the smaller of their bounds less that.
+fn capsule_bound<const N: usize>(f: &DistanceField<N>, cap: &Capsule, spacing: f32) -> f32 {
+    let ab = cap.b - cap.a;
+    let len = ab.norm();
+    let spacing = spacing.max(1e-4);
+    let mut lb = f.lower_bound(&cap.a);
+    if len <= 0.0 {
+        return lb - cap.radius;
+    }
+    let dir = ab / len;
+    let (mut s, mut here) = (0.0f32, lb);
+    // At most len / spacing + 1 steps.
+    for _ in 0..4096 {
+        if s >= len {
+            break;
+        }
+        let step = spacing.max(0.25 * here).min(len - s);
+        s += step;
+        let next = f.lower_bound(&(cap.a + dir * s));
+        lb = lb.min(here.min(next) - 0.5 * step);
+        here = next;
+    }
+    lb - cap.radius
+}
+
 /// The arm's capsules at `q`.
 pub fn capsules(
     chain: &Chain,
@@ -266,6 +343,16 @@ pub fn capsules(
 ) -> usize {
     let mut frames = [Pose::identity(); MAX_JOINTS + 1];
     chain.frames(q, &mut frames);
+    capsules_from_frames(chain, shape, &frames, out)
+}
+
+/// The arm's capsules given its joint frames ([`Chain::frames`]).
+fn capsules_from_frames(
+    chain: &Chain,
+    shape: &ArmShape,
+    frames: &[Pose; MAX_JOINTS + 1],
+    out: &mut [Capsule; MAX_JOINTS + 1],
+) -> usize {
     let n = chain.dof();
     let mut prev = Point3::from(chain.base.translation.vector);
     for i in 0..=n {
@@ -294,19 +381,37 @@ pub fn config_collides<const N: usize>(
     table_z: f32,
     carried: Option<(&Object, &Pose)>,
 ) -> bool {
+    config_gap(chain, shape, q, obstacles, table_z, carried).is_none()
+}
+
+/// [`config_collides`] with a distance: `None` where it collides, otherwise a lower bound
+/// (≥ the margin) of the distance from the arm and the carried object to every obstacle and
+/// from the arm's lower capsules to the table.
+pub fn config_gap<const N: usize>(
+    chain: &Chain,
+    shape: &ArmShape,
+    q: &[f32],
+    obstacles: &Obstacles<'_, N>,
+    table_z: f32,
+    carried: Option<(&Object, &Pose)>,
+) -> Option<f32> {
     let mut caps = [Capsule {
         a: Point3::origin(),
         b: Point3::origin(),
         radius: 0.0,
     }; MAX_JOINTS + 1];
     let n = capsules(chain, shape, q, &mut caps);
-    for (i, c) in caps[..n].iter().enumerate() {
-        if i >= shape.above_table_from && c.a.z.min(c.b.z) - c.radius < table_z + obstacles.margin {
-            return true;
+    let mut gap = f32::INFINITY;
+    // The table first: it is the cheapest test and the most often failed.
+    for c in caps[..n].iter().skip(shape.above_table_from) {
+        let above = c.a.z.min(c.b.z) - c.radius - table_z;
+        if above < obstacles.margin {
+            return None;
         }
-        if obstacles.capsule_hits(c) {
-            return true;
-        }
+        gap = gap.min(above);
+    }
+    for c in &caps[..n] {
+        gap = gap.min(obstacles.capsule_gap(c)?);
     }
     if let Some((obj, tool_from_object)) = carried {
         let world = chain.fk(q) * tool_from_object;
@@ -314,12 +419,170 @@ pub fn config_collides<const N: usize>(
         moved.pose = world;
         for p in moved.primitives() {
             // It may rest on the table (it is put down there), not sink into it.
-            if p.aabb().min.z < table_z - 0.002 || obstacles.primitive_hits(&p) {
-                return true;
+            if p.aabb().min.z < table_z - 0.002 {
+                return None;
             }
+            gap = gap.min(obstacles.primitive_gap(&p)?);
         }
     }
-    false
+    Some(gap)
+}
+
+/// For each joint, how far from its axis (or, for a prismatic joint, per metre of its travel)
+/// a point of the arm past it can be, whatever the configuration: the chain's length from the
+/// joint to the tool plus `extra` (the largest capsule radius, or the carried object's reach
+/// from the tool frame). The lengths between successive joint origins do not change with the
+/// configuration. A coarse bound, for re-checking paths.
+pub fn levers(chain: &Chain, extra: f32) -> [f32; MAX_JOINTS] {
+    let n = chain.dof();
+    let mut frames = [Pose::identity(); MAX_JOINTS + 1];
+    chain.frames(&[0.0; MAX_JOINTS][..n], &mut frames);
+    let mut out = [0.0; MAX_JOINTS];
+    let mut beyond = extra;
+    for i in (0..n).rev() {
+        beyond += (frames[i + 1].translation.vector - frames[i].translation.vector).norm();
+        out[i] = match chain.joints()[i].kind {
+            JointKind::Revolute => beyond,
+            JointKind::Prismatic => 1.0,
+        };
+    }
+    out
+}
+
+/// How far along `delta` (as a fraction of it) a rigid body may move from `q`, where
+/// `frames` are the joint frames at `q`, before any of its points can have travelled `room`:
+/// the body is moved by joints `0..moved` and lies within `reach(axis point, axis)` + its own
+/// radius of each of their axes (`far(j)`).
+///
+/// Every point moves at most `Σ_j |δ_j| · dist(p, axis_j) + Σ_prismatic |δ_j|` per unit of the
+/// move; the distances to the axes grow at most at that same rate, so with `M₀` the largest of
+/// them now, `ω = Σ_revolute |δ_j|` and `P = Σ_prismatic |δ_j|`, a point travels no more than
+/// `(M₀ + P/ω)(e^{ωτ} − 1)` by fraction `τ` (Grönwall), solved here for `room`.
+fn fraction_for(
+    chain: &Chain,
+    frames: &[Pose; MAX_JOINTS + 1],
+    moved: usize,
+    delta: &Q,
+    room: f32,
+    far: impl Fn(&Point3, &Vec3) -> f32,
+) -> f32 {
+    let (mut m0, mut omega, mut pris) = (0.0f32, 0.0f32, 0.0f32);
+    for (j, joint) in chain.joints().iter().enumerate().take(moved) {
+        let d = delta[j].abs();
+        match joint.kind {
+            JointKind::Revolute => {
+                if d > 0.0 {
+                    omega += d;
+                    let o = Point3::from(frames[j].translation.vector);
+                    m0 = m0.max(far(&o, &(frames[j].rotation * joint.axis)));
+                }
+            }
+            JointKind::Prismatic => pris += d,
+        }
+    }
+    if omega <= 1e-9 {
+        return if pris > 0.0 {
+            room / pris
+        } else {
+            f32::INFINITY
+        };
+    }
+    let scale = m0 + pris / omega;
+    if scale <= 0.0 {
+        return f32::INFINITY;
+    }
+    libm::log1pf(room / scale) / omega
+}
+
+/// Distance from `p` to the line through `o` along unit `u`.
+fn to_axis(p: &Point3, o: &Point3, u: &Vec3) -> f32 {
+    let v = p - o;
+    (v - u * v.dot(u)).norm()
+}
+
+/// The arm against a set of obstacles as the motion planner asks it ([`Validity`]): each
+/// capsule (and the carried object) gets its own gap to the obstacles and, for its lower
+/// capsules, to the table; a move may go on until a body could have used up its gap less half
+/// the margin. Every checked state keeps the whole margin from every obstacle, every state
+/// between them half of it, so no contact can slip between two checks.
+pub struct ArmValidity<'a, const N: usize> {
+    chain: &'a Chain,
+    shape: &'a ArmShape,
+    obstacles: Obstacles<'a, N>,
+    table_z: f32,
+    carried: Option<(&'a Object, &'a Pose)>,
+}
+
+impl<'a, const N: usize> ArmValidity<'a, N> {
+    /// The checker for `chain` with `shape`, carrying `carried` if any.
+    pub fn new(
+        chain: &'a Chain,
+        shape: &'a ArmShape,
+        obstacles: Obstacles<'a, N>,
+        table_z: f32,
+        carried: Option<(&'a Object, &'a Pose)>,
+    ) -> Self {
+        Self {
+            chain,
+            shape,
+            obstacles,
+            table_z,
+            carried,
+        }
+    }
+}
+
+impl<const N: usize> Validity for ArmValidity<'_, N> {
+    fn free_fraction(&mut self, q: &Q, delta: &Q) -> Option<f32> {
+        let chain = self.chain;
+        let n = chain.dof();
+        if !chain.within_limits(&q[..n]) {
+            return None;
+        }
+        let mut frames = [Pose::identity(); MAX_JOINTS + 1];
+        chain.frames(&q[..n], &mut frames);
+        let mut caps = [Capsule {
+            a: Point3::origin(),
+            b: Point3::origin(),
+            radius: 0.0,
+        }; MAX_JOINTS + 1];
+        capsules_from_frames(chain, self.shape, &frames, &mut caps);
+        let margin = self.obstacles.margin;
+        // A zero margin still moves: a tenth of a millimetre of room at least.
+        let keep = |gap: f32| (gap - 0.5 * margin).max(1e-4);
+        let mut tau = f32::INFINITY;
+        // The table first: it is the cheapest test and the most often failed.
+        for c in caps[..=n].iter().skip(self.shape.above_table_from) {
+            if c.a.z.min(c.b.z) - c.radius - self.table_z < margin {
+                return None;
+            }
+        }
+        for (i, c) in caps[..=n].iter().enumerate() {
+            let mut gap = self.obstacles.capsule_gap(c)?;
+            if i >= self.shape.above_table_from {
+                gap = gap.min(c.a.z.min(c.b.z) - c.radius - self.table_z);
+            }
+            // Capsule i runs from joint frame i − 1 to i: joints 0..i move it.
+            let far =
+                |o: &Point3, u: &Vec3| to_axis(&c.a, o, u).max(to_axis(&c.b, o, u)) + c.radius;
+            tau = tau.min(fraction_for(chain, &frames, i, delta, keep(gap), far));
+        }
+        if let Some((obj, tool_from_object)) = self.carried {
+            let mut moved = obj.clone();
+            moved.pose = frames[n] * tool_from_object;
+            for p in moved.primitives() {
+                // It may rest on the table (it is put down there), not sink into it.
+                if p.aabb().min.z < self.table_z - 0.002 {
+                    return None;
+                }
+                let gap = self.obstacles.primitive_gap(&p)?;
+                let (bc, br) = p.bounding_ball();
+                let far = |o: &Point3, u: &Vec3| to_axis(&bc, o, u) + br;
+                tau = tau.min(fraction_for(chain, &frames, n, delta, keep(gap), far));
+            }
+        }
+        Some(tau)
+    }
 }
 
 #[cfg(test)]
@@ -345,6 +608,7 @@ mod tests {
             margin: 0.01,
             ignore_box: None,
             heights: None,
+            field: None,
         };
         let mut hm = HeightMap::new();
         hm.fill(&b);
@@ -352,6 +616,13 @@ mod tests {
             heights: Some(&hm),
             ..obs
         };
+        let mut field = DistanceField::<2048>::new();
+        obs.fill_field(&mut field);
+        let fielded = Obstacles {
+            field: Some(&field),
+            ..fast
+        };
+        let mut decided_by_field = 0;
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(8);
         let mut u = move || rng.next_u32() as f32 / u32::MAX as f32;
         for _ in 0..300 {
@@ -379,11 +650,24 @@ mod tests {
                 exact,
                 "{cap:?} with the height map"
             );
-            assert_eq!(
-                fast.capsule_hits(&cap),
-                exact,
-                "{cap:?} with the height map"
-            );
+            let gap = fielded.capsule_gap(&cap);
+            assert_eq!(gap.is_none(), exact, "{cap:?} with the distance field");
+            if let Some(g) = gap {
+                decided_by_field += usize::from(g > 0.01);
+                // The gap is a lower bound of the true distance to every blocked cell.
+                for idx in 0..grid.cells() {
+                    if b.label(idx) != FREE {
+                        let [i, j, k] = grid.coords(idx);
+                        let c = grid.center(i, j, k);
+                        let cell = Primitive::new(
+                            Shape::Box { size: [0.02; 3] },
+                            Pose::translation(c.x, c.y, c.z),
+                        );
+                        assert!(gjk_distance(&cap, &cell) >= g - 1e-4, "{cap:?}: {g}");
+                    }
+                }
+            }
         }
+        assert!(decided_by_field > 50, "{decided_by_field}");
     }
 }

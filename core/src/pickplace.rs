@@ -3,12 +3,13 @@
 //! carried to the placement; if none can, the object is not graspable now.
 
 use crate::belief::Belief;
-use crate::collision::{config_collides, ArmShape, HeightMap, Obstacles};
+use crate::clearance::DistanceField;
+use crate::collision::{ArmShape, ArmValidity, HeightMap, Obstacles};
 use crate::grasp::{candidates, Grasp, GraspParams};
 use crate::kinematics::{ik_accepting, Chain, IkParams, MAX_JOINTS};
 use crate::math::{Pose, Vec3};
 use crate::object::{ObjectId, ObjectSet};
-use crate::rrt::{motion_valid, rrt_connect, MotionError, Path, RrtParams, Tree, Q};
+use crate::rrt::{motion_valid, rrt_connect, MotionError, Path, RrtParams, Tree, Validity, Q};
 
 /// The arm and how it moves.
 #[derive(Clone, Debug)]
@@ -43,8 +44,8 @@ pub enum PickPlaceError {
     /// The jaws cannot span any candidate.
     NoGrasp,
     /// No candidate can be reached without collision: not graspable at this step. The stage
-    /// the most successful candidate got to (0 pre-grasp pose, 1 grasp pose, 2 approach,
-    /// 3 path from home, 4 lift).
+    /// at which the most successful candidate failed (0 pre-grasp pose, 1 grasp pose,
+    /// 2 approach, 3 lift, 4 path from home).
     NotGraspable(u8),
     /// Grasps can be reached but none carried to the placement.
     NoPlacement,
@@ -67,6 +68,65 @@ pub struct PickPlacePlan {
     pub tried: usize,
 }
 
+/// The working memory of planning pick-and-places on a belief of at most `N` cells with search
+/// trees of `M` nodes: the trees, the belief's height map, and the distance fields of the
+/// obstacles away from the object and near it.
+pub struct PlanScratch<const N: usize, const M: usize> {
+    ta: Tree<M>,
+    tb: Tree<M>,
+    heights: HeightMap,
+    world: DistanceField<N>,
+    near: DistanceField<N>,
+}
+
+impl<const N: usize, const M: usize> PlanScratch<N, M> {
+    /// Empty scratch.
+    pub fn new() -> Self {
+        Self {
+            ta: Tree::new(),
+            tb: Tree::new(),
+            heights: HeightMap::new(),
+            world: DistanceField::new(),
+            near: DistanceField::new(),
+        }
+    }
+}
+
+impl<const N: usize, const M: usize> Default for PlanScratch<N, M> {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+/// The obstacles of planning object `k`'s pick-and-place: `world` — every blocked cell — and
+/// `near` — without the object's own cells and the unseen cells round it where the jaws close
+/// (one cell beyond its box).
+pub fn obstacles_for<'a, const N: usize>(
+    belief: &'a Belief<N>,
+    objects: &ObjectSet,
+    k: ObjectId,
+    margin: f32,
+) -> (Obstacles<'a, N>, Obstacles<'a, N>) {
+    let mut grip = objects.get(k).aabb();
+    let g = belief.grid().voxel();
+    grip.min -= Vec3::repeat(g);
+    grip.max += Vec3::repeat(g);
+    let world = Obstacles {
+        belief,
+        ignore: None,
+        margin,
+        ignore_box: None,
+        heights: None,
+        field: None,
+    };
+    let near = Obstacles {
+        ignore: Some(k),
+        ignore_box: Some(grip),
+        ..world
+    };
+    (world, near)
+}
+
 fn up_by(p: &Pose, h: f32) -> Pose {
     let mut q = *p;
     q.translation.vector += Vec3::new(0.0, 0.0, h);
@@ -78,7 +138,6 @@ fn back_by(p: &Pose, d: f32) -> Pose {
 }
 
 /// Plans moving object `k` by `translation`.
-#[allow(clippy::too_many_arguments)]
 pub fn plan_pick_place<const N: usize, const M: usize>(
     arm: &ArmSetup,
     belief: &Belief<N>,
@@ -86,18 +145,11 @@ pub fn plan_pick_place<const N: usize, const M: usize>(
     k: ObjectId,
     translation: &Vec3,
     rng: &mut impl rand_core::RngCore,
-    ta: &mut Tree<M>,
-    tb: &mut Tree<M>,
-    heights: &mut HeightMap,
+    scratch: &mut PlanScratch<N, M>,
 ) -> Result<PickPlacePlan, PickPlaceError> {
-    heights.fill(belief);
-    let heights: &HeightMap = heights;
     let obj = objects.get(k);
-    let dof = arm.chain.dof();
-    let mut reached_any = false;
-    let mut furthest = 0u8;
     let prim = obj.primitive(0);
-    let mut grasps = candidates(&prim, &arm.grasp);
+    let grasps = candidates(&prim, &arm.grasp);
     if grasps.is_empty() {
         return Err(PickPlaceError::NoGrasp);
     }
@@ -112,28 +164,41 @@ pub fn plan_pick_place<const N: usize, const M: usize>(
     {
         let _ = ordered.push(*g);
     }
-    grasps = ordered;
-    let world = Obstacles {
-        belief,
-        ignore: None,
-        margin: arm.margin,
-        ignore_box: None,
-        heights: Some(heights),
+    let PlanScratch {
+        ta,
+        tb,
+        heights,
+        world: world_field,
+        near: near_field,
+    } = scratch;
+    heights.fill(belief);
+    let (mut world, mut near) = obstacles_for(belief, objects, k, arm.margin);
+    world.fill_field(world_field);
+    near.fill_field(near_field);
+    world.heights = Some(heights);
+    world.field = Some(world_field);
+    near.heights = Some(heights);
+    near.field = Some(near_field);
+    let dof = arm.chain.dof();
+    // Whether some candidate can be grasped and lifted along a path from home (3.5's
+    // "graspable"), and the pre-grasp configurations of those that could be lifted but not put
+    // down, whose path from home is looked for only if no candidate succeeds.
+    let mut reached_any = false;
+    let mut lifted = heapless::Vec::<Q, 8>::new();
+    let mut furthest = 0u8;
+    let as_q = |sol: &[f32]| -> Q {
+        let mut q = [0.0; MAX_JOINTS];
+        q[..dof].copy_from_slice(sol);
+        q
     };
-    // Near the object, its own cells and the unseen cells round it where the jaws close (one
-    // cell beyond its box) do not count.
-    let mut grip = obj.aabb();
-    let g = belief.grid().voxel();
-    grip.min -= Vec3::repeat(g);
-    grip.max += Vec3::repeat(g);
-    let near = Obstacles {
-        belief,
-        ignore: Some(k),
-        margin: arm.margin,
-        ignore_box: Some(grip),
-        heights: Some(heights),
+    let solve = |target: &Pose, seed: &Q, rng: &mut _, v: &mut dyn Validity| -> Option<Q> {
+        ik_accepting(&arm.chain, target, &seed[..dof], &arm.ik, rng, |s| {
+            v.valid(&as_q(s))
+        })
+        .ok()
+        .map(|s| as_q(s.as_slice()))
     };
-    for (tried, g) in grasps.iter().take(arm.max_candidates).enumerate() {
+    for (tried, g) in ordered.iter().take(arm.max_candidates).enumerate() {
         let grasp = g.pose;
         let pre = back_by(&grasp, arm.approach);
         let lift = up_by(&grasp, arm.lift);
@@ -142,35 +207,12 @@ pub fn plan_pick_place<const N: usize, const M: usize>(
         let pre_place = up_by(&place, arm.lift);
         let retreat = back_by(&place, arm.approach);
         let tool_from_object = grasp.inverse() * obj.pose;
-        let carried = Some((obj, &tool_from_object));
-        let mut free =
-            |q: &Q| !config_collides(&arm.chain, &arm.shape, &q[..dof], &world, arm.table_z, None);
-        let mut close =
-            |q: &Q| !config_collides(&arm.chain, &arm.shape, &q[..dof], &near, arm.table_z, None);
-        let mut carrying = |q: &Q| {
-            !config_collides(
-                &arm.chain,
-                &arm.shape,
-                &q[..dof],
-                &near,
-                arm.table_z,
-                carried,
-            )
-        };
-        let as_q = |sol: &[f32]| -> Q {
-            let mut q = [0.0; MAX_JOINTS];
-            q[..dof].copy_from_slice(sol);
-            q
-        };
-        let solve =
-            |target: &Pose, seed: &Q, rng: &mut _, ok: &mut dyn FnMut(&Q) -> bool| -> Option<Q> {
-                ik_accepting(&arm.chain, target, &seed[..dof], &arm.ik, rng, |s| {
-                    ok(&as_q(s))
-                })
-                .ok()
-                .map(|s| as_q(s.as_slice()))
-            };
-        // Reach the object.
+        let (chain, shape, table) = (&arm.chain, &arm.shape, arm.table_z);
+        let mut free = ArmValidity::new(chain, shape, world, table, None);
+        let mut close = ArmValidity::new(chain, shape, near, table, None);
+        let held = Some((obj, &tool_from_object));
+        let mut carrying = ArmValidity::new(chain, shape, near, table, held);
+        // The poses and straight moves first (cheap), the two searched paths last.
         let Some(q_pre) = solve(&pre, &arm.home, rng, &mut free) else {
             continue;
         };
@@ -179,10 +221,34 @@ pub fn plan_pick_place<const N: usize, const M: usize>(
             continue;
         };
         furthest = furthest.max(2);
-        if !motion_valid(&q_pre, &q_grasp, dof, arm.rrt.check, &mut close) {
+        if !motion_valid(&q_pre, &q_grasp, &mut close) {
             continue;
         }
         furthest = furthest.max(3);
+        let Some(q_lift) = solve(&lift, &q_grasp, rng, &mut carrying) else {
+            continue;
+        };
+        if !motion_valid(&q_grasp, &q_lift, &mut carrying) {
+            continue;
+        }
+        furthest = furthest.max(4);
+        // Put it down and let go.
+        let mut put_down = || {
+            let q_pp = solve(&pre_place, &q_lift, rng, &mut carrying)?;
+            let q_place = solve(&place, &q_pp, rng, &mut carrying)?;
+            if !motion_valid(&q_pp, &q_place, &mut carrying) {
+                return None;
+            }
+            let q_ret = solve(&retreat, &q_place, rng, &mut close)?;
+            motion_valid(&q_place, &q_ret, &mut close).then_some((q_pp, q_place, q_ret))
+        };
+        let Some((q_pp, q_place, q_ret)) = put_down() else {
+            // Graspable, if the arm can get there: asked only if nothing else succeeds.
+            if !reached_any {
+                let _ = lifted.push(q_pre);
+            }
+            continue;
+        };
         let to_pre = match rrt_connect(
             &arm.chain, &arm.home, &q_pre, &mut free, &arm.rrt, rng, ta, tb,
         ) {
@@ -190,24 +256,7 @@ pub fn plan_pick_place<const N: usize, const M: usize>(
             Err(MotionError::Capacity) => return Err(PickPlaceError::Capacity),
             Err(_) => continue,
         };
-        furthest = furthest.max(4);
-        let Some(q_lift) = solve(&lift, &q_grasp, rng, &mut carrying) else {
-            continue;
-        };
-        if !motion_valid(&q_grasp, &q_lift, dof, arm.rrt.check, &mut carrying) {
-            continue;
-        }
         reached_any = true;
-        // Carry it over and put it down.
-        let Some(q_pp) = solve(&pre_place, &q_lift, rng, &mut carrying) else {
-            continue;
-        };
-        let Some(q_place) = solve(&place, &q_pp, rng, &mut carrying) else {
-            continue;
-        };
-        if !motion_valid(&q_pp, &q_place, dof, arm.rrt.check, &mut carrying) {
-            continue;
-        }
         let transport = match rrt_connect(
             &arm.chain,
             &q_lift,
@@ -222,12 +271,6 @@ pub fn plan_pick_place<const N: usize, const M: usize>(
             Err(MotionError::Capacity) => return Err(PickPlaceError::Capacity),
             Err(_) => continue,
         };
-        let Some(q_ret) = solve(&retreat, &q_place, rng, &mut close) else {
-            continue;
-        };
-        if !motion_valid(&q_place, &q_ret, dof, arm.rrt.check, &mut close) {
-            continue;
-        }
         let mut waypoints = Path::new();
         let cap = |_| PickPlaceError::Capacity;
         for q in &to_pre {
@@ -249,6 +292,21 @@ pub fn plan_pick_place<const N: usize, const M: usize>(
             open_at,
             tried: tried + 1,
         });
+    }
+    if !reached_any {
+        let mut free = ArmValidity::new(&arm.chain, &arm.shape, world, arm.table_z, None);
+        for q_pre in &lifted {
+            match rrt_connect(
+                &arm.chain, &arm.home, q_pre, &mut free, &arm.rrt, rng, ta, tb,
+            ) {
+                Ok(_) => {
+                    reached_any = true;
+                    break;
+                }
+                Err(MotionError::Capacity) => return Err(PickPlaceError::Capacity),
+                Err(_) => {}
+            }
+        }
     }
     Err(if reached_any {
         PickPlaceError::NoPlacement

@@ -1,7 +1,9 @@
 //! RRT-connect (Kuffner & LaValle 2000) in joint space, with fixed-capacity trees and a
-//! caller's generator, and shortcut smoothing. Edges are checked at a joint-space resolution
-//! the caller chooses so that no point of the arm moves farther between two checks than the
-//! clearance it keeps (see [`check_step`]).
+//! caller's generator, and shortcut smoothing. Edges are checked by conservative advancement:
+//! each checked state tells how far the robot may move from it without contact
+//! ([`Validity::clearance`]), the edge bounds how far any point moves along it
+//! ([`Validity::sweep`]), and the next check is placed no farther than that — so no contact can
+//! slip between two checked states, however thin the obstacle.
 
 use crate::kinematics::{Chain, MAX_JOINTS};
 use crate::planner::uniform_below;
@@ -33,8 +35,6 @@ pub struct RrtParams {
     pub max_iterations: u32,
     /// Longest extension (rad, max over joints).
     pub step: f32,
-    /// Longest joint-space move between two collision checks on an edge (rad, max norm).
-    pub check: f32,
     /// Shortcut attempts after a path is found.
     pub shortcuts: u32,
 }
@@ -42,28 +42,48 @@ pub struct RrtParams {
 impl Default for RrtParams {
     fn default() -> Self {
         Self {
-            max_iterations: 2000,
+            max_iterations: 300,
             step: 0.3,
-            check: 0.02,
             shortcuts: 60,
         }
     }
 }
 
-/// The largest joint-space step (max norm) that moves no point of the arm by more than
-/// `clearance`: each joint moves the points beyond it by at most its lever arm (the chain's
-/// length past it) times its turn.
-pub fn check_step(chain: &Chain, clearance: f32) -> f32 {
-    let mut frames = [crate::math::Pose::identity(); MAX_JOINTS + 1];
-    chain.frames(&[0.0; MAX_JOINTS][..chain.dof()], &mut frames);
-    // Sum of the link lengths past the first joint bounds every lever arm.
-    let mut reach = 0.0f32;
-    for i in 0..chain.dof() {
-        reach += (frames[i + 1].translation.vector - frames[i].translation.vector).norm();
+/// What the search asks of the world.
+pub trait Validity {
+    /// `None` if `q` collides; otherwise a fraction `τ > 0` such that the straight move from
+    /// `q` to `q + τ·delta` surely touches nothing (any `τ` when `delta` is zero).
+    fn free_fraction(&mut self, q: &Q, delta: &Q) -> Option<f32>;
+    /// Whether `q` is free.
+    fn valid(&mut self, q: &Q) -> bool {
+        self.free_fraction(q, &[0.0; MAX_JOINTS]).is_some()
     }
-    // All joints turning together: a point moves at most Σ lever × Δq ≤ dof · reach · Δq.
-    clearance / (reach.max(1e-3) * chain.dof().max(1) as f32)
 }
+
+/// A plain state test looked at every `step` (rad, max norm over the first `dof` joints) along
+/// an edge: for tests that cannot say how far from contact a state is.
+pub struct FixedStep<F> {
+    /// The state test.
+    pub valid: F,
+    /// Joint-space spacing of the checks.
+    pub step: f32,
+    /// Joints in use.
+    pub dof: usize,
+}
+
+impl<F: FnMut(&Q) -> bool> Validity for FixedStep<F> {
+    fn free_fraction(&mut self, q: &Q, delta: &Q) -> Option<f32> {
+        let len = (0..self.dof).map(|i| delta[i].abs()).fold(0.0, f32::max);
+        (self.valid)(q).then_some(if len > 0.0 {
+            self.step / len
+        } else {
+            f32::INFINITY
+        })
+    }
+}
+
+/// States looked at on one edge, at most: an edge needing more is refused.
+pub const MAX_EDGE_CHECKS: usize = 1 << 16;
 
 /// A tree of at most `M` nodes.
 pub struct Tree<const M: usize> {
@@ -121,26 +141,31 @@ fn max_norm(a: &Q, b: &Q, dof: usize) -> f32 {
     (0..dof).map(|i| (a[i] - b[i]).abs()).fold(0.0, f32::max)
 }
 
-/// Whether the straight joint-space move from `a` to `b` stays valid, checked every `check`.
-pub fn motion_valid(
-    a: &Q,
-    b: &Q,
-    dof: usize,
-    check: f32,
-    valid: &mut impl FnMut(&Q) -> bool,
-) -> bool {
-    let n = libm::ceilf(max_norm(a, b, dof) / check.max(1e-6)).clamp(1.0, 1e6) as usize;
-    for s in 1..=n {
-        let t = s as f32 / n as f32;
+/// Whether the straight joint-space move from `a` to `b` stays valid: states are looked at
+/// from `a` on, each next one as far along as the last one's free fraction allows, `b` last.
+pub fn motion_valid(a: &Q, b: &Q, valid: &mut impl Validity) -> bool {
+    let mut delta = [0.0; MAX_JOINTS];
+    for i in 0..MAX_JOINTS {
+        delta[i] = b[i] - a[i];
+    }
+    let mut t = 0.0f32;
+    for _ in 0..MAX_EDGE_CHECKS {
         let mut q = *a;
-        for i in 0..dof {
-            q[i] = a[i] + (b[i] - a[i]) * t;
+        for i in 0..MAX_JOINTS {
+            q[i] = a[i] + delta[i] * t;
         }
-        if !valid(&q) {
+        let Some(tau) = valid.free_fraction(&q, &delta) else {
+            return false;
+        };
+        if t >= 1.0 {
+            return true;
+        }
+        if tau.is_nan() || tau <= 0.0 {
             return false;
         }
+        t = (t + tau).min(1.0);
     }
-    true
+    false
 }
 
 enum Extend {
@@ -154,7 +179,7 @@ fn extend<const M: usize>(
     target: &Q,
     dof: usize,
     p: &RrtParams,
-    valid: &mut impl FnMut(&Q) -> bool,
+    valid: &mut impl Validity,
 ) -> Extend {
     let near = tree.nearest(target, dof);
     let from = tree.nodes[near];
@@ -168,7 +193,7 @@ fn extend<const M: usize>(
         }
         (q, false)
     };
-    if !motion_valid(&from, &q_new, dof, p.check, valid) {
+    if !motion_valid(&from, &q_new, valid) {
         return Extend::Trapped;
     }
     match tree.add(q_new, near) {
@@ -179,27 +204,27 @@ fn extend<const M: usize>(
 }
 
 /// A collision-free joint path from `start` to `goal` (both within the chain's limits), then
-/// shortcut. `valid(q)` says whether a configuration is free. Every loop is bounded.
+/// shortcut. Every loop is bounded.
 #[allow(clippy::too_many_arguments)]
 pub fn rrt_connect<const M: usize>(
     chain: &Chain,
     start: &Q,
     goal: &Q,
-    valid: &mut impl FnMut(&Q) -> bool,
+    valid: &mut impl Validity,
     p: &RrtParams,
     rng: &mut impl rand_core::RngCore,
     ta: &mut Tree<M>,
     tb: &mut Tree<M>,
 ) -> Result<Path, MotionError> {
     let dof = chain.dof();
-    if !valid(start) {
+    if !valid.valid(start) {
         return Err(MotionError::StartInCollision);
     }
-    if !valid(goal) {
+    if !valid.valid(goal) {
         return Err(MotionError::GoalInCollision);
     }
     // The straight move first: often it is free.
-    if motion_valid(start, goal, dof, p.check, valid) {
+    if motion_valid(start, goal, valid) {
         let mut path = Path::new();
         let _ = path.push(*start);
         let _ = path.push(*goal);
@@ -241,7 +266,7 @@ pub fn rrt_connect<const M: usize>(
                     Extend::Reached(j) => {
                         let (si, gi) = if a_is_start { (i, j) } else { (j, i) };
                         let mut path = join(ta, tb, si, gi)?;
-                        shortcut(&mut path, dof, p, valid, rng);
+                        shortcut(&mut path, p, valid, rng);
                         return Ok(path);
                     }
                 }
@@ -284,9 +309,8 @@ fn join<const M: usize>(
 /// Random shortcuts: two waypoints joined directly where that move is valid.
 pub fn shortcut(
     path: &mut Path,
-    dof: usize,
     p: &RrtParams,
-    valid: &mut impl FnMut(&Q) -> bool,
+    valid: &mut impl Validity,
     rng: &mut impl rand_core::RngCore,
 ) {
     for _ in 0..p.shortcuts {
@@ -299,7 +323,7 @@ pub fn shortcut(
         if b <= a + 1 {
             continue;
         }
-        if motion_valid(&path[a], &path[b], dof, p.check, valid) {
+        if motion_valid(&path[a], &path[b], valid) {
             let mut kept = Path::new();
             for (i, q) in path.iter().enumerate() {
                 if i <= a || i >= b {
@@ -340,9 +364,14 @@ mod tests {
     fn finds_a_path_round_a_wall_and_every_checked_state_is_free() {
         let chain = planar();
         // Forbidden: the tip inside a disc of 0.4 m at (0, 1.5).
-        let mut valid = |q: &Q| {
+        let free = |q: &Q| {
             let t = chain.fk(&q[..2]).translation.vector;
             (t - Vec3::new(0.0, 1.5, 0.0)).norm() > 0.4
+        };
+        let mut valid = FixedStep {
+            valid: free,
+            step: 0.02,
+            dof: 2,
         };
         let start = [1.2, 0.3, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0];
         let goal = [1.9, 0.3, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0];
@@ -356,8 +385,13 @@ mod tests {
         assert_eq!(path.first().unwrap()[..2], start[..2]);
         assert_eq!(path.last().unwrap()[..2], goal[..2]);
         // Re-check at a tenth of the planner's step: no state between waypoints collides.
+        let mut fine = FixedStep {
+            valid: free,
+            step: 0.002,
+            dof: 2,
+        };
         for w in path.windows(2) {
-            assert!(motion_valid(&w[0], &w[1], 2, p.check / 10.0, &mut valid));
+            assert!(motion_valid(&w[0], &w[1], &mut fine));
         }
     }
 
@@ -378,7 +412,11 @@ mod tests {
                 &chain,
                 &z,
                 &g,
-                &mut |_: &Q| false,
+                &mut FixedStep {
+                    valid: |_: &Q| false,
+                    step: 0.02,
+                    dof: 2
+                },
                 &p,
                 &mut rng,
                 &mut ta,
@@ -387,7 +425,11 @@ mod tests {
             Err(MotionError::StartInCollision)
         );
         // The goal walled off: joint 0 may not cross 1.0.
-        let mut only_left = |q: &Q| q[0] < 1.0 || q[0] > 2.0;
+        let mut only_left = FixedStep {
+            valid: |q: &Q| q[0] < 1.0 || q[0] > 2.0,
+            step: 0.02,
+            dof: 2,
+        };
         assert_eq!(
             rrt_connect(
                 &chain,
@@ -404,10 +446,38 @@ mod tests {
     }
 
     #[test]
-    fn the_check_step_bounds_how_far_the_arm_moves() {
-        let chain = planar();
-        let s = check_step(&chain, 0.01);
-        // Worst case: both joints turn by s; the tip moves at most 2 m · s + 1 m · s ≤ 0.01·1.5.
-        assert!(s > 0.0 && 3.0 * s <= 0.0151);
+    fn an_edge_is_refused_when_a_state_on_it_collides_or_the_clearance_is_not_positive() {
+        let a = [0.0; MAX_JOINTS];
+        let mut b = a;
+        b[0] = 1.0;
+        // A thin wall at q0 = 0.5 is found at a step of 0.02 …
+        let wall = |q: &Q| (q[0] - 0.5).abs() > 0.011;
+        let mut v = FixedStep {
+            valid: wall,
+            step: 0.02,
+            dof: 1,
+        };
+        assert!(!motion_valid(&a, &b, &mut v));
+        // … and missed at 0.15: the step must fit the clearance, which is the caller's bound.
+        let mut coarse = FixedStep {
+            valid: wall,
+            step: 0.15,
+            dof: 1,
+        };
+        assert!(motion_valid(&a, &b, &mut coarse));
+        let mut zero = FixedStep {
+            valid: |_: &Q| true,
+            step: 0.0,
+            dof: 1,
+        };
+        assert!(!motion_valid(&a, &b, &mut zero));
+        let mut nan = FixedStep {
+            valid: |_: &Q| true,
+            step: f32::NAN,
+            dof: 1,
+        };
+        assert!(!motion_valid(&a, &b, &mut nan));
+        // A zero-length edge is its one state.
+        assert!(motion_valid(&a, &a, &mut zero));
     }
 }

@@ -8,9 +8,9 @@ use gpmp_core::grid::GridSpec;
 use gpmp_core::kinematics::{ik, ur5e, IkParams, MAX_JOINTS};
 use gpmp_core::math::{Point3, Pose, Vec3};
 use gpmp_core::object::{Object, ObjectSet};
-use gpmp_core::pickplace::{plan_pick_place, ArmSetup, PickPlaceError};
+use gpmp_core::pickplace::{plan_pick_place, ArmSetup, PickPlaceError, PlanScratch};
 use gpmp_core::primitive::{Primitive, Shape};
-use gpmp_core::rrt::{motion_valid, RrtParams, Tree};
+use gpmp_core::rrt::{motion_valid, RrtParams, Validity, Q};
 use nalgebra::{Translation3, UnitQuaternion};
 use rand_chacha::rand_core::SeedableRng;
 use rand_chacha::ChaCha8Rng;
@@ -83,7 +83,7 @@ fn a_box_is_picked_and_placed_along_a_collision_free_path() {
         .unwrap();
     let (belief, _) = Belief::<16384>::init(grid, &cam, &objects).unwrap();
     let mut rng = ChaCha8Rng::seed_from_u64(3);
-    let (mut ta, mut tb) = (Box::new(Tree::<4096>::new()), Box::new(Tree::<4096>::new()));
+    let mut scratch = Box::new(PlanScratch::<16384, 4096>::new());
     let plan = plan_pick_place(
         &arm,
         &belief,
@@ -91,46 +91,38 @@ fn a_box_is_picked_and_placed_along_a_collision_free_path() {
         0,
         &Vec3::new(0.2, 0.0, 0.0),
         &mut rng,
-        &mut ta,
-        &mut tb,
-        &mut gpmp_core::collision::HeightMap::new(),
+        &mut scratch,
     )
     .unwrap();
     assert!(plan.close_at < plan.open_at && plan.open_at < plan.waypoints.len());
-    // Re-check every edge at a tenth of the planner's resolution, against the belief, with the
-    // object in the gripper between the jaws closing and opening.
+    // Re-check every edge with states a tenth of the planner's least spacing apart (no point
+    // of the arm moves more than margin / 20 between two), against the belief, with the object
+    // in the gripper between the jaws closing and opening: each keeps nearly half the margin.
     let mut grip = objects.get(0).aabb();
     grip.min -= Vec3::repeat(0.02);
     grip.max += Vec3::repeat(0.02);
     let world = gpmp_core::collision::Obstacles {
         belief: &belief,
         ignore: Some(0),
-        margin: 0.0,
+        margin: 0.45 * arm.margin,
         ignore_box: Some(grip),
         heights: None,
+        field: None,
     };
     let obj = objects.get(0).clone();
     let tool_from_object = plan.grasp.pose.inverse() * obj.pose;
     for (i, w) in plan.waypoints.windows(2).enumerate() {
         let carrying = i >= plan.close_at && i < plan.open_at;
-        let mut ok = |q: &[f32; MAX_JOINTS]| {
-            !gpmp_core::collision::config_collides(
-                &arm.chain,
-                &arm.shape,
-                &q[..6],
-                &world,
-                -0.001,
-                if carrying {
-                    Some((&obj, &tool_from_object))
-                } else {
-                    None
-                },
-            )
+        let held = carrying.then_some((&obj, &tool_from_object));
+        let mut fine = Fine {
+            arm: &arm,
+            obstacles: world,
+            held,
+            levers: gpmp_core::collision::levers(&arm.chain, 0.3),
+            states: 0,
         };
-        assert!(
-            motion_valid(&w[0], &w[1], 6, arm.rrt.check / 10.0, &mut ok),
-            "edge {i} collides"
-        );
+        assert!(motion_valid(&w[0], &w[1], &mut fine), "edge {i} collides");
+        assert!(fine.states >= 2);
     }
 }
 
@@ -146,7 +138,7 @@ fn too_wide_or_out_of_reach_is_refused() {
         .unwrap();
     let (belief, _) = Belief::<16384>::init(grid, &cam, &objects).unwrap();
     let mut rng = ChaCha8Rng::seed_from_u64(3);
-    let (mut ta, mut tb) = (Tree::<256>::new(), Tree::<256>::new());
+    let mut scratch = Box::new(PlanScratch::<16384, 256>::new());
     assert_eq!(
         plan_pick_place(
             &arm,
@@ -155,9 +147,7 @@ fn too_wide_or_out_of_reach_is_refused() {
             0,
             &Vec3::x(),
             &mut rng,
-            &mut ta,
-            &mut tb,
-            &mut gpmp_core::collision::HeightMap::new()
+            &mut scratch,
         )
         .unwrap_err(),
         PickPlaceError::NoGrasp
@@ -181,18 +171,118 @@ fn too_wide_or_out_of_reach_is_refused() {
         ..arm
     };
     assert_eq!(
-        plan_pick_place(
-            &quick,
-            &belief,
-            &far,
-            0,
-            &Vec3::x(),
-            &mut rng,
-            &mut ta,
-            &mut tb,
-            &mut gpmp_core::collision::HeightMap::new()
-        )
-        .unwrap_err(),
+        plan_pick_place(&quick, &belief, &far, 0, &Vec3::x(), &mut rng, &mut scratch,).unwrap_err(),
         PickPlaceError::NotGraspable(0)
+    );
+}
+
+/// The exact state test, looked at every `margin / 20` of the arm's motion.
+struct Fine<'a, const N: usize> {
+    arm: &'a ArmSetup,
+    obstacles: gpmp_core::collision::Obstacles<'a, N>,
+    held: Option<(&'a Object, &'a Pose)>,
+    levers: [f32; MAX_JOINTS],
+    states: usize,
+}
+
+impl<const N: usize> Validity for Fine<'_, N> {
+    fn free_fraction(&mut self, q: &Q, delta: &Q) -> Option<f32> {
+        self.states += 1;
+        let hit = gpmp_core::collision::config_collides(
+            &self.arm.chain,
+            &self.arm.shape,
+            &q[..6],
+            &self.obstacles,
+            -0.001,
+            self.held,
+        );
+        // The coarse, configuration-free bound of how far any point moves.
+        let sweep: f32 = (0..6).map(|i| self.levers[i] * delta[i].abs()).sum();
+        (!hit).then_some(self.arm.margin / 20.0 / sweep.max(1e-9))
+    }
+}
+
+/// Random short moves among the objects of a cluttered study scene: every move the planner's
+/// checker passes keeps nearly half the margin at every state a tenth of its least spacing
+/// apart. (Measured: a checker that steps 30 times as far fails it; the bounds hold with room.)
+#[test]
+fn moves_judged_free_are_free_in_between() {
+    use gpmp_core::clearance::DistanceField;
+    use gpmp_core::collision::{ArmValidity, Obstacles};
+    use gpmp_core::study::{arm_for, camera_for, grid_for, random_objects, scene_seed, Size};
+    use rand_chacha::rand_core::RngCore;
+    let grid = grid_for(Size::Large);
+    let camera = camera_for(&grid);
+    let arm = arm_for(&grid, &mut ChaCha8Rng::seed_from_u64(1)).unwrap();
+    let scene = scene_seed(1, Size::Large, 6, 0);
+    let objs = random_objects(Size::Large, 6, &mut ChaCha8Rng::seed_from_u64(scene)).unwrap();
+    let mut truth = ObjectSet::new();
+    for (_, p) in &objs {
+        truth.push(Object::single(*p)).unwrap();
+    }
+    let (belief, _) = gpmp_core::study::first_view::<32768>(grid, &camera, &truth).unwrap();
+    let belief = Box::new(belief);
+    let exact = Obstacles {
+        belief: &belief,
+        ignore: None,
+        margin: arm.margin,
+        ignore_box: None,
+        heights: None,
+        field: None,
+    };
+    let mut field = Box::new(DistanceField::<32768>::new());
+    exact.fill_field(&mut field);
+    let fast = Obstacles {
+        field: Some(&field),
+        ..exact
+    };
+    let recheck = Obstacles {
+        margin: 0.45 * arm.margin,
+        ..exact
+    };
+    let mut rng = ChaCha8Rng::seed_from_u64(11);
+    let mut draws = ChaCha8Rng::seed_from_u64(12);
+    let mut u = move || (draws.next_u32() >> 8) as f32 / (1u32 << 24) as f32;
+    let (mut passed, mut refused) = (0, 0);
+    for _ in 0..4000 {
+        if passed >= 200 {
+            break;
+        }
+        // A free start with the tool pointing down among the objects, a move of up to 0.3 rad
+        // per joint from there.
+        let target = Pose::from_parts(
+            Translation3::new(u(), u() * 0.5, 0.05 + 0.2 * u()),
+            UnitQuaternion::from_euler_angles(std::f32::consts::PI, 0.0, 0.0),
+        );
+        let Ok(sol) = ik(&arm.chain, &target, &arm.home[..6], &arm.ik, &mut rng) else {
+            continue;
+        };
+        let mut a = arm.home;
+        a[..6].copy_from_slice(&sol);
+        let mut b = a;
+        for i in 0..6 {
+            b[i] = a[i] + (u() - 0.5) * 0.6;
+        }
+        let mut checker = ArmValidity::new(&arm.chain, &arm.shape, fast, arm.table_z, None);
+        if !checker.valid(&a) {
+            continue;
+        }
+        if !motion_valid(&a, &b, &mut checker) {
+            refused += 1;
+            continue;
+        }
+        passed += 1;
+        let mut fine = Fine {
+            arm: &arm,
+            obstacles: recheck,
+            held: None,
+            levers: gpmp_core::collision::levers(&arm.chain, 0.1),
+            states: 0,
+        };
+        assert!(motion_valid(&a, &b, &mut fine), "{a:?} → {b:?}");
+    }
+    assert!(
+        passed >= 25 && refused > 0,
+        "{passed} passed, {refused} refused"
     );
 }

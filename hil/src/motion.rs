@@ -10,9 +10,9 @@ use gpmp_core::distance::gjk_distance;
 use gpmp_core::kinematics::MAX_JOINTS;
 use gpmp_core::math::Point3;
 use gpmp_core::object::{ObjectId, ObjectSet};
-use gpmp_core::pickplace::{plan_pick_place, ArmSetup, PickPlaceError, PickPlacePlan};
+use gpmp_core::pickplace::{plan_pick_place, ArmSetup, PickPlaceError, PickPlacePlan, PlanScratch};
 use gpmp_core::planner::Action;
-use gpmp_core::rrt::{Tree, Q};
+use gpmp_core::rrt::Q;
 use gpmp_core::trajectory::{parameterise, TimingLimits};
 
 use crate::CELLS;
@@ -28,9 +28,7 @@ pub const MAX_TRIES: usize = 60;
 pub struct ArmRig {
     /// The arm.
     pub arm: ArmSetup,
-    ta: Box<Tree<TREE>>,
-    tb: Box<Tree<TREE>>,
-    heights: Box<gpmp_core::collision::HeightMap>,
+    scratch: Box<PlanScratch<CELLS, TREE>>,
     samples: Vec<Q>,
 }
 
@@ -54,9 +52,7 @@ impl ArmRig {
     pub fn new(arm: ArmSetup) -> Self {
         Self {
             arm,
-            ta: Box::new(Tree::new()),
-            tb: Box::new(Tree::new()),
-            heights: Box::new(gpmp_core::collision::HeightMap::new()),
+            scratch: Box::new(PlanScratch::new()),
             samples: vec![[0.0; MAX_JOINTS]; 200_000],
         }
     }
@@ -88,9 +84,7 @@ impl ArmRig {
                 a.object,
                 &a.translation,
                 rng,
-                &mut self.ta,
-                &mut self.tb,
-                &mut self.heights,
+                &mut self.scratch,
             ) {
                 Ok(p) => {
                     ex.plan_ms = t0.elapsed().as_secs_f64() * 1e3;
