@@ -91,6 +91,8 @@ pub struct Chain {
     joints: heapless::Vec<Joint, MAX_JOINTS>,
     /// `last_link_from_tool` (the fixed joints after the last actuated one).
     pub tool: Pose,
+    /// The closed-form IK of a UR-class arm, where this chain is one.
+    analytic: Option<crate::ur_ik::UrGeometry>,
 }
 
 /// Joint positions of a chain.
@@ -123,7 +125,20 @@ impl Chain {
             base,
             joints: js,
             tool,
+            analytic: None,
         })
+    }
+
+    /// The chain with a closed-form IK; the caller vouches that the geometry is this chain's
+    /// (the IK checks every solution by FK all the same and drops one that misses).
+    pub fn with_analytic(mut self, g: crate::ur_ik::UrGeometry) -> Self {
+        self.analytic = Some(g);
+        self
+    }
+
+    /// The closed-form IK geometry, if any.
+    pub fn analytic(&self) -> Option<&crate::ur_ik::UrGeometry> {
+        self.analytic.as_ref()
     }
 
     /// The actuated joints, base first.
@@ -250,6 +265,9 @@ pub fn ik_accepting(
     rng: &mut impl rand_core::RngCore,
     mut accept: impl FnMut(&[f32]) -> bool,
 ) -> Result<Config, Unreachable> {
+    if let Some(g) = chain.analytic() {
+        return ik_closed_form(chain, g, target, seed, p, accept);
+    }
     let n = chain.dof();
     let mut best = f32::INFINITY;
     for attempt in 0..p.attempts.max(1) {
@@ -292,6 +310,67 @@ pub fn ik_accepting(
     })
 }
 
+/// [`ik_accepting`] for a chain with a closed form: every solution, moved by whole turns to lie
+/// within the limits as near the seed as it can, checked by FK, nearest the seed first.
+fn ik_closed_form(
+    chain: &Chain,
+    g: &crate::ur_ik::UrGeometry,
+    target: &Pose,
+    seed: &[f32],
+    p: &IkParams,
+    mut accept: impl FnMut(&[f32]) -> bool,
+) -> Result<Config, Unreachable> {
+    let tau = core::f32::consts::TAU;
+    let seed_at = |i: usize| seed.get(i).copied().unwrap_or(0.0);
+    let flange = g.flange_for(&chain.base, target);
+    let mut found: heapless::Vec<(f32, Config), 8> = heapless::Vec::new();
+    let mut best = f32::INFINITY;
+    for sol in g.solve_flange(&flange, seed_at(5)) {
+        let mut q = Config::new();
+        for (i, j) in chain.joints().iter().enumerate().take(6) {
+            // The whole-turn shift nearest the seed that lies within the limits.
+            let k0 = libm::roundf((seed_at(i) - sol[i]) / tau);
+            let best_k = [k0, k0 - 1.0, k0 + 1.0, k0 - 2.0, k0 + 2.0]
+                .into_iter()
+                .map(|k| sol[i] + k * tau)
+                .filter(|x| *x >= j.lower && *x <= j.upper)
+                .min_by(|a, b| {
+                    (a - seed_at(i))
+                        .abs()
+                        .partial_cmp(&(b - seed_at(i)).abs())
+                        .unwrap_or(core::cmp::Ordering::Equal)
+                });
+            match best_k {
+                Some(x) => {
+                    let _ = q.push(x);
+                }
+                None => break,
+            }
+        }
+        if q.len() != chain.dof() {
+            continue;
+        }
+        let e = pose_error(&chain.fk(&q), target);
+        let ep = libm::sqrtf(e[0] * e[0] + e[1] * e[1] + e[2] * e[2]);
+        let er = libm::sqrtf(e[3] * e[3] + e[4] * e[4] + e[5] * e[5]);
+        best = best.min(ep);
+        if ep > p.position_tol || er > p.angle_tol {
+            continue;
+        }
+        let d: f32 = (0..q.len()).map(|i| (q[i] - seed_at(i)).abs()).sum();
+        let _ = found.push((d, q));
+    }
+    found.sort_unstable_by(|a, b| a.0.partial_cmp(&b.0).unwrap_or(core::cmp::Ordering::Equal));
+    for (_, q) in found {
+        if accept(&q) {
+            return Ok(q);
+        }
+    }
+    Err(Unreachable {
+        position_error: best,
+    })
+}
+
 /// The UR5e arm from its published DH parameters (Universal Robots: d1 = 0.1625,
 /// a2 = −0.425, a3 = −0.3922, d4 = 0.1333, d5 = 0.0997, d6 = 0.0996 m; α = π/2, 0, 0, π/2,
 /// −π/2, 0), as URDF-style joints about z, base at `base`, tool `tool` past the flange.
@@ -319,8 +398,18 @@ pub fn ur5e(base: Pose, tool: Pose) -> Chain {
             j.max_velocity = core::f32::consts::TAU;
         }
     }
+    let geometry = crate::ur_ik::UrGeometry {
+        d1: d[0],
+        a2: a[1],
+        a3: a[2],
+        d4: d[3],
+        d5: d[4],
+        d6: d[5],
+        tool_from_flange: tool.inverse(),
+    };
     Chain::new(base, &joints, prev * tool)
         .unwrap_or_else(|_| unreachable!("the UR5e table is valid"))
+        .with_analytic(geometry)
 }
 
 /// The UR5e's DH table (d, a, α).
@@ -376,7 +465,10 @@ mod tests {
 
     #[test]
     fn fk_agrees_with_the_dh_product_and_ik_round_trips() {
-        let chain = ur5e(Pose::identity(), Pose::identity());
+        let closed = ur5e(Pose::identity(), Pose::identity());
+        // The same chain without its closed form: the numeric solver.
+        let chain = Chain::new(closed.base, closed.joints(), closed.tool).unwrap();
+        assert!(chain.analytic().is_none() && closed.analytic().is_some());
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(4);
         let mut u = || (rng.next_u32() as f32 / u32::MAX as f32) * 2.0 - 1.0;
         let mut rng2 = rand_chacha::ChaCha8Rng::seed_from_u64(5);
@@ -412,6 +504,61 @@ mod tests {
         // Out of reach: 3 m away.
         let far = Pose::translation(3.0, 0.0, 0.0);
         assert!(ik(&chain, &far, &[0.0; 6], &IkParams::default(), &mut rng2).is_err());
+        assert!(ik(&closed, &far, &[0.0; 6], &IkParams::default(), &mut rng2).is_err());
+    }
+
+    /// The closed form, on an arm with a base and a tool offset: every solution reaches the
+    /// target, the configuration the target came from is among them, and most poses have all
+    /// eight.
+    #[test]
+    fn the_closed_form_finds_every_branch() {
+        let base = Pose::from_parts(
+            Translation3::new(0.5, 0.75, 0.02),
+            UnitQuaternion::from_euler_angles(0.01, -0.02, -1.57),
+        );
+        let chain = ur5e(base, Pose::translation(0.0, 0.01, 0.15));
+        let g = *chain.analytic().unwrap();
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(9);
+        let mut u = || (rng.next_u32() as f32 / u32::MAX as f32) * 2.0 - 1.0;
+        let mut eight = 0;
+        for _ in 0..200 {
+            let q: [f32; 6] = core::array::from_fn(|_| u() * 3.1);
+            let target = chain.fk(&q);
+            let sols = g.solve_flange(&g.flange_for(&chain.base, &target), q[5]);
+            eight += usize::from(sols.len() == 8);
+            let mut original = false;
+            for s in &sols {
+                let back = chain.fk(s);
+                assert!(
+                    (back.translation.vector - target.translation.vector).norm() < 1e-4,
+                    "{q:?} → {s:?}"
+                );
+                assert!(back.rotation.angle_to(&target.rotation) < 1e-3);
+                let same = (0..6).all(|i| {
+                    let d = (s[i] - q[i]).rem_euclid(core::f32::consts::TAU);
+                    d.min(core::f32::consts::TAU - d) < 2e-3
+                });
+                original |= same;
+            }
+            assert!(original, "{q:?} not among {sols:?}");
+            // And through `ik`: away from the elbow and wrist singularities (where two branches
+            // meet), the solution nearest a seed close to q is q.
+            if libm::sinf(q[2]).abs() < 0.1 || libm::sinf(q[4]).abs() < 0.1 {
+                continue;
+            }
+            let seed: [f32; 6] = core::array::from_fn(|i| q[i] + 0.05);
+            let sol = ik(&chain, &target, &seed, &IkParams::default(), &mut rng2()).unwrap();
+            assert!(
+                (0..6).all(|i| (sol[i] - q[i]).abs() < 2e-3),
+                "{q:?} → {sol:?}"
+            );
+        }
+        // Measured: 148 of 200 (the other branches of the rest lie out of reach).
+        assert!(eight > 120, "{eight}/200 with eight solutions");
+    }
+
+    fn rng2() -> rand_chacha::ChaCha8Rng {
+        rand_chacha::ChaCha8Rng::seed_from_u64(1)
     }
 
     #[test]

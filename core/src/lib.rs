@@ -41,6 +41,7 @@ pub mod singulation;
 pub mod study;
 pub mod task;
 pub mod trajectory;
+pub mod ur_ik;
 
 pub use belief::{Belief, Cell};
 pub use camera::{Camera, Intrinsics};

@@ -63,6 +63,12 @@ pub struct Run {
     pub select_ms_mean: f64,
     /// Why an unsolved run stopped.
     pub stopped: Option<String>,
+    /// With kinematics: mean time to plan an action's motion (ms, the actions tried before it
+    /// included); NaN without.
+    pub plan_ms_mean: f64,
+    /// With kinematics: trajectory samples in which the arm or what it carried met a true
+    /// object.
+    pub collisions: usize,
 }
 
 /// The run seed of one (size, n, scene, rep, method).
@@ -152,6 +158,19 @@ pub fn run_study(cfg: &StudyConfig) -> Result<Vec<Run>> {
                         } else {
                             o.select_ms.iter().sum::<f64>() / o.select_ms.len() as f64
                         },
+                        plan_ms_mean: {
+                            let ms: Vec<f64> = o
+                                .steps
+                                .iter()
+                                .filter_map(|s| s.motion.as_ref().map(|m| m.plan_ms))
+                                .collect();
+                            if ms.is_empty() {
+                                f64::NAN
+                            } else {
+                                ms.iter().sum::<f64>() / ms.len() as f64
+                            }
+                        },
+                        collisions: o.collisions,
                         stopped: o.stopped,
                     });
                     if let Ok(mut g) = results.lock() {
@@ -180,17 +199,24 @@ pub fn run_study(cfg: &StudyConfig) -> Result<Vec<Run>> {
         .collect()
 }
 
-fn write_csv(runs: &[Run], path: &Path) -> Result<()> {
-    let mut s = String::from("size,objects,scene,rep,method,actions,solved,select_ms_mean\n");
+fn write_csv(runs: &[Run], kinematics: bool, path: &Path) -> Result<()> {
+    let mut s = String::from(
+        "size,objects,scene,rep,method,actions,solved,select_ms_mean,kinematics,plan_ms_mean,collisions\n",
+    );
     for r in runs {
         let ms = if r.select_ms_mean.is_nan() {
             String::new()
         } else {
             format!("{:.4}", r.select_ms_mean)
         };
+        let plan = if r.plan_ms_mean.is_nan() {
+            String::new()
+        } else {
+            format!("{:.4}", r.plan_ms_mean)
+        };
         let _ = writeln!(
             s,
-            "{},{},{},{},{},{},{},{}",
+            "{},{},{},{},{},{},{},{},{},{},{}",
             r.size.name(),
             r.objects,
             r.scene,
@@ -198,7 +224,10 @@ fn write_csv(runs: &[Run], path: &Path) -> Result<()> {
             r.method.name(),
             r.actions,
             r.solved,
-            ms
+            ms,
+            if kinematics { "on" } else { "off" },
+            plan,
+            r.collisions
         );
     }
     std::fs::write(path, s).with_context(|| format!("writing {}", path.display()))
@@ -245,7 +274,7 @@ fn anova_table(rows: &[AnovaRow]) -> String {
 /// Writes `results.csv`, `summary.md`, the plots and a picture of one scene's belief.
 pub fn write_outputs(runs: &[Run], cfg: &StudyConfig, dir: &Path, wall_s: f64) -> Result<String> {
     std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
-    write_csv(runs, &dir.join("results.csv"))?;
+    write_csv(runs, cfg.episode.kinematics, &dir.join("results.csv"))?;
     let mut s = String::new();
     let e = &cfg.episode;
     let _ = writeln!(
@@ -292,6 +321,32 @@ pub fn write_outputs(runs: &[Run], cfg: &StudyConfig, dir: &Path, wall_s: f64) -
                 r.rep,
                 r.method.name(),
                 r.stopped.as_deref().unwrap_or("?")
+            );
+        }
+    }
+
+    if e.kinematics {
+        let _ = writeln!(
+            s,
+            "\n## The arm (kinematics on)\n\nEvery action planned with the reference arm (grasp, IK, RRT-connect, smoothing) and executed at the 4 ms drive cycle against the true objects.\n"
+        );
+        let total: usize = runs.iter().map(|r| r.collisions).sum();
+        let _ = writeln!(
+            s,
+            "- trajectory samples in collision with a true object, over all {} runs: **{total}**",
+            runs.len()
+        );
+        for m in METHODS {
+            let ms: Vec<f64> = runs
+                .iter()
+                .filter(|r| r.method == m && !r.plan_ms_mean.is_nan())
+                .map(|r| r.plan_ms_mean)
+                .collect();
+            let (mean, half) = mean_ci(&ms);
+            let _ = writeln!(
+                s,
+                "- {}: motion planning per action {mean:.1} ± {half:.1} ms (mean over runs ± 95 % CI)",
+                m.name()
             );
         }
     }

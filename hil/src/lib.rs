@@ -3,6 +3,7 @@
 
 pub mod experiment;
 pub mod motion;
+pub mod motion_report;
 pub mod perception;
 pub mod picture;
 pub mod plot;

@@ -207,6 +207,31 @@ enum Cmd {
         #[arg(long)]
         out: Option<PathBuf>,
     },
+    /// Plan pick-and-places for GPMP's best actions on the large N = 6 scenes with the default
+    /// budget and a long one: planning time and completeness.
+    MotionReport {
+        /// Seed of the scenes.
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        /// Scenes (indices 0..N).
+        #[arg(long, default_value_t = 30)]
+        scenes: usize,
+        /// Best-ranked actions planned per scene.
+        #[arg(long, default_value_t = 5)]
+        actions: usize,
+        /// The long budget, as a multiple of the default.
+        #[arg(long, default_value_t = 100)]
+        factor: u32,
+        /// What the long budget multiplies.
+        #[arg(long, value_enum, default_value = "both")]
+        scale: gpmp_hil::motion_report::Scale,
+        /// Worker threads (default: all cores).
+        #[arg(long)]
+        jobs: Option<usize>,
+        /// Also write report.md and problems.csv here.
+        #[arg(long)]
+        out: Option<PathBuf>,
+    },
     /// Render one depth frame of a scene (the simulated camera) into a folder: depth.png,
     /// camera_info.yaml, camera_pose.txt and the true primitives as truth.json.
     Render {
@@ -227,6 +252,16 @@ enum Cmd {
         #[arg(long)]
         out: Option<PathBuf>,
     },
+}
+
+/// `--jobs`, or every core.
+fn jobs_or_cores(jobs: Option<usize>) -> usize {
+    jobs.unwrap_or_else(|| {
+        std::thread::available_parallelism()
+            .map(|n| n.get())
+            .unwrap_or(1)
+    })
+    .max(1)
 }
 
 fn main() -> ExitCode {
@@ -251,13 +286,7 @@ fn run(cli: Cli) -> Result<()> {
             if reps == 0 {
                 bail!("--reps: must be at least 1");
             }
-            let jobs = jobs
-                .unwrap_or_else(|| {
-                    std::thread::available_parallelism()
-                        .map(|n| n.get())
-                        .unwrap_or(1)
-                })
-                .max(1);
+            let jobs = jobs_or_cores(jobs);
             let cfg = StudyConfig {
                 reps,
                 seed,
@@ -301,6 +330,49 @@ fn run(cli: Cli) -> Result<()> {
                 &task.episode()?,
             )
         }
+        Cmd::MotionReport {
+            seed,
+            scenes,
+            actions,
+            factor,
+            scale,
+            jobs,
+            out,
+        } => {
+            if scenes == 0 || actions == 0 || factor == 0 {
+                bail!("--scenes, --actions and --factor must be at least 1");
+            }
+            let cfg = gpmp_hil::motion_report::ReportConfig {
+                seed,
+                scenes,
+                actions,
+                factor,
+                jobs: jobs_or_cores(jobs),
+                scale,
+            };
+            let bar = indicatif::ProgressBar::new(scenes as u64);
+            let t0 = Instant::now();
+            let rows = gpmp_hil::motion_report::run(&cfg, &bar)?;
+            bar.finish_and_clear();
+            let text = format!(
+                "{}
+{:.1} s on {} thread(s).\n",
+                gpmp_hil::motion_report::summary(&rows, &cfg),
+                t0.elapsed().as_secs_f64(),
+                cfg.jobs
+            );
+            print!("{text}");
+            if let Some(dir) = out {
+                std::fs::create_dir_all(&dir)
+                    .with_context(|| format!("creating {}", dir.display()))?;
+                std::fs::write(dir.join("report.md"), &text)?;
+                std::fs::write(
+                    dir.join("problems.csv"),
+                    gpmp_hil::motion_report::csv(&rows),
+                )?;
+            }
+            Ok(())
+        }
         Cmd::PerceptionReport {
             draws,
             seed,
@@ -317,13 +389,7 @@ fn run(cli: Cli) -> Result<()> {
                 .enumerate()
                 .take(scenes.unwrap_or(usize::MAX))
                 .collect();
-            let jobs = jobs
-                .unwrap_or_else(|| {
-                    std::thread::available_parallelism()
-                        .map(|n| n.get())
-                        .unwrap_or(1)
-                })
-                .max(1);
+            let jobs = jobs_or_cores(jobs);
             let configs = gpmp_hil::perception::report_configs();
             let bar = indicatif::ProgressBar::new((list.len() * draws) as u64);
             let t0 = Instant::now();
