@@ -11,7 +11,7 @@ use crate::clearance::DistanceField;
 use crate::distance::{gjk_distance, Support};
 use crate::kinematics::{Chain, JointKind, MAX_JOINTS};
 use crate::math::{Aabb, Point3, Pose, Vec3};
-use crate::object::{Object, ObjectId};
+use crate::object::{Object, ObjectId, ObjectSet};
 use crate::primitive::{Primitive, Shape};
 use crate::rrt::{Validity, Q};
 
@@ -164,12 +164,17 @@ pub struct Obstacles<'a, const N: usize> {
     pub ignore: Option<ObjectId>,
     /// Clearance kept from every obstacle (m).
     pub margin: f32,
-    /// Cells inside this box do not count either (where the jaws close round the object).
+    /// Unseen cells inside this box do not count either (where the jaws close round the
+    /// object); other objects' cells in it still do.
     pub ignore_box: Option<Aabb>,
     /// The belief's [`HeightMap`], if filled: looks skip the layers above every blocked cell.
     pub heights: Option<&'a HeightMap>,
     /// The distance field of exactly these obstacles ([`Obstacles::fill_field`]), if any.
     pub field: Option<&'a DistanceField<N>>,
+    /// The known objects, checked by their exact shapes as well as by their cells (a cell a
+    /// ray crossed at a corner counts as free, though an object may fill its other corner).
+    /// The ignored object is skipped.
+    pub objects: Option<&'a ObjectSet>,
 }
 
 impl<const N: usize> Obstacles<'_, N> {
@@ -191,11 +196,17 @@ impl<const N: usize> Obstacles<'_, N> {
     }
 
     fn blocked(&self, label: u8, centre: &Point3) -> bool {
-        label != FREE
-            && (label_object(label).is_none() || label_object(label) != self.ignore)
-            && !self
-                .ignore_box
-                .is_some_and(|b| (0..3).all(|a| centre[a] >= b.min[a] && centre[a] <= b.max[a]))
+        match label_object(label) {
+            // Another object's cells always count; the ignored object's never.
+            Some(o) => Some(o) != self.ignore,
+            // Unseen cells count except inside the ignore box.
+            None => {
+                label != FREE
+                    && !self.ignore_box.is_some_and(|b| {
+                        (0..3).all(|a| centre[a] >= b.min[a] && centre[a] <= b.max[a])
+                    })
+            }
+        }
     }
 
     /// Whether the shape (given by its support mapping and a ball `(centre, radius)` around
@@ -267,25 +278,67 @@ impl<const N: usize> Obstacles<'_, N> {
     /// bound (≥ the margin) of its distance to every one. The distance field decides where it
     /// can; the exact test ([`Obstacles::capsule_hits`]) does the rest.
     pub fn capsule_gap(&self, cap: &Capsule) -> Option<f32> {
-        if let Some(f) = self.field {
-            let lb = capsule_bound(f, cap, self.belief.grid().voxel() * 0.5);
-            if lb > self.margin {
-                return Some(lb);
+        let cells = match self.field {
+            Some(f) => {
+                let lb = capsule_bound(f, cap, self.belief.grid().voxel() * 0.5);
+                (lb > self.margin).then_some(lb)
             }
-        }
-        (!self.capsule_hits(cap)).then_some(self.margin)
+            None => None,
+        };
+        let cells = match cells {
+            Some(g) => g,
+            None => (!self.capsule_hits(cap)).then_some(self.margin)?,
+        };
+        let lb = |c: &Point3, r: f32| cap.axis_distance(c) - cap.radius - r;
+        self.objects_gap(cap, cells, lb)
     }
 
     /// [`Obstacles::capsule_gap`] for a primitive, bounded by its bounding ball.
     pub fn primitive_gap(&self, p: &Primitive) -> Option<f32> {
-        if let Some(f) = self.field {
-            let (c, r) = p.bounding_ball();
-            let lb = f.lower_bound(&c) - r;
-            if lb > self.margin {
-                return Some(lb);
+        let (pc, pr) = p.bounding_ball();
+        let cells = match self.field {
+            Some(f) => {
+                let lb = f.lower_bound(&pc) - pr;
+                (lb > self.margin).then_some(lb)
+            }
+            None => None,
+        };
+        let cells = match cells {
+            Some(g) => g,
+            None => (!self.primitive_hits(p)).then_some(self.margin)?,
+        };
+        self.objects_gap(p, cells, |c, r| (c - pc).norm() - pr - r)
+    }
+
+    /// `gap` lowered to the exact distance from `shape` to every known object's primitive that
+    /// could be nearer (by `lower(ball centre, ball radius)`, a lower bound of the distance);
+    /// `None` if one is within the margin.
+    fn objects_gap<S: Support>(
+        &self,
+        shape: &S,
+        mut gap: f32,
+        lower: impl Fn(&Point3, f32) -> f32,
+    ) -> Option<f32> {
+        let Some(objects) = self.objects else {
+            return Some(gap);
+        };
+        for (id, o) in objects.iter().enumerate() {
+            if Some(id) == self.ignore {
+                continue;
+            }
+            for p in o.primitives() {
+                let (c, r) = p.bounding_ball();
+                if lower(&c, r) >= gap {
+                    continue;
+                }
+                let d = gjk_distance(shape, &p);
+                if d <= self.margin {
+                    return None;
+                }
+                gap = gap.min(d);
             }
         }
-        (!self.primitive_hits(p)).then_some(self.margin)
+        Some(gap)
     }
 
     /// Whether a primitive comes within the margin of a blocked cell.
@@ -609,6 +662,7 @@ mod tests {
             ignore_box: None,
             heights: None,
             field: None,
+            objects: None,
         };
         let mut hm = HeightMap::new();
         hm.fill(&b);

@@ -173,29 +173,50 @@ fn closest_on_triangle(a: Vec3, b: Vec3, c: Vec3) -> (Vec3, [Vec3; 3], usize) {
 
 /// Whether the origin and `d` lie on opposite sides of the plane through a, b, c; a flat
 /// tetrahedron counts every face as facing the origin so the triangles decide.
-fn origin_outside_face(a: Vec3, b: Vec3, c: Vec3, d: Vec3) -> bool {
-    let n = (b - a).cross(&(c - a));
-    let sign_p = (-a).dot(&n);
-    let sign_d = (d - a).dot(&n);
-    if sign_d * sign_d <= 1e-12 * n.norm_squared() * (d - a).norm_squared() {
-        return true;
+/// Whether the origin lies inside the tetrahedron, decided on signed volumes in `f64`: each
+/// face's sub-tetrahedron with the origin must have the orientation of the whole, and the
+/// whole must not be flat.
+fn origin_inside(t: &[Vec3; 4]) -> bool {
+    let p: [[f64; 3]; 4] = core::array::from_fn(|i| [t[i].x as f64, t[i].y as f64, t[i].z as f64]);
+    let vol = |a: [f64; 3], b: [f64; 3], c: [f64; 3], d: [f64; 3]| {
+        let u = [b[0] - a[0], b[1] - a[1], b[2] - a[2]];
+        let v = [c[0] - a[0], c[1] - a[1], c[2] - a[2]];
+        let w = [d[0] - a[0], d[1] - a[1], d[2] - a[2]];
+        u[0] * (v[1] * w[2] - v[2] * w[1]) - u[1] * (v[0] * w[2] - v[2] * w[0])
+            + u[2] * (v[0] * w[1] - v[1] * w[0])
+    };
+    let whole = vol(p[0], p[1], p[2], p[3]);
+    let scale = (0..4)
+        .map(|i| p[i][0].abs() + p[i][1].abs() + p[i][2].abs())
+        .fold(0.0, f64::max);
+    if whole.abs() <= 1e-12 * scale * scale * scale {
+        return false;
     }
-    sign_p * sign_d < 0.0
+    let o = [0.0; 3];
+    let parts = [
+        vol(o, p[1], p[2], p[3]),
+        vol(p[0], o, p[2], p[3]),
+        vol(p[0], p[1], o, p[3]),
+        vol(p[0], p[1], p[2], o),
+    ];
+    parts.iter().all(|x| x * whole.signum() >= 0.0)
 }
 
 fn closest_on_tetrahedron(s: &mut [Vec3; 4]) -> (Vec3, usize) {
+    if origin_inside(s) {
+        return (Vec3::zeros(), 4);
+    }
+    // Outside (or flat): the nearest of the four faces.
     let [a, b, c, d] = *s;
-    let faces = [(a, b, c, d), (a, c, d, b), (a, d, b, c), (b, d, c, a)];
+    let faces = [(a, b, c), (a, c, d), (a, d, b), (b, d, c)];
     let mut best: Option<(Vec3, [Vec3; 3], usize)> = None;
-    for (p, q, r, o) in faces {
-        if origin_outside_face(p, q, r, o) {
-            let cand = closest_on_triangle(p, q, r);
-            if best
-                .as_ref()
-                .is_none_or(|b| cand.0.norm_squared() < b.0.norm_squared())
-            {
-                best = Some(cand);
-            }
+    for (p, q, r) in faces {
+        let cand = closest_on_triangle(p, q, r);
+        if best
+            .as_ref()
+            .is_none_or(|b| cand.0.norm_squared() < b.0.norm_squared())
+        {
+            best = Some(cand);
         }
     }
     match best {
@@ -382,5 +403,75 @@ mod tests {
         let (b0, b1) = z_range(q);
         let dz = (b0 - a1).max(a0 - b1).max(0.0);
         libm::sqrtf(dxy * dxy + dz * dz)
+    }
+}
+#[cfg(test)]
+mod rounded_shapes {
+    extern crate std;
+    use super::*;
+    use crate::collision::Capsule;
+    use crate::math::Pose;
+    use crate::primitive::{Primitive, Shape};
+    use rand_chacha::rand_core::{RngCore, SeedableRng};
+    use std::vec;
+
+    /// A capsule is its axis grown by its radius: GJK on the rounded shape must agree with GJK
+    /// on the bare segment less the radius. (The first case once came out 0: a flat
+    /// tetrahedron was taken for one holding the origin.)
+    #[test]
+    fn capsule_distance_is_axis_distance_less_radius() {
+        let mut cases = vec![(
+            Capsule {
+                a: Point3::new(0.5, 0.75, 0.1625),
+                b: Point3::new(0.6209727, 0.37525916, 0.32237443),
+                radius: 0.06,
+            },
+            Primitive::new(
+                Shape::Cylinder {
+                    radius: 0.033,
+                    height: 0.101,
+                },
+                Pose::translation(0.69985056, 0.31284213, 0.0),
+            ),
+        )];
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(21);
+        let mut u = move || (rng.next_u32() >> 8) as f32 / (1u32 << 24) as f32;
+        for i in 0..3000 {
+            let shape = match i % 3 {
+                0 => Shape::Sphere {
+                    radius: 0.02 + 0.05 * u(),
+                },
+                1 => Shape::Cylinder {
+                    radius: 0.02 + 0.05 * u(),
+                    height: 0.05 + 0.2 * u(),
+                },
+                _ => Shape::Box {
+                    size: [0.02 + 0.2 * u(), 0.02 + 0.2 * u(), 0.02 + 0.2 * u()],
+                },
+            };
+            let pose = Pose::from_parts(
+                nalgebra::Translation3::new(u(), u(), u() * 0.3),
+                nalgebra::UnitQuaternion::from_euler_angles(u() * 3.0, u() * 3.0, u() * 3.0),
+            );
+            let a = Point3::new(u(), u(), u() * 0.6);
+            let b = Point3::new(u(), u(), u() * 0.6);
+            cases.push((
+                Capsule {
+                    a,
+                    b,
+                    radius: 0.01 + 0.07 * u(),
+                },
+                Primitive::new(shape, pose),
+            ));
+        }
+        for (cap, p) in &cases {
+            let axis = Capsule {
+                radius: 0.0,
+                ..*cap
+            };
+            let want = (gjk_distance(&axis, p) - cap.radius).max(0.0);
+            let got = gjk_distance(cap, p);
+            assert!((got - want).abs() < 2e-4, "{cap:?} {p:?}: {got} vs {want}");
+        }
     }
 }

@@ -98,12 +98,12 @@ impl<const N: usize, const M: usize> Default for PlanScratch<N, M> {
     }
 }
 
-/// The obstacles of planning object `k`'s pick-and-place: `world` — every blocked cell — and
-/// `near` — without the object's own cells and the unseen cells round it where the jaws close
-/// (one cell beyond its box).
+/// The obstacles of planning object `k`'s pick-and-place: `world` — every blocked cell and
+/// every known object's shape — and `near` — without the object itself and the unseen cells
+/// round it where the jaws close (one cell beyond its box).
 pub fn obstacles_for<'a, const N: usize>(
     belief: &'a Belief<N>,
-    objects: &ObjectSet,
+    objects: &'a ObjectSet,
     k: ObjectId,
     margin: f32,
 ) -> (Obstacles<'a, N>, Obstacles<'a, N>) {
@@ -118,6 +118,7 @@ pub fn obstacles_for<'a, const N: usize>(
         ignore_box: None,
         heights: None,
         field: None,
+        objects: Some(objects),
     };
     let near = Obstacles {
         ignore: Some(k),

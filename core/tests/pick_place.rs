@@ -108,6 +108,7 @@ fn a_box_is_picked_and_placed_along_a_collision_free_path() {
         ignore_box: Some(grip),
         heights: None,
         field: None,
+        objects: None,
     };
     let obj = objects.get(0).clone();
     let tool_from_object = plan.grasp.pose.inverse() * obj.pose;
@@ -229,6 +230,7 @@ fn moves_judged_free_are_free_in_between() {
         ignore_box: None,
         heights: None,
         field: None,
+        objects: None,
     };
     let mut field = Box::new(DistanceField::<32768>::new());
     exact.fill_field(&mut field);

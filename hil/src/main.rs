@@ -531,6 +531,9 @@ fn singulate(
                 "     arm: planned in {:.1} ms ({} action(s) tried), path {:.2} rad, {:.2} s at 4 ms, {} colliding samples",
                 m.plan_ms, m.tried, m.path_rad, m.duration_s, m.collisions
             );
+            if let Some(c) = &m.first_contact {
+                println!("     first contact: {c}");
+            }
         }
         if let Some(d) = &out {
             if let Err(e) = write_belief_png(&world.belief, &d.join(format!("step_{n:03}.png"))) {

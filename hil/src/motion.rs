@@ -45,6 +45,8 @@ pub struct Executed {
     pub duration_s: f32,
     /// Trajectory samples in which the arm or the carried object met a true object.
     pub collisions: usize,
+    /// The first such contact: which segment, which body, which object.
+    pub first_contact: Option<String>,
 }
 
 impl ArmRig {
@@ -146,24 +148,30 @@ impl ArmRig {
                     radius: 0.0,
                 }; MAX_JOINTS + 1];
                 let nc = capsules(chain, &self.arm.shape, &q[..dof], &mut caps);
-                let mut hit = (0..truth.len()).filter(|&o| o != handled).any(|o| {
-                    truth
-                        .get(o)
-                        .primitives()
-                        .any(|p| caps[..nc].iter().any(|c| gjk_distance(c, &p) <= 0.0))
+                let others = || (0..truth.len()).filter(|&o| o != handled);
+                let mut hit = others().find_map(|o| {
+                    let prims = || truth.get(o).primitives();
+                    caps[..nc]
+                        .iter()
+                        .position(|c| prims().any(|p| gjk_distance(c, &p) <= 0.0))
+                        .map(|c| format!("capsule {c} met object {o}"))
                 });
-                if carrying && !hit {
+                if carrying && hit.is_none() {
                     let mut held = obj.clone();
                     held.pose = chain.fk(&q[..dof]) * tool_from_object;
-                    hit = (0..truth.len()).filter(|&o| o != handled).any(|o| {
+                    hit = others().find_map(|o| {
                         truth
                             .get(o)
                             .primitives()
                             .any(|p| held.primitives().any(|h| gjk_distance(&h, &p) <= 0.0))
+                            .then(|| format!("the carried object met object {o}"))
                     });
                 }
-                if hit {
+                if let Some(what) = hit {
                     ex.collisions += 1;
+                    ex.first_contact.get_or_insert_with(|| {
+                        format!("segment {s} of {} ({what})", plan.waypoints.len() - 1)
+                    });
                 }
             }
         }
