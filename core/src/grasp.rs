@@ -92,6 +92,10 @@ pub fn candidates(prim: &Primitive, p: &GraspParams) -> Grasps {
         Shape::Sphere { radius } => {
             // Start pointing at the centre along the object's −x; n_r turns about its z, for
             // each n_r/2 turns about its y, each turned n_gr times about the candidate's z.
+            // The turns about y tip the approach downwards (0 to −180°, exclusive), so the
+            // candidates come from the side and from above — from where a gripper over a
+            // table can come — and include the top-down approach. A sphere's orientation says
+            // nothing about it, so they are laid out in the world frame (z up).
             let c = Point3::from(prim.pose.translation.vector);
             for a in 0..p.n_r {
                 let rz =
@@ -99,9 +103,9 @@ pub fn candidates(prim: &Primitive, p: &GraspParams) -> Grasps {
                 for b in 0..(p.n_r / 2).max(1) {
                     let ry = UnitQuaternion::from_axis_angle(
                         &Vec3::y_axis(),
-                        tau * b as f32 / p.n_r as f32,
+                        -tau * b as f32 / p.n_r as f32,
                     );
-                    let turn = rot * rz * ry;
+                    let turn = rz * ry;
                     let z = turn * -Vec3::x();
                     let y0 = turn * Vec3::y();
                     for g in 0..p.n_gr {
@@ -267,6 +271,41 @@ mod tests {
             .len(),
             (4 + 3 * 4) * 2
         );
+    }
+
+    /// Every shape offers a top-down candidate and none from below the horizontal plane
+    /// through its centre (a gripper over a table cannot come from there).
+    #[test]
+    fn candidates_come_from_the_side_or_above() {
+        let p = GraspParams {
+            max_opening: 0.2,
+            ..GraspParams::default()
+        };
+        for shape in [
+            Shape::Sphere { radius: 0.04 },
+            Shape::Box {
+                size: [0.05, 0.06, 0.1],
+            },
+            Shape::Cylinder {
+                radius: 0.03,
+                height: 0.1,
+            },
+        ] {
+            // Upright, turned about z only.
+            let upright = Primitive::new(
+                shape,
+                Pose::from_parts(
+                    Translation3::new(0.3, 0.2, 0.1),
+                    UnitQuaternion::from_euler_angles(0.0, 0.0, 0.7),
+                ),
+            );
+            let all = candidates(&upright, &p);
+            let approach_z = |g: &Grasp| (g.pose.rotation * Vec3::z()).z;
+            assert!(all.iter().any(|g| approach_z(g) < -0.999), "{shape:?}: no top-down");
+            if let Shape::Sphere { .. } = shape {
+                assert!(all.iter().all(|g| approach_z(g) < 1e-4), "{shape:?}: from below");
+            }
+        }
     }
 
     #[test]

@@ -28,7 +28,9 @@ pub struct ArmSetup {
     pub rrt: RrtParams,
     /// Approach and retreat distance along the tool axis (m).
     pub approach: f32,
-    /// Lift height above the table before transport (m).
+    /// Lift height before transport (m): the object is raised straight up by this, or by one
+    /// or two [`LIFT_STEP`]s more where the unseen space behind taller objects reaches higher,
+    /// and lowered onto the placement from the same height.
     pub lift: f32,
     /// Clearance from obstacles (m).
     pub margin: f32,
@@ -37,6 +39,11 @@ pub struct ArmSetup {
     /// Grasp candidates tried at most.
     pub max_candidates: usize,
 }
+
+/// How much higher each further lift height tried is (m).
+pub const LIFT_STEP: f32 = 0.1;
+/// Lift heights tried per candidate.
+pub const LIFT_TRIES: usize = 3;
 
 /// Why a pick-and-place could not be planned.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -202,10 +209,8 @@ pub fn plan_pick_place<const N: usize, const M: usize>(
     for (tried, g) in ordered.iter().take(arm.max_candidates).enumerate() {
         let grasp = g.pose;
         let pre = back_by(&grasp, arm.approach);
-        let lift = up_by(&grasp, arm.lift);
         let mut place = grasp;
         place.translation.vector += translation;
-        let pre_place = up_by(&place, arm.lift);
         let retreat = back_by(&place, arm.approach);
         let tool_from_object = grasp.inverse() * obj.pose;
         let (chain, shape, table) = (&arm.chain, &arm.shape, arm.table_z);
@@ -226,12 +231,20 @@ pub fn plan_pick_place<const N: usize, const M: usize>(
             continue;
         }
         furthest = furthest.max(3);
-        let Some(q_lift) = solve(&lift, &q_grasp, rng, &mut carrying) else {
+        // Straight up, as high as it takes (within LIFT_TRIES heights).
+        let mut lifted_to = None;
+        for h in (0..LIFT_TRIES).map(|i| arm.lift + LIFT_STEP * i as f32) {
+            if let Some(q) = solve(&up_by(&grasp, h), &q_grasp, rng, &mut carrying) {
+                if motion_valid(&q_grasp, &q, &mut carrying) {
+                    lifted_to = Some((q, h));
+                    break;
+                }
+            }
+        }
+        let Some((q_lift, height)) = lifted_to else {
             continue;
         };
-        if !motion_valid(&q_grasp, &q_lift, &mut carrying) {
-            continue;
-        }
+        let pre_place = up_by(&place, height);
         furthest = furthest.max(4);
         // Put it down and let go.
         let mut put_down = || {

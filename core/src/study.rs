@@ -216,10 +216,13 @@ pub fn scene_seed(seed: u64, size: Size, n: usize, index: usize) -> u64 {
     seed ^ ((size as u64) << 40) ^ ((n as u64) << 32) ^ index as u64
 }
 
-/// The study's arm: the UR5e-class arm with its parallel-jaw gripper (tool frame 0.15 m past
-/// the flange), standing on the floor plane of the table 0.25 m behind the task space's back
-/// edge, centred on it and facing it; home is the tool 0.45 m above the table's centre,
-/// pointing down. `None` if that home cannot be reached (a task space too large for the arm).
+/// The study's arm: the UR5e-class arm with a 140 mm parallel-jaw gripper (tool frame 0.15 m
+/// past the flange), its base on the table's plane 0.15 m behind the task space's back edge
+/// (+y), centred on it and facing it (base x towards −y); home is the tool 0.6 m above the
+/// table's centre, pointing down, on the IK branch nearest `(0, −π/2, π/2, −π/2, −π/2, 0)`.
+/// From farther back (0.25 m) the front corners of the large task space lie beyond a top-down
+/// reach and some scenes cannot be finished; a lower home (0.45 m) puts the upper arm in the
+/// unseen space behind the objects. `None` if the home cannot be reached.
 pub fn arm_for(
     grid: &GridSpec,
     rng: &mut impl rand_core::RngCore,
@@ -229,12 +232,12 @@ pub fn arm_for(
     let cx = 0.5 * (bb.min.x + bb.max.x);
     let cy = 0.5 * (bb.min.y + bb.max.y);
     let base = Pose::from_parts(
-        nalgebra::Translation3::new(cx, bb.max.y + 0.25, bb.min.z),
+        nalgebra::Translation3::new(cx, bb.max.y + 0.15, bb.min.z),
         nalgebra::UnitQuaternion::from_euler_angles(0.0, 0.0, -core::f32::consts::FRAC_PI_2),
     );
     let chain = ur5e(base, Pose::translation(0.0, 0.0, 0.15));
     let down = Pose::from_parts(
-        nalgebra::Translation3::new(cx, cy, bb.min.z + 0.45),
+        nalgebra::Translation3::new(cx, cy, bb.min.z + 0.6),
         nalgebra::UnitQuaternion::from_euler_angles(core::f32::consts::PI, 0.0, 0.0),
     );
     let q = ik(
@@ -254,7 +257,12 @@ pub fn arm_for(
         chain,
         shape: crate::collision::ArmShape::ur5e(),
         home,
-        grasp: crate::grasp::GraspParams::default(),
+        // A 140 mm parallel-jaw gripper (Robotiq 2F-140 class): every catalogue object fits
+        // across its jaws (the 85 mm class could not take the coffee can or the softball).
+        grasp: crate::grasp::GraspParams {
+            max_opening: 0.14,
+            ..crate::grasp::GraspParams::default()
+        },
         ik: IkParams::default(),
         rrt: crate::rrt::RrtParams::default(),
         approach: 0.08,

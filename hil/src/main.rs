@@ -534,6 +534,19 @@ fn singulate(
             if let Some(c) = &m.first_contact {
                 println!("     first contact: {c}");
             }
+            if m.tried > 1 {
+                println!(
+                    "     refused: {} not graspable (failed at pre-grasp/grasp/approach/lift/path from home: {:?}; objects {:?}), {} no placement",
+                    m.not_graspable.iter().sum::<usize>(),
+                    m.not_graspable,
+                    m.ungraspable
+                        .iter()
+                        .map(|&k| world.known.get(k).pose.translation.vector)
+                        .map(|v| format!("({:.2}, {:.2}, {:.2})", v.x, v.y, v.z))
+                        .collect::<Vec<_>>(),
+                    m.no_placement
+                );
+            }
         }
         if let Some(d) = &out {
             if let Err(e) = write_belief_png(&world.belief, &d.join(format!("step_{n:03}.png"))) {

@@ -47,6 +47,14 @@ pub struct Executed {
     pub collisions: usize,
     /// The first such contact: which segment, which body, which object.
     pub first_contact: Option<String>,
+    /// Actions refused before the one planned: the object not graspable (by the stage its best
+    /// candidate failed at: pre-grasp pose, grasp pose, approach, lift, path from home), or no
+    /// way to put it down at the placement.
+    pub not_graspable: [usize; 5],
+    /// See `not_graspable`.
+    pub no_placement: usize,
+    /// The objects found not graspable (ids of the belief's objects).
+    pub ungraspable: Vec<ObjectId>,
 }
 
 impl ArmRig {
@@ -92,10 +100,16 @@ impl ArmRig {
                     ex.plan_ms = t0.elapsed().as_secs_f64() * 1e3;
                     return (Some((*a, p)), ex);
                 }
-                Err(PickPlaceError::NoGrasp) | Err(PickPlaceError::NotGraspable(_)) => {
-                    ungraspable[a.object] = true
+                Err(PickPlaceError::NoGrasp) => {
+                    ungraspable[a.object] = true;
+                    ex.ungraspable.push(a.object);
                 }
-                Err(_) => {}
+                Err(PickPlaceError::NotGraspable(stage)) => {
+                    ungraspable[a.object] = true;
+                    ex.ungraspable.push(a.object);
+                    ex.not_graspable[(stage as usize).min(4)] += 1;
+                }
+                Err(_) => ex.no_placement += 1,
             }
         }
         ex.plan_ms = t0.elapsed().as_secs_f64() * 1e3;
