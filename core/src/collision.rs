@@ -67,22 +67,30 @@ impl Capsule {
     }
 }
 
+/// Most capsules of an arm: one per link to the tool, and the two fingers.
+pub const MAX_CAPSULES: usize = MAX_JOINTS + 3;
+
 /// The arm's collision shape: the radius of the capsule from joint frame `i` to joint frame
-/// `i + 1` (the last one ends at the tool frame).
+/// `i + 1` (the last one, the gripper body, ends where the fingers begin), and the two fingers
+/// as capsules from there to the fingertips (the tool frame's origin), either side of the
+/// tool's y axis (the jaws' closing direction) at the current opening.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct ArmShape {
     /// Capsule radii, base first (m).
     pub radii: [f32; MAX_JOINTS + 1],
-    /// Capsules from this index on must also stay above the table.
+    /// Capsules from this index on (the fingers too) must also stay above the table.
     pub above_table_from: usize,
-    /// The last capsule (the gripper body) stops this far short of the tool frame: the
-    /// fingers, thin and straddling the object, are not part of it (m).
+    /// Length of the fingers: the gripper body stops this far short of the tool frame (m).
     pub finger_length: f32,
+    /// Radius of each finger's capsule (m); 0 leaves the fingers out.
+    pub finger_radius: f32,
+    /// Distance between the jaws' inner faces (m).
+    pub opening: f32,
 }
 
 impl ArmShape {
     /// The UR5e-class arm with its gripper: 7.5 cm shoulder and elbow links, 5 cm wrists, a
-    /// 6 cm gripper body ending 6 cm short of the fingertips.
+    /// 6 cm gripper body ending 6 cm short of the fingertips, 1 cm fingers opened 140 mm.
     pub fn ur5e() -> Self {
         let mut radii = [0.0; MAX_JOINTS + 1];
         radii[..7].copy_from_slice(&[0.075, 0.075, 0.06, 0.05, 0.05, 0.05, 0.06]);
@@ -90,7 +98,14 @@ impl ArmShape {
             radii,
             above_table_from: 2,
             finger_length: 0.06,
+            finger_radius: 0.01,
+            opening: 0.14,
         }
+    }
+
+    /// The shape with the jaws opened to `opening`.
+    pub fn opened(&self, opening: f32) -> Self {
+        Self { opening, ..*self }
     }
 }
 
@@ -392,7 +407,7 @@ pub fn capsules(
     chain: &Chain,
     shape: &ArmShape,
     q: &[f32],
-    out: &mut [Capsule; MAX_JOINTS + 1],
+    out: &mut [Capsule; MAX_CAPSULES],
 ) -> usize {
     let mut frames = [Pose::identity(); MAX_JOINTS + 1];
     chain.frames(q, &mut frames);
@@ -404,7 +419,7 @@ fn capsules_from_frames(
     chain: &Chain,
     shape: &ArmShape,
     frames: &[Pose; MAX_JOINTS + 1],
-    out: &mut [Capsule; MAX_JOINTS + 1],
+    out: &mut [Capsule; MAX_CAPSULES],
 ) -> usize {
     let n = chain.dof();
     let mut prev = Point3::from(chain.base.translation.vector);
@@ -421,7 +436,19 @@ fn capsules_from_frames(
         };
         prev = p;
     }
-    n + 1
+    if shape.finger_radius <= 0.0 {
+        return n + 1;
+    }
+    let tip = Point3::from(frames[n].translation.vector);
+    let side = frames[n].rotation * Vec3::y() * (0.5 * shape.opening + shape.finger_radius);
+    for (k, s) in [side, -side].into_iter().enumerate() {
+        out[n + 1 + k] = Capsule {
+            a: prev + s,
+            b: tip + s,
+            radius: shape.finger_radius,
+        };
+    }
+    n + 3
 }
 
 /// Whether the arm at `q` — with `carried` (an object and `tool_from_object`) in its gripper —
@@ -452,7 +479,7 @@ pub fn config_gap<const N: usize>(
         a: Point3::origin(),
         b: Point3::origin(),
         radius: 0.0,
-    }; MAX_JOINTS + 1];
+    }; MAX_CAPSULES];
     let n = capsules(chain, shape, q, &mut caps);
     let mut gap = f32::INFINITY;
     // The table first: it is the cheapest test and the most often failed.
@@ -598,27 +625,29 @@ impl<const N: usize> Validity for ArmValidity<'_, N> {
             a: Point3::origin(),
             b: Point3::origin(),
             radius: 0.0,
-        }; MAX_JOINTS + 1];
-        capsules_from_frames(chain, self.shape, &frames, &mut caps);
+        }; MAX_CAPSULES];
+        let count = capsules_from_frames(chain, self.shape, &frames, &mut caps);
         let margin = self.obstacles.margin;
         // A zero margin still moves: a tenth of a millimetre of room at least.
         let keep = |gap: f32| (gap - 0.5 * margin).max(1e-4);
         let mut tau = f32::INFINITY;
         // The table first: it is the cheapest test and the most often failed.
-        for c in caps[..=n].iter().skip(self.shape.above_table_from) {
+        for c in caps[..count].iter().skip(self.shape.above_table_from) {
             if c.a.z.min(c.b.z) - c.radius - self.table_z < margin {
                 return None;
             }
         }
-        for (i, c) in caps[..=n].iter().enumerate() {
+        for (i, c) in caps[..count].iter().enumerate() {
             let mut gap = self.obstacles.capsule_gap(c)?;
             if i >= self.shape.above_table_from {
                 gap = gap.min(c.a.z.min(c.b.z) - c.radius - self.table_z);
             }
-            // Capsule i runs from joint frame i − 1 to i: joints 0..i move it.
+            // Capsule i runs from joint frame i − 1 to i: joints 0..i move it; the fingers
+            // move with the last link.
             let far =
                 |o: &Point3, u: &Vec3| to_axis(&c.a, o, u).max(to_axis(&c.b, o, u)) + c.radius;
-            tau = tau.min(fraction_for(chain, &frames, i, delta, keep(gap), far));
+            let moved = i.min(n);
+            tau = tau.min(fraction_for(chain, &frames, moved, delta, keep(gap), far));
         }
         if let Some((obj, tool_from_object)) = self.carried {
             let mut moved = obj.clone();

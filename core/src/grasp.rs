@@ -301,9 +301,15 @@ mod tests {
             );
             let all = candidates(&upright, &p);
             let approach_z = |g: &Grasp| (g.pose.rotation * Vec3::z()).z;
-            assert!(all.iter().any(|g| approach_z(g) < -0.999), "{shape:?}: no top-down");
+            assert!(
+                all.iter().any(|g| approach_z(g) < -0.999),
+                "{shape:?}: no top-down"
+            );
             if let Shape::Sphere { .. } = shape {
-                assert!(all.iter().all(|g| approach_z(g) < 1e-4), "{shape:?}: from below");
+                assert!(
+                    all.iter().all(|g| approach_z(g) < 1e-4),
+                    "{shape:?}: from below"
+                );
             }
         }
     }

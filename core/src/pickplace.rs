@@ -40,6 +40,10 @@ pub struct ArmSetup {
     pub max_candidates: usize,
 }
 
+/// How much wider than the object the jaws open for the approach (m), at most to the
+/// gripper's maximum.
+pub const JAW_CLEARANCE: f32 = 0.02;
+
 /// How much higher each further lift height tried is (m).
 pub const LIFT_STEP: f32 = 0.1;
 /// Lift heights tried per candidate.
@@ -73,6 +77,9 @@ pub struct PickPlacePlan {
     pub open_at: usize,
     /// Candidates tried.
     pub tried: usize,
+    /// The jaws' opening on the way to the grasp and after the release (m); the arm's shape
+    /// with this opening is what was checked.
+    pub opening: f32,
 }
 
 /// The working memory of planning pick-and-places on a belief of at most `N` cells with search
@@ -192,7 +199,7 @@ pub fn plan_pick_place<const N: usize, const M: usize>(
     // "graspable"), and the pre-grasp configurations of those that could be lifted but not put
     // down, whose path from home is looked for only if no candidate succeeds.
     let mut reached_any = false;
-    let mut lifted = heapless::Vec::<Q, 8>::new();
+    let mut lifted = heapless::Vec::<(Q, f32), 8>::new();
     let mut furthest = 0u8;
     let as_q = |sol: &[f32]| -> Q {
         let mut q = [0.0; MAX_JOINTS];
@@ -213,7 +220,9 @@ pub fn plan_pick_place<const N: usize, const M: usize>(
         place.translation.vector += translation;
         let retreat = back_by(&place, arm.approach);
         let tool_from_object = grasp.inverse() * obj.pose;
-        let (chain, shape, table) = (&arm.chain, &arm.shape, arm.table_z);
+        let opening = (g.width + JAW_CLEARANCE).min(arm.grasp.max_opening);
+        let opened = arm.shape.opened(opening);
+        let (chain, shape, table) = (&arm.chain, &opened, arm.table_z);
         let mut free = ArmValidity::new(chain, shape, world, table, None);
         let mut close = ArmValidity::new(chain, shape, near, table, None);
         let held = Some((obj, &tool_from_object));
@@ -259,7 +268,7 @@ pub fn plan_pick_place<const N: usize, const M: usize>(
         let Some((q_pp, q_place, q_ret)) = put_down() else {
             // Graspable, if the arm can get there: asked only if nothing else succeeds.
             if !reached_any {
-                let _ = lifted.push(q_pre);
+                let _ = lifted.push((q_pre, opening));
             }
             continue;
         };
@@ -305,11 +314,13 @@ pub fn plan_pick_place<const N: usize, const M: usize>(
             close_at,
             open_at,
             tried: tried + 1,
+            opening,
         });
     }
     if !reached_any {
-        let mut free = ArmValidity::new(&arm.chain, &arm.shape, world, arm.table_z, None);
-        for q_pre in &lifted {
+        for (q_pre, opening) in &lifted {
+            let opened = arm.shape.opened(*opening);
+            let mut free = ArmValidity::new(&arm.chain, &opened, world, arm.table_z, None);
             match rrt_connect(
                 &arm.chain, &arm.home, q_pre, &mut free, &arm.rrt, rng, ta, tb,
             ) {

@@ -5,7 +5,7 @@
 use std::time::Instant;
 
 use gpmp_core::belief::Belief;
-use gpmp_core::collision::{capsules, Capsule};
+use gpmp_core::collision::{capsules, Capsule, MAX_CAPSULES};
 use gpmp_core::distance::gjk_distance;
 use gpmp_core::kinematics::MAX_JOINTS;
 use gpmp_core::math::Point3;
@@ -124,7 +124,7 @@ impl ArmRig {
         truth: &ObjectSet,
         handled: ObjectId,
         ex: &mut Executed,
-    ) {
+    ) -> anyhow::Result<()> {
         let chain = &self.arm.chain;
         let dof = chain.dof();
         let mut limits = TimingLimits {
@@ -148,20 +148,21 @@ impl ArmRig {
                     .sqrt()
             })
             .sum();
+        // The jaws as the planner checked them.
+        let shape = self.arm.shape.opened(plan.opening);
         // Segment by segment, to know when the object is in the gripper.
         for (s, w) in plan.waypoints.windows(2).enumerate() {
             let carrying = s >= plan.close_at && s < plan.open_at;
-            let Ok((n, t)) = parameterise(w, dof, &limits, &mut self.samples) else {
-                continue;
-            };
+            let (n, t) = parameterise(w, dof, &limits, &mut self.samples)
+                .map_err(|e| anyhow::anyhow!("timing segment {s} of the plan: {e:?}"))?;
             ex.duration_s += t;
             for q in &self.samples[..n] {
                 let mut caps = [Capsule {
                     a: Point3::origin(),
                     b: Point3::origin(),
                     radius: 0.0,
-                }; MAX_JOINTS + 1];
-                let nc = capsules(chain, &self.arm.shape, &q[..dof], &mut caps);
+                }; MAX_CAPSULES];
+                let nc = capsules(chain, &shape, &q[..dof], &mut caps);
                 let others = || (0..truth.len()).filter(|&o| o != handled);
                 let mut hit = others().find_map(|o| {
                     let prims = || truth.get(o).primitives();
@@ -189,5 +190,6 @@ impl ArmRig {
                 }
             }
         }
+        Ok(())
     }
 }

@@ -321,7 +321,7 @@ pub fn run_episode(
                     &world.truth,
                     world.known_to_scene[action.object],
                     &mut ex,
-                );
+                )?;
                 out.collisions += ex.collisions;
                 Some(ex)
             }
