@@ -84,13 +84,14 @@ pub struct PickPlacePlan {
 
 /// The working memory of planning pick-and-places on a belief of at most `N` cells with search
 /// trees of `M` nodes: the trees, the belief's height map, and the distance fields of the
-/// obstacles away from the object and near it.
+/// obstacles away from the object, near it, and round it in the gripper.
 pub struct PlanScratch<const N: usize, const M: usize> {
     ta: Tree<M>,
     tb: Tree<M>,
     heights: HeightMap,
     world: DistanceField<N>,
     near: DistanceField<N>,
+    away: DistanceField<N>,
 }
 
 impl<const N: usize, const M: usize> PlanScratch<N, M> {
@@ -102,6 +103,7 @@ impl<const N: usize, const M: usize> PlanScratch<N, M> {
             heights: HeightMap::new(),
             world: DistanceField::new(),
             near: DistanceField::new(),
+            away: DistanceField::new(),
         }
     }
 }
@@ -185,6 +187,7 @@ pub fn plan_pick_place<const N: usize, const M: usize>(
         heights,
         world: world_field,
         near: near_field,
+        away: away_field,
     } = scratch;
     heights.fill(belief);
     let (mut world, mut near) = obstacles_for(belief, objects, k, arm.margin);
@@ -194,6 +197,14 @@ pub fn plan_pick_place<const N: usize, const M: usize>(
     world.field = Some(world_field);
     near.heights = Some(heights);
     near.field = Some(near_field);
+    // Carrying: the object's own box, not the grip round it, is left out.
+    let mut away = Obstacles {
+        ignore_box: Some(obj.aabb()),
+        field: None,
+        ..near
+    };
+    away.fill_field(away_field);
+    away.field = Some(away_field);
     let dof = arm.chain.dof();
     // Whether some candidate can be grasped and lifted along a path from home (3.5's
     // "graspable"), and the pre-grasp configurations of those that could be lifted but not put
@@ -226,7 +237,10 @@ pub fn plan_pick_place<const N: usize, const M: usize>(
         let mut free = ArmValidity::new(chain, shape, world, table, None);
         let mut close = ArmValidity::new(chain, shape, near, table, None);
         let held = Some((obj, &tool_from_object));
-        let mut carrying = ArmValidity::new(chain, shape, near, table, held);
+        // Lifting out of the grip, the unseen cells round the object do not count; once it is
+        // up and away, only those inside its own box do not (nothing else can be there).
+        let mut lifting = ArmValidity::new(chain, shape, near, table, held);
+        let mut carrying = ArmValidity::new(chain, shape, away, table, held);
         // The poses and straight moves first (cheap), the two searched paths last.
         let Some(q_pre) = solve(&pre, &arm.home, rng, &mut free) else {
             continue;
@@ -243,8 +257,8 @@ pub fn plan_pick_place<const N: usize, const M: usize>(
         // Straight up, as high as it takes (within LIFT_TRIES heights).
         let mut lifted_to = None;
         for h in (0..LIFT_TRIES).map(|i| arm.lift + LIFT_STEP * i as f32) {
-            if let Some(q) = solve(&up_by(&grasp, h), &q_grasp, rng, &mut carrying) {
-                if motion_valid(&q_grasp, &q, &mut carrying) {
+            if let Some(q) = solve(&up_by(&grasp, h), &q_grasp, rng, &mut lifting) {
+                if carrying.valid(&q) && motion_valid(&q_grasp, &q, &mut lifting) {
                     lifted_to = Some((q, h));
                     break;
                 }

@@ -1,6 +1,7 @@
 //! `gpmp-hil`: stand-ins for gpmp's hardware and world — the scene simulator of the thesis's
 //! study (4.2), its experiments, reports and pictures.
 
+pub mod arm_picture;
 pub mod experiment;
 pub mod motion;
 pub mod motion_report;

@@ -244,6 +244,14 @@ enum Cmd {
         #[arg(long)]
         out: PathBuf,
     },
+    /// Pictures of the arm's planning: the grasp candidates of each primitive (Fig. 3.5) and the
+    /// pick-and-place of GPMP's first action on a scene, drawn over the belief.
+    ArmPictures {
+        #[command(flatten)]
+        scene: SceneArgs,
+        #[arg(long)]
+        out: PathBuf,
+    },
     /// Write one of the study's scenes as a TOML scene file (a template for your own).
     Scene {
         #[command(flatten)]
@@ -467,6 +475,57 @@ fn run(cli: Cli) -> Result<()> {
                 "wrote {} (camera pose {})",
                 out.display(),
                 gpmp_adapter::pose_arg::format(&cam.pose)
+            );
+            Ok(())
+        }
+        Cmd::ArmPictures { scene, out } => {
+            let sc = scene.load()?;
+            std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
+            let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(scene.study.seed);
+            let arm = gpmp_core::study::arm_for(&sc.grid, &mut rng)
+                .ok_or_else(|| anyhow::anyhow!("the arm cannot reach its home over this scene"))?;
+            gpmp_hil::arm_picture::save(
+                &gpmp_hil::arm_picture::grasp_candidates_image(&arm.grasp),
+                &out.join("grasp_candidates.png"),
+            )?;
+            let world = gpmp_hil::sim::World::new(&sc)?;
+            let mut scratch: Box<gpmp_core::planner::Scratch<CELLS, RAYS>> =
+                Box::new(gpmp_core::planner::Scratch::new());
+            let mut scored = Vec::new();
+            gpmp_core::planner::evaluate_actions(
+                &world.belief,
+                &world.known,
+                &sc.camera,
+                &gpmp_core::singulation::Singulation::default(),
+                &gpmp_core::planner::PlannerConfig::default(),
+                &mut scratch,
+                |a| scored.push(*a),
+            )
+            .map_err(|e| anyhow::anyhow!("{e}"))?;
+            scored.sort_by(|a: &gpmp_core::planner::Scored, b| {
+                b.reward
+                    .partial_cmp(&a.reward)
+                    .unwrap_or(std::cmp::Ordering::Equal)
+            });
+            let ranked: Vec<_> = scored.iter().map(|s| s.action).collect();
+            let mut rig = gpmp_hil::motion::ArmRig::new(arm);
+            let (found, ex) = rig.plan_first(&world.belief, &world.known, &ranked, &mut rng);
+            let Some((action, plan)) = found else {
+                bail!("no action of this scene can be carried out by the arm");
+            };
+            gpmp_hil::arm_picture::save(
+                &gpmp_hil::arm_picture::pick_place_image(&world.belief, &rig.arm, &plan),
+                &out.join("pick_place.png"),
+            )?;
+            println!(
+                "object {} moved by ({:.3}, {:.3}) m: {} waypoints, planned in {:.1} ms ({} action(s) tried); pictures in {}",
+                action.object,
+                action.translation.x,
+                action.translation.y,
+                plan.waypoints.len(),
+                ex.plan_ms,
+                ex.tried,
+                out.display()
             );
             Ok(())
         }

@@ -44,7 +44,7 @@ fn label_rgb(label: u8) -> [u8; 3] {
 
 /// Casts one view through the voxel grid: the first cell that is not free gives the colour,
 /// shaded by which face the ray entered; rays that leave through the bottom show the table.
-fn render_view<const N: usize>(belief: &Belief<N>, cam: &Camera) -> RgbImage {
+pub fn render_view<const N: usize>(belief: &Belief<N>, cam: &Camera) -> RgbImage {
     let g = belief.grid();
     let bb = g.aabb();
     let (w, h) = (cam.intrinsics.width as u32, cam.intrinsics.height as u32);
@@ -97,25 +97,31 @@ fn render_view<const N: usize>(belief: &Belief<N>, cam: &Camera) -> RgbImage {
     img
 }
 
-/// The belief drawn from two viewpoints side by side (oblique from the back-right, and from
-/// straight above), 960 × 360 pixels.
-pub fn belief_image<const N: usize>(belief: &Belief<N>) -> RgbImage {
-    let bb = belief.grid().aabb();
+/// The oblique viewpoint of the pictures: from behind and to the right, above — looking at
+/// what the sensor cannot see.
+pub fn oblique_camera(bb: &gpmp_core::math::Aabb, k: Intrinsics) -> Camera {
     let c = nalgebra::center(&bb.min, &bb.max);
-    let ext = bb.max - bb.min;
-    let diag = ext.norm();
-    let k = Intrinsics::from_fov(480, 360, 50f32.to_radians());
-    // Oblique: from behind and to the right, above — looking at what the sensor cannot see.
+    let diag = (bb.max - bb.min).norm();
     let eye = Point3::new(
         c.x + 0.35 * diag,
         bb.max.y + 0.55 * diag,
         bb.max.z + 0.45 * diag,
     );
-    let oblique = Camera {
+    Camera {
         intrinsics: k,
         pose: Camera::look_at(eye, Point3::new(c.x, c.y, bb.min.z), Vec3::z())
             .unwrap_or_else(gpmp_core::math::Pose::identity),
-    };
+    }
+}
+
+/// The belief drawn from two viewpoints side by side (oblique from the back-right, and from
+/// straight above), 960 × 360 pixels.
+pub fn belief_image<const N: usize>(belief: &Belief<N>) -> RgbImage {
+    let bb = belief.grid().aabb();
+    let c = nalgebra::center(&bb.min, &bb.max);
+    let diag = (bb.max - bb.min).norm();
+    let k = Intrinsics::from_fov(480, 360, 50f32.to_radians());
+    let oblique = oblique_camera(&bb, k);
     // Top: straight down (image up = world +y).
     let top_eye = Point3::new(c.x, c.y, bb.min.z + 1.15 * diag);
     let top_pose = Camera::look_at(top_eye, Point3::new(c.x, c.y, bb.min.z), Vec3::y())
