@@ -239,6 +239,7 @@ pub fn run_episode(
         }
         let t0 = Instant::now();
         let mut planned = None;
+        let mut tried = 0;
         let choice = if let Some(rig) = rig.as_mut() {
             // Rank every action (GPMP by reward, ties in random order; random: shuffled), then
             // take the first the arm can carry out.
@@ -264,6 +265,7 @@ pub fn run_episode(
             }
             let ranked: Vec<Action> = scored.iter().map(|s| s.action).collect();
             let (found, ex) = rig.plan_first(&world.belief, &world.known, &ranked, rng);
+            tried = ex.tried;
             found.map(|(a, plan)| {
                 let s = scored.iter().find(|s| s.action == a).copied();
                 planned = Some((plan, ex));
@@ -307,7 +309,9 @@ pub fn run_episode(
         let ms = t0.elapsed().as_secs_f64() * 1e3;
         let Some((action, reward, revealed)) = choice else {
             out.stopped = Some(if cfg.kinematics {
-                "no action can be carried out by the arm".into()
+                format!(
+                    "the arm can carry out none of the {tried} best-ranked actions (of the objects it can grasp at all)"
+                )
             } else {
                 "no object can be placed anywhere".into()
             });
