@@ -108,7 +108,9 @@ pub fn chain_from_urdf(
     if joints.len() > MAX_JOINTS {
         bail!("URDF: {} actuated joints from base to '{tip}', more than core's capacity of {MAX_JOINTS}", joints.len());
     }
-    Chain::new(world_from_base, &joints, pending).map_err(|e| anyhow!("URDF: {e}"))
+    let chain = Chain::new(world_from_base, &joints, pending).map_err(|e| anyhow!("URDF: {e}"))?;
+    // A UR5e gets its closed-form IK; any other chain is solved numerically.
+    Ok(gpmp_core::kinematics::with_ur5e_closed_form(chain))
 }
 
 /// Reads a URDF file into a chain.
@@ -135,6 +137,15 @@ mod tests {
     fn the_shipped_urdf_is_the_dh_arm() {
         let chain = chain_from_urdf(UR5E, None, "tcp", Pose::identity()).unwrap();
         assert_eq!(chain.dof(), 6);
+        assert!(
+            chain.analytic().is_some(),
+            "the shipped UR5e gets the closed form"
+        );
+        // A longer upper arm is no UR5e: numeric IK.
+        let stretched = UR5E.replacen("xyz=\"-0.425 0 0\"", "xyz=\"-0.45 0 0\"", 1);
+        assert_ne!(stretched, UR5E);
+        let other = chain_from_urdf(&stretched, None, "tcp", Pose::identity()).unwrap();
+        assert!(other.analytic().is_none());
         let dh = gpmp_core::kinematics::ur5e(Pose::identity(), Pose::translation(0.0, 0.0, 0.15));
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(2);
         for _ in 0..100 {

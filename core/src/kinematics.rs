@@ -412,6 +412,33 @@ pub fn ur5e(base: Pose, tool: Pose) -> Chain {
         .with_analytic(geometry)
 }
 
+/// `chain` with the UR5e's closed-form IK attached if it is a UR5e — whatever its base, its
+/// tool and the way its URDF writes the joint origins: FK must agree with the DH arm's (same
+/// base, same tool) to 1e-5 m and 1e-4 rad on 32 spread configurations. Any other chain is
+/// returned as it is (and solved numerically).
+pub fn with_ur5e_closed_form(chain: Chain) -> Chain {
+    if chain.dof() != 6 || chain.analytic().is_some() {
+        return chain;
+    }
+    let (d, _, _) = ur5e_dh();
+    // The DH flange lies d6 along the last joint's z: the chain's tool seen from there.
+    let tool = Pose::translation(0.0, 0.0, d[5]).inverse() * chain.tool;
+    let dh = ur5e(chain.base, tool);
+    let same = (0..32).all(|k| {
+        let q: [f32; 6] = core::array::from_fn(|i| {
+            let x = libm::sinf(1.7 * (k * 6 + i) as f32 + 0.3) * 3.0;
+            x.clamp(chain.joints()[i].lower, chain.joints()[i].upper)
+        });
+        let (a, b) = (chain.fk(&q), dh.fk(&q));
+        (a.translation.vector - b.translation.vector).norm() < 1e-5
+            && a.rotation.angle_to(&b.rotation) < 1e-4
+    });
+    match (same, dh.analytic()) {
+        (true, Some(g)) => chain.with_analytic(*g),
+        _ => chain,
+    }
+}
+
 /// The UR5e's DH table (d, a, α).
 pub fn ur5e_dh() -> ([f32; 6], [f32; 6], [f32; 6]) {
     let h = core::f32::consts::FRAC_PI_2;

@@ -1,5 +1,6 @@
-//! Time-parameterised paths respect every joint's speed and acceleration limits; bad limits
-//! and small buffers are errors.
+//! Time-parameterised paths respect every joint's position (they stay between the waypoints,
+//! which lie within the limits), speed and acceleration limits; bad limits and small buffers
+//! are errors.
 
 use gpmp_core::kinematics::MAX_JOINTS;
 use gpmp_core::rrt::Q;
@@ -22,7 +23,9 @@ fn limits() -> TimingLimits {
 
 proptest! {
     #![proptest_config(ProptestConfig::with_cases(100))]
-    /// Every sample respects the speed and acceleration limits and the path's ends are hit.
+    /// Every sample stays within the waypoints' range on every joint (so within the joint
+    /// limits that hold the waypoints), respects the speed and acceleration limits, and the
+    /// path's ends are hit.
     #[test]
     fn samples_respect_the_limits(pts in prop::collection::vec(prop::collection::vec(-3.0f32..3.0, 6), 2..6)) {
         let path: Vec<Q> = pts.iter().map(|p| { let mut q = [0.0; MAX_JOINTS]; q[..6].copy_from_slice(p); q }).collect();
@@ -31,6 +34,13 @@ proptest! {
         let (n, _) = parameterise(&path, 6, &l, &mut out).unwrap();
         prop_assert_eq!(out[0], path[0]);
         prop_assert_eq!(out[n - 1], *path.last().unwrap());
+        for q in &out[..n] {
+            for i in 0..6 {
+                let lo = path.iter().map(|p| p[i]).fold(f32::INFINITY, f32::min);
+                let hi = path.iter().map(|p| p[i]).fold(f32::NEG_INFINITY, f32::max);
+                prop_assert!(q[i] >= lo - 1e-5 && q[i] <= hi + 1e-5, "joint {} at {} outside [{}, {}]", i, q[i], lo, hi);
+            }
+        }
         for k in 1..n {
             for i in 0..6 {
                 let v = (out[k][i] - out[k - 1][i]) / l.dt;
