@@ -405,35 +405,43 @@ mod tests {
         libm::sqrtf(dxy * dxy + dz * dz)
     }
 }
+
 #[cfg(test)]
 mod rounded_shapes {
-    extern crate std;
     use super::*;
     use crate::collision::Capsule;
     use crate::math::Pose;
     use crate::primitive::{Primitive, Shape};
     use rand_chacha::rand_core::{RngCore, SeedableRng};
-    use std::vec;
 
     /// A capsule is its axis grown by its radius: GJK on the rounded shape must agree with GJK
     /// on the bare segment less the radius. (The first case once came out 0: a flat
     /// tetrahedron was taken for one holding the origin.)
     #[test]
     fn capsule_distance_is_axis_distance_less_radius() {
-        let mut cases = vec![(
-            Capsule {
+        let check = |cap: &Capsule, p: &Primitive| {
+            let axis = Capsule {
+                radius: 0.0,
+                ..*cap
+            };
+            let want = (gjk_distance(&axis, p) - cap.radius).max(0.0);
+            let got = gjk_distance(cap, p);
+            assert!((got - want).abs() < 2e-4, "{cap:?} {p:?}: {got} vs {want}");
+        };
+        check(
+            &Capsule {
                 a: Point3::new(0.5, 0.75, 0.1625),
                 b: Point3::new(0.6209727, 0.37525916, 0.32237443),
                 radius: 0.06,
             },
-            Primitive::new(
+            &Primitive::new(
                 Shape::Cylinder {
                     radius: 0.033,
                     height: 0.101,
                 },
                 Pose::translation(0.69985056, 0.31284213, 0.0),
             ),
-        )];
+        );
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(21);
         let mut u = move || (rng.next_u32() >> 8) as f32 / (1u32 << 24) as f32;
         for i in 0..3000 {
@@ -455,23 +463,12 @@ mod rounded_shapes {
             );
             let a = Point3::new(u(), u(), u() * 0.6);
             let b = Point3::new(u(), u(), u() * 0.6);
-            cases.push((
-                Capsule {
-                    a,
-                    b,
-                    radius: 0.01 + 0.07 * u(),
-                },
-                Primitive::new(shape, pose),
-            ));
-        }
-        for (cap, p) in &cases {
-            let axis = Capsule {
-                radius: 0.0,
-                ..*cap
+            let cap = Capsule {
+                a,
+                b,
+                radius: 0.01 + 0.07 * u(),
             };
-            let want = (gjk_distance(&axis, p) - cap.radius).max(0.0);
-            let got = gjk_distance(cap, p);
-            assert!((got - want).abs() < 2e-4, "{cap:?} {p:?}: {got} vs {want}");
+            check(&cap, &Primitive::new(shape, pose));
         }
     }
 }
