@@ -288,3 +288,29 @@ fn moves_judged_free_are_free_in_between() {
         "{passed} passed, {refused} refused"
     );
 }
+
+/// A placement that is not a number, or far out of reach, is refused with an error.
+#[test]
+fn a_bad_placement_is_an_error_not_a_panic() {
+    let (arm, grid, cam) = setup();
+    let mut objects = ObjectSet::new();
+    objects
+        .push(Object::single(Primitive::new(
+            Shape::Box {
+                size: [0.05, 0.05, 0.12],
+            },
+            Pose::translation(0.15, 0.25, 0.06),
+        )))
+        .unwrap();
+    let (belief, _) = Belief::<16384>::init(grid, &cam, &objects).unwrap();
+    let mut rng = ChaCha8Rng::seed_from_u64(3);
+    let mut scratch = Box::new(PlanScratch::<16384, 1024>::new());
+    for t in [
+        Vec3::new(f32::NAN, 0.0, 0.0),
+        Vec3::new(0.0, f32::INFINITY, 0.0),
+        Vec3::new(3.0, 0.0, 0.0),
+    ] {
+        let r = plan_pick_place(&arm, &belief, &objects, 0, &t, &mut rng, &mut scratch);
+        assert_eq!(r.unwrap_err(), PickPlaceError::NoPlacement, "{t:?}");
+    }
+}
