@@ -7,6 +7,7 @@
 //! loop) → primitives; [`free_space::belief_from_depth`] turns the frame and the primitives
 //! into the belief x̃.
 
+pub mod change;
 pub mod cloud;
 pub mod component;
 pub mod free_space;
@@ -37,6 +38,8 @@ pub enum PerceptionError {
     },
     /// The depth scale is not a finite positive number of metres per unit.
     BadScale,
+    /// Two frames to compare come from different cameras (intrinsics or pose).
+    FramesDiffer,
 }
 
 impl core::fmt::Display for PerceptionError {
@@ -55,6 +58,10 @@ impl core::fmt::Display for PerceptionError {
             PerceptionError::BadScale => write!(
                 f,
                 "the depth scale must be a finite positive number of metres per unit"
+            ),
+            PerceptionError::FramesDiffer => write!(
+                f,
+                "the two frames come from different cameras (intrinsics or pose differ)"
             ),
         }
     }
