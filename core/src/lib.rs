@@ -41,6 +41,7 @@ pub mod singulation;
 pub mod study;
 pub mod task;
 pub mod trajectory;
+pub mod update;
 pub mod ur_ik;
 
 pub use belief::{Belief, Cell};
