@@ -12,7 +12,7 @@ use gpmp_core::perception::cloud::{DepthFrame, NO_POINT};
 use gpmp_core::perception::free_space::belief_from_depth;
 use gpmp_core::perception::models::Kind;
 use gpmp_core::perception::segment::{
-    segment, Fit, SegmentConfig, SegmentReport, Work, MAX_FITS, NO_SEGMENT,
+    segment_region, Fit, SegmentConfig, SegmentReport, Work, MAX_FITS, NO_SEGMENT,
 };
 use gpmp_core::perception::PerceptionError;
 use image::{Rgb, RgbImage};
@@ -69,6 +69,17 @@ impl Buffers {
         cfg: &SegmentConfig,
         rng: &mut impl rand::RngCore,
     ) -> Result<(heapless::Vec<Fit, MAX_FITS>, SegmentReport), PerceptionError> {
+        self.segment_region(frame, cfg, rng, None)
+    }
+
+    /// [`Buffers::segment`] on the pixels `region` marks moved only (Algorithm 3 on ΔP).
+    pub fn segment_region(
+        &mut self,
+        frame: &DepthFrame<'_>,
+        cfg: &SegmentConfig,
+        rng: &mut impl rand::RngCore,
+        region: Option<&[u8]>,
+    ) -> Result<(heapless::Vec<Fit, MAX_FITS>, SegmentReport), PerceptionError> {
         let n = frame.camera.pixels();
         if self.points.len() < n {
             *self = Buffers::new(
@@ -88,7 +99,7 @@ impl Buffers {
             segment_of: &mut self.segment_of,
             tolerance: &mut self.tolerance,
         };
-        let rep = segment(frame, cfg, work, rng, &mut fits)?;
+        let rep = segment_region(frame, cfg, work, rng, &mut fits, region)?;
         Ok((fits, rep))
     }
 }

@@ -311,3 +311,57 @@ fn the_tools_chain_and_refuse_bad_files() {
     assert!(gpmp_adapter::segment_tool::parse_grid("0,0,0,10,10,10,0.01").is_err());
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// Segmentation restricted to a region (Algorithm 3 on ΔP): the whole frame gives what plain
+/// segmentation gives, no region gives nothing, and one object's pixels give that object alone.
+#[test]
+fn segmentation_keeps_to_its_region() {
+    use gpmp_core::perception::change::MOVED;
+    let mut bufs = Buffers::new(640, 480);
+    let scene = random_scene(Size::Large, 6, 0, 1).unwrap();
+    let truth = scene.object_set();
+    let frame = render(
+        &scene,
+        &truth,
+        &full_camera(&scene),
+        None,
+        &SensorModel::default(),
+    );
+    let df = DepthFrame {
+        depth: &frame.depth,
+        camera: frame.camera,
+        scale: 0.001,
+    };
+    let cfg = SegmentConfig::default();
+    let rng = || ChaCha8Rng::seed_from_u64(3);
+    let (plain, _) = bufs.segment(&df, &cfg, &mut rng()).unwrap();
+    let all = vec![MOVED; frame.depth.len()];
+    let (whole, _) = bufs
+        .segment_region(&df, &cfg, &mut rng(), Some(&all))
+        .unwrap();
+    assert_eq!(plain, whole);
+    let none = vec![0u8; frame.depth.len()];
+    let (empty, rep) = bufs
+        .segment_region(&df, &cfg, &mut rng(), Some(&none))
+        .unwrap();
+    assert!(empty.is_empty() && rep.table.is_some());
+    // The most visible object's pixels alone.
+    let visible = |o: u8| frame.truth.iter().filter(|&&t| t == o).count();
+    let o = (0..truth.len() as u8).max_by_key(|&o| visible(o)).unwrap();
+    let only: Vec<u8> = frame.truth.iter().map(|&t| u8::from(t == o)).collect();
+    let (one, _) = bufs
+        .segment_region(&df, &cfg, &mut rng(), Some(&only))
+        .unwrap();
+    assert_eq!(one.len(), 1, "{one:?}");
+    assert_eq!(
+        kind_of(&one[0].primitive.shape),
+        kind_of(&scene.objects[o as usize].primitive.shape)
+    );
+    let c = one[0].primitive.pose.translation.vector;
+    let t = scene.objects[o as usize].primitive.pose.translation.vector;
+    assert!((c - t).norm() < 0.01, "{c:?} vs {t:?}");
+    // A region of the wrong size is an error.
+    assert!(bufs
+        .segment_region(&df, &cfg, &mut rng(), Some(&only[..10]))
+        .is_err());
+}

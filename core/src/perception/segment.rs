@@ -165,8 +165,26 @@ pub fn segment(
     rng: &mut impl rand_core::RngCore,
     fits: &mut heapless::Vec<Fit, MAX_FITS>,
 ) -> Result<SegmentReport, PerceptionError> {
+    segment_region(frame, cfg, w, rng, fits, None)
+}
+
+/// [`segment`] on the pixels `region` marks with [`crate::perception::change::MOVED`] only
+/// (Algorithm 3's lines 11–24 on ΔP); the table is still fitted to the whole frame. A region
+/// shorter than the frame is an error.
+pub fn segment_region(
+    frame: &DepthFrame<'_>,
+    cfg: &SegmentConfig,
+    w: Work<'_>,
+    rng: &mut impl rand_core::RngCore,
+    fits: &mut heapless::Vec<Fit, MAX_FITS>,
+    region: Option<&[u8]>,
+) -> Result<SegmentReport, PerceptionError> {
     fits.clear();
     frame.validate()?;
+    if let Some(r) = region {
+        need(r, frame.camera.pixels(), "region")?;
+    }
+    let in_region = |i: usize| region.is_none_or(|r| r[i] == crate::perception::change::MOVED);
     let k = frame.camera.intrinsics;
     let (width, n) = (k.width as usize, frame.camera.pixels());
     need(w.mask, n, "mask")?;
@@ -204,7 +222,7 @@ pub fn segment(
     // Active: candidates with a normal.
     let mut na = 0;
     for i in 0..n {
-        if w.mask[i] == CANDIDATE && w.normals[i].x.is_finite() {
+        if w.mask[i] == CANDIDATE && w.normals[i].x.is_finite() && in_region(i) {
             w.active[na] = i as u32;
             w.mask[i] = ACTIVE;
             na += 1;
