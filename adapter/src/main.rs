@@ -12,6 +12,7 @@ use gpmp_core::belief::Belief;
 use gpmp_core::object::ObjectSet;
 use gpmp_core::perception::cloud::DepthFrame;
 use gpmp_core::perception::segment::SegmentConfig;
+use gpmp_core::pickplace::PlanScratch;
 use gpmp_core::planner::Scratch;
 use rand::SeedableRng;
 
@@ -90,6 +91,9 @@ fn main() -> ExitCode {
     }
 }
 
+/// Nodes per RRT tree in the motion planner's scratch.
+const MOTION_TREE: usize = 4096;
+
 fn run(cli: Cli) -> Result<()> {
     match cli.cmd {
         Cmd::Memory => {
@@ -107,6 +111,12 @@ fn run(cli: Cli) -> Result<()> {
             println!(
                 "total           {total:>8} B ({:.1} KiB)",
                 total as f64 / 1024.0
+            );
+            // Motion planning's own working memory, kept apart from the selection's.
+            let motion = core::mem::size_of::<PlanScratch<CELLS, MOTION_TREE>>();
+            println!(
+                "motion scratch  {motion:>8} B ({:.1} KiB: two trees of {MOTION_TREE} nodes, a height map, three distance fields)",
+                motion as f64 / 1024.0
             );
             Ok(())
         }
