@@ -159,6 +159,22 @@ impl<const N: usize> Belief<N> {
         }
     }
 
+    /// Forgets object `id` after it left its [`ObjectSet`] ([`ObjectSet::remove`]): its cells
+    /// become occluded again (until a ray sees through them), and the cells of the objects
+    /// after it take their new, one lower, ids.
+    pub fn forget(&mut self, id: ObjectId) {
+        for l in self.labels.iter_mut().take(self.grid.cells()) {
+            match label_object(*l) {
+                Some(o) if o == id => {
+                    *l = OCCLUDED;
+                    self.occluded += 1;
+                }
+                Some(o) if o > id => *l -= MAX_PARTS as u8,
+                _ => {}
+            }
+        }
+    }
+
     /// Frees cell `idx` if it is occluded (something saw through it); returns whether it did.
     pub fn mark_seen(&mut self, idx: usize) -> bool {
         if self.labels[idx] == OCCLUDED {
@@ -242,4 +258,47 @@ pub fn first_hit(
         }
     }
     best
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::math::{Point3, Pose};
+    use crate::primitive::{Primitive, Shape};
+
+    /// Forgetting an object makes its cells unseen again and renumbers the ones after it.
+    #[test]
+    fn forgetting_an_object_renumbers_the_rest() {
+        let grid = GridSpec::new(Point3::origin(), [10, 10, 5], 0.02).unwrap();
+        let mut b = Belief::<500>::unseen(grid).unwrap();
+        for idx in 0..grid.cells() {
+            b.mark_seen(idx);
+        }
+        let cube = |x: f32| {
+            Object::single(Primitive::new(
+                Shape::Box { size: [0.04; 3] },
+                Pose::translation(x, 0.1, 0.03),
+            ))
+        };
+        let mut set = ObjectSet::new();
+        for x in [0.04, 0.1, 0.16] {
+            let id = set.push(cube(x)).unwrap();
+            b.stamp(id, set.get(id));
+        }
+        let count = |b: &Belief<500>, o: ObjectId| {
+            b.labels()
+                .iter()
+                .filter(|&&l| label_object(l) == Some(o))
+                .count()
+        };
+        let (c0, c2) = (count(&b, 0), count(&b, 2));
+        assert!(c0 > 0 && b.occluded_count() == 0);
+        set.remove(0);
+        b.forget(0);
+        assert_eq!(b.occluded_count() as usize, c0);
+        assert_eq!(count(&b, 1), c2);
+        assert_eq!(count(&b, 2), 0);
+        let occluded = b.labels().iter().filter(|&&l| l == OCCLUDED).count();
+        assert_eq!(occluded as u32, b.occluded_count());
+    }
 }

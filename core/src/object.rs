@@ -127,15 +127,22 @@ pub fn object_distance_capped(a: &Object, b: &Object, cap: f32) -> f32 {
     object_distance(a, b).min(cap)
 }
 
-/// The set of objects the belief knows, indexed by a stable [`ObjectId`].
+/// The set of objects the belief knows, indexed by [`ObjectId`]. Each object also has a
+/// [`Track`], given when it is added and never reused: an index changes only when an object
+/// before it leaves the set ([`ObjectSet::remove`]); its track never does.
 #[derive(Clone, Debug, Default, PartialEq)]
 #[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub struct ObjectSet {
     objects: heapless::Vec<Object, MAX_OBJECTS>,
+    tracks: heapless::Vec<Track, MAX_OBJECTS>,
+    next_track: Track,
 }
 
-/// Index of an object in its [`ObjectSet`]; stable for the object's life.
+/// Index of an object in its [`ObjectSet`]; stable while no object before it is removed.
 pub type ObjectId = usize;
+
+/// An object's identity for its whole life in a set.
+pub type Track = u32;
 
 /// The set is full.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -146,13 +153,37 @@ impl ObjectSet {
     pub fn new() -> Self {
         Self {
             objects: heapless::Vec::new(),
+            tracks: heapless::Vec::new(),
+            next_track: 0,
         }
     }
 
     /// Adds an object and returns its id.
     pub fn push(&mut self, o: Object) -> Result<ObjectId, SetFull> {
         self.objects.push(o).map_err(|_| SetFull)?;
+        let _ = self.tracks.push(self.next_track);
+        self.next_track = self.next_track.wrapping_add(1);
         Ok(self.objects.len() - 1)
+    }
+
+    /// Takes object `id` out of the set: the objects after it move down one index and keep
+    /// their tracks. Returns its track (`None` for an id out of range).
+    pub fn remove(&mut self, id: ObjectId) -> Option<Track> {
+        if id >= self.objects.len() {
+            return None;
+        }
+        self.objects.remove(id);
+        Some(self.tracks.remove(id))
+    }
+
+    /// The track of object `id`.
+    pub fn track(&self, id: ObjectId) -> Track {
+        self.tracks[id]
+    }
+
+    /// The object with this track, if it is still in the set.
+    pub fn find_track(&self, t: Track) -> Option<ObjectId> {
+        self.tracks.iter().position(|&x| x == t)
     }
 
     /// Number of objects.
@@ -178,5 +209,36 @@ impl ObjectSet {
     /// All objects in id order.
     pub fn iter(&self) -> impl Iterator<Item = &Object> {
         self.objects.iter()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::math::Pose;
+    use crate::primitive::Shape;
+
+    #[test]
+    fn tracks_survive_removal_and_are_never_reused() {
+        let ball = |x: f32| {
+            Object::single(Primitive::new(
+                Shape::Sphere { radius: 0.05 },
+                Pose::translation(x, 0.0, 0.05),
+            ))
+        };
+        let mut set = ObjectSet::new();
+        for i in 0..4 {
+            set.push(ball(i as f32)).unwrap();
+        }
+        assert_eq!(set.remove(1), Some(1));
+        assert_eq!(set.len(), 3);
+        // Index 1 is now what was index 2, with its track.
+        assert_eq!(set.track(1), 2);
+        assert_eq!(set.get(1).pose.translation.vector.x, 2.0);
+        assert_eq!(set.find_track(3), Some(2));
+        assert_eq!(set.find_track(1), None);
+        let id = set.push(ball(9.0)).unwrap();
+        assert_eq!(set.track(id), 4);
+        assert_eq!(set.remove(7), None);
     }
 }
