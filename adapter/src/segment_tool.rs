@@ -33,6 +33,9 @@ pub struct Buffers {
     /// Fit index of each pixel after a run, or `NO_SEGMENT`.
     pub segment_of: Vec<u8>,
     tolerance: Vec<f32>,
+    /// The moved bitmap of the last update.
+    pub moved: Vec<u8>,
+    tmp: Vec<u8>,
 }
 
 impl Buffers {
@@ -49,7 +52,51 @@ impl Buffers {
             queue: vec![0; n],
             segment_of: vec![NO_SEGMENT; n],
             tolerance: vec![0.0; n],
+            moved: vec![0; n],
+            tmp: vec![0; n],
         }
+    }
+
+    /// Algorithm 3 ([`gpmp_core::update::update_state`]) with these buffers.
+    #[allow(clippy::too_many_arguments)]
+    pub fn update_state<const N: usize>(
+        &mut self,
+        prev: &DepthFrame<'_>,
+        cur: &DepthFrame<'_>,
+        objects: &mut gpmp_core::object::ObjectSet,
+        belief: &mut gpmp_core::belief::Belief<N>,
+        cfg: &gpmp_core::update::UpdateConfig,
+        rng: &mut impl rand::RngCore,
+    ) -> Result<gpmp_core::update::UpdateReport, PerceptionError> {
+        let n = cur.camera.pixels();
+        if self.points.len() < n {
+            *self = Buffers::new(
+                cur.camera.intrinsics.width as usize,
+                cur.camera.intrinsics.height as usize,
+            );
+        }
+        let work = Work {
+            points: &mut self.points,
+            normals: &mut self.normals,
+            integral: &mut self.integral,
+            edge_dist: &mut self.edge_dist,
+            mask: &mut self.mask,
+            active: &mut self.active,
+            queue: &mut self.queue,
+            segment_of: &mut self.segment_of,
+            tolerance: &mut self.tolerance,
+        };
+        gpmp_core::update::update_state(
+            prev,
+            cur,
+            objects,
+            belief,
+            cfg,
+            &mut self.moved,
+            &mut self.tmp,
+            work,
+            rng,
+        )
     }
 
     /// World points of the last run.

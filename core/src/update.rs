@@ -1,12 +1,18 @@
-//! The pieces of the state update after an action (3.6, Algorithm 3) that decide what became
-//! of each known primitive: whether it lies on the moved pixels (`is_visible(g, ΔP)`), whether
-//! a newly fitted primitive is the same one relocated (φ within e_φ), and whether one that was
-//! not found again may merely be hidden now (`is_occluded`).
+//! The state update after an action (3.6, Algorithm 3): the moved pixels between the last
+//! frame and this one, which known objects lie on them (`is_visible(g, ΔP)`), segmentation of
+//! the moved pixels alone, which new fit is a moved object relocated (φ within e_φ), whether
+//! one not found again may merely be hidden (`is_occluded`) or is gone, and the new belief —
+//! relocated objects moved, new ones added, gone ones forgotten, then the frame's rays traced,
+//! which only ever turn occluded cells free.
 
+use crate::belief::Belief;
 use crate::camera::Camera;
-use crate::object::ObjectSet;
-use crate::perception::change::MOVED;
+use crate::distance::gjk_distance;
+use crate::object::{Object, ObjectId, ObjectSet, Track, MAX_OBJECTS};
+use crate::perception::change::{moved_pixels, ChangeConfig, MOVED};
 use crate::perception::cloud::DepthFrame;
+use crate::perception::segment::{segment_region, Fit, SegmentConfig, Work, MAX_FITS};
+use crate::perception::PerceptionError;
 use crate::primitive::{Primitive, Shape};
 
 /// Objects as bits (object `k` is bit `k`).
@@ -14,6 +20,10 @@ pub type ObjectMask = u32;
 
 /// How much of what a primitive covers in the image must have moved for it to count as moved.
 pub const MOVED_FRACTION: f32 = 0.2;
+
+/// How much of what an unmatched moved object covers must still show its surface for it to
+/// count as still there.
+pub const STILL_THERE_FRACTION: f32 = 0.3;
 
 /// The objects whose primitives cover moved pixels: for each, the pixels where one of its
 /// primitives is the first thing its ray meets among the known objects; an object moved when
@@ -125,31 +135,256 @@ pub fn match_relocated(
     }
 }
 
+/// What a frame shows over the pixels a primitive would cover.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct Presence {
+    /// Pixels its surface would cover.
+    pub covered: u32,
+    /// Of them, where the frame shows something nearer than its surface by more than the
+    /// tolerance, or no return.
+    pub in_front: u32,
+    /// Where the frame shows a surface at its own depth, within the tolerance.
+    pub at_surface: u32,
+}
+
+impl Presence {
+    /// Looks at `p` in `frame` (an unusable frame rules nothing out: all in front).
+    pub fn of(p: &Primitive, frame: &DepthFrame<'_>, tolerance: f32) -> Self {
+        let mut out = Presence::default();
+        let cam = &frame.camera;
+        if frame.validate().is_err() {
+            out.covered = 1;
+            out.in_front = 1;
+            return out;
+        }
+        let w = cam.intrinsics.width as usize;
+        let axis = cam.pose.rotation * crate::math::Vec3::z();
+        let rect = cam.rect_of(&p.aabb()).intersect(&cam.full_rect());
+        for v in rect.v0..rect.v1 {
+            for u in rect.u0..rect.u1 {
+                let ray = cam.ray(u, v);
+                let Some(t) = p.ray_entry(&ray) else { continue };
+                out.covered += 1;
+                // Depth along the optical axis of the primitive's surface on this ray.
+                let z_surface = t * ray.dir.dot(&axis);
+                let z = frame.z(v as usize * w + u as usize);
+                if z <= 0.0 || z < z_surface - tolerance {
+                    out.in_front += 1;
+                } else if z <= z_surface + tolerance {
+                    out.at_surface += 1;
+                }
+            }
+        }
+        out
+    }
+}
+
 /// Whether `p`, not found again, may be hidden in `frame`: over the pixels it would cover, the
 /// share where the frame shows something in front of it (nearer than its surface by more than
 /// `tolerance`) or no return at all is at least `fraction`. Where the frame sees through the
 /// place it held, it is gone (taken off the table, or it fell), and the answer is no. A
 /// primitive out of view may be hidden.
 pub fn may_be_hidden(p: &Primitive, frame: &DepthFrame<'_>, tolerance: f32, fraction: f32) -> bool {
-    let cam = &frame.camera;
-    if frame.validate().is_err() {
-        return true;
-    }
-    let w = cam.intrinsics.width as usize;
-    let rect = cam.rect_of(&p.aabb()).intersect(&cam.full_rect());
-    let (mut covered, mut hidden) = (0u32, 0u32);
-    for v in rect.v0..rect.v1 {
-        for u in rect.u0..rect.u1 {
-            let ray = cam.ray(u, v);
-            let Some(t) = p.ray_entry(&ray) else { continue };
-            covered += 1;
-            // Depth along the optical axis of the primitive's surface on this ray.
-            let z_surface = t * ray.dir.dot(&(cam.pose.rotation * crate::math::Vec3::z()));
-            let z = frame.z(v as usize * w + u as usize);
-            hidden += u32::from(z <= 0.0 || z < z_surface - tolerance);
+    let s = Presence::of(p, frame, tolerance);
+    s.covered == 0 || s.in_front as f32 >= fraction * s.covered as f32
+}
+
+/// Settings of [`update_state`].
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct UpdateConfig {
+    /// Which pixels moved (e_pc, the closing).
+    pub change: ChangeConfig,
+    /// Segmentation of the moved pixels.
+    pub segment: SegmentConfig,
+    /// e_φ: how far the dimensions of a relocated primitive may differ from its old fit (m).
+    pub e_phi: f32,
+    /// The share of an object's pixels that must have moved for it to count as moved.
+    pub moved_fraction: f32,
+    /// `may_be_hidden`'s depth tolerance (m) and share of pixels.
+    pub hidden_tolerance: f32,
+    /// See `hidden_tolerance`.
+    pub hidden_fraction: f32,
+}
+
+impl Default for UpdateConfig {
+    fn default() -> Self {
+        Self {
+            change: ChangeConfig::default(),
+            segment: SegmentConfig::default(),
+            e_phi: 0.015,
+            moved_fraction: MOVED_FRACTION,
+            hidden_tolerance: 0.01,
+            hidden_fraction: 0.5,
         }
     }
-    covered == 0 || hidden as f32 >= fraction * covered as f32
+}
+
+/// Tracks of objects.
+pub type Tracks = heapless::Vec<Track, MAX_OBJECTS>;
+
+/// What an update did.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct UpdateReport {
+    /// Pixels that moved (after the closing).
+    pub moved_pixels: usize,
+    /// Primitives fitted to the moved pixels.
+    pub fits: usize,
+    /// Of them, dropped as newly seen sides of objects that did not move (they overlap one).
+    pub sides_of_still_objects: usize,
+    /// Objects found again elsewhere.
+    pub relocated: Tracks,
+    /// Objects on moved pixels that were not fitted again but whose surface the frame still
+    /// shows where it was (their surroundings changed, not they): kept.
+    pub still_there: Tracks,
+    /// Objects that moved, were not found again and may be hidden: kept where they were.
+    pub hidden: Tracks,
+    /// Objects that moved, were not found again and cannot be hidden: gone from the set.
+    pub vanished: Tracks,
+    /// Objects seen for the first time.
+    pub added: Tracks,
+}
+
+/// Algorithm 3: updates `objects` and `belief` from the frame before the action (`prev`) and
+/// the one after (`cur`), both from the same camera. `moved` and `tmp` hold one element per
+/// pixel; `work` is segmentation's scratch. Objects keep their tracks; a relocated object
+/// keeps its id; a gone one leaves the set (the ones after it move down an index). A frame
+/// identical to the last changes nothing.
+#[allow(clippy::too_many_arguments)]
+pub fn update_state<const N: usize>(
+    prev: &DepthFrame<'_>,
+    cur: &DepthFrame<'_>,
+    objects: &mut ObjectSet,
+    belief: &mut Belief<N>,
+    cfg: &UpdateConfig,
+    moved: &mut [u8],
+    tmp: &mut [u8],
+    work: Work<'_>,
+    rng: &mut impl rand_core::RngCore,
+) -> Result<UpdateReport, PerceptionError> {
+    let mut report = UpdateReport {
+        moved_pixels: moved_pixels(prev, cur, &cfg.change, moved, tmp)?,
+        ..UpdateReport::default()
+    };
+    if report.moved_pixels == 0 {
+        return Ok(report);
+    }
+    let n = cur.camera.pixels();
+    let mask = moved_objects(&cur.camera, objects, &moved[..n], cfg.moved_fraction);
+    let mut fits: heapless::Vec<Fit, MAX_FITS> = heapless::Vec::new();
+    segment_region(cur, &cfg.segment, work, rng, &mut fits, Some(&moved[..n]))?;
+    report.fits = fits.len();
+    // A fit overlapping an object that did not move is that object's newly seen side.
+    let still = |k: usize| mask & (1 << k) == 0;
+    let mut new: heapless::Vec<Primitive, MAX_FITS> = heapless::Vec::new();
+    for f in &fits {
+        let side = objects.iter().enumerate().any(|(k, o)| {
+            still(k)
+                && o.primitives()
+                    .any(|p| gjk_distance(&p, &f.primitive) <= 0.0)
+        });
+        if side {
+            report.sides_of_still_objects += 1;
+        } else {
+            let _ = new.push(f.primitive);
+        }
+    }
+    // The moved objects, by their first primitive, against the new fits.
+    let mut moved_ids: heapless::Vec<ObjectId, MAX_OBJECTS> = heapless::Vec::new();
+    let mut moved_prims: heapless::Vec<Primitive, MAX_OBJECTS> = heapless::Vec::new();
+    for (k, o) in objects.iter().enumerate() {
+        if !still(k) && o.part_count() > 0 {
+            let _ = moved_ids.push(k);
+            let _ = moved_prims.push(o.primitive(0));
+        }
+    }
+    let mut matched = [None; MAX_OBJECTS];
+    match_relocated(&moved_prims, &new, cfg.e_phi, &mut matched);
+    let mut used = [false; MAX_FITS];
+    let mut gone: heapless::Vec<ObjectId, MAX_OBJECTS> = heapless::Vec::new();
+    // Clear every moved object's old cells first, then stamp the new places, so that one
+    // object moving into another's old place keeps its cells.
+    let mut relocated: heapless::Vec<(ObjectId, Object), MAX_OBJECTS> = heapless::Vec::new();
+    // Matched first, so that a place another object now fills is known before the unmatched
+    // ones are judged.
+    for (i, &k) in moved_ids.iter().enumerate() {
+        let Some(j) = matched[i] else { continue };
+        used[j] = true;
+        let old = objects.get(k).clone();
+        // The whole object moves rigidly with its first primitive.
+        let mut moved_to = old.clone();
+        moved_to.pose = new[j].pose * old.primitive(0).pose.inverse() * old.pose;
+        if old.part_count() == 1 {
+            // The new fit's own dimensions (within e_φ; a box's sides may have swapped).
+            moved_to = Object::single(new[j]);
+        }
+        belief.clear(k, &old);
+        let _ = relocated.push((k, moved_to));
+        let _ = report.relocated.push(objects.track(k));
+    }
+    for (i, &k) in moved_ids.iter().enumerate() {
+        if matched[i].is_some() {
+            continue;
+        }
+        let old = objects.get(k).clone();
+        // Its place taken by a relocated or a new primitive: whatever is seen there is that.
+        let taken = old.primitives().any(|p| {
+            relocated
+                .iter()
+                .flat_map(|(_, o)| o.primitives())
+                .chain(new.iter().copied())
+                .any(|q| gjk_distance(&p, &q) <= 0.0)
+        });
+        let (mut seen, mut hidden, mut covered) = (0, 0, 0);
+        for p in old.primitives() {
+            let s = Presence::of(&p, cur, cfg.hidden_tolerance);
+            seen += s.at_surface;
+            hidden += s.in_front;
+            covered += s.covered;
+        }
+        let share = |x: u32| x as f32 / covered.max(1) as f32;
+        if !taken && covered > 0 && share(seen) >= STILL_THERE_FRACTION {
+            let _ = report.still_there.push(objects.track(k));
+        } else if !taken && (covered == 0 || share(hidden) >= cfg.hidden_fraction) {
+            let _ = report.hidden.push(objects.track(k));
+        } else {
+            let _ = gone.push(k);
+        }
+    }
+    for (k, o) in &relocated {
+        belief.stamp(*k, o);
+        *objects.get_mut(*k) = o.clone();
+    }
+    // Gone objects leave the set, the last first so the earlier ids stay right.
+    for &k in gone.iter().rev() {
+        belief.forget(k);
+        if let Some(t) = objects.remove(k) {
+            let _ = report.vanished.push(t);
+        }
+    }
+    for (j, p) in new.iter().enumerate() {
+        if used[j] {
+            continue;
+        }
+        let o = Object::single(*p);
+        if let Ok(id) = objects.push(o.clone()) {
+            belief.stamp(id, &o);
+            let _ = report.added.push(objects.track(id));
+        }
+    }
+    // The frame's rays: every occluded cell crossed whole before a return is free now.
+    let cam = &cur.camera;
+    let axis = cam.pose.rotation * crate::math::Vec3::z();
+    let w = cam.intrinsics.width as usize;
+    for v in 0..cam.intrinsics.height {
+        for u in 0..cam.intrinsics.width {
+            let z = cur.z(v as usize * w + u as usize);
+            if z > 0.0 {
+                let ray = cam.ray(u, v);
+                belief.reveal_along(&ray, z / ray.dir.dot(&axis));
+            }
+        }
+    }
+    Ok(report)
 }
 
 #[cfg(test)]

@@ -1,0 +1,311 @@
+//! Algorithm 3 across crates: hil's simulated camera before and after a change of the world,
+//! core's update, the adapter's buffers.
+
+use gpmp_adapter::segment_tool::{Buffers, CELLS};
+use gpmp_core::belief::{label_object, Belief};
+use gpmp_core::distance::gjk_distance;
+use gpmp_core::math::Vec3;
+use gpmp_core::object::{Object, ObjectSet};
+use gpmp_core::perception::cloud::DepthFrame;
+use gpmp_core::perception::free_space::belief_from_depth;
+use gpmp_core::perception::segment::SegmentConfig;
+use gpmp_core::sensor::SensorModel;
+use gpmp_core::update::UpdateConfig;
+use gpmp_hil::render::{full_camera, render, Frame};
+use gpmp_hil::scene::Scene;
+use gpmp_hil::study::{random_scene, Size};
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+
+fn shoot(scene: &Scene, truth: &ObjectSet) -> Frame {
+    render(
+        scene,
+        truth,
+        &full_camera(scene),
+        None,
+        &SensorModel::default(),
+    )
+}
+
+fn depth_frame(f: &Frame) -> DepthFrame<'_> {
+    DepthFrame {
+        depth: &f.depth,
+        camera: f.camera,
+        scale: 0.001,
+    }
+}
+
+/// The first view as the perception pipeline builds it: the fits as objects, the belief from
+/// the frame.
+fn first_view(scene: &Scene, frame: &Frame, bufs: &mut Buffers) -> (ObjectSet, Belief<CELLS>) {
+    let df = depth_frame(frame);
+    let (fits, _) = bufs
+        .segment(
+            &df,
+            &SegmentConfig::default(),
+            &mut ChaCha8Rng::seed_from_u64(3),
+        )
+        .unwrap();
+    let belief = belief_from_depth::<CELLS>(&df, &bufs.mask, scene.grid, &fits).unwrap();
+    let mut known = ObjectSet::new();
+    for f in &fits {
+        known.push(Object::single(f.primitive)).unwrap();
+    }
+    (known, belief)
+}
+
+/// The known object nearest a true one.
+fn nearest(known: &ObjectSet, p: &Vec3) -> usize {
+    (0..known.len())
+        .min_by(|&a, &b| {
+            let d = |i: usize| (known.get(i).pose.translation.vector - p).norm();
+            d(a).total_cmp(&d(b))
+        })
+        .unwrap()
+}
+
+/// The most visible true object and a place for it that touches nothing and stays on the
+/// table.
+fn mover(scene: &Scene, truth: &ObjectSet, frame: &Frame) -> (usize, Vec3) {
+    let visible = |o: u8| frame.truth.iter().filter(|&&t| t == o).count();
+    let k = (0..truth.len() as u8).max_by_key(|&o| visible(o)).unwrap() as usize;
+    let bb = scene.grid.aabb();
+    for dx in [-0.3f32, 0.3, -0.2, 0.2, -0.4, 0.4] {
+        for dy in [0.0f32, 0.1, -0.1, 0.2, -0.2] {
+            let d = Vec3::new(dx, dy, 0.0);
+            let mut moved = truth.get(k).clone();
+            moved.pose.translation.vector += d;
+            let b = moved.aabb();
+            let inside = b.min.x >= bb.min.x
+                && b.max.x <= bb.max.x
+                && b.min.y >= bb.min.y
+                && b.max.y <= bb.max.y;
+            let clear = (0..truth.len()).filter(|&j| j != k).all(|j| {
+                truth
+                    .get(j)
+                    .primitives()
+                    .all(|q| moved.primitives().all(|p| gjk_distance(&p, &q) > 0.03))
+            });
+            if inside && clear {
+                return (k, d);
+            }
+        }
+    }
+    panic!("no free place for object {k}");
+}
+
+#[test]
+fn a_moved_object_is_found_again_with_its_track_and_the_rest_stay() {
+    let scene = random_scene(Size::Large, 6, 0, 1).unwrap();
+    let truth = scene.object_set();
+    let before = shoot(&scene, &truth);
+    let mut bufs = Buffers::new(640, 480);
+    let (mut known, mut belief) = first_view(&scene, &before, &mut bufs);
+    let (k, d) = mover(&scene, &truth, &before);
+    let old_centre = truth.get(k).pose.translation.vector;
+    let mut after_truth = truth.clone();
+    after_truth.get_mut(k).pose.translation.vector += d;
+    let after = shoot(&scene, &after_truth);
+    let id = nearest(&known, &old_centre);
+    let track = known.track(id);
+    let untouched: Vec<_> = (0..known.len())
+        .filter(|&i| i != id)
+        .map(|i| (known.track(i), known.get(i).clone()))
+        .collect();
+    let report = bufs
+        .update_state(
+            &depth_frame(&before),
+            &depth_frame(&after),
+            &mut known,
+            &mut belief,
+            &UpdateConfig::default(),
+            &mut ChaCha8Rng::seed_from_u64(4),
+        )
+        .unwrap();
+    assert!(report.moved_pixels > 500, "{report:?}");
+    assert!(report.relocated.contains(&track), "{report:?}");
+    assert!(report.vanished.is_empty(), "{report:?}");
+    // Found where it went, under the same id and track.
+    assert_eq!(known.find_track(track), Some(id));
+    let now = known.get(id).pose.translation.vector;
+    assert!(
+        (now - (old_centre + d)).norm() < 0.02,
+        "{now:?} vs {:?}",
+        old_centre + d
+    );
+    // The others did not move.
+    for (t, o) in &untouched {
+        if report.relocated.contains(t) {
+            continue;
+        }
+        let i = known.find_track(*t).expect("still known");
+        assert_eq!(known.get(i), o, "track {t}");
+    }
+    // Its cells are at the new place, none at the old.
+    let g = *belief.grid();
+    let mut new_box = known.get(id).aabb();
+    new_box.min -= Vec3::repeat(g.voxel());
+    new_box.max += Vec3::repeat(g.voxel());
+    let mut cells = 0;
+    for idx in 0..g.cells() {
+        if label_object(belief.label(idx)) == Some(id) {
+            cells += 1;
+            let [i, j, kk] = g.coords(idx);
+            let c = g.center(i, j, kk);
+            assert!(
+                (0..3).all(|a| c[a] >= new_box.min[a] && c[a] <= new_box.max[a]),
+                "cell {c:?} of the relocated object outside its new box"
+            );
+        }
+    }
+    assert!(cells > 10);
+}
+
+#[test]
+fn the_same_frame_again_changes_nothing() {
+    let scene = random_scene(Size::Large, 6, 1, 1).unwrap();
+    let truth = scene.object_set();
+    let frame = shoot(&scene, &truth);
+    let mut bufs = Buffers::new(640, 480);
+    let (mut known, mut belief) = first_view(&scene, &frame, &mut bufs);
+    let (known0, belief0) = (known.clone(), belief.clone());
+    let report = bufs
+        .update_state(
+            &depth_frame(&frame),
+            &depth_frame(&frame),
+            &mut known,
+            &mut belief,
+            &UpdateConfig::default(),
+            &mut ChaCha8Rng::seed_from_u64(4),
+        )
+        .unwrap();
+    assert_eq!(report.moved_pixels, 0);
+    assert_eq!(known, known0);
+    assert_eq!(belief, belief0);
+}
+
+#[test]
+fn an_object_that_fell_off_the_table_is_forgotten() {
+    let scene = random_scene(Size::Large, 6, 0, 1).unwrap();
+    let truth = scene.object_set();
+    let before = shoot(&scene, &truth);
+    let mut bufs = Buffers::new(640, 480);
+    let (mut known, mut belief) = first_view(&scene, &before, &mut bufs);
+    let (k, _) = mover(&scene, &truth, &before);
+    let centre = truth.get(k).pose.translation.vector;
+    let mut rest = ObjectSet::new();
+    for (j, o) in truth.iter().enumerate() {
+        if j != k {
+            rest.push(o.clone()).unwrap();
+        }
+    }
+    let after = shoot(&scene, &rest);
+    let id = nearest(&known, &centre);
+    let track = known.track(id);
+    let n = known.len();
+    let report = bufs
+        .update_state(
+            &depth_frame(&before),
+            &depth_frame(&after),
+            &mut known,
+            &mut belief,
+            &UpdateConfig::default(),
+            &mut ChaCha8Rng::seed_from_u64(4),
+        )
+        .unwrap();
+    assert!(report.vanished.contains(&track), "{report:?}");
+    assert_eq!(known.find_track(track), None);
+    assert_eq!(known.len(), n - 1 + report.added.len());
+    // Nothing known is left where it stood.
+    for o in known.iter() {
+        assert!((o.pose.translation.vector - centre).norm() > 0.03);
+    }
+    // The belief's labels name only objects that exist.
+    for idx in 0..belief.grid().cells() {
+        if let Some(o) = label_object(belief.label(idx)) {
+            assert!(o < known.len());
+        }
+    }
+}
+
+/// Two objects of different types swap places. The belief that results is consistent: no two
+/// known objects overlap, each true object is known once near its place, labels name only
+/// known objects; the first (best seen) keeps its track and type at its new place, and the
+/// other does too if it was fitted with its type again (in this scene its cylinder is fitted
+/// as a box at the new place, seen at an angle — a new object then, the old one forgotten).
+#[test]
+fn two_objects_that_swapped_places_leave_a_consistent_belief() {
+    let scene = random_scene(Size::Large, 6, 0, 1).unwrap();
+    let truth = scene.object_set();
+    let before = shoot(&scene, &truth);
+    let mut bufs = Buffers::new(640, 480);
+    let (mut known, mut belief) = first_view(&scene, &before, &mut bufs);
+    // Two well-visible objects of different types.
+    let visible = |o: usize| before.truth.iter().filter(|&&t| t as usize == o).count();
+    let kind = |o: &Object| o.primitive(0).shape.phi()[0];
+    let mut order: Vec<usize> = (0..truth.len()).collect();
+    order.sort_by_key(|&o| std::cmp::Reverse(visible(o)));
+    let a = order[0];
+    let b = *order[1..]
+        .iter()
+        .find(|&&o| kind(truth.get(o)) != kind(truth.get(a)))
+        .unwrap();
+    let (pa, pb) = (
+        truth.get(a).pose.translation.vector,
+        truth.get(b).pose.translation.vector,
+    );
+    // Swap their places on the table (each keeps its own height above it).
+    let mut swapped = truth.clone();
+    swapped.get_mut(a).pose.translation.vector = Vec3::new(pb.x, pb.y, pa.z);
+    swapped.get_mut(b).pose.translation.vector = Vec3::new(pa.x, pa.y, pb.z);
+    let overlap = |s: &ObjectSet| {
+        s.iter().enumerate().any(|(i, o)| {
+            s.iter().enumerate().any(|(j, q)| {
+                i < j
+                    && o.primitives()
+                        .any(|p| q.primitives().any(|r| gjk_distance(&p, &r) <= 0.0))
+            })
+        })
+    };
+    assert!(
+        !overlap(&swapped),
+        "the swap makes objects overlap; pick another scene"
+    );
+    let after = shoot(&scene, &swapped);
+    let (ia, ib) = (nearest(&known, &pa), nearest(&known, &pb));
+    let (ta, tb) = (known.track(ia), known.track(ib));
+    let (ka, kb) = (kind(known.get(ia)), kind(known.get(ib)));
+    let report = bufs
+        .update_state(
+            &depth_frame(&before),
+            &depth_frame(&after),
+            &mut known,
+            &mut belief,
+            &UpdateConfig::default(),
+            &mut ChaCha8Rng::seed_from_u64(4),
+        )
+        .unwrap();
+    let xy = |v: Vec3| Vec3::new(v.x, v.y, 0.0);
+    assert!(report.relocated.contains(&ta), "{report:?}");
+    let ja = known.find_track(ta).unwrap();
+    assert_eq!(kind(known.get(ja)), ka);
+    assert!((xy(known.get(ja).pose.translation.vector) - xy(pb)).norm() < 0.02);
+    if let Some(jb) = known.find_track(tb) {
+        assert_eq!(kind(known.get(jb)), kb);
+        assert!((xy(known.get(jb).pose.translation.vector) - xy(pa)).norm() < 0.02);
+    }
+    assert!(!overlap(&known), "two known objects overlap: {report:?}");
+    for t in swapped.iter() {
+        let c = xy(t.pose.translation.vector);
+        let near = known
+            .iter()
+            .filter(|o| (xy(o.pose.translation.vector) - c).norm() < 0.02)
+            .count();
+        assert!(near <= 1, "{near} known objects at {c:?}");
+    }
+    for idx in 0..belief.grid().cells() {
+        if let Some(o) = label_object(belief.label(idx)) {
+            assert!(o < known.len());
+        }
+    }
+}
