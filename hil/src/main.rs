@@ -241,6 +241,13 @@ enum Cmd {
         /// The ideal depth, without the sensor's errors.
         #[arg(long)]
         no_noise: bool,
+        /// Render the scene with one object moved on the table: `INDEX,DX,DY` (m). Refused if it
+        /// would leave the task space or touch another object.
+        #[arg(long, value_name = "INDEX,DX,DY")]
+        moved: Option<String>,
+        /// Seed of the noise (default: --seed).
+        #[arg(long)]
+        noise_seed: Option<u64>,
         #[arg(long)]
         out: PathBuf,
     },
@@ -260,6 +267,45 @@ enum Cmd {
         #[arg(long)]
         out: Option<PathBuf>,
     },
+}
+
+/// Moves one object of a scene by `INDEX,DX,DY` (m), checked: it stays in the task space and
+/// touches no other object.
+fn move_object(sc: &mut Scene, spec: &str) -> Result<()> {
+    let parts: Vec<&str> = spec.split(',').map(str::trim).collect();
+    let [i, dx, dy] = parts[..] else {
+        bail!("--moved: expected INDEX,DX,DY (got {spec:?})");
+    };
+    let i: usize = i
+        .parse()
+        .with_context(|| format!("--moved: index {i:?} is not a number"))?;
+    let d: Vec<f32> = [dx, dy]
+        .iter()
+        .map(|t| {
+            t.parse::<f32>()
+                .ok()
+                .filter(|x| x.is_finite())
+                .with_context(|| format!("--moved: {t:?} is not a finite distance"))
+        })
+        .collect::<Result<_>>()?;
+    if i >= sc.objects.len() {
+        bail!(
+            "--moved: the scene has {} objects, no index {i}",
+            sc.objects.len()
+        );
+    }
+    sc.objects[i].primitive.pose.translation.vector += gpmp_core::math::Vec3::new(d[0], d[1], 0.0);
+    let p = sc.objects[i].primitive;
+    let (b, g) = (p.aabb(), sc.grid.aabb());
+    if b.min.x < g.min.x || b.min.y < g.min.y || b.max.x > g.max.x || b.max.y > g.max.y {
+        bail!("--moved: object {i} would leave the task space");
+    }
+    for (j, o) in sc.objects.iter().enumerate() {
+        if j != i && gpmp_core::distance::gjk_distance(&o.primitive, &p) <= 0.0 {
+            bail!("--moved: object {i} would touch object {j}");
+        }
+    }
+    Ok(())
 }
 
 /// `--jobs`, or every core.
@@ -429,10 +475,15 @@ fn run(cli: Cli) -> Result<()> {
         Cmd::Render {
             scene,
             no_noise,
+            moved,
+            noise_seed,
             out,
         } => {
-            let sc = scene.load()?;
-            let seed = scene.study.seed;
+            let mut sc = scene.load()?;
+            if let Some(m) = &moved {
+                move_object(&mut sc, m)?;
+            }
+            let seed = noise_seed.unwrap_or(scene.study.seed);
             std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
             let cam = gpmp_hil::render::full_camera(&sc);
             let truth = sc.object_set();

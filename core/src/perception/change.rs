@@ -1,8 +1,9 @@
 //! Which pixels changed between two frames of the same camera (3.6, `subtract_clouds`,
 //! Eq. 3.13): a pixel moved when its point moved by more than `e_pc` — or by more than the
 //! sensor's own noise allows at that depth, whichever is larger — or when it has a return in
-//! one frame only. The moved bitmap is then closed (dilated, then eroded) so that the middle of
-//! a moved object whose points landed at similar depths is filled in, as 3.6 describes.
+//! one frame only. The moved bitmap is then opened (specks and the flicker of depth edges
+//! removed) and closed (dilated, then eroded) so that the middle of a moved object whose points
+//! landed at similar depths is filled in, as 3.6 describes.
 
 use super::cloud::DepthFrame;
 use super::{need, PerceptionError};
@@ -13,11 +14,15 @@ use crate::sensor::SensorModel;
 pub struct ChangeConfig {
     /// e_pc: the least point displacement that counts as motion (m).
     pub e_pc: f32,
-    /// If given, a displacement must also exceed `k_sigma` axial standard deviations of this
-    /// sensor at the farther of the two depths.
+    /// If given, a displacement must also exceed what two independent readings of this sensor
+    /// differ by at the farther of the two depths: `k_sigma` · √2 axial standard deviations
+    /// plus one depth step (the disparity quantisation).
     pub sensor: Option<SensorModel>,
     /// See `sensor`.
     pub k_sigma: f32,
+    /// Half-width of the opening that first removes specks and the one-pixel flicker of depth
+    /// edges (the sensor's lateral noise); 0 skips it.
+    pub open_radius: u16,
     /// Half-width of the square window of the closing (pixels); 0 skips it.
     pub close_radius: u16,
 }
@@ -28,6 +33,7 @@ impl Default for ChangeConfig {
             e_pc: 0.01,
             sensor: Some(SensorModel::default()),
             k_sigma: 3.0,
+            open_radius: 1,
             close_radius: 2,
         }
     }
@@ -69,13 +75,21 @@ pub fn moved_pixels(
                     // times the ray's length per unit depth.
                     let x = (u as f32 + 0.5 - k.cx) / k.fx;
                     let d = (z1 - z0).abs() * libm::sqrtf(x * x + y * y + 1.0);
-                    let noise = cfg
-                        .sensor
-                        .map_or(0.0, |s| cfg.k_sigma * s.axial_sigma(z0.max(z1), 0.0));
+                    let z = z0.max(z1);
+                    let noise = cfg.sensor.map_or(0.0, |s| {
+                        cfg.k_sigma * core::f32::consts::SQRT_2 * s.axial_sigma(z, 0.0)
+                            + s.depth_step(z)
+                    });
                     u8::from(d > cfg.e_pc.max(noise))
                 }
             };
         }
+    }
+    let o = cfg.open_radius as usize;
+    if o > 0 {
+        // Opening: erode, then dilate.
+        window(out, tmp, w, h, o, false);
+        window(out, tmp, w, h, o, true);
     }
     let r = cfg.close_radius as usize;
     if r > 0 {
@@ -219,6 +233,7 @@ mod tests {
         moved[40 * 64 + 50] = 0;
         let (mut out, mut tmp) = ([0u8; 64 * 48], [0u8; 64 * 48]);
         let cfg = ChangeConfig {
+            open_radius: 0,
             close_radius: 0,
             ..ChangeConfig::default()
         };
