@@ -204,6 +204,9 @@ pub struct UpdateConfig {
     pub hidden_tolerance: f32,
     /// See `hidden_tolerance`.
     pub hidden_fraction: f32,
+    /// Trace every pixel's ray, not only the moved pixels' (the reference behaviour: it can
+    /// free a few more cells where noise put a return a little deeper than before).
+    pub trace_all: bool,
 }
 
 impl Default for UpdateConfig {
@@ -215,6 +218,7 @@ impl Default for UpdateConfig {
             moved_fraction: MOVED_FRACTION,
             hidden_tolerance: 0.01,
             hidden_fraction: 0.5,
+            trace_all: false,
         }
     }
 }
@@ -371,14 +375,17 @@ pub fn update_state<const N: usize>(
             let _ = report.added.push(objects.track(id));
         }
     }
-    // The frame's rays: every occluded cell crossed whole before a return is free now.
+    // The frame's rays: every occluded cell crossed whole before a return is free now. Only
+    // the moved pixels can free anything: the others see what the last frame saw, and the
+    // belief holds that already.
     let cam = &cur.camera;
     let axis = cam.pose.rotation * crate::math::Vec3::z();
     let w = cam.intrinsics.width as usize;
     for v in 0..cam.intrinsics.height {
         for u in 0..cam.intrinsics.width {
-            let z = cur.z(v as usize * w + u as usize);
-            if z > 0.0 {
+            let i = v as usize * w + u as usize;
+            let z = cur.z(i);
+            if z > 0.0 && (cfg.trace_all || moved[i] == MOVED) {
                 let ray = cam.ray(u, v);
                 belief.reveal_along(&ray, z / ray.dir.dot(&axis));
             }

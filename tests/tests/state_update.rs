@@ -309,3 +309,54 @@ fn two_objects_that_swapped_places_leave_a_consistent_belief() {
         }
     }
 }
+
+/// Tracing only the moved pixels' rays (the fast path) against tracing every ray (the
+/// reference): the same objects, and the fast belief never frees a cell the reference keeps
+/// occluded; it keeps a few more occluded (measured: 100 and 114 of 31 250 cells; at most 1 %
+/// allowed).
+#[test]
+fn tracing_the_moved_pixels_only_is_conservative_and_close_to_tracing_all() {
+    for index in [0, 2] {
+        let scene = random_scene(Size::Large, 6, index, 1).unwrap();
+        let truth = scene.object_set();
+        let model = SensorModel::default();
+        let cam = full_camera(&scene);
+        let mut rng = ChaCha8Rng::seed_from_u64(7);
+        let before = render(&scene, &truth, &cam, Some(&mut rng), &model);
+        let mut bufs = Buffers::new(640, 480);
+        let (known0, belief0) = first_view(&scene, &before, &mut bufs);
+        let (k, d) = mover(&scene, &truth, &before);
+        let mut moved = truth.clone();
+        moved.get_mut(k).pose.translation.vector += d;
+        let after = render(&scene, &moved, &cam, Some(&mut rng), &model);
+        let run = |trace_all: bool, bufs: &mut Buffers| {
+            let (mut known, mut belief) = (known0.clone(), belief0.clone());
+            let cfg = UpdateConfig {
+                trace_all,
+                ..UpdateConfig::default()
+            };
+            bufs.update_state(
+                &depth_frame(&before),
+                &depth_frame(&after),
+                &mut known,
+                &mut belief,
+                &cfg,
+                &mut ChaCha8Rng::seed_from_u64(4),
+            )
+            .unwrap();
+            (known, belief)
+        };
+        let (kf, bf) = run(false, &mut bufs);
+        let (kr, br) = run(true, &mut bufs);
+        assert_eq!(kf, kr);
+        let mut differ = 0;
+        for idx in 0..bf.grid().cells() {
+            if bf.label(idx) != br.label(idx) {
+                differ += 1;
+                assert_eq!(bf.label(idx), gpmp_core::belief::OCCLUDED, "cell {idx}");
+                assert_eq!(br.label(idx), gpmp_core::belief::FREE, "cell {idx}");
+            }
+        }
+        assert!(differ * 100 <= bf.grid().cells(), "{differ} cells differ");
+    }
+}
