@@ -5,6 +5,7 @@ pub mod arm_picture;
 pub mod experiment;
 pub mod motion;
 pub mod motion_report;
+pub mod perceived;
 pub mod perception;
 pub mod picture;
 pub mod plot;

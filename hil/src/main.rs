@@ -69,6 +69,10 @@ struct TaskArgs {
     /// carried out (off: the thesis's idealised study).
     #[arg(long, value_enum, default_value = "off")]
     kinematics: OnOff,
+    /// See the world through the simulated camera — rendered noisy frames, segmentation and
+    /// Algorithm 3's update after each action — instead of the true objects.
+    #[arg(long)]
+    perception: bool,
 }
 
 #[derive(Clone, Copy, PartialEq, Eq, ValueEnum)]
@@ -109,6 +113,7 @@ impl TaskArgs {
         e.max_actions = self.max_actions;
         e.ties_first = self.ties_first;
         e.kinematics = self.kinematics == OnOff::On;
+        e.perception = self.perception;
         Ok(e)
     }
 }
@@ -671,6 +676,12 @@ fn singulate(
         println!(
             "arm: {} trajectory samples met a true object",
             outcome.collisions
+        );
+    }
+    if let Some(s) = &outcome.safety {
+        println!(
+            "perception: {} picks of nothing, {} places on a true object, {} places over occluded cells",
+            s.phantom_picks, s.placed_on_objects, s.placed_in_occluded
         );
     }
     if outcome.solved {

@@ -117,12 +117,14 @@ impl ArmRig {
     }
 
     /// Samples the plan's trajectory and checks each sample against the true objects: the arm
-    /// against all but the one it handles, the object in the gripper against the others.
+    /// against all but the one it handles, the object in the gripper against the others. With
+    /// no true object handled (a pick of nothing, seen through the camera) the arm is checked
+    /// against them all and carries nothing.
     pub fn execute(
         &mut self,
         plan: &PickPlacePlan,
         truth: &ObjectSet,
-        handled: ObjectId,
+        handled: Option<ObjectId>,
         ex: &mut Executed,
     ) -> anyhow::Result<()> {
         let chain = &self.arm.chain;
@@ -136,8 +138,12 @@ impl ArmRig {
             limits.velocity[i] = j.max_velocity;
             limits.acceleration[i] = 2.0 * j.max_velocity;
         }
-        let obj = truth.get(handled).clone();
-        let tool_from_object = plan.grasp.pose.inverse() * obj.pose;
+        // The object in the gripper and where it sits in it.
+        let held = handled.map(|h| {
+            let obj = truth.get(h).clone();
+            let tool_from_object = plan.grasp.pose.inverse() * obj.pose;
+            (obj, tool_from_object)
+        });
         ex.path_rad = plan
             .waypoints
             .windows(2)
@@ -163,7 +169,7 @@ impl ArmRig {
                     radius: 0.0,
                 }; MAX_CAPSULES];
                 let nc = capsules(chain, &shape, &q[..dof], &mut caps);
-                let others = || (0..truth.len()).filter(|&o| o != handled);
+                let others = || (0..truth.len()).filter(|&o| Some(o) != handled);
                 let mut hit = others().find_map(|o| {
                     let prims = || truth.get(o).primitives();
                     caps[..nc]
@@ -171,14 +177,14 @@ impl ArmRig {
                         .position(|c| prims().any(|p| gjk_distance(c, &p) <= 0.0))
                         .map(|c| format!("capsule {c} met object {o}"))
                 });
-                if carrying && hit.is_none() {
-                    let mut held = obj.clone();
-                    held.pose = chain.fk(&q[..dof]) * tool_from_object;
+                if let (true, None, Some((obj, tool_from_object))) = (carrying, &hit, &held) {
+                    let mut moved = obj.clone();
+                    moved.pose = chain.fk(&q[..dof]) * tool_from_object;
                     hit = others().find_map(|o| {
                         truth
                             .get(o)
                             .primitives()
-                            .any(|p| held.primitives().any(|h| gjk_distance(&h, &p) <= 0.0))
+                            .any(|p| moved.primitives().any(|h| gjk_distance(&h, &p) <= 0.0))
                             .then(|| format!("the carried object met object {o}"))
                     });
                 }

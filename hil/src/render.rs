@@ -41,6 +41,9 @@ pub fn full_camera(scene: &Scene) -> Camera {
 /// Half-width of the table beyond the task space on every side (m); below it, the floor.
 const TABLE_MARGIN: f32 = 0.25;
 const FLOOR_DROP: f32 = 0.75;
+/// The room's wall behind the table, this far behind the task space's back edge (m): rays
+/// over the table return from it, as they do in a room.
+const WALL_BEHIND: f32 = 1.5;
 /// A neighbour this much nearer or farther (m) makes a pixel a depth edge.
 const EDGE_JUMP: f32 = 0.03;
 /// Chance a depth-edge pixel returns nothing.
@@ -88,6 +91,17 @@ fn cast(objects: &ObjectSet, scene: &Scene, ray: &Ray) -> Option<Hit> {
                     label,
                 });
             }
+        }
+    }
+    // The wall behind the table (+y).
+    if ray.dir.y > 1e-9 {
+        let t = (bb.max.y + WALL_BEHIND - ray.origin.y) / ray.dir.y;
+        if t > 0.0 && best.as_ref().is_none_or(|b| t < b.t) {
+            best = Some(Hit {
+                t,
+                normal: -Vec3::y(),
+                label: NOTHING,
+            });
         }
     }
     best

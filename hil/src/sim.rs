@@ -56,6 +56,9 @@ pub struct EpisodeConfig {
     /// Plan and execute every pick-and-place with the arm (3.5); off: the thesis's idealised
     /// study, where every action can be carried out.
     pub kinematics: bool,
+    /// See the world through the simulated camera (rendered noisy frames, segmentation,
+    /// Algorithm 3) instead of the true objects.
+    pub perception: bool,
 }
 
 impl Default for EpisodeConfig {
@@ -67,6 +70,7 @@ impl Default for EpisodeConfig {
             max_actions: 100,
             ties_first: false,
             kinematics: false,
+            perception: false,
         }
     }
 }
@@ -113,6 +117,8 @@ pub struct Outcome {
     pub steps: Vec<Step>,
     /// With kinematics: trajectory samples in which the arm met a true object.
     pub collisions: usize,
+    /// With perception: what must never happen, counted.
+    pub safety: Option<crate::perceived::Safety>,
 }
 
 /// The live state of the simulated world and the robot's belief about it.
@@ -127,9 +133,27 @@ pub struct World<'s> {
     pub known_to_scene: Vec<usize>,
     /// The belief x̃.
     pub belief: Box<Belief<CELLS>>,
+    /// Seen through the camera (issue 5's closed loop), not from the true objects.
+    pub perception: Option<crate::perceived::Perception>,
 }
 
 impl<'s> World<'s> {
+    /// The world of a scene seen through the simulated camera: known objects and belief from a
+    /// noisy frame (seeded by `seed`), segmentation and, after each action, Algorithm 3.
+    pub fn new_perceived(scene: &'s Scene, seed: u64) -> Result<Self> {
+        let truth = scene.object_set();
+        let (p, known, belief) = crate::perceived::Perception::first_view(scene, &truth, seed)?;
+        let known_to_scene = crate::perceived::match_truth(&known, &truth);
+        Ok(World {
+            scene,
+            truth,
+            known,
+            known_to_scene,
+            belief,
+            perception: Some(p),
+        })
+    }
+
     /// The world of a scene, with the camera's first view taken.
     pub fn new(scene: &'s Scene) -> Result<Self> {
         let belief =
@@ -140,6 +164,7 @@ impl<'s> World<'s> {
             known: ObjectSet::new(),
             known_to_scene: Vec::new(),
             belief,
+            perception: None,
         };
         w.observe();
         Ok(w)
@@ -163,6 +188,9 @@ impl<'s> World<'s> {
     /// plus N(0, σ²) in x and y, redrawn (at most 20 times) while that would make it meet
     /// another object or leave the table; then the camera looks again. Returns where it landed.
     pub fn execute(&mut self, a: &Action, sigma: f32, rng: &mut impl Rng) -> Result<Object> {
+        if self.perception.is_some() {
+            return self.execute_perceived(a, sigma, rng);
+        }
         let k: ObjectId = a.object;
         let s = self.known_to_scene[k];
         let planned = a.target(&self.known);
@@ -197,6 +225,90 @@ impl<'s> World<'s> {
     }
 }
 
+impl World<'_> {
+    /// [`World::execute`] seen through the camera: the true object the known one stands for is
+    /// moved by the action's translation (plus the placement error), the camera looks again and
+    /// Algorithm 3 updates what is known. What must never happen is counted: a pick of nothing,
+    /// a place on a true object or over occluded cells.
+    fn execute_perceived(&mut self, a: &Action, sigma: f32, rng: &mut impl Rng) -> Result<Object> {
+        let k: ObjectId = a.object;
+        let planned = a.target(&self.known);
+        let s = self
+            .known_to_scene
+            .get(k)
+            .copied()
+            .unwrap_or(crate::perceived::NO_TRUTH);
+        let mut safety = self
+            .perception
+            .as_ref()
+            .map(|p| p.safety)
+            .unwrap_or_default();
+        // Over occluded cells (of the belief the plan was made on) or on a true object?
+        let g = self.belief.grid();
+        let [(x0, x1), (y0, y1), (z0, z1)] = g.cell_range(&planned.aabb());
+        let occluded = (z0..z1).any(|kk| {
+            (y0..y1).any(|j| {
+                (x0..x1)
+                    .any(|i| self.belief.label(g.index(i, j, kk)) == gpmp_core::belief::OCCLUDED)
+            })
+        });
+        safety.placed_in_occluded += usize::from(occluded);
+        let meets = (0..self.truth.len()).filter(|&j| j != s).any(|j| {
+            self.truth
+                .get(j)
+                .primitives()
+                .any(|q| planned.primitives().any(|p| gjk_distance(&p, &q) <= 0.0))
+        });
+        safety.placed_on_objects += usize::from(meets);
+        let mut landed = planned.clone();
+        if s == crate::perceived::NO_TRUTH {
+            safety.phantom_picks += 1;
+        } else {
+            let normal = Normal::new(0.0f32, sigma.max(0.0))
+                .map_err(|e| anyhow::anyhow!("placement noise: {e}"))?;
+            let bounds = self.scene.grid.aabb();
+            let from = self.truth.get(s).clone();
+            let mut to = from.translated(&a.translation);
+            for _ in 0..20 {
+                let d = Vec3::new(normal.sample(rng), normal.sample(rng), 0.0);
+                let noisy = from.translated(&(a.translation + d));
+                let bb = noisy.aabb();
+                let inside = bb.min.x >= bounds.min.x
+                    && bb.min.y >= bounds.min.y
+                    && bb.max.x <= bounds.max.x
+                    && bb.max.y <= bounds.max.y;
+                let clear = (0..self.truth.len()).filter(|&j| j != s).all(|j| {
+                    self.truth
+                        .get(j)
+                        .primitives()
+                        .all(|q| noisy.primitives().all(|p| gjk_distance(&p, &q) > 0.0))
+                });
+                if inside && clear {
+                    to = noisy;
+                    break;
+                }
+            }
+            *self.truth.get_mut(s) = to.clone();
+            landed = to;
+        }
+        let mut seg_rng =
+            <rand_chacha::ChaCha8Rng as rand::SeedableRng>::seed_from_u64(rng.next_u64());
+        let (scene, truth) = (self.scene, &self.truth);
+        if let Some(p) = self.perception.as_mut() {
+            p.safety = safety;
+            p.look_again(
+                scene,
+                truth,
+                &mut self.known,
+                &mut self.belief,
+                &mut seg_rng,
+            )?;
+        }
+        self.known_to_scene = crate::perceived::match_truth(&self.known, &self.truth);
+        Ok(landed)
+    }
+}
+
 fn origin_of(o: &Object) -> Vec3 {
     o.pose.translation.vector
 }
@@ -211,7 +323,11 @@ pub fn run_episode(
     scratch: &mut Scratch<CELLS, RAYS>,
     mut on_step: impl FnMut(&World, &Step),
 ) -> Result<Outcome> {
-    let mut world = World::new(scene)?;
+    let mut world = if cfg.perception {
+        World::new_perceived(scene, rng.next_u64())?
+    } else {
+        World::new(scene)?
+    };
     let mut out = Outcome {
         actions: 0,
         solved: false,
@@ -219,6 +335,7 @@ pub fn run_episode(
         select_ms: Vec::new(),
         steps: Vec::new(),
         collisions: 0,
+        safety: None,
     };
     let mut rig = if cfg.kinematics {
         let arm = gpmp_core::study::arm_for(&scene.grid, rng).ok_or_else(|| {
@@ -229,6 +346,7 @@ pub fn run_episode(
         None
     };
     loop {
+        out.safety = world.perception.as_ref().map(|p| p.safety);
         if cfg.task.is_complete(&world.belief, &world.known) {
             out.solved = true;
             return Ok(out);
@@ -323,7 +441,11 @@ pub fn run_episode(
                 rig.execute(
                     &plan,
                     &world.truth,
-                    world.known_to_scene[action.object],
+                    world
+                        .known_to_scene
+                        .get(action.object)
+                        .copied()
+                        .filter(|&s| s < world.truth.len()),
                     &mut ex,
                 )?;
                 out.collisions += ex.collisions;
@@ -346,11 +468,22 @@ pub fn run_episode(
             );
             cfg.task.effective_distance(&p)
         };
+        // Which true object the action handles, before the world (and the ids) change; with
+        // perception a known object may stand for none.
+        let object = world
+            .known_to_scene
+            .get(k)
+            .copied()
+            .unwrap_or(crate::perceived::NO_TRUTH);
+        let name = scene
+            .objects
+            .get(object)
+            .map_or_else(|| "(nothing there)".to_string(), |o| o.name.clone());
         let landed = world.execute(&action, cfg.place_sigma, rng)?;
         out.actions += 1;
         let step = Step {
-            object: world.known_to_scene[k],
-            name: scene.objects[world.known_to_scene[k]].name.clone(),
+            object,
+            name,
             from,
             planned: origin_of(&target),
             to: origin_of(&landed),
