@@ -69,6 +69,8 @@ pub struct Run {
     /// With kinematics: trajectory samples in which the arm or what it carried met a true
     /// object.
     pub collisions: usize,
+    /// With perception: what must never happen, counted.
+    pub safety: Option<crate::perceived::Safety>,
 }
 
 /// The run seed of one (size, n, scene, rep, method).
@@ -171,6 +173,7 @@ pub fn run_study(cfg: &StudyConfig) -> Result<Vec<Run>> {
                             }
                         },
                         collisions: o.collisions,
+                        safety: o.safety,
                         stopped: o.stopped,
                     });
                     if let Ok(mut g) = results.lock() {
@@ -201,7 +204,7 @@ pub fn run_study(cfg: &StudyConfig) -> Result<Vec<Run>> {
 
 fn write_csv(runs: &[Run], kinematics: bool, path: &Path) -> Result<()> {
     let mut s = String::from(
-        "size,objects,scene,rep,method,actions,solved,select_ms_mean,kinematics,plan_ms_mean,collisions\n",
+        "size,objects,scene,rep,method,actions,solved,select_ms_mean,kinematics,plan_ms_mean,collisions,perception,phantom_picks,placed_on_objects,placed_in_occluded\n",
     );
     for r in runs {
         let ms = if r.select_ms_mean.is_nan() {
@@ -214,9 +217,10 @@ fn write_csv(runs: &[Run], kinematics: bool, path: &Path) -> Result<()> {
         } else {
             format!("{:.4}", r.plan_ms_mean)
         };
+        let sf = r.safety.unwrap_or_default();
         let _ = writeln!(
             s,
-            "{},{},{},{},{},{},{},{},{},{},{}",
+            "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
             r.size.name(),
             r.objects,
             r.scene,
@@ -227,7 +231,11 @@ fn write_csv(runs: &[Run], kinematics: bool, path: &Path) -> Result<()> {
             ms,
             if kinematics { "on" } else { "off" },
             plan,
-            r.collisions
+            r.collisions,
+            if r.safety.is_some() { "depth" } else { "truth" },
+            sf.phantom_picks,
+            sf.placed_on_objects,
+            sf.placed_in_occluded
         );
     }
     std::fs::write(path, s).with_context(|| format!("writing {}", path.display()))
@@ -349,6 +357,25 @@ pub fn write_outputs(runs: &[Run], cfg: &StudyConfig, dir: &Path, wall_s: f64) -
                 m.name()
             );
         }
+    }
+
+    if e.perception {
+        let total = runs.iter().filter_map(|r| r.safety).fold(
+            crate::perceived::Safety::default(),
+            |a, b| crate::perceived::Safety {
+                phantom_picks: a.phantom_picks + b.phantom_picks,
+                placed_on_objects: a.placed_on_objects + b.placed_on_objects,
+                placed_in_occluded: a.placed_in_occluded + b.placed_in_occluded,
+            },
+        );
+        let _ = writeln!(
+            s,
+            "\n## Perception in the loop\n\nEvery run saw the world through rendered noisy frames, segmentation and Algorithm 3, never the true objects. Over all {} runs: picks of nothing **{}**, places on a true object **{}**, places over occluded cells **{}**.\n",
+            runs.len(),
+            total.phantom_picks,
+            total.placed_on_objects,
+            total.placed_in_occluded
+        );
     }
 
     let _ = writeln!(s, "\n## Actions to solve: mean ± 95 % CI (Figs. 4.4–4.8)\n");
