@@ -243,13 +243,18 @@ impl World<'_> {
             .as_ref()
             .map(|p| p.safety)
             .unwrap_or_default();
-        // Over occluded cells (of the belief the plan was made on) or on a true object?
+        // Over occluded cells (of the belief the plan was made on: a cell whose centre the
+        // placed object would hold) or on a true object?
         let g = self.belief.grid();
         let [(x0, x1), (y0, y1), (z0, z1)] = g.cell_range(&planned.aabb());
         let occluded = (z0..z1).any(|kk| {
             (y0..y1).any(|j| {
-                (x0..x1)
-                    .any(|i| self.belief.label(g.index(i, j, kk)) == gpmp_core::belief::OCCLUDED)
+                (x0..x1).any(|i| {
+                    self.belief.label(g.index(i, j, kk)) == gpmp_core::belief::OCCLUDED
+                        && planned
+                            .primitives()
+                            .any(|p| p.contains(&g.center(i, j, kk)))
+                })
             })
         });
         safety.placed_in_occluded += usize::from(occluded);
