@@ -194,12 +194,26 @@ impl<'s> World<'s> {
         let k: ObjectId = a.object;
         let s = self.known_to_scene[k];
         let planned = a.target(&self.known);
+        let landed = self.landing(&planned, s, sigma, rng)?;
+        self.belief.clear(k, self.known.get(k));
+        *self.truth.get_mut(s) = landed.clone();
+        *self.known.get_mut(k) = landed.clone();
+        self.belief.stamp(k, &landed);
+        self.observe();
+        Ok(landed)
+    }
+}
+
+impl World<'_> {
+    /// Where true object `s`, put down at `target`, lands: the target plus N(0, σ²) in x and
+    /// y, redrawn (at most 20 times) while that would make it meet another true object or
+    /// leave the table; the target itself if no draw fits.
+    fn landing(&self, target: &Object, s: usize, sigma: f32, rng: &mut impl Rng) -> Result<Object> {
         let normal = Normal::new(0.0f32, sigma.max(0.0))
             .map_err(|e| anyhow::anyhow!("placement noise: {e}"))?;
         let bounds = self.scene.grid.aabb();
-        let mut landed = planned.clone();
         for _ in 0..20 {
-            let noisy = planned.translated(&Vec3::new(normal.sample(rng), normal.sample(rng), 0.0));
+            let noisy = target.translated(&Vec3::new(normal.sample(rng), normal.sample(rng), 0.0));
             let bb = noisy.aabb();
             let inside = bb.min.x >= bounds.min.x
                 && bb.min.y >= bounds.min.y
@@ -212,20 +226,12 @@ impl<'s> World<'s> {
                     .all(|q| noisy.primitives().all(|p| gjk_distance(&p, &q) > 0.0))
             });
             if inside && clear {
-                landed = noisy;
-                break;
+                return Ok(noisy);
             }
         }
-        self.belief.clear(k, self.known.get(k));
-        *self.truth.get_mut(s) = landed.clone();
-        *self.known.get_mut(k) = landed.clone();
-        self.belief.stamp(k, &landed);
-        self.observe();
-        Ok(landed)
+        Ok(target.clone())
     }
-}
 
-impl World<'_> {
     /// [`World::execute`] seen through the camera: the true object the known one stands for is
     /// moved by the action's translation (plus the placement error), the camera looks again and
     /// Algorithm 3 updates what is known. What must never happen is counted: a pick of nothing,
@@ -269,30 +275,7 @@ impl World<'_> {
         if s == crate::perceived::NO_TRUTH {
             safety.phantom_picks += 1;
         } else {
-            let normal = Normal::new(0.0f32, sigma.max(0.0))
-                .map_err(|e| anyhow::anyhow!("placement noise: {e}"))?;
-            let bounds = self.scene.grid.aabb();
-            let from = self.truth.get(s).clone();
-            let mut to = from.translated(&a.translation);
-            for _ in 0..20 {
-                let d = Vec3::new(normal.sample(rng), normal.sample(rng), 0.0);
-                let noisy = from.translated(&(a.translation + d));
-                let bb = noisy.aabb();
-                let inside = bb.min.x >= bounds.min.x
-                    && bb.min.y >= bounds.min.y
-                    && bb.max.x <= bounds.max.x
-                    && bb.max.y <= bounds.max.y;
-                let clear = (0..self.truth.len()).filter(|&j| j != s).all(|j| {
-                    self.truth
-                        .get(j)
-                        .primitives()
-                        .all(|q| noisy.primitives().all(|p| gjk_distance(&p, &q) > 0.0))
-                });
-                if inside && clear {
-                    to = noisy;
-                    break;
-                }
-            }
+            let to = self.landing(&self.truth.get(s).translated(&a.translation), s, sigma, rng)?;
             *self.truth.get_mut(s) = to.clone();
             landed = to;
         }
