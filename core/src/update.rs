@@ -233,7 +233,8 @@ pub struct UpdateReport {
     pub moved_pixels: usize,
     /// Primitives fitted to the moved pixels.
     pub fits: usize,
-    /// Of them, dropped as newly seen sides of objects that did not move (they overlap one).
+    /// Of them, dropped as second fits of objects the set holds: the newly seen side of one that
+    /// did not move, or another fit of one relocated or added (they overlap it).
     pub sides_of_still_objects: usize,
     /// Objects found again elsewhere.
     pub relocated: Tracks,
@@ -367,6 +368,15 @@ pub fn update_state<const N: usize>(
     }
     for (j, p) in new.iter().enumerate() {
         if used[j] {
+            continue;
+        }
+        // A fit overlapping an object the set still holds (relocated, kept, or added just
+        // now) is a second fit of that object, not a new one.
+        if objects
+            .iter()
+            .any(|o| o.primitives().any(|q| gjk_distance(&q, p) <= 0.0))
+        {
+            report.sides_of_still_objects += 1;
             continue;
         }
         let o = Object::single(*p);
