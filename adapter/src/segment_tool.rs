@@ -57,22 +57,13 @@ impl Buffers {
         }
     }
 
-    /// Algorithm 3 ([`gpmp_core::update::update_state`]) with these buffers.
-    #[allow(clippy::too_many_arguments)]
-    pub fn update_state<const N: usize>(
-        &mut self,
-        prev: &DepthFrame<'_>,
-        cur: &DepthFrame<'_>,
-        objects: &mut gpmp_core::object::ObjectSet,
-        belief: &mut gpmp_core::belief::Belief<N>,
-        cfg: &gpmp_core::update::UpdateConfig,
-        rng: &mut impl rand::RngCore,
-    ) -> Result<gpmp_core::update::UpdateReport, PerceptionError> {
-        let n = cur.camera.pixels();
-        if self.points.len() < n {
+    /// The buffers, grown to `frame`'s size if they are smaller, as segmentation's work and the
+    /// update's two bitmaps.
+    fn split_for(&mut self, frame: &DepthFrame<'_>) -> (Work<'_>, &mut [u8], &mut [u8]) {
+        if self.points.len() < frame.camera.pixels() {
             *self = Buffers::new(
-                cur.camera.intrinsics.width as usize,
-                cur.camera.intrinsics.height as usize,
+                frame.camera.intrinsics.width as usize,
+                frame.camera.intrinsics.height as usize,
             );
         }
         let work = Work {
@@ -86,17 +77,22 @@ impl Buffers {
             segment_of: &mut self.segment_of,
             tolerance: &mut self.tolerance,
         };
-        gpmp_core::update::update_state(
-            prev,
-            cur,
-            objects,
-            belief,
-            cfg,
-            &mut self.moved,
-            &mut self.tmp,
-            work,
-            rng,
-        )
+        (work, &mut self.moved, &mut self.tmp)
+    }
+
+    /// Algorithm 3 ([`gpmp_core::update::update_state`]) with these buffers.
+    #[allow(clippy::too_many_arguments)]
+    pub fn update_state<const N: usize>(
+        &mut self,
+        prev: &DepthFrame<'_>,
+        cur: &DepthFrame<'_>,
+        objects: &mut gpmp_core::object::ObjectSet,
+        belief: &mut gpmp_core::belief::Belief<N>,
+        cfg: &gpmp_core::update::UpdateConfig,
+        rng: &mut impl rand::RngCore,
+    ) -> Result<gpmp_core::update::UpdateReport, PerceptionError> {
+        let (work, moved, tmp) = self.split_for(cur);
+        gpmp_core::update::update_state(prev, cur, objects, belief, cfg, moved, tmp, work, rng)
     }
 
     /// World points of the last run.
@@ -127,25 +123,8 @@ impl Buffers {
         rng: &mut impl rand::RngCore,
         region: Option<&[u8]>,
     ) -> Result<(heapless::Vec<Fit, MAX_FITS>, SegmentReport), PerceptionError> {
-        let n = frame.camera.pixels();
-        if self.points.len() < n {
-            *self = Buffers::new(
-                frame.camera.intrinsics.width as usize,
-                frame.camera.intrinsics.height as usize,
-            );
-        }
+        let (work, _, _) = self.split_for(frame);
         let mut fits = heapless::Vec::new();
-        let work = Work {
-            points: &mut self.points,
-            normals: &mut self.normals,
-            integral: &mut self.integral,
-            edge_dist: &mut self.edge_dist,
-            mask: &mut self.mask,
-            active: &mut self.active,
-            queue: &mut self.queue,
-            segment_of: &mut self.segment_of,
-            tolerance: &mut self.tolerance,
-        };
         let rep = segment_region(frame, cfg, work, rng, &mut fits, region)?;
         Ok((fits, rep))
     }
