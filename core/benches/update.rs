@@ -50,39 +50,27 @@ fn bench(c: &mut Criterion) {
             known0.push(Object::single(f.primitive)).unwrap();
         }
         let cfg = UpdateConfig::default();
-        let mut belief = belief0.clone();
-        let mut known = known0.clone();
-        let report = update_state(
-            &f0,
-            &f1,
-            &mut known,
-            &mut belief,
-            &cfg,
-            &mut moved,
-            &mut tmp,
-            bufs.work(),
-            &mut rng,
-        )
-        .unwrap();
-        eprintln!("scene {i}: {report:?}");
+        let (mut belief, mut known) = (belief0.clone(), known0.clone());
+        let mut run = |known: &mut ObjectSet, belief: &mut Box<_>| {
+            update_state(
+                &f0,
+                &f1,
+                known,
+                belief,
+                &cfg,
+                &mut moved,
+                &mut tmp,
+                bufs.work(),
+                &mut rng,
+            )
+            .unwrap()
+        };
+        eprintln!("scene {i}: {:?}", run(&mut known, &mut belief));
         g.bench_function(BenchmarkId::from_parameter(i), |b| {
             b.iter(|| {
                 belief.clone_from(&belief0);
                 known.clone_from(&known0);
-                black_box(
-                    update_state(
-                        &f0,
-                        &f1,
-                        &mut known,
-                        &mut belief,
-                        &cfg,
-                        &mut moved,
-                        &mut tmp,
-                        bufs.work(),
-                        &mut rng,
-                    )
-                    .unwrap(),
-                )
+                black_box(run(&mut known, &mut belief))
             })
         });
     }
