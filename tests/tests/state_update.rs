@@ -54,6 +54,34 @@ fn first_view(scene: &Scene, frame: &Frame, bufs: &mut Buffers) -> (ObjectSet, B
     (known, belief)
 }
 
+/// Algorithm 3 from `before` to `after` with the default settings.
+fn update(
+    bufs: &mut Buffers,
+    before: &Frame,
+    after: &Frame,
+    known: &mut ObjectSet,
+    belief: &mut Belief<CELLS>,
+) -> gpmp_core::update::UpdateReport {
+    bufs.update_state(
+        &depth_frame(before),
+        &depth_frame(after),
+        known,
+        belief,
+        &UpdateConfig::default(),
+        &mut ChaCha8Rng::seed_from_u64(4),
+    )
+    .unwrap()
+}
+
+/// Every object label of the belief names an object of the set.
+fn labels_name_known_objects(belief: &Belief<CELLS>, known: &ObjectSet) {
+    for idx in 0..belief.grid().cells() {
+        if let Some(o) = label_object(belief.label(idx)) {
+            assert!(o < known.len(), "cell {idx} names object {o}");
+        }
+    }
+}
+
 /// The known object nearest a true one.
 fn nearest(known: &ObjectSet, p: &Vec3) -> usize {
     (0..known.len())
@@ -112,16 +140,7 @@ fn a_moved_object_is_found_again_with_its_track_and_the_rest_stay() {
         .filter(|&i| i != id)
         .map(|i| (known.track(i), known.get(i).clone()))
         .collect();
-    let report = bufs
-        .update_state(
-            &depth_frame(&before),
-            &depth_frame(&after),
-            &mut known,
-            &mut belief,
-            &UpdateConfig::default(),
-            &mut ChaCha8Rng::seed_from_u64(4),
-        )
-        .unwrap();
+    let report = update(&mut bufs, &before, &after, &mut known, &mut belief);
     assert!(report.moved_pixels > 500, "{report:?}");
     assert!(report.relocated.contains(&track), "{report:?}");
     assert!(report.vanished.is_empty(), "{report:?}");
@@ -169,16 +188,7 @@ fn the_same_frame_again_changes_nothing() {
     let mut bufs = Buffers::new(640, 480);
     let (mut known, mut belief) = first_view(&scene, &frame, &mut bufs);
     let (known0, belief0) = (known.clone(), belief.clone());
-    let report = bufs
-        .update_state(
-            &depth_frame(&frame),
-            &depth_frame(&frame),
-            &mut known,
-            &mut belief,
-            &UpdateConfig::default(),
-            &mut ChaCha8Rng::seed_from_u64(4),
-        )
-        .unwrap();
+    let report = update(&mut bufs, &frame, &frame, &mut known, &mut belief);
     assert_eq!(report.moved_pixels, 0);
     assert_eq!(known, known0);
     assert_eq!(belief, belief0);
@@ -203,16 +213,7 @@ fn an_object_that_fell_off_the_table_is_forgotten() {
     let id = nearest(&known, &centre);
     let track = known.track(id);
     let n = known.len();
-    let report = bufs
-        .update_state(
-            &depth_frame(&before),
-            &depth_frame(&after),
-            &mut known,
-            &mut belief,
-            &UpdateConfig::default(),
-            &mut ChaCha8Rng::seed_from_u64(4),
-        )
-        .unwrap();
+    let report = update(&mut bufs, &before, &after, &mut known, &mut belief);
     assert!(report.vanished.contains(&track), "{report:?}");
     assert_eq!(known.find_track(track), None);
     assert_eq!(known.len(), n - 1 + report.added.len());
@@ -221,11 +222,7 @@ fn an_object_that_fell_off_the_table_is_forgotten() {
         assert!((o.pose.translation.vector - centre).norm() > 0.03);
     }
     // The belief's labels name only objects that exist.
-    for idx in 0..belief.grid().cells() {
-        if let Some(o) = label_object(belief.label(idx)) {
-            assert!(o < known.len());
-        }
-    }
+    labels_name_known_objects(&belief, &known);
 }
 
 /// Two objects of different types swap places. The belief that results is consistent: no two
@@ -275,16 +272,7 @@ fn two_objects_that_swapped_places_leave_a_consistent_belief() {
     let (ia, ib) = (nearest(&known, &pa), nearest(&known, &pb));
     let (ta, tb) = (known.track(ia), known.track(ib));
     let (ka, kb) = (kind(known.get(ia)), kind(known.get(ib)));
-    let report = bufs
-        .update_state(
-            &depth_frame(&before),
-            &depth_frame(&after),
-            &mut known,
-            &mut belief,
-            &UpdateConfig::default(),
-            &mut ChaCha8Rng::seed_from_u64(4),
-        )
-        .unwrap();
+    let report = update(&mut bufs, &before, &after, &mut known, &mut belief);
     let xy = |v: Vec3| Vec3::new(v.x, v.y, 0.0);
     assert!(report.relocated.contains(&ta), "{report:?}");
     let ja = known.find_track(ta).unwrap();
@@ -303,11 +291,7 @@ fn two_objects_that_swapped_places_leave_a_consistent_belief() {
             .count();
         assert!(near <= 1, "{near} known objects at {c:?}");
     }
-    for idx in 0..belief.grid().cells() {
-        if let Some(o) = label_object(belief.label(idx)) {
-            assert!(o < known.len());
-        }
-    }
+    labels_name_known_objects(&belief, &known);
 }
 
 /// Tracing only the moved pixels' rays (the fast path) against tracing every ray (the
