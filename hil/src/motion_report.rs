@@ -9,13 +9,11 @@ use std::sync::Mutex;
 use std::time::Instant;
 
 use anyhow::{anyhow, Result};
-use gpmp_core::object::{Object, ObjectSet};
+use gpmp_core::object::ObjectSet;
 use gpmp_core::pickplace::{plan_pick_place, ArmSetup, PlanScratch};
 use gpmp_core::planner::{evaluate_actions, Action, PlannerConfig, Scored, Scratch};
 use gpmp_core::singulation::Singulation;
-use gpmp_core::study::{
-    arm_for, camera_for, first_view, grid_for, random_objects, scene_seed, Size,
-};
+use gpmp_core::study::{arm_for, first_view, grid_for, Size};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
@@ -84,20 +82,9 @@ fn problems(
     index: usize,
     k: usize,
 ) -> Result<(Box<gpmp_core::Belief<CELLS>>, ObjectSet, Vec<Action>)> {
-    let grid = grid_for(Size::Large);
-    let camera = camera_for(&grid);
-    let objs = random_objects(
-        Size::Large,
-        6,
-        &mut ChaCha8Rng::seed_from_u64(scene_seed(seed, Size::Large, 6, index)),
-    )
-    .map_err(|e| anyhow!("scene {index}: {e:?}"))?;
-    let mut truth = ObjectSet::new();
-    for (_, p) in &objs {
-        truth
-            .push(Object::single(*p))
-            .map_err(|e| anyhow!("scene {index}: {e:?}"))?;
-    }
+    // The study's scene generator, as the experiment builds its scenes.
+    let scene = crate::study::random_scene(Size::Large, 6, index, seed)?;
+    let (grid, camera, truth) = (scene.grid, scene.camera, scene.object_set());
     let (belief, known) =
         first_view::<CELLS>(grid, &camera, &truth).map_err(|e| anyhow!("scene {index}: {e:?}"))?;
     let mut scratch: Box<Scratch<CELLS, RAYS>> = Box::new(Scratch::new());
