@@ -547,22 +547,15 @@ fn run(cli: Cli) -> Result<()> {
             let world = gpmp_hil::sim::World::new(&sc)?;
             let mut scratch: Box<gpmp_core::planner::Scratch<CELLS, RAYS>> =
                 Box::new(gpmp_core::planner::Scratch::new());
-            let mut scored = Vec::new();
-            gpmp_core::planner::evaluate_actions(
+            let mut scored = gpmp_hil::sim::scored_actions(
                 &world.belief,
                 &world.known,
                 &sc.camera,
                 &gpmp_core::singulation::Singulation::default(),
                 &gpmp_core::planner::PlannerConfig::default(),
                 &mut scratch,
-                |a| scored.push(*a),
-            )
-            .map_err(|e| anyhow::anyhow!("{e}"))?;
-            scored.sort_by(|a: &gpmp_core::planner::Scored, b| {
-                b.reward
-                    .partial_cmp(&a.reward)
-                    .unwrap_or(std::cmp::Ordering::Equal)
-            });
+            )?;
+            gpmp_hil::sim::best_first(&mut scored);
             let ranked: Vec<_> = scored.iter().map(|s| s.action).collect();
             let mut rig = gpmp_hil::motion::ArmRig::new(arm);
             let (found, ex) = rig.plan_first(&world.belief, &world.known, &ranked, &mut rng);

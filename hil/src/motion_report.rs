@@ -11,7 +11,7 @@ use std::time::Instant;
 use anyhow::{anyhow, Result};
 use gpmp_core::object::ObjectSet;
 use gpmp_core::pickplace::{plan_pick_place, ArmSetup, PlanScratch};
-use gpmp_core::planner::{evaluate_actions, Action, PlannerConfig, Scored, Scratch};
+use gpmp_core::planner::{Action, PlannerConfig, Scratch};
 use gpmp_core::singulation::Singulation;
 use gpmp_core::study::{arm_for, first_view, grid_for, Size};
 use rand::SeedableRng;
@@ -88,22 +88,16 @@ fn problems(
     let (belief, known) =
         first_view::<CELLS>(grid, &camera, &truth).map_err(|e| anyhow!("scene {index}: {e:?}"))?;
     let mut scratch: Box<Scratch<CELLS, RAYS>> = Box::new(Scratch::new());
-    let mut scored: Vec<Scored> = Vec::new();
-    evaluate_actions(
+    let mut scored = crate::sim::scored_actions(
         &belief,
         &known,
         &camera,
         &Singulation::default(),
         &PlannerConfig::default(),
         &mut scratch,
-        |s| scored.push(*s),
     )
     .map_err(|e| anyhow!("scene {index}: {e}"))?;
-    scored.sort_by(|a, b| {
-        b.reward
-            .partial_cmp(&a.reward)
-            .unwrap_or(std::cmp::Ordering::Equal)
-    });
+    crate::sim::best_first(&mut scored);
     Ok((
         Box::new(belief),
         known,

@@ -297,6 +297,32 @@ impl World<'_> {
     }
 }
 
+/// Every action of the belief with its predicted reward (the planner's enumeration).
+pub fn scored_actions(
+    belief: &Belief<CELLS>,
+    known: &ObjectSet,
+    camera: &gpmp_core::camera::Camera,
+    task: &Singulation,
+    planner: &PlannerConfig,
+    scratch: &mut Scratch<CELLS, RAYS>,
+) -> Result<Vec<gpmp_core::planner::Scored>> {
+    let mut scored = Vec::new();
+    gpmp_core::planner::evaluate_actions(belief, known, camera, task, planner, scratch, |a| {
+        scored.push(*a)
+    })
+    .map_err(|e| anyhow::anyhow!("{e}"))?;
+    Ok(scored)
+}
+
+/// Sorts actions by reward, best first (stable: equals keep their order).
+pub fn best_first(scored: &mut [gpmp_core::planner::Scored]) {
+    scored.sort_by(|a, b| {
+        b.reward
+            .partial_cmp(&a.reward)
+            .unwrap_or(std::cmp::Ordering::Equal)
+    });
+}
+
 fn origin_of(o: &Object) -> Vec3 {
     o.pose.translation.vector
 }
@@ -350,24 +376,17 @@ pub fn run_episode(
             // Rank every action (GPMP by reward, ties in random order; random: shuffled), then
             // take the first the arm can carry out.
             use rand::seq::SliceRandom;
-            let mut scored: Vec<gpmp_core::planner::Scored> = Vec::new();
-            gpmp_core::planner::evaluate_actions(
+            let mut scored = scored_actions(
                 &world.belief,
                 &world.known,
                 &scene.camera,
                 &cfg.task,
                 &cfg.planner,
                 scratch,
-                |a| scored.push(*a),
-            )
-            .map_err(|e| anyhow::anyhow!("{e}"))?;
+            )?;
             scored.shuffle(rng);
             if method == Method::Gpmp {
-                scored.sort_by(|a, b| {
-                    b.reward
-                        .partial_cmp(&a.reward)
-                        .unwrap_or(std::cmp::Ordering::Equal)
-                });
+                best_first(&mut scored);
             }
             let ranked: Vec<Action> = scored.iter().map(|s| s.action).collect();
             let (found, ex) = rig.plan_first(&world.belief, &world.known, &ranked, rng);
