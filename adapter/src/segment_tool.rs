@@ -89,10 +89,13 @@ impl Buffers {
         objects: &mut gpmp_core::object::ObjectSet,
         belief: &mut gpmp_core::belief::Belief<N>,
         cfg: &gpmp_core::update::UpdateConfig,
+        acted: Option<&gpmp_core::update::Acted>,
         rng: &mut impl rand::RngCore,
     ) -> Result<gpmp_core::update::UpdateReport, PerceptionError> {
         let (work, moved, tmp) = self.split_for(cur);
-        gpmp_core::update::update_state(prev, cur, objects, belief, cfg, moved, tmp, work, rng)
+        gpmp_core::update::update_state(
+            prev, cur, objects, belief, cfg, acted, moved, tmp, work, rng,
+        )
     }
 
     /// World points of the last run.

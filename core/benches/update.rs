@@ -58,6 +58,7 @@ fn bench(c: &mut Criterion) {
                 known,
                 belief,
                 &cfg,
+                None,
                 &mut moved,
                 &mut tmp,
                 bufs.work(),

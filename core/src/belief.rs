@@ -175,6 +175,18 @@ impl<const N: usize> Belief<N> {
         }
     }
 
+    /// Makes free cell `idx` occluded (a return lies in it that nothing known explains: the
+    /// belief had freed a cell something holds); returns whether it did.
+    pub fn mark_unknown(&mut self, idx: usize) -> bool {
+        if self.labels[idx] == FREE {
+            self.labels[idx] = OCCLUDED;
+            self.occluded += 1;
+            true
+        } else {
+            false
+        }
+    }
+
     /// Frees cell `idx` if it is occluded (something saw through it); returns whether it did.
     pub fn mark_seen(&mut self, idx: usize) -> bool {
         if self.labels[idx] == OCCLUDED {

@@ -137,6 +137,20 @@ impl GridSpec {
             )
     }
 
+    /// The cell holding world point `p`, if it is inside the grid.
+    pub fn cell_of(&self, p: &Point3) -> Option<usize> {
+        let dims = self.dims();
+        let mut c = [0usize; 3];
+        for a in 0..3 {
+            let f = libm::floorf((p[a] - self.origin[a]) / self.voxel);
+            if !(f >= 0.0 && f < dims[a] as f32) {
+                return None;
+            }
+            c[a] = f as usize;
+        }
+        Some(self.index(c[0], c[1], c[2]))
+    }
+
     /// The world box of cell `(i, j, k)`.
     pub fn cell_box(&self, i: usize, j: usize, k: usize) -> Aabb {
         let v = self.voxel;

@@ -107,6 +107,41 @@ pub fn free_columns<const N: usize>(
     }
 }
 
+/// Step 1b, for perceived objects: blocks every column of `moving`'s own that [`free_columns`]
+/// left free if a column within `clearance` columns (a square window) holds an occluded cell.
+/// A fit may be larger than its object and hold part of one hidden behind it; what it holds
+/// next to unseen space may be that, what it holds away from it can only be itself.
+pub fn guard_own_columns<const N: usize>(
+    belief: &Belief<N>,
+    moving: ObjectId,
+    clearance: usize,
+    out: &mut ColumnMap,
+) {
+    let g = belief.grid();
+    let [nx, ny, nz] = g.dims();
+    if out.nx != nx || out.ny != ny {
+        return;
+    }
+    let column_has = |i: usize, j: usize, what: &dyn Fn(u8) -> bool| {
+        (0..nz).any(|k| what(belief.label(g.index(i, j, k))))
+    };
+    for j in 0..ny {
+        for i in 0..nx {
+            if !out.free(i, j) || !column_has(i, j, &|l| label_object(l) == Some(moving)) {
+                continue;
+            }
+            let near_unseen =
+                (j.saturating_sub(clearance)..(j + clearance + 1).min(ny)).any(|jj| {
+                    (i.saturating_sub(clearance)..(i + clearance + 1).min(nx))
+                        .any(|ii| column_has(ii, jj, &|l| l == crate::belief::OCCLUDED))
+                });
+            if near_unseen {
+                out.set(i, j, false);
+            }
+        }
+    }
+}
+
 /// Step 2: grows every blocked column by `margin` columns in x and y (a square window).
 /// Outside the grid counts as free; placements stay inside it anyway.
 pub fn dilate(src: &ColumnMap, margin: usize, out: &mut ColumnMap) {

@@ -19,7 +19,8 @@ use crate::camera::{Camera, PixelRect};
 use crate::math::Vec3;
 use crate::object::{object_distance_capped, Object, ObjectId, ObjectSet, MAX_OBJECTS};
 use crate::placement::{
-    convolve, dilate, free_columns, is_safe, ColumnMap, Footprint, PlacementError, MAX_COLUMNS,
+    convolve, dilate, free_columns, guard_own_columns, is_safe, ColumnMap, Footprint,
+    PlacementError, MAX_COLUMNS,
 };
 use crate::task::{DistanceTable, Prediction, Task};
 
@@ -29,11 +30,20 @@ use crate::task::{DistanceTable, Prediction, Task};
 pub struct PlannerConfig {
     /// Dilation of obstacles before placement, in cells (3.5.2), for the placement error.
     pub margin_cells: u8,
+    /// Over which of the cells it holds now an object may be put down. `None`: all of them
+    /// (3.5.2 takes it out of the grid first), right for exact shapes. `Some(r)`: only its
+    /// columns with no occluded column within `r` columns ([`guard_own_columns`]), for
+    /// perceived fits, which may be larger than their object and hold part of one hidden
+    /// behind it.
+    pub own_cells_clearance: Option<u8>,
 }
 
 impl Default for PlannerConfig {
     fn default() -> Self {
-        Self { margin_cells: 1 }
+        Self {
+            margin_cells: 1,
+            own_cells_clearance: None,
+        }
     }
 }
 
@@ -178,6 +188,9 @@ fn placements_of<const N: usize, const R: usize, const E: usize>(
         return Err(PlacementError::TooManyColumns.into());
     }
     free_columns(belief, Some(k), &mut s.free);
+    if let Some(r) = cfg.own_cells_clearance {
+        guard_own_columns(belief, k, r as usize, &mut s.free);
+    }
     dilate(&s.free, cfg.margin_cells as usize, &mut s.dilated);
     let fp = Footprint::of(objects.get(k), g)?;
     let n = convolve(&s.dilated, &fp, &mut s.conv);

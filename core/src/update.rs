@@ -15,6 +15,9 @@ use crate::perception::segment::{segment_region, Fit, SegmentConfig, Work, MAX_F
 use crate::perception::PerceptionError;
 use crate::primitive::{Primitive, Shape};
 
+/// A pixel whose return no known object explains, beside [`MOVED`] in the update's bitmap.
+pub const UNEXPLAINED: u8 = 2;
+
 /// Objects as bits (object `k` is bit `k`).
 pub type ObjectMask = u32;
 
@@ -70,7 +73,7 @@ pub fn moved_objects(
                     continue;
                 }
                 covered += 1;
-                hit += u32::from(moved[v as usize * w + u as usize] == MOVED);
+                hit += u32::from(moved[v as usize * w + u as usize] & MOVED != 0);
             }
         }
         if covered > 0 && hit as f32 >= min_fraction * covered as f32 {
@@ -99,18 +102,20 @@ pub fn phi_distance(a: &Primitive, b: &Primitive) -> Option<f32> {
 }
 
 /// Pairs each moved primitive with the unused new one nearest in φ, if that is within `e_phi`;
-/// `out[i]` is the index in `new` matched to `moved[i]`. The closest pairs are taken first, so
-/// two similar objects do not steal each other's match.
+/// `out[i]` is the index in `new` matched to `moved[i]`. New primitives whose bit is set in
+/// `taken` are not offered. The closest pairs are taken first, so two similar objects do not
+/// steal each other's match.
 pub fn match_relocated(
     moved: &[Primitive],
     new: &[Primitive],
     e_phi: f32,
+    taken: u64,
     out: &mut [Option<usize>],
 ) {
     for o in out.iter_mut() {
         *o = None;
     }
-    let mut used: u64 = 0;
+    let mut used: u64 = taken;
     // At most 64 × 64 pairs are considered; repeated passes take the best remaining pair.
     for _ in 0..moved.len().min(out.len()).min(64) {
         let mut best: Option<(usize, usize, f32)> = None;
@@ -148,6 +153,11 @@ pub struct Presence {
 }
 
 impl Presence {
+    /// `x` as a share of the pixels covered (0 when none are).
+    pub fn share(&self, x: u32) -> f32 {
+        x as f32 / self.covered.max(1) as f32
+    }
+
     /// Looks at `p` in `frame` (an unusable frame rules nothing out: all in front).
     pub fn of(p: &Primitive, frame: &DepthFrame<'_>, tolerance: f32) -> Self {
         let mut out = Presence::default();
@@ -189,6 +199,22 @@ pub fn may_be_hidden(p: &Primitive, frame: &DepthFrame<'_>, tolerance: f32, frac
     s.covered == 0 || s.in_front as f32 >= fraction * s.covered as f32
 }
 
+/// What the robot did between the two frames. The thesis's standing assumption (3.1) is that
+/// only the robot changes the scene, so the object it moved has moved whatever the pixels say
+/// (one hidden behind another changes no pixel where it stood), and where it was put down is
+/// the first place to look for it.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Acted {
+    /// The object picked.
+    pub object: ObjectId,
+    /// Where it was put down (the planned pose).
+    pub placed: Object,
+    /// Whether the gripper closed on something. A gripper that closed on nothing says no
+    /// object was where the belief had one: it is forgotten and the pixels where it was are
+    /// segmented again.
+    pub held: bool,
+}
+
 /// Settings of [`update_state`].
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct UpdateConfig {
@@ -200,6 +226,16 @@ pub struct UpdateConfig {
     pub e_phi: f32,
     /// The share of an object's pixels that must have moved for it to count as moved.
     pub moved_fraction: f32,
+    /// How far from its planned place a put-down object may be found (m): the placement error.
+    pub place_tolerance: f32,
+    /// e_φ for a fit found there: looser, as the place already says which object it is and a
+    /// fit of a partly seen side is smaller than the object.
+    pub e_phi_placed: f32,
+    /// How far above the table, and from every known object, a return must lie to say that
+    /// something unknown holds its cell (m).
+    pub surface_tolerance: f32,
+    /// A new fit thinner than this (m) is not taken for an object.
+    pub min_thickness: f32,
     /// `may_be_hidden`'s depth tolerance (m) and share of pixels.
     pub hidden_tolerance: f32,
     /// See `hidden_tolerance`.
@@ -216,6 +252,10 @@ impl Default for UpdateConfig {
             segment: SegmentConfig::default(),
             e_phi: 0.015,
             moved_fraction: MOVED_FRACTION,
+            place_tolerance: 0.03,
+            e_phi_placed: 0.04,
+            surface_tolerance: 0.015,
+            min_thickness: 0.02,
             hidden_tolerance: 0.01,
             hidden_fraction: 0.5,
             trace_all: false,
@@ -231,6 +271,8 @@ pub type Tracks = heapless::Vec<Track, MAX_OBJECTS>;
 pub struct UpdateReport {
     /// Pixels that moved (after the closing).
     pub moved_pixels: usize,
+    /// Pixels whose return no known object explained before the update (segmented too).
+    pub unexplained_pixels: usize,
     /// Primitives fitted to the moved pixels.
     pub fits: usize,
     /// Of them, dropped as second fits of objects the set holds: the newly seen side of one that
@@ -241,6 +283,8 @@ pub struct UpdateReport {
     /// Objects on moved pixels that were not fitted again but whose surface the frame still
     /// shows where it was (their surroundings changed, not they): kept.
     pub still_there: Tracks,
+    /// New fits thinner than [`UpdateConfig::min_thickness`], not taken for objects.
+    pub slivers: usize,
     /// Objects that moved, were not found again and may be hidden: kept where they were.
     pub hidden: Tracks,
     /// Objects that moved, were not found again and cannot be hidden: gone from the set.
@@ -250,10 +294,11 @@ pub struct UpdateReport {
 }
 
 /// Algorithm 3: updates `objects` and `belief` from the frame before the action (`prev`) and
-/// the one after (`cur`), both from the same camera. `moved` and `tmp` hold one element per
-/// pixel; `work` is segmentation's scratch. Objects keep their tracks; a relocated object
-/// keeps its id; a gone one leaves the set (the ones after it move down an index). A frame
-/// identical to the last changes nothing.
+/// the one after (`cur`), both from the same camera; `acted` says what the robot did between
+/// them, if known. `moved` and `tmp` hold one element per pixel; `work` is segmentation's
+/// scratch. Objects keep their tracks; a relocated object keeps its id; a gone one leaves the
+/// set (the ones after it move down an index). A frame identical to the last, with nothing
+/// done, changes nothing.
 #[allow(clippy::too_many_arguments)]
 pub fn update_state<const N: usize>(
     prev: &DepthFrame<'_>,
@@ -261,6 +306,7 @@ pub fn update_state<const N: usize>(
     objects: &mut ObjectSet,
     belief: &mut Belief<N>,
     cfg: &UpdateConfig,
+    acted: Option<&Acted>,
     moved: &mut [u8],
     tmp: &mut [u8],
     work: Work<'_>,
@@ -270,11 +316,27 @@ pub fn update_state<const N: usize>(
         moved_pixels: moved_pixels(prev, cur, &cfg.change, moved, tmp)?,
         ..UpdateReport::default()
     };
-    if report.moved_pixels == 0 {
+    let acted =
+        acted.filter(|a| a.object < objects.len() && objects.get(a.object).part_count() > 0);
+    if report.moved_pixels == 0 && acted.is_none() {
         return Ok(report);
     }
-    let n = cur.camera.pixels();
-    let mask = moved_objects(&cur.camera, objects, &moved[..n], cfg.moved_fraction);
+    let cam = cur.camera;
+    let n = cam.pixels();
+    let mut mask = moved_objects(&cam, objects, &moved[..n], cfg.moved_fraction);
+    // The object acted on moved; one the gripper found empty was never there.
+    let held = acted.filter(|a| a.held);
+    let empty = acted.filter(|a| !a.held).map(|a| a.object);
+    if let Some(a) = acted {
+        mask |= 1 << a.object;
+    }
+    if let Some(k) = empty {
+        mark_pixels(&cam, &objects.get(k).aabb(), moved);
+    }
+    // What no known object explains is segmented too: an object first seen where nothing
+    // moved (a fit of it dropped before), or a side of one whose fit is short of it.
+    report.unexplained_pixels =
+        mark_unexplained(cur, belief, objects, cfg.surface_tolerance, moved, tmp);
     let mut fits: heapless::Vec<Fit, MAX_FITS> = heapless::Vec::new();
     segment_region(cur, &cfg.segment, work, rng, &mut fits, Some(&moved[..n]))?;
     report.fits = fits.len();
@@ -293,41 +355,82 @@ pub fn update_state<const N: usize>(
             let _ = new.push(f.primitive);
         }
     }
-    // The moved objects, by their first primitive, against the new fits.
+    // The object put down, first: a fit of its type where it was put is it — or, if its shape
+    // as known, put where it was put, explains the frame better than any such fit (a fit of a
+    // partly seen side is smaller than the object), it is there as known.
+    let mut pairs: heapless::Vec<(ObjectId, usize), MAX_OBJECTS> = heapless::Vec::new();
+    let mut used: u64 = 0;
+    let mut known_shape_at_place = false;
+    if let Some(a) = held {
+        let old = objects.get(a.object);
+        let fit = |o: &Object| agreement(o, cur, cfg.hidden_tolerance);
+        let candidates = fits_at_place(old, &a.placed, &new, cfg);
+        let best = (0..new.len().min(64))
+            .filter(|j| candidates & (1 << j) != 0)
+            .map(|j| (j, fit(&moved_with(old, &new[j]))))
+            .max_by_key(|&(_, score)| score);
+        match best {
+            Some((j, score)) if score >= fit(&a.placed) => {
+                let _ = pairs.push((a.object, j));
+                used |= 1 << j;
+            }
+            Some(_) => known_shape_at_place = true,
+            None => {}
+        }
+    }
+    // The other moved objects, by their first primitive, against the remaining fits.
     let mut moved_ids: heapless::Vec<ObjectId, MAX_OBJECTS> = heapless::Vec::new();
     let mut moved_prims: heapless::Vec<Primitive, MAX_OBJECTS> = heapless::Vec::new();
     for (k, o) in objects.iter().enumerate() {
-        if !still(k) && o.part_count() > 0 {
+        let paired = pairs.iter().any(|&(p, _)| p == k);
+        if !still(k) && o.part_count() > 0 && !paired && Some(k) != empty {
             let _ = moved_ids.push(k);
             let _ = moved_prims.push(o.primitive(0));
         }
     }
     let mut matched = [None; MAX_OBJECTS];
-    match_relocated(&moved_prims, &new, cfg.e_phi, &mut matched);
-    let mut used = [false; MAX_FITS];
+    match_relocated(&moved_prims, &new, cfg.e_phi, used, &mut matched);
+    for (i, &k) in moved_ids.iter().enumerate() {
+        if let Some(j) = matched[i] {
+            let _ = pairs.push((k, j));
+        }
+    }
     let mut gone: heapless::Vec<ObjectId, MAX_OBJECTS> = heapless::Vec::new();
-    // Clear every moved object's old cells first, then stamp the new places, so that one
-    // object moving into another's old place keeps its cells.
+    // Clear every moved object's old cells first (freed: nothing else can be where it was;
+    // where a fit larger than its object covered something, the rays below find it), then
+    // stamp the new places, so that one object moving into another's old place keeps its
+    // cells. The rays through the old places are traced again.
     let mut relocated: heapless::Vec<(ObjectId, Object), MAX_OBJECTS> = heapless::Vec::new();
+    let mut fit_used = [false; MAX_FITS];
     // Matched first, so that a place another object now fills is known before the unmatched
     // ones are judged.
-    for (i, &k) in moved_ids.iter().enumerate() {
-        let Some(j) = matched[i] else { continue };
-        used[j] = true;
+    for &(k, j) in &pairs {
+        fit_used[j] = true;
         let old = objects.get(k).clone();
-        // The whole object moves rigidly with its first primitive.
-        let mut moved_to = old.clone();
-        moved_to.pose = new[j].pose * old.primitive(0).pose.inverse() * old.pose;
-        if old.part_count() == 1 {
-            // The new fit's own dimensions (within e_φ; a box's sides may have swapped).
-            moved_to = Object::single(new[j]);
-        }
+        let moved_to = moved_with(&old, &new[j]);
         belief.clear(k, &old);
+        mark_pixels(&cam, &old.aabb(), moved);
         let _ = relocated.push((k, moved_to));
         let _ = report.relocated.push(objects.track(k));
     }
+    // The object put down and not fitted there: where it was put if the frame shows it there
+    // or cannot see there.
+    if let Some(a) = held.filter(|a| !pairs.iter().any(|&(k, _)| k == a.object)) {
+        let at = presence(&a.placed, cur, cfg.hidden_tolerance);
+        if known_shape_at_place
+            || at.covered == 0
+            || at.share(at.at_surface) >= STILL_THERE_FRACTION
+            || at.share(at.in_front) >= cfg.hidden_fraction
+        {
+            let old = objects.get(a.object);
+            belief.clear(a.object, old);
+            mark_pixels(&cam, &old.aabb(), moved);
+            let _ = relocated.push((a.object, a.placed.clone()));
+            let _ = report.relocated.push(objects.track(a.object));
+        }
+    }
     for (i, &k) in moved_ids.iter().enumerate() {
-        if matched[i].is_some() {
+        if matched[i].is_some() || relocated.iter().any(|&(r, _)| r == k) {
             continue;
         }
         let old = objects.get(k).clone();
@@ -339,44 +442,50 @@ pub fn update_state<const N: usize>(
                 .chain(new.iter().copied())
                 .any(|q| gjk_distance(&p, &q) <= 0.0)
         });
-        let (mut seen, mut hidden, mut covered) = (0, 0, 0);
-        for p in old.primitives() {
-            let s = Presence::of(&p, cur, cfg.hidden_tolerance);
-            seen += s.at_surface;
-            hidden += s.in_front;
-            covered += s.covered;
-        }
-        let share = |x: u32| x as f32 / covered.max(1) as f32;
-        if !taken && covered > 0 && share(seen) >= STILL_THERE_FRACTION {
+        let s = presence(&old, cur, cfg.hidden_tolerance);
+        if !taken && s.covered > 0 && s.share(s.at_surface) >= STILL_THERE_FRACTION {
             let _ = report.still_there.push(objects.track(k));
-        } else if !taken && (covered == 0 || share(hidden) >= cfg.hidden_fraction) {
+        } else if !taken && (s.covered == 0 || s.share(s.in_front) >= cfg.hidden_fraction) {
             let _ = report.hidden.push(objects.track(k));
         } else {
             let _ = gone.push(k);
         }
     }
+    if let Some(k) = empty {
+        let _ = gone.push(k);
+        gone.sort_unstable();
+    }
     for (k, o) in &relocated {
         belief.stamp(*k, o);
         *objects.get_mut(*k) = o.clone();
     }
-    // Gone objects leave the set, the last first so the earlier ids stay right.
+    // Gone objects leave the set, the last first so the earlier ids stay right; their cells
+    // turn occluded, and the rays through where they were are traced again below.
     for &k in gone.iter().rev() {
+        mark_pixels(&cam, &objects.get(k).aabb(), moved);
         belief.forget(k);
         if let Some(t) = objects.remove(k) {
             let _ = report.vanished.push(t);
         }
     }
     for (j, p) in new.iter().enumerate() {
-        if used[j] {
+        if fit_used[j] {
             continue;
         }
-        // A fit overlapping an object the set still holds (relocated, kept, or added just
-        // now) is a second fit of that object, not a new one.
-        if objects
-            .iter()
-            .any(|o| o.primitives().any(|q| gjk_distance(&q, p) <= 0.0))
-        {
+        // A fit overlapping or touching (within the surface tolerance) an object the set still
+        // holds (relocated, kept, or added just now) is a second fit of that object, not a new
+        // one: a sliver of a side its fit fell short of.
+        if objects.iter().any(|o| {
+            o.primitives()
+                .any(|q| gjk_distance(&q, p) <= cfg.surface_tolerance)
+        }) {
             report.sides_of_still_objects += 1;
+            continue;
+        }
+        // Thinner than a cell: a sliver of a side seen edge-on, not an object (its returns stay
+        // unexplained and their cells unknown).
+        if thickness(&p.shape) < cfg.min_thickness {
+            report.slivers += 1;
             continue;
         }
         let o = Object::single(*p);
@@ -386,22 +495,176 @@ pub fn update_state<const N: usize>(
         }
     }
     // The frame's rays: every occluded cell crossed whole before a return is free now. Only
-    // the moved pixels can free anything: the others see what the last frame saw, and the
-    // belief holds that already.
-    let cam = &cur.camera;
+    // the moved pixels (and those where a moved or forgotten object was) can free anything:
+    // the others see what the last frame saw, and the belief holds that already. A return in
+    // a free cell that no known object explains is something the belief had wrongly freed
+    // (a cleared fit had been larger than its object and covered it): that cell is unknown.
     let axis = cam.pose.rotation * crate::math::Vec3::z();
     let w = cam.intrinsics.width as usize;
+    let grid = *belief.grid();
+    let tol = cfg.surface_tolerance;
     for v in 0..cam.intrinsics.height {
         for u in 0..cam.intrinsics.width {
             let i = v as usize * w + u as usize;
             let z = cur.z(i);
-            if z > 0.0 && (cfg.trace_all || moved[i] == MOVED) {
+            if z > 0.0 && (cfg.trace_all || moved[i] != 0) {
                 let ray = cam.ray(u, v);
-                belief.reveal_along(&ray, z / ray.dir.dot(&axis));
+                let t = z / ray.dir.dot(&axis);
+                belief.reveal_along(&ray, t);
+                let p = ray.at(t);
+                if let Some(c) = grid.cell_of(&p) {
+                    if belief.label(c) == crate::belief::FREE
+                        && p.z > grid.origin().z + tol
+                        && !explained(&p, objects, tol)
+                    {
+                        belief.mark_unknown(c);
+                    }
+                }
             }
         }
     }
     Ok(report)
+}
+
+/// Whether a known object lies within `tol` of point `p`.
+fn explained(p: &crate::math::Point3, objects: &ObjectSet, tol: f32) -> bool {
+    objects
+        .iter()
+        .flat_map(|o| o.primitives())
+        .any(|q| Primitive::new(q.shape.offset(tol), q.pose).contains(p))
+}
+
+/// The fits of `new` (as bits) that may be `old` put down at `placed`: of its first
+/// primitive's type, and either overlapping where it was put (nothing else is there: the
+/// placement kept clear of everything known) or within `place_tolerance` of it and
+/// `e_phi_placed` of its dimensions.
+fn fits_at_place(old: &Object, placed: &Object, new: &[Primitive], cfg: &UpdateConfig) -> u64 {
+    let (first, at) = (old.primitive(0), placed.primitive(0));
+    let mut out = 0;
+    for (j, f) in new.iter().enumerate().take(64) {
+        let Some(phi) = phi_distance(&first, f) else {
+            continue;
+        };
+        let d = gjk_distance(&at, f);
+        if d <= 0.0 || (d <= cfg.place_tolerance && phi <= cfg.e_phi_placed) {
+            out |= 1 << j;
+        }
+    }
+    out
+}
+
+/// `old` moved to where fit `f` of its first primitive is: rigidly for an object of several
+/// primitives; a single primitive takes the fit's own dimensions (within e_φ, or the fit of a
+/// placed object; a box's sides may have swapped).
+fn moved_with(old: &Object, f: &Primitive) -> Object {
+    if old.part_count() == 1 {
+        return Object::single(*f);
+    }
+    let mut o = old.clone();
+    o.pose = f.pose * old.primitive(0).pose.inverse() * old.pose;
+    o
+}
+
+/// How well `o` explains `frame`: the pixels where the frame shows its surface, less those
+/// where the frame sees through it.
+fn agreement(o: &Object, frame: &DepthFrame<'_>, tolerance: f32) -> i64 {
+    let s = presence(o, frame, tolerance);
+    let through = s.covered - s.in_front - s.at_surface;
+    i64::from(s.at_surface) - i64::from(through)
+}
+
+/// A shape's smallest extent (m).
+fn thickness(s: &Shape) -> f32 {
+    match *s {
+        Shape::Sphere { radius } => 2.0 * radius,
+        Shape::Cylinder { radius, height } => (2.0 * radius).min(height),
+        Shape::Box { size } => size[0].min(size[1]).min(size[2]),
+    }
+}
+
+/// [`Presence`] summed over an object's primitives.
+fn presence(o: &Object, frame: &DepthFrame<'_>, tolerance: f32) -> Presence {
+    let mut out = Presence::default();
+    for p in o.primitives() {
+        let s = Presence::of(&p, frame, tolerance);
+        out.covered += s.covered;
+        out.in_front += s.in_front;
+        out.at_surface += s.at_surface;
+    }
+    out
+}
+
+/// Marks the pixels of `b`'s image rectangle moved (to be segmented or traced again).
+fn mark_pixels(cam: &Camera, b: &crate::math::Aabb, moved: &mut [u8]) {
+    let w = cam.intrinsics.width as usize;
+    let r = cam.rect_of(b).intersect(&cam.full_rect());
+    for v in r.v0..r.v1 {
+        for u in r.u0..r.u1 {
+            if let Some(m) = moved.get_mut(v as usize * w + u as usize) {
+                *m |= MOVED;
+            }
+        }
+    }
+}
+
+/// Marks [`UNEXPLAINED`] in `bits` every pixel of `frame` whose return lies in the belief's
+/// grid more than `tol` above the table, in a cell no object holds, farther than `tol` from
+/// every known object — and so do its four neighbours (a lone pixel is noise). `tmp` (one
+/// element per pixel) is scratch. Returns how many it marked.
+pub fn mark_unexplained<const N: usize>(
+    frame: &DepthFrame<'_>,
+    belief: &Belief<N>,
+    objects: &ObjectSet,
+    tol: f32,
+    bits: &mut [u8],
+    tmp: &mut [u8],
+) -> usize {
+    let cam = &frame.camera;
+    let (w, h) = (
+        cam.intrinsics.width as usize,
+        cam.intrinsics.height as usize,
+    );
+    let n = w * h;
+    if bits.len() < n || tmp.len() < n || frame.depth.len() < n {
+        return 0;
+    }
+    let grid = belief.grid();
+    let axis = cam.pose.rotation * crate::math::Vec3::z();
+    for v in 0..h {
+        for u in 0..w {
+            let i = v * w + u;
+            let z = frame.z(i);
+            tmp[i] = 0;
+            if z <= 0.0 {
+                continue;
+            }
+            let ray = cam.ray(u as u16, v as u16);
+            let p = ray.at(z / ray.dir.dot(&axis));
+            let Some(c) = grid.cell_of(&p) else { continue };
+            if p.z > grid.origin().z + tol
+                && crate::belief::label_object(belief.label(c)).is_none()
+                && !explained(&p, objects, tol)
+            {
+                tmp[i] = 1;
+            }
+        }
+    }
+    let mut count = 0;
+    for v in 1..h.saturating_sub(1) {
+        for u in 1..w.saturating_sub(1) {
+            let i = v * w + u;
+            if tmp[i] == 1
+                && tmp[i - 1] == 1
+                && tmp[i + 1] == 1
+                && tmp[i - w] == 1
+                && tmp[i + w] == 1
+            {
+                bits[i] |= UNEXPLAINED;
+                count += 1;
+            }
+        }
+    }
+    count
 }
 
 #[cfg(test)]
@@ -536,10 +799,10 @@ mod tests {
         assert_eq!(phi_distance(&a, &ball), None);
         assert!((phi_distance(&b, &b2).unwrap() - 0.002).abs() < 1e-6);
         let mut out = [None; 2];
-        match_relocated(&[a, b], &[b2, ball, a2], 0.005, &mut out);
+        match_relocated(&[a, b], &[b2, ball, a2], 0.005, 0, &mut out);
         assert_eq!(out, [Some(2), Some(0)]);
         // Beyond e_φ: no match.
-        match_relocated(&[a, b], &[b2, ball, a2], 0.001, &mut out);
+        match_relocated(&[a, b], &[b2, ball, a2], 0.001, 0, &mut out);
         assert_eq!(out, [None, None]);
     }
 }

@@ -30,6 +30,7 @@ fn fast_rewards_equal_reference_rewards_on_random_scenes() {
             );
             let cfg = PlannerConfig {
                 margin_cells: (seed % 2) as u8,
+                ..PlannerConfig::default()
             };
             let mut scored: Vec<Scored> = Vec::new();
             evaluate_actions(&belief, &objects, &cam, &task, &cfg, &mut scratch, |s| {

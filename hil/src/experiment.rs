@@ -74,7 +74,7 @@ pub struct Run {
 }
 
 /// The run seed of one (size, n, scene, rep, method).
-fn run_seed(seed: u64, size: Size, n: usize, scene: usize, rep: usize, method: Method) -> u64 {
+pub fn run_seed(seed: u64, size: Size, n: usize, scene: usize, rep: usize, method: Method) -> u64 {
     let mut h = seed ^ 0x9e37_79b9_7f4a_7c15;
     for x in [
         size as u64,

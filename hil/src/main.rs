@@ -81,6 +81,10 @@ enum OnOff {
     Off,
 }
 
+/// With perception: an object's own columns within this many columns of unseen space are not
+/// places for it (the fit error of a partly seen object, 4 cm, in 2 cm columns).
+const OWN_CELLS_CLEARANCE: u8 = 2;
+
 impl TaskArgs {
     fn episode(&self) -> Result<EpisodeConfig> {
         if !(self.e_s.is_finite() && self.e_s > 0.0) {
@@ -114,6 +118,9 @@ impl TaskArgs {
         e.ties_first = self.ties_first;
         e.kinematics = self.kinematics == OnOff::On;
         e.perception = self.perception;
+        // A perceived object's cells are only an estimate of it: where they border unseen
+        // space they may hold part of something hidden.
+        e.planner.own_cells_clearance = self.perception.then_some(OWN_CELLS_CLEARANCE);
         Ok(e)
     }
 }
@@ -183,8 +190,12 @@ enum Cmd {
         #[command(flatten)]
         scene: SceneArgs,
         /// Seed of the run's placement errors and random choices (default: --seed).
-        #[arg(long)]
+        #[arg(long, conflicts_with = "rep")]
         run_seed: Option<u64>,
+        /// Replay repetition REP of this study scene and method as `experiment` (same --seed)
+        /// ran it: the experiment's run seed.
+        #[arg(long)]
+        rep: Option<usize>,
         /// Output folder for the step pictures.
         #[arg(long)]
         out: Option<PathBuf>,
@@ -375,19 +386,26 @@ fn run(cli: Cli) -> Result<()> {
         Cmd::Singulate {
             scene,
             run_seed,
+            rep,
             out,
             method,
             task,
         } => {
             let sc = scene.load()?;
             check_coverage(&sc)?;
-            singulate(
-                &sc,
-                method,
-                run_seed.unwrap_or(scene.study.seed),
-                out,
-                &task.episode()?,
-            )
+            let st = scene.study;
+            let seed = match rep {
+                Some(r) => gpmp_hil::experiment::run_seed(
+                    st.seed,
+                    st.size.into(),
+                    st.objects,
+                    st.index,
+                    r,
+                    method,
+                ),
+                None => run_seed.unwrap_or(st.seed),
+            };
+            singulate(&sc, method, seed, out, &task.episode()?)
         }
         Cmd::MotionReport {
             seed,
@@ -618,6 +636,7 @@ fn singulate(
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
     let mut n = 0;
     let mut err = None;
+    let mut safety_before = gpmp_hil::perceived::Safety::default();
     let outcome = run_episode(scene, method, cfg, &mut rng, &mut scratch, |world, st| {
         n += 1;
         let v = |p: &gpmp_core::math::Vec3| format!("({:.3}, {:.3}, {:.3})", p.x, p.y, p.z);
@@ -655,6 +674,39 @@ fn singulate(
                     m.no_placement
                 );
             }
+        }
+        if let Some(p) = world.perception.as_ref() {
+            let (now, was) = (p.safety, safety_before);
+            if now != was {
+                println!(
+                    "     UNSAFE: {} pick(s) of nothing, {} place(s) on a true object, {} place(s) over occluded cells",
+                    now.phantom_picks - was.phantom_picks,
+                    now.placed_on_objects - was.placed_on_objects,
+                    now.placed_in_occluded - was.placed_in_occluded
+                );
+            }
+            safety_before = now;
+        }
+        if let Some(r) = world.perception.as_ref().and_then(|p| p.last.as_ref()) {
+            let ids = |t: &gpmp_core::update::Tracks| {
+                t.iter()
+                    .map(|t| t.to_string())
+                    .collect::<Vec<_>>()
+                    .join(",")
+            };
+            println!(
+                "     update: {} moved pixels, {} unexplained, {} fits ({} second fits), relocated [{}], still there [{}], hidden [{}], gone [{}], added [{}]; {} objects known",
+                r.moved_pixels,
+                r.unexplained_pixels,
+                r.fits,
+                r.sides_of_still_objects,
+                ids(&r.relocated),
+                ids(&r.still_there),
+                ids(&r.hidden),
+                ids(&r.vanished),
+                ids(&r.added),
+                world.known.len()
+            );
         }
         if let Some(d) = &out {
             if let Err(e) = write_belief_png(&world.belief, &d.join(format!("step_{n:03}.png"))) {

@@ -11,7 +11,7 @@ use gpmp_core::perception::cloud::DepthFrame;
 use gpmp_core::perception::free_space::belief_from_depth;
 use gpmp_core::perception::segment::SegmentConfig;
 use gpmp_core::sensor::SensorModel;
-use gpmp_core::update::{UpdateConfig, UpdateReport};
+use gpmp_core::update::{Acted, UpdateConfig, UpdateReport};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
@@ -96,13 +96,15 @@ impl Perception {
         ))
     }
 
-    /// Looks again after the world changed and updates `known` and `belief` (Algorithm 3).
+    /// Looks again after the world changed and updates `known` and `belief` (Algorithm 3);
+    /// `acted` is what the robot did.
     pub fn look_again(
         &mut self,
         scene: &Scene,
         truth: &ObjectSet,
         known: &mut ObjectSet,
         belief: &mut Belief<CELLS>,
+        acted: Option<&Acted>,
         rng: &mut ChaCha8Rng,
     ) -> Result<()> {
         let cur = render(
@@ -120,6 +122,7 @@ impl Perception {
                 known,
                 belief,
                 &self.update,
+                acted,
                 rng,
             )
             .map_err(|e| anyhow!("state update: {e}"))?;

@@ -282,6 +282,12 @@ impl World<'_> {
         let mut seg_rng =
             <rand_chacha::ChaCha8Rng as rand::SeedableRng>::seed_from_u64(rng.next_u64());
         let (scene, truth) = (self.scene, &self.truth);
+        // The gripper closes on the true object the known one stands for, if there is one.
+        let acted = gpmp_core::update::Acted {
+            object: k,
+            placed: planned.clone(),
+            held: s != crate::perceived::NO_TRUTH,
+        };
         if let Some(p) = self.perception.as_mut() {
             p.safety = safety;
             p.look_again(
@@ -289,6 +295,7 @@ impl World<'_> {
                 truth,
                 &mut self.known,
                 &mut self.belief,
+                Some(&acted),
                 &mut seg_rng,
             )?;
         }

@@ -68,6 +68,7 @@ fn update(
         known,
         belief,
         &UpdateConfig::default(),
+        None,
         &mut ChaCha8Rng::seed_from_u64(4),
     )
     .unwrap()
@@ -325,6 +326,7 @@ fn tracing_the_moved_pixels_only_is_conservative_and_close_to_tracing_all() {
                 &mut known,
                 &mut belief,
                 &cfg,
+                None,
                 &mut ChaCha8Rng::seed_from_u64(4),
             )
             .unwrap();

@@ -168,9 +168,9 @@ pub fn segment(
     segment_region(frame, cfg, w, rng, fits, None)
 }
 
-/// [`segment`] on the pixels `region` marks with [`crate::perception::change::MOVED`] only
-/// (Algorithm 3's lines 11–24 on ΔP); the table is still fitted to the whole frame. A region
-/// shorter than the frame is an error.
+/// [`segment`] on the pixels `region` marks (non-zero: [`crate::perception::change::MOVED`]
+/// or another mark) only (Algorithm 3's lines 11–24 on ΔP); the table is still fitted to the
+/// whole frame. A region shorter than the frame is an error.
 pub fn segment_region(
     frame: &DepthFrame<'_>,
     cfg: &SegmentConfig,
@@ -184,7 +184,7 @@ pub fn segment_region(
     if let Some(r) = region {
         need(r, frame.camera.pixels(), "region")?;
     }
-    let in_region = |i: usize| region.is_none_or(|r| r[i] == crate::perception::change::MOVED);
+    let in_region = |i: usize| region.is_none_or(|r| r[i] != 0);
     let k = frame.camera.intrinsics;
     let (width, n) = (k.width as usize, frame.camera.pixels());
     need(w.mask, n, "mask")?;
