@@ -58,6 +58,53 @@ impl Capsule {
         (p - (self.a + ab * t)).norm()
     }
 
+    /// Where `ray` enters the capsule (0 when it starts inside), if it meets it: the body's
+    /// cylinder where the hit projects between the ends, else the end balls.
+    pub fn ray_entry(&self, ray: &crate::ray::Ray) -> Option<f32> {
+        if self.axis_distance(&ray.origin) <= self.radius {
+            return Some(0.0);
+        }
+        let ba = self.b - self.a;
+        let oa = ray.origin - self.a;
+        let (baba, bard, baoa) = (ba.dot(&ba), ba.dot(&ray.dir), ba.dot(&oa));
+        let r2 = self.radius * self.radius;
+        let mut best: Option<f32> = None;
+        let mut take = |t: f32| {
+            if t.is_finite() && t >= 0.0 && best.is_none_or(|b| t < b) {
+                best = Some(t);
+            }
+        };
+        // The body: |(o + t·d − a) × ba|² = r²·|ba|², hit between the ends.
+        let qa = baba - bard * bard;
+        if baba > 0.0 && qa > 1e-12 * baba {
+            let qb = baba * ray.dir.dot(&oa) - baoa * bard;
+            let qc = baba * oa.dot(&oa) - baoa * baoa - r2 * baba;
+            let h = qb * qb - qa * qc;
+            if h >= 0.0 {
+                let t = (-qb - libm::sqrtf(h)) / qa;
+                let y = baoa + t * bard;
+                if y > 0.0 && y < baba {
+                    take(t);
+                }
+            }
+        }
+        // The end balls.
+        for c in [self.a, self.b] {
+            let oc = ray.origin - c;
+            let b = ray.dir.dot(&oc);
+            let h = b * b - (oc.dot(&oc) - r2);
+            if h >= 0.0 {
+                take(-b - libm::sqrtf(h));
+            }
+        }
+        best
+    }
+
+    /// Its bounding box, grown by `grow` on every side.
+    pub fn bounds(&self, grow: f32) -> Aabb {
+        self.aabb(grow)
+    }
+
     fn aabb(&self, grow: f32) -> Aabb {
         let r = Vec3::repeat(self.radius + grow);
         let mut b = Aabb::from_points([self.a, self.b]);

@@ -248,6 +248,34 @@ mod tests {
     use super::*;
 
     #[test]
+    fn the_cell_of_a_point_is_the_cell_whose_box_holds_it() {
+        use rand_chacha::rand_core::{RngCore, SeedableRng};
+        let g = GridSpec::new(Point3::new(0.1, -0.2, 0.0), [7, 5, 6], 0.05).unwrap();
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(12);
+        let mut u = move || rng.next_u32() as f32 / u32::MAX as f32;
+        let mut inside = 0;
+        for _ in 0..2000 {
+            let p = Point3::new(u() * 0.6 - 0.05, u() * 0.4 - 0.3, u() * 0.4 - 0.05);
+            let holder = (0..g.cells()).find(|&c| {
+                let [i, j, k] = g.coords(c);
+                let b = g.cell_box(i, j, k);
+                (0..3).all(|a| p[a] >= b.min[a] && p[a] < b.max[a])
+            });
+            // Points within float error of a face may go either way.
+            let on_face = (0..3).any(|a| {
+                let f = (p[a] - g.origin()[a]) / g.voxel();
+                (f - libm::roundf(f)).abs() < 1e-4
+            });
+            if !on_face {
+                assert_eq!(g.cell_of(&p), holder, "{p:?}");
+            }
+            inside += usize::from(holder.is_some());
+        }
+        assert!(inside > 500);
+        assert_eq!(g.cell_of(&Point3::new(f32::NAN, 0.0, 0.0)), None);
+    }
+
+    #[test]
     fn traversal_visits_the_cells_a_sampled_line_passes() {
         use rand_chacha::rand_core::{RngCore, SeedableRng};
         let g = GridSpec::new(Point3::new(0.1, -0.2, 0.0), [7, 5, 6], 0.05).unwrap();

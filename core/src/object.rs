@@ -52,6 +52,12 @@ impl Object {
         Ok(Self { pose, parts })
     }
 
+    /// Adds primitive `p` (given in the world frame) as a part that moves with the object.
+    pub fn push_part(&mut self, p: Primitive) -> Result<(), TooManyParts> {
+        let local = Primitive::new(p.shape, self.pose.inverse() * p.pose);
+        self.parts.push(Part { local }).map_err(|_| TooManyParts)
+    }
+
     /// How many primitives it has.
     pub fn part_count(&self) -> usize {
         self.parts.len()

@@ -414,6 +414,55 @@ mod tests {
         }
     }
 
+    /// The guard by its definition: a column the object holds stays free only if every column
+    /// within the clearance is free of occluded cells; no other column changes.
+    #[test]
+    fn own_columns_next_to_unseen_space_are_blocked_and_no_others() {
+        use rand_chacha::rand_core::{RngCore, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(9);
+        let g = grid();
+        let [nx, ny, nz] = g.dims();
+        for trial in 0..30 {
+            let mut blocked = [false; 3000];
+            for b in blocked.iter_mut().take(g.cells()) {
+                *b = rng.next_u32() % 100 < 3;
+            }
+            let mut belief = free_all_except(Belief::<3000>::unseen(g).unwrap(), &blocked);
+            let obj = Object::single(Primitive::new(
+                Shape::Box {
+                    size: [0.12, 0.1, 0.08],
+                },
+                Pose::translation(0.2, 0.15, 0.04),
+            ));
+            belief.stamp(0, &obj);
+            let clearance = trial % 3;
+            let mut plain = ColumnMap::new(1, 1).unwrap();
+            free_columns(&belief, Some(0), &mut plain);
+            let mut guarded = plain.clone();
+            guard_own_columns(&belief, 0, clearance, &mut guarded);
+            let column_has =
+                |i: usize, j: usize, l: u8| (0..nz).any(|k| belief.label(g.index(i, j, k)) == l);
+            let own = crate::belief::primitive_label(0, 0);
+            for j in 0..ny {
+                for i in 0..nx {
+                    let near_unseen = (0..ny).any(|jj| {
+                        (0..nx).any(|ii| {
+                            ii.abs_diff(i) <= clearance
+                                && jj.abs_diff(j) <= clearance
+                                && column_has(ii, jj, OCCLUDED)
+                        })
+                    });
+                    let expect = plain.free(i, j) && !(column_has(i, j, own) && near_unseen);
+                    assert_eq!(
+                        guarded.free(i, j),
+                        expect,
+                        "trial {trial} column ({i}, {j})"
+                    );
+                }
+            }
+        }
+    }
+
     fn free_all_except<const N: usize>(b: Belief<N>, blocked: &[bool]) -> Belief<N> {
         let g = *b.grid();
         let mut out = Belief::<N>::unseen(g).unwrap();

@@ -234,6 +234,9 @@ pub struct UpdateConfig {
     /// How far above the table, and from every known object, a return must lie to say that
     /// something unknown holds its cell (m).
     pub surface_tolerance: f32,
+    /// Two objects whose centres moved by displacements this close (m), and that touched this
+    /// closely before, moved together: they are one object.
+    pub together_tolerance: f32,
     /// A new fit thinner than this (m) is not taken for an object.
     pub min_thickness: f32,
     /// `may_be_hidden`'s depth tolerance (m) and share of pixels.
@@ -256,6 +259,7 @@ impl Default for UpdateConfig {
             e_phi_placed: 0.04,
             surface_tolerance: 0.015,
             min_thickness: 0.02,
+            together_tolerance: 0.02,
             hidden_tolerance: 0.01,
             hidden_fraction: 0.5,
             trace_all: false,
@@ -291,6 +295,8 @@ pub struct UpdateReport {
     pub vanished: Tracks,
     /// Objects seen for the first time.
     pub added: Tracks,
+    /// Objects seen to move together with another and joined to it as its parts (3.1).
+    pub joined: Tracks,
 }
 
 /// Algorithm 3: updates `objects` and `belief` from the frame before the action (`prev`) and
@@ -397,9 +403,9 @@ pub fn update_state<const N: usize>(
     }
     let mut gone: heapless::Vec<ObjectId, MAX_OBJECTS> = heapless::Vec::new();
     // Clear every moved object's old cells first (freed: nothing else can be where it was;
-    // where a fit larger than its object covered something, the rays below find it), then
-    // stamp the new places, so that one object moving into another's old place keeps its
-    // cells. The rays through the old places are traced again.
+    // where a fit larger than its object covered something hidden, that now shows, and the
+    // moved pixels' rays below find it), then stamp the new places, so that one object moving
+    // into another's old place keeps its cells.
     let mut relocated: heapless::Vec<(ObjectId, Object), MAX_OBJECTS> = heapless::Vec::new();
     let mut fit_used = [false; MAX_FITS];
     // Matched first, so that a place another object now fills is known before the unmatched
@@ -409,7 +415,6 @@ pub fn update_state<const N: usize>(
         let old = objects.get(k).clone();
         let moved_to = moved_with(&old, &new[j]);
         belief.clear(k, &old);
-        mark_pixels(&cam, &old.aabb(), moved);
         let _ = relocated.push((k, moved_to));
         let _ = report.relocated.push(objects.track(k));
     }
@@ -422,9 +427,7 @@ pub fn update_state<const N: usize>(
             || at.share(at.at_surface) >= STILL_THERE_FRACTION
             || at.share(at.in_front) >= cfg.hidden_fraction
         {
-            let old = objects.get(a.object);
-            belief.clear(a.object, old);
-            mark_pixels(&cam, &old.aabb(), moved);
+            belief.clear(a.object, objects.get(a.object));
             let _ = relocated.push((a.object, a.placed.clone()));
             let _ = report.relocated.push(objects.track(a.object));
         }
@@ -455,17 +458,36 @@ pub fn update_state<const N: usize>(
         let _ = gone.push(k);
         gone.sort_unstable();
     }
+    // Objects seen to move together are one rigid object (3.1, Eq. 3.1): the parts join the
+    // one the robot moved (or the first of them).
+    let joined = compose_moved_together(
+        objects,
+        &mut relocated,
+        held.map(|a| a.object),
+        cfg.together_tolerance,
+    );
     for (k, o) in &relocated {
-        belief.stamp(*k, o);
-        *objects.get_mut(*k) = o.clone();
+        if joined & (1 << k) == 0 {
+            belief.stamp(*k, o);
+            *objects.get_mut(*k) = o.clone();
+        }
     }
     // Gone objects leave the set, the last first so the earlier ids stay right; their cells
-    // turn occluded, and the rays through where they were are traced again below.
-    for &k in gone.iter().rev() {
-        mark_pixels(&cam, &objects.get(k).aabb(), moved);
-        belief.forget(k);
-        if let Some(t) = objects.remove(k) {
-            let _ = report.vanished.push(t);
+    // turn occluded, and the rays through where they were are traced again below. Objects
+    // joined to another leave it too (their old cells were cleared, their new ones are the
+    // other's).
+    for k in (0..objects.len()).rev() {
+        if gone.contains(&k) {
+            mark_pixels(&cam, &objects.get(k).aabb(), moved);
+            belief.forget(k);
+            if let Some(t) = objects.remove(k) {
+                let _ = report.vanished.push(t);
+            }
+        } else if joined & (1 << k) != 0 {
+            belief.forget(k);
+            if let Some(t) = objects.remove(k) {
+                let _ = report.joined.push(t);
+            }
         }
     }
     for (j, p) in new.iter().enumerate() {
@@ -495,7 +517,7 @@ pub fn update_state<const N: usize>(
         }
     }
     // The frame's rays: every occluded cell crossed whole before a return is free now. Only
-    // the moved pixels (and those where a moved or forgotten object was) can free anything:
+    // the moved pixels (and those where a forgotten object was) can free anything:
     // the others see what the last frame saw, and the belief holds that already. A return in
     // a free cell that no known object explains is something the belief had wrongly freed
     // (a cleared fit had been larger than its object and covered it): that cell is unknown.
@@ -503,6 +525,7 @@ pub fn update_state<const N: usize>(
     let w = cam.intrinsics.width as usize;
     let grid = *belief.grid();
     let tol = cfg.surface_tolerance;
+    let known = Explainer::new(objects, tol);
     for v in 0..cam.intrinsics.height {
         for u in 0..cam.intrinsics.width {
             let i = v as usize * w + u as usize;
@@ -515,7 +538,7 @@ pub fn update_state<const N: usize>(
                 if let Some(c) = grid.cell_of(&p) {
                     if belief.label(c) == crate::belief::FREE
                         && p.z > grid.origin().z + tol
-                        && !explained(&p, objects, tol)
+                        && !known.explains(&p)
                     {
                         belief.mark_unknown(c);
                     }
@@ -526,12 +549,39 @@ pub fn update_state<const N: usize>(
     Ok(report)
 }
 
-/// Whether a known object lies within `tol` of point `p`.
-fn explained(p: &crate::math::Point3, objects: &ObjectSet, tol: f32) -> bool {
-    objects
-        .iter()
-        .flat_map(|o| o.primitives())
-        .any(|q| Primitive::new(q.shape.offset(tol), q.pose).contains(p))
+/// The known primitives grown by a tolerance, each with its box: whether a point lies within
+/// the tolerance of a known object.
+struct Explainer {
+    grown:
+        heapless::Vec<(crate::math::Aabb, Primitive), { MAX_OBJECTS * crate::object::MAX_PARTS }>,
+}
+
+impl Explainer {
+    fn new(objects: &ObjectSet, tol: f32) -> Self {
+        let mut grown = heapless::Vec::new();
+        for q in objects.iter().flat_map(|o| o.primitives()) {
+            let g = Primitive::new(q.shape.offset(tol), q.pose);
+            let _ = grown.push((g.aabb(), g));
+        }
+        Self { grown }
+    }
+
+    fn explains(&self, p: &crate::math::Point3) -> bool {
+        self.grown
+            .iter()
+            .any(|(b, g)| (0..3).all(|a| p[a] >= b.min[a] && p[a] <= b.max[a]) && g.contains(p))
+    }
+}
+
+/// The point a return of depth `z` (along the optical axis) at pixel `(u, v)` came from.
+fn return_point(cam: &Camera, u: usize, v: usize, z: f32) -> crate::math::Point3 {
+    let k = &cam.intrinsics;
+    let local = crate::math::Point3::new(
+        (u as f32 - k.cx) / k.fx * z,
+        (v as f32 - k.cy) / k.fy * z,
+        z,
+    );
+    cam.pose * local
 }
 
 /// The fits of `new` (as bits) that may be `old` put down at `placed`: of its first
@@ -571,6 +621,51 @@ fn agreement(o: &Object, frame: &DepthFrame<'_>, tolerance: f32) -> i64 {
     let s = presence(o, frame, tolerance);
     let through = s.covered - s.in_front - s.at_surface;
     i64::from(s.at_surface) - i64::from(through)
+}
+
+/// Joins relocated objects that moved together into one: two whose centres moved by the same
+/// displacement (within `tol`, and by more than three times it) and that touched (within
+/// `tol`) before. The parts join `first` if it is one of them, else the lower id. Returns the
+/// joined objects as bits; their entries stay in `relocated` but must not be stamped.
+fn compose_moved_together(
+    objects: &ObjectSet,
+    relocated: &mut heapless::Vec<(ObjectId, Object), MAX_OBJECTS>,
+    first: Option<ObjectId>,
+    tol: f32,
+) -> ObjectMask {
+    let shift = |k: ObjectId, o: &Object| centre(o) - centre(objects.get(k));
+    // The root candidates in order: the object acted on first.
+    relocated.sort_unstable_by_key(|&(k, _)| (Some(k) != first, k));
+    let mut joined: ObjectMask = 0;
+    for i in 0..relocated.len() {
+        let (ki, _) = relocated[i];
+        if joined & (1 << ki) != 0 {
+            continue;
+        }
+        for j in i + 1..relocated.len() {
+            let (kj, ref oj) = relocated[j];
+            let (si, sj) = (shift(ki, &relocated[i].1), shift(kj, oj));
+            let together = si.norm() > 3.0 * tol
+                && (si - sj).norm() <= tol
+                && crate::object::object_distance(objects.get(ki), objects.get(kj)) <= tol;
+            if !together || joined & (1 << kj) != 0 {
+                continue;
+            }
+            let parts = oj.clone();
+            let mut root = relocated[i].1.clone();
+            let fits = parts.primitives().all(|p| root.push_part(p).is_ok());
+            if fits {
+                relocated[i].1 = root;
+                joined |= 1 << kj;
+            }
+        }
+    }
+    joined
+}
+
+fn centre(o: &Object) -> crate::math::Vec3 {
+    let b = o.aabb();
+    (b.min.coords + b.max.coords) * 0.5
 }
 
 /// A shape's smallest extent (m).
@@ -629,7 +724,7 @@ pub fn mark_unexplained<const N: usize>(
         return 0;
     }
     let grid = belief.grid();
-    let axis = cam.pose.rotation * crate::math::Vec3::z();
+    let known = Explainer::new(objects, tol);
     for v in 0..h {
         for u in 0..w {
             let i = v * w + u;
@@ -638,13 +733,12 @@ pub fn mark_unexplained<const N: usize>(
             if z <= 0.0 {
                 continue;
             }
-            let ray = cam.ray(u as u16, v as u16);
-            let p = ray.at(z / ray.dir.dot(&axis));
+            let p = return_point(cam, u, v, z);
+            if p.z <= grid.origin().z + tol {
+                continue;
+            }
             let Some(c) = grid.cell_of(&p) else { continue };
-            if p.z > grid.origin().z + tol
-                && crate::belief::label_object(belief.label(c)).is_none()
-                && !explained(&p, objects, tol)
-            {
+            if crate::belief::label_object(belief.label(c)).is_none() && !known.explains(&p) {
                 tmp[i] = 1;
             }
         }
@@ -770,6 +864,62 @@ mod tests {
         let mut hidden = [0u16; 64 * 48];
         render(&cam, &[wall, can(0.2, 0.0)], &mut hidden);
         assert!(may_be_hidden(&can(-0.2, 0.0), &f(&hidden), 0.01, 0.5));
+    }
+
+    /// Unexplained returns are those of what the set does not know, never those of a known
+    /// object or the table; a lone pixel is not marked.
+    #[test]
+    fn the_returns_of_an_unknown_object_are_unexplained_and_no_others() {
+        let cam = camera();
+        let grid =
+            crate::grid::GridSpec::new(Point3::new(-0.5, -0.5, 0.0), [25, 25, 10], 0.04).unwrap();
+        let mut objects = ObjectSet::new();
+        objects.push(Object::single(can(-0.2, 0.0))).unwrap();
+        objects.push(Object::single(can(0.2, 0.0))).unwrap();
+        let (belief, _) = Belief::<6250>::init(grid, &cam, &objects).unwrap();
+        let unknown = Primitive::new(
+            Shape::Box {
+                size: [0.2, 0.2, 0.15],
+            },
+            Pose::translation(0.0, 0.3, 0.075),
+        );
+        let mut depth = [0u16; 64 * 48];
+        render(&cam, &[can(-0.2, 0.0), can(0.2, 0.0), unknown], &mut depth);
+        // One stray return floating over the table.
+        depth[5 * 64 + 5] = 900;
+        let frame = DepthFrame {
+            depth: &depth,
+            camera: cam,
+            scale: 0.001,
+        };
+        let (mut bits, mut tmp) = ([0u8; 64 * 48], [0u8; 64 * 48]);
+        let n = mark_unexplained(&frame, &belief, &objects, 0.015, &mut bits, &mut tmp);
+        assert!(n > 10, "{n}");
+        let first_hit = |u: u16, v: u16| {
+            let ray = cam.ray(u, v);
+            let t = |p: &Primitive| p.ray_entry(&ray).unwrap_or(f32::INFINITY);
+            let box_t = t(&unknown);
+            box_t.is_finite() && box_t < t(&can(-0.2, 0.0)).min(t(&can(0.2, 0.0)))
+        };
+        for v in 0..48u16 {
+            for u in 0..64u16 {
+                if bits[v as usize * 64 + u as usize] & UNEXPLAINED != 0 {
+                    assert!(
+                        first_hit(u, v),
+                        "pixel ({u}, {v}) marked, not on the unknown box"
+                    );
+                }
+            }
+        }
+        assert_eq!(bits[5 * 64 + 5], 0, "a lone return is noise");
+        // Knowing the box too, nothing is unexplained.
+        objects.push(Object::single(unknown)).unwrap();
+        let (belief, _) = Belief::<6250>::init(grid, &cam, &objects).unwrap();
+        let mut bits = [0u8; 64 * 48];
+        assert_eq!(
+            mark_unexplained(&frame, &belief, &objects, 0.015, &mut bits, &mut tmp),
+            0
+        );
     }
 
     #[test]

@@ -69,6 +69,8 @@ pub struct Run {
     /// With kinematics: trajectory samples in which the arm or what it carried met a true
     /// object.
     pub collisions: usize,
+    /// Whether it saw the world through the camera (`depth`) or from the true objects.
+    pub perception: bool,
     /// With perception: what must never happen, counted.
     pub safety: Option<crate::perceived::Safety>,
 }
@@ -103,14 +105,23 @@ pub fn study_scenes(seed: u64) -> Result<BTreeMap<(Size, usize, usize), Scene>> 
 }
 
 /// Runs the whole study; runs are spread over `jobs` threads, each with its own scratch, and
-/// every run is seeded on its own so the results do not depend on the threads.
+/// every run is seeded on its own so the results do not depend on the threads. With
+/// perception every run is made twice with the same seed, through the camera and from the
+/// true objects, so that the two can be compared run by run.
 pub fn run_study(cfg: &StudyConfig) -> Result<Vec<Run>> {
     let scenes = study_scenes(cfg.seed)?;
+    let modes: &[bool] = if cfg.episode.perception {
+        &[false, true]
+    } else {
+        &[false]
+    };
     let mut work = Vec::new();
     for (&(size, n, i), _) in scenes.iter() {
         for rep in 0..cfg.reps {
             for method in METHODS {
-                work.push((size, n, i, rep, method));
+                for &seen in modes {
+                    work.push((size, n, i, rep, method, seen));
+                }
             }
         }
     }
@@ -133,55 +144,51 @@ pub fn run_study(cfg: &StudyConfig) -> Result<Vec<Run>> {
                 let mut scratch: Box<Scratch<CELLS, RAYS>> = Box::new(Scratch::new());
                 loop {
                     let w = next.fetch_add(1, Ordering::Relaxed);
-                    let Some(&(size, n, i, rep, method)) = work.get(w) else {
+                    let Some(&(size, n, i, rep, method, seen)) = work.get(w) else {
                         break;
                     };
                     let scene = &scenes[&(size, n, i)];
                     let mut rng =
                         ChaCha8Rng::seed_from_u64(run_seed(cfg.seed, size, n, i, rep, method));
-                    let r = run_episode(
-                        scene,
-                        method,
-                        &cfg.episode,
-                        &mut rng,
-                        &mut scratch,
-                        |_, _| {},
-                    )
-                    .map(|o| Run {
-                        size,
-                        objects: n,
-                        scene: i,
-                        rep,
-                        method,
-                        actions: o.actions,
-                        solved: o.solved,
-                        select_ms_mean: if o.select_ms.is_empty() {
-                            f64::NAN
-                        } else {
-                            o.select_ms.iter().sum::<f64>() / o.select_ms.len() as f64
-                        },
-                        plan_ms_mean: {
-                            let ms: Vec<f64> = o
-                                .steps
-                                .iter()
-                                .filter_map(|s| s.motion.as_ref().map(|m| m.plan_ms))
-                                .collect();
-                            if ms.is_empty() {
+                    let episode = cfg.episode.with_perception(seen);
+                    let r = run_episode(scene, method, &episode, &mut rng, &mut scratch, |_, _| {})
+                        .map(|o| Run {
+                            size,
+                            objects: n,
+                            scene: i,
+                            rep,
+                            method,
+                            actions: o.actions,
+                            solved: o.solved,
+                            select_ms_mean: if o.select_ms.is_empty() {
                                 f64::NAN
                             } else {
-                                ms.iter().sum::<f64>() / ms.len() as f64
-                            }
-                        },
-                        collisions: o.collisions,
-                        safety: o.safety,
-                        stopped: o.stopped,
-                    });
+                                o.select_ms.iter().sum::<f64>() / o.select_ms.len() as f64
+                            },
+                            plan_ms_mean: {
+                                let ms: Vec<f64> = o
+                                    .steps
+                                    .iter()
+                                    .filter_map(|s| s.motion.as_ref().map(|m| m.plan_ms))
+                                    .collect();
+                                if ms.is_empty() {
+                                    f64::NAN
+                                } else {
+                                    ms.iter().sum::<f64>() / ms.len() as f64
+                                }
+                            },
+                            collisions: o.collisions,
+                            perception: seen,
+                            safety: o.safety,
+                            stopped: o.stopped,
+                        });
                     if let Ok(mut g) = results.lock() {
                         g[w] = Some(r);
                     }
                     bar.set_message(format!(
-                        "{} {} N={} scene {} rep {}",
+                        "{}{} {} N={} scene {} rep {}",
                         method.name(),
+                        if seen { " (depth)" } else { "" },
                         size.name(),
                         n,
                         i,
@@ -232,7 +239,7 @@ fn write_csv(runs: &[Run], kinematics: bool, path: &Path) -> Result<()> {
             if kinematics { "on" } else { "off" },
             plan,
             r.collisions,
-            if r.safety.is_some() { "depth" } else { "truth" },
+            if r.perception { "depth" } else { "truth" },
             sf.phantom_picks,
             sf.placed_on_objects,
             sf.placed_in_occluded
@@ -280,11 +287,15 @@ fn anova_table(rows: &[AnovaRow]) -> String {
 }
 
 /// Writes `results.csv`, `summary.md`, the plots and a picture of one scene's belief.
-pub fn write_outputs(runs: &[Run], cfg: &StudyConfig, dir: &Path, wall_s: f64) -> Result<String> {
+pub fn write_outputs(all: &[Run], cfg: &StudyConfig, dir: &Path, wall_s: f64) -> Result<String> {
     std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
-    write_csv(runs, cfg.episode.kinematics, &dir.join("results.csv"))?;
-    let mut s = String::new();
+    write_csv(all, cfg.episode.kinematics, &dir.join("results.csv"))?;
     let e = &cfg.episode;
+    // With perception the study's tables are of the runs through the camera; the runs from
+    // the true objects are there to compare with.
+    let depth: Vec<Run> = all.iter().filter(|r| r.perception).cloned().collect();
+    let runs: &[Run] = if e.perception { &depth } else { all };
+    let mut s = String::new();
     let _ = writeln!(
         s,
         "# GPMP vs random on singulation: the simulation study of 4.2\n"
@@ -370,12 +381,14 @@ pub fn write_outputs(runs: &[Run], cfg: &StudyConfig, dir: &Path, wall_s: f64) -
         );
         let _ = writeln!(
             s,
-            "\n## Perception in the loop\n\nEvery run saw the world through rendered noisy frames, segmentation and Algorithm 3, never the true objects. Over all {} runs: picks of nothing **{}**, places on a true object **{}**, places over occluded cells **{}**.\n",
+            "\n## Perception in the loop\n\nThe tables below are of the {} runs that saw the world through rendered noisy frames, segmentation and Algorithm 3, never the true objects; each was also run from the true objects with the same seed (`perception` = `truth` in results.csv). Over all {} runs through the camera: picks of nothing **{}**, places on a true object **{}**, places over occluded cells **{}**.\n",
+            runs.len(),
             runs.len(),
             total.phantom_picks,
             total.placed_on_objects,
             total.placed_in_occluded
         );
+        s.push_str(&truth_vs_depth(all, total));
     }
 
     let _ = writeln!(s, "\n## Actions to solve: mean ± 95 % CI (Figs. 4.4–4.8)\n");
@@ -602,6 +615,56 @@ pub fn write_outputs(runs: &[Run], cfg: &StudyConfig, dir: &Path, wall_s: f64) -
     std::fs::write(dir.join("summary.md"), &s)
         .with_context(|| format!("writing {}", dir.join("summary.md").display()))?;
     Ok(s)
+}
+
+/// The comparison of the runs through the camera with the same runs from the true objects,
+/// and the closed loop's targets checked.
+fn truth_vs_depth(all: &[Run], unsafe_total: crate::perceived::Safety) -> String {
+    let mut s = String::from(
+        "| method | solved (truth) | solved (depth) | actions (truth) | actions (depth) | more actions |\n|---|---:|---:|---:|---:|---:|\n",
+    );
+    let mut gpmp = (0.0, 0.0, 0.0);
+    for m in METHODS {
+        let of = |seen: bool| -> Vec<&Run> {
+            all.iter()
+                .filter(|r| r.method == m && r.perception == seen)
+                .collect()
+        };
+        let (t, d) = (of(false), of(true));
+        let solved = |v: &[&Run]| v.iter().filter(|r| r.solved).count();
+        let mean =
+            |v: &[&Run]| v.iter().map(|r| r.actions as f64).sum::<f64>() / v.len().max(1) as f64;
+        let (mt, md) = (mean(&t), mean(&d));
+        let more = 100.0 * (md / mt - 1.0);
+        let _ = writeln!(
+            s,
+            "| {} | {}/{} | {}/{} | {} | {} | {more:+.1} % |",
+            m.name(),
+            solved(&t),
+            t.len(),
+            solved(&d),
+            d.len(),
+            fmt_ci(&t.iter().map(|r| r.actions as f64).collect::<Vec<_>>()),
+            fmt_ci(&d.iter().map(|r| r.actions as f64).collect::<Vec<_>>()),
+        );
+        if m == Method::Gpmp {
+            gpmp = (solved(&d) as f64 / d.len().max(1) as f64, more, 0.0);
+        }
+    }
+    let holds = |ok: bool| if ok { "holds" } else { "FAILS" };
+    let bad = unsafe_total.phantom_picks
+        + unsafe_total.placed_on_objects
+        + unsafe_total.placed_in_occluded;
+    let _ = writeln!(
+        s,
+        "\nTargets (issue 5): GPMP solves ≥ 90 % through the camera: {} ({:.1} %); needs ≤ 25 % more actions than from the true objects: {} ({:+.1} %); nothing unsafe in any run: {} ({bad}).\n",
+        holds(gpmp.0 >= 0.9),
+        100.0 * gpmp.0,
+        holds(gpmp.1 <= 25.0),
+        gpmp.1,
+        holds(bad == 0),
+    );
+    s
 }
 
 fn series_by(name: &str, groups: impl Iterator<Item = (String, Vec<f64>)>) -> Series {

@@ -81,10 +81,6 @@ enum OnOff {
     Off,
 }
 
-/// With perception: an object's own columns within this many columns of unseen space are not
-/// places for it (the fit error of a partly seen object, 4 cm, in 2 cm columns).
-const OWN_CELLS_CLEARANCE: u8 = 2;
-
 impl TaskArgs {
     fn episode(&self) -> Result<EpisodeConfig> {
         if !(self.e_s.is_finite() && self.e_s > 0.0) {
@@ -117,11 +113,7 @@ impl TaskArgs {
         e.max_actions = self.max_actions;
         e.ties_first = self.ties_first;
         e.kinematics = self.kinematics == OnOff::On;
-        e.perception = self.perception;
-        // A perceived object's cells are only an estimate of it: where they border unseen
-        // space they may hold part of something hidden.
-        e.planner.own_cells_clearance = self.perception.then_some(OWN_CELLS_CLEARANCE);
-        Ok(e)
+        Ok(e.with_perception(self.perception))
     }
 }
 

@@ -61,6 +61,21 @@ pub struct EpisodeConfig {
     pub perception: bool,
 }
 
+/// With perception: an object's own columns within this many columns of unseen space are not
+/// places for it (the fit error of a partly seen object, 4 cm, in 2 cm columns).
+pub const OWN_CELLS_CLEARANCE: u8 = 2;
+
+impl EpisodeConfig {
+    /// The same episode seen through the camera (`on`) or from the true objects. A perceived
+    /// object's cells are only an estimate of it: where they border unseen space they may
+    /// hold part of something hidden, so with perception it is not put down there.
+    pub fn with_perception(mut self, on: bool) -> Self {
+        self.perception = on;
+        self.planner.own_cells_clearance = on.then_some(OWN_CELLS_CLEARANCE);
+        self
+    }
+}
+
 impl Default for EpisodeConfig {
     fn default() -> Self {
         Self {

@@ -3,17 +3,22 @@
 
 use gpmp_adapter::segment_tool::{Buffers, CELLS};
 use gpmp_core::belief::{label_object, Belief};
+use gpmp_core::collision::Capsule;
 use gpmp_core::distance::gjk_distance;
 use gpmp_core::math::Vec3;
+use gpmp_core::math::{Point3, Pose};
 use gpmp_core::object::{Object, ObjectSet};
 use gpmp_core::perception::cloud::DepthFrame;
 use gpmp_core::perception::free_space::belief_from_depth;
 use gpmp_core::perception::segment::SegmentConfig;
+use gpmp_core::perception::self_filter::clear_robot_pixels;
+use gpmp_core::primitive::{Primitive, Shape};
 use gpmp_core::sensor::SensorModel;
-use gpmp_core::update::UpdateConfig;
+use gpmp_core::update::{Acted, UpdateConfig};
 use gpmp_hil::render::{full_camera, render, Frame};
 use gpmp_hil::scene::Scene;
 use gpmp_hil::study::{random_scene, Size};
+use nalgebra::{Translation3, UnitQuaternion};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
@@ -345,4 +350,240 @@ fn tracing_the_moved_pixels_only_is_conservative_and_close_to_tracing_all() {
         }
         assert!(differ * 100 <= bf.grid().cells(), "{differ} cells differ");
     }
+}
+
+/// Algorithm 3 from `before` to `after` with what the robot did.
+fn update_after(
+    bufs: &mut Buffers,
+    before: &Frame,
+    after: &Frame,
+    known: &mut ObjectSet,
+    belief: &mut Belief<CELLS>,
+    acted: &Acted,
+) -> gpmp_core::update::UpdateReport {
+    bufs.update_state(
+        &depth_frame(before),
+        &depth_frame(after),
+        known,
+        belief,
+        &UpdateConfig::default(),
+        Some(acted),
+        &mut ChaCha8Rng::seed_from_u64(4),
+    )
+    .unwrap()
+}
+
+/// A capsule as primitives the renderer draws: its body and its two end balls.
+fn capsule_solids(c: &Capsule) -> [Object; 3] {
+    let axis = c.b - c.a;
+    // z onto the axis (a half turn about x when the axis points straight down).
+    let turn = UnitQuaternion::rotation_between(&Vec3::z(), &axis)
+        .unwrap_or_else(|| UnitQuaternion::from_axis_angle(&Vec3::x_axis(), std::f32::consts::PI));
+    let body = Primitive::new(
+        Shape::Cylinder {
+            radius: c.radius,
+            height: axis.norm(),
+        },
+        Pose::from_parts(Translation3::from(c.a.coords), turn),
+    );
+    let ball = |p: Point3| {
+        Object::single(Primitive::new(
+            Shape::Sphere { radius: c.radius },
+            Pose::translation(p.x, p.y, p.z),
+        ))
+    };
+    [Object::single(body), ball(c.a), ball(c.b)]
+}
+
+/// A frame taken with the arm still over the table: the self-filter takes the arm's pixels
+/// out, and the update then changes nothing — no object added or lost, not one cell
+/// relabelled; the next frame, the arm gone, finds every object where it was. Without the
+/// filter the same frame changes the belief (the arm is taken for the scene).
+#[test]
+fn a_frame_with_the_arm_in_view_changes_nothing_once_the_arm_is_filtered_out() {
+    let scene = random_scene(Size::Large, 6, 0, 1).unwrap();
+    let truth = scene.object_set();
+    let before = shoot(&scene, &truth);
+    let mut bufs = Buffers::new(640, 480);
+    let (known0, belief0) = first_view(&scene, &before, &mut bufs);
+    // A forearm and the gripper reaching down to 10 cm over the middle of the table.
+    let b = scene.grid.aabb();
+    let c = Point3::new(
+        0.5 * (b.min.x + b.max.x),
+        0.5 * (b.min.y + b.max.y),
+        b.min.z,
+    );
+    let wrist = c + Vec3::new(0.0, 0.0, 0.3);
+    let links = [
+        Capsule {
+            a: c + Vec3::new(0.35, 0.2, 0.7),
+            b: wrist,
+            radius: 0.045,
+        },
+        Capsule {
+            a: wrist,
+            b: c + Vec3::new(0.0, 0.0, 0.1),
+            radius: 0.05,
+        },
+    ];
+    let mut with_arm = truth.clone();
+    for l in &links {
+        for o in capsule_solids(l) {
+            with_arm.push(o).unwrap();
+        }
+    }
+    let mut after = shoot(&scene, &with_arm);
+    {
+        let (mut k, mut bl) = (known0.clone(), belief0.clone());
+        update(&mut bufs, &before, &after, &mut k, &mut bl);
+        assert!(
+            bl != belief0 || k != known0,
+            "the arm left no trace without the filter: this scene tests nothing"
+        );
+    }
+    let cleared = clear_robot_pixels(&after.camera, &mut after.depth, 0.001, &links, 0.01).unwrap();
+    assert!(cleared > 1000, "{cleared} pixels of the arm");
+    let (mut known, mut belief) = (known0.clone(), belief0.clone());
+    let report = update(&mut bufs, &before, &after, &mut known, &mut belief);
+    assert!(report.added.is_empty(), "{report:?}");
+    assert!(report.vanished.is_empty(), "{report:?}");
+    assert_eq!(known, known0);
+    assert_eq!(belief, belief0);
+    // The arm gone again.
+    let clean = shoot(&scene, &truth);
+    let report = update(&mut bufs, &after, &clean, &mut known, &mut belief);
+    assert!(report.vanished.is_empty(), "{report:?}");
+    for (i, o) in known0.iter().enumerate() {
+        let j = known.find_track(known0.track(i)).expect("still known");
+        let moved = (known.get(j).pose.translation.vector - o.pose.translation.vector).norm();
+        assert!(moved < 0.02, "track {} moved {moved} m", known0.track(i));
+    }
+    labels_name_known_objects(&belief, &known);
+}
+
+/// The gripper closed on nothing: the object was not where the belief had it. It is forgotten
+/// and the pixels where it was are segmented again; here the object is in fact there (the
+/// grasp missed it), so it is found again, as a new object.
+#[test]
+fn a_gripper_that_closed_on_nothing_forgets_the_object_and_looks_again() {
+    let scene = random_scene(Size::Large, 6, 0, 1).unwrap();
+    let truth = scene.object_set();
+    let frame = shoot(&scene, &truth);
+    let mut bufs = Buffers::new(640, 480);
+    let (mut known, mut belief) = first_view(&scene, &frame, &mut bufs);
+    let (k, d) = mover(&scene, &truth, &frame);
+    let centre = truth.get(k).pose.translation.vector;
+    let id = nearest(&known, &centre);
+    let track = known.track(id);
+    let acted = Acted {
+        object: id,
+        placed: known.get(id).translated(&d),
+        held: false,
+    };
+    let report = update_after(&mut bufs, &frame, &frame, &mut known, &mut belief, &acted);
+    assert!(report.vanished.contains(&track), "{report:?}");
+    assert_eq!(known.find_track(track), None);
+    assert_eq!(report.added.len(), 1, "{report:?}");
+    let again = known.find_track(report.added[0]).unwrap();
+    assert!((known.get(again).pose.translation.vector - centre).norm() < 0.02);
+    labels_name_known_objects(&belief, &known);
+}
+
+/// A drill-like object — a box body with a cylinder against its side, rigidly joined — is
+/// seen as two primitives. Once the robot has moved it by the box, the two have moved
+/// together and are one object of two parts (3.1, Eq. 3.1), under the box's track; moved
+/// again, it moves whole and nothing new is added.
+#[test]
+fn primitives_that_move_together_become_one_object() {
+    let scene = random_scene(Size::Large, 1, 0, 1).unwrap();
+    let b = scene.grid.aabb();
+    let (cx, cy, z0) = (
+        0.5 * (b.min.x + b.max.x),
+        0.5 * (b.min.y + b.max.y),
+        b.min.z,
+    );
+    let body = Primitive::new(
+        Shape::Box {
+            size: [0.08, 0.08, 0.16],
+        },
+        Pose::translation(cx, cy, z0 + 0.08),
+    );
+    let handle = Primitive::new(
+        Shape::Cylinder {
+            radius: 0.03,
+            height: 0.12,
+        },
+        Pose::translation(cx + 0.07, cy, z0),
+    );
+    let mut drill = Object::single(body);
+    drill.push_part(handle).unwrap();
+    let mut truth = ObjectSet::new();
+    truth.push(drill).unwrap();
+    let before = shoot(&scene, &truth);
+    let mut bufs = Buffers::new(640, 480);
+    let (mut known, mut belief) = first_view(&scene, &before, &mut bufs);
+    assert_eq!(
+        known.len(),
+        2,
+        "the first view should see two primitives: {known:?}"
+    );
+    let is_box = |o: &Object| matches!(o.primitive(0).shape, Shape::Box { .. });
+    let body_id = (0..2)
+        .find(|&i| is_box(known.get(i)))
+        .expect("a box fitted");
+    let (body_track, handle_track) = (known.track(body_id), known.track(1 - body_id));
+    let mut act = |d: Vec3,
+                   known: &mut ObjectSet,
+                   belief: &mut Belief<CELLS>,
+                   truth: &mut ObjectSet,
+                   from: &Frame| {
+        let id = known.find_track(body_track).unwrap();
+        let acted = Acted {
+            object: id,
+            placed: known.get(id).translated(&d),
+            held: true,
+        };
+        *truth.get_mut(0) = truth.get(0).translated(&d);
+        let after = shoot(&scene, truth);
+        let report = update_after(&mut bufs, from, &after, known, belief, &acted);
+        (report, after)
+    };
+    let (report, after) = act(
+        Vec3::new(-0.2, 0.1, 0.0),
+        &mut known,
+        &mut belief,
+        &mut truth,
+        &before,
+    );
+    assert_eq!(report.joined.as_slice(), &[handle_track], "{report:?}");
+    assert_eq!(known.len(), 1, "{report:?} {known:?}");
+    let near_truth = |known: &ObjectSet, truth: &ObjectSet| {
+        let o = known.get(0);
+        assert_eq!(o.part_count(), 2);
+        for p in o.primitives() {
+            let d = truth
+                .get(0)
+                .primitives()
+                .map(|q| gjk_distance(&p, &q))
+                .fold(f32::INFINITY, f32::min);
+            assert!(d <= 0.0, "a part {p:?} is off the drill");
+        }
+    };
+    near_truth(&known, &truth);
+    assert_eq!(known.track(0), body_track);
+    labels_name_known_objects(&belief, &known);
+    let (report, _) = act(
+        Vec3::new(0.3, -0.1, 0.0),
+        &mut known,
+        &mut belief,
+        &mut truth,
+        &after,
+    );
+    assert!(
+        report.added.is_empty() && report.joined.is_empty(),
+        "{report:?}"
+    );
+    assert_eq!(known.len(), 1);
+    near_truth(&known, &truth);
+    labels_name_known_objects(&belief, &known);
 }

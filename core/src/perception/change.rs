@@ -106,37 +106,51 @@ pub fn moved_pixels(
 fn window(img: &mut [u8], tmp: &mut [u8], w: usize, h: usize, r: usize, dilate: bool) {
     // A hit is a moved pixel for the dilation, a still one for the erosion; outside the image
     // is never a hit (still for the dilation, moved for the erosion).
-    let hit = |x: u8| if dilate { x == MOVED } else { x != MOVED };
-    let pass = |len: usize, get: &dyn Fn(usize) -> u8, set: &mut dyn FnMut(usize, u8)| {
-        // Hits in [i − r, i + r]; the first window is 0..=r.
-        let mut count = 0usize;
-        for j in 0..(r + 1).min(len) {
-            count += usize::from(hit(get(j)));
-        }
-        for i in 0..len {
-            let any = count > 0;
-            set(i, u8::from(if dilate { any } else { !any }));
-            // Slide: drop i − r, add i + r + 1.
-            let drop = if i >= r {
-                usize::from(hit(get(i - r)))
-            } else {
-                0
-            };
-            let add = if i + r + 1 < len {
-                usize::from(hit(get(i + r + 1)))
-            } else {
-                0
-            };
-            count = count + add - drop;
-        }
-    };
+    let hit = |x: u8| usize::from(if dilate { x == MOVED } else { x != MOVED });
+    let out = |count: usize| u8::from((count > 0) == dilate);
     for v in 0..h {
         let row = v * w;
-        pass(w, &|u| img[row + u], &mut |u, x| tmp[row + u] = x);
+        let (src, dst) = (&img[row..row + w], &mut tmp[row..row + w]);
+        // Hits in [i − r, i + r]; the first window is 0..=r.
+        let mut count: usize = src[..(r + 1).min(w)].iter().map(|&x| hit(x)).sum();
+        for i in 0..w {
+            dst[i] = out(count);
+            if i + r + 1 < w {
+                count += hit(src[i + r + 1]);
+            }
+            if i >= r {
+                count -= hit(src[i - r]);
+            }
+        }
     }
-    for u in 0..w {
-        // Columns: read from tmp, write into img.
-        pass(h, &|v| tmp[v * w + u], &mut |v, x| img[v * w + u] = x);
+    // Columns: a running count per column, all columns of a row at once (rows are contiguous).
+    let mut counts = [0u16; 4096];
+    for chunk in (0..w).step_by(counts.len()) {
+        let cols = (w - chunk).min(counts.len());
+        let c = &mut counts[..cols];
+        c.fill(0);
+        for v in 0..(r + 1).min(h) {
+            for (k, n) in c.iter_mut().enumerate() {
+                *n += hit(tmp[v * w + chunk + k]) as u16;
+            }
+        }
+        for v in 0..h {
+            for (k, n) in c.iter_mut().enumerate() {
+                img[v * w + chunk + k] = out(*n as usize);
+            }
+            if v + r + 1 < h {
+                let row = (v + r + 1) * w + chunk;
+                for (k, n) in c.iter_mut().enumerate() {
+                    *n += hit(tmp[row + k]) as u16;
+                }
+            }
+            if v >= r {
+                let row = (v - r) * w + chunk;
+                for (k, n) in c.iter_mut().enumerate() {
+                    *n -= hit(tmp[row + k]) as u16;
+                }
+            }
+        }
     }
 }
 

@@ -5,7 +5,8 @@
 //! [`plane::fit_table`] and [`plane::filter_cloud`] → [`segment::segment`] (RANSAC per
 //! primitive type from [`models`], [`component::largest_component`], refinement, Algorithm 2's
 //! loop) → primitives; [`free_space::belief_from_depth`] turns the frame and the primitives
-//! into the belief x̃.
+//! into the belief x̃. [`self_filter::clear_robot_pixels`] takes the arm out of a frame first
+//! when it may be in view.
 
 pub mod change;
 pub mod cloud;
@@ -14,6 +15,7 @@ pub mod free_space;
 pub mod models;
 pub mod plane;
 pub mod segment;
+pub mod self_filter;
 
 use crate::camera::CameraError;
 
