@@ -175,16 +175,28 @@ impl<const N: usize> Belief<N> {
         }
     }
 
-    /// Makes free cell `idx` occluded (a return lies in it that nothing known explains: the
-    /// belief had freed a cell something holds); returns whether it did.
-    pub fn mark_unknown(&mut self, idx: usize) -> bool {
-        if self.labels[idx] == FREE {
-            self.labels[idx] = OCCLUDED;
-            self.occluded += 1;
+    /// Makes occluded the free cells `ray` passes from its return at `t_hit` to `depth`
+    /// beyond it (the return's own cell first): a return that nothing known explains is the
+    /// surface of something unknown, and what lies just behind it is unseen — the belief had
+    /// freed those cells only on the word of a fit that was larger than its object. Returns how
+    /// many it changed.
+    pub fn unknown_behind(&mut self, ray: &Ray, t_hit: f32, depth: f32) -> u32 {
+        let mut marked = 0;
+        let labels = &mut self.labels;
+        let mut t_entry = 0.0f32;
+        self.grid.traverse(ray, |c, t_exit| {
+            if t_entry > t_hit + depth {
+                return false;
+            }
+            if t_exit > t_hit && labels[c] == FREE {
+                labels[c] = OCCLUDED;
+                marked += 1;
+            }
+            t_entry = t_exit;
             true
-        } else {
-            false
-        }
+        });
+        self.occluded += marked;
+        marked
     }
 
     /// Frees cell `idx` if it is occluded (something saw through it); returns whether it did.
@@ -277,6 +289,38 @@ mod tests {
     use super::*;
     use crate::math::{Point3, Pose};
     use crate::primitive::{Primitive, Shape};
+
+    /// Behind an unexplained return: the free cells from the return's own to `depth` beyond
+    /// it turn occluded, none in front of it, none farther, and no object's cell.
+    #[test]
+    fn what_lies_just_behind_an_unknown_surface_is_unseen() {
+        let grid = GridSpec::new(Point3::origin(), [10, 1, 1], 0.02).unwrap();
+        let mut b = Belief::<10>::unseen(grid).unwrap();
+        for idx in 0..grid.cells() {
+            b.mark_seen(idx);
+        }
+        let cube = Object::single(Primitive::new(
+            Shape::Box { size: [0.019; 3] },
+            Pose::translation(0.13, 0.01, 0.01),
+        ));
+        b.stamp(0, &cube);
+        assert_eq!(label_object(b.label(6)), Some(0));
+        // Along x through the row's centres; the return at 0.09 m (cell 4), 0.05 m deep.
+        let ray = Ray::new(Point3::new(0.0, 0.01, 0.01), crate::math::Vec3::x());
+        let marked = b.unknown_behind(&ray, 0.09, 0.05);
+        let labels: [u8; 10] = core::array::from_fn(|i| b.label(i));
+        // Cells 4 to 7 begin before 0.14 m; cell 6 is the cube's.
+        assert_eq!(marked, 3, "{labels:?}");
+        for (i, &l) in labels.iter().enumerate() {
+            let expect = match i {
+                4 | 5 | 7 => OCCLUDED,
+                6 => primitive_label(0, 0),
+                _ => FREE,
+            };
+            assert_eq!(l, expect, "cell {i}: {labels:?}");
+        }
+        assert_eq!(b.occluded_count(), 3);
+    }
 
     /// Forgetting an object makes its cells unseen again and renumbers the ones after it.
     #[test]

@@ -237,6 +237,9 @@ pub struct UpdateConfig {
     /// Two objects whose centres moved by displacements this close (m), and that touched this
     /// closely before, moved together: they are one object.
     pub together_tolerance: f32,
+    /// Behind a return no known object explains, in a free cell, the free cells this far
+    /// along its ray (m) are unknown again.
+    pub unknown_depth: f32,
     /// A new fit thinner than this (m) is not taken for an object.
     pub min_thickness: f32,
     /// `may_be_hidden`'s depth tolerance (m) and share of pixels.
@@ -259,6 +262,7 @@ impl Default for UpdateConfig {
             e_phi_placed: 0.04,
             surface_tolerance: 0.015,
             min_thickness: 0.02,
+            unknown_depth: 0.04,
             together_tolerance: 0.02,
             hidden_tolerance: 0.01,
             hidden_fraction: 0.5,
@@ -437,16 +441,27 @@ pub fn update_state<const N: usize>(
             continue;
         }
         let old = objects.get(k).clone();
-        // Its place taken by a relocated or a new primitive: whatever is seen there is that.
-        let taken = old.primitives().any(|p| {
-            relocated
+        // Its place taken by a relocated object or a new primitive of another type: whatever
+        // is seen there is that. An unused new fit of its own type over it is itself, partly
+        // seen again (something now hides the rest): it is still there.
+        let overlaps = |q: &Primitive| old.primitives().any(|p| gjk_distance(&p, q) <= 0.0);
+        let first = old.primitive(0);
+        let taken = relocated
+            .iter()
+            .flat_map(|(_, o)| o.primitives())
+            .any(|q| overlaps(&q))
+            || new
                 .iter()
-                .flat_map(|(_, o)| o.primitives())
-                .chain(new.iter().copied())
-                .any(|q| gjk_distance(&p, &q) <= 0.0)
-        });
+                .enumerate()
+                .any(|(j, q)| !fit_used[j] && phi_distance(&first, q).is_none() && overlaps(q));
+        let refitted = new
+            .iter()
+            .enumerate()
+            .any(|(j, q)| !fit_used[j] && phi_distance(&first, q).is_some() && overlaps(q));
         let s = presence(&old, cur, cfg.hidden_tolerance);
-        if !taken && s.covered > 0 && s.share(s.at_surface) >= STILL_THERE_FRACTION {
+        if !taken && refitted {
+            let _ = report.still_there.push(objects.track(k));
+        } else if !taken && s.covered > 0 && s.share(s.at_surface) >= STILL_THERE_FRACTION {
             let _ = report.still_there.push(objects.track(k));
         } else if !taken && (s.covered == 0 || s.share(s.in_front) >= cfg.hidden_fraction) {
             let _ = report.hidden.push(objects.track(k));
@@ -457,6 +472,11 @@ pub fn update_state<const N: usize>(
     if let Some(k) = empty {
         let _ = gone.push(k);
         gone.sort_unstable();
+    }
+    // What a moved object's old fit explained is looked at again below: a fit may have been
+    // larger than its object and taken in a neighbour it stood against.
+    for (k, _) in relocated.iter() {
+        mark_returns_of(cur, objects.get(*k), cfg.surface_tolerance, moved);
     }
     // Objects seen to move together are one rigid object (3.1, Eq. 3.1): the parts join the
     // one the robot moved (or the first of them).
@@ -520,7 +540,8 @@ pub fn update_state<const N: usize>(
     // the moved pixels (and those where a forgotten object was) can free anything:
     // the others see what the last frame saw, and the belief holds that already. A return in
     // a free cell that no known object explains is something the belief had wrongly freed
-    // (a cleared fit had been larger than its object and covered it): that cell is unknown.
+    // (a cleared fit had been larger than its object and covered it): that cell and those
+    // just behind it are unknown.
     let axis = cam.pose.rotation * crate::math::Vec3::z();
     let w = cam.intrinsics.width as usize;
     let grid = *belief.grid();
@@ -540,7 +561,7 @@ pub fn update_state<const N: usize>(
                         && p.z > grid.origin().z + tol
                         && !known.explains(&p)
                     {
-                        belief.mark_unknown(c);
+                        belief.unknown_behind(&ray, t, cfg.unknown_depth);
                     }
                 }
             }
@@ -697,6 +718,31 @@ fn mark_pixels(cam: &Camera, b: &crate::math::Aabb, moved: &mut [u8]) {
         for u in r.u0..r.u1 {
             if let Some(m) = moved.get_mut(v as usize * w + u as usize) {
                 *m |= MOVED;
+            }
+        }
+    }
+}
+
+/// Marks [`UNEXPLAINED`] in `bits` the pixels of `frame` whose return lies within `tol` of
+/// `o` (the returns `o` explains), to be looked at again.
+fn mark_returns_of(frame: &DepthFrame<'_>, o: &Object, tol: f32, bits: &mut [u8]) {
+    let cam = &frame.camera;
+    let w = cam.intrinsics.width as usize;
+    let mut one = ObjectSet::new();
+    if one.push(o.clone()).is_err() {
+        return;
+    }
+    let near = Explainer::new(&one, tol);
+    let mut b = o.aabb();
+    b.min -= crate::math::Vec3::repeat(tol);
+    b.max += crate::math::Vec3::repeat(tol);
+    let r = cam.rect_of(&b).intersect(&cam.full_rect());
+    for v in r.v0 as usize..r.v1 as usize {
+        for u in r.u0 as usize..r.u1 as usize {
+            let i = v * w + u;
+            let z = frame.z(i);
+            if z > 0.0 && i < bits.len() && near.explains(&return_point(cam, u, v, z)) {
+                bits[i] |= UNEXPLAINED;
             }
         }
     }
