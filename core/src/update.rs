@@ -226,11 +226,9 @@ pub struct UpdateConfig {
     pub e_phi: f32,
     /// The share of an object's pixels that must have moved for it to count as moved.
     pub moved_fraction: f32,
-    /// How far from its planned place a put-down object may be found (m): the placement error.
+    /// How far from its planned place a put-down object may be found (m): the placement error
+    /// plus the error of its fit (the robot moves the true object by the planned translation).
     pub place_tolerance: f32,
-    /// e_φ for a fit found there: looser, as the place already says which object it is and a
-    /// fit of a partly seen side is smaller than the object.
-    pub e_phi_placed: f32,
     /// How far above the table, and from every known object, a return must lie to say that
     /// something unknown holds its cell (m).
     pub surface_tolerance: f32,
@@ -258,8 +256,7 @@ impl Default for UpdateConfig {
             segment: SegmentConfig::default(),
             e_phi: 0.015,
             moved_fraction: MOVED_FRACTION,
-            place_tolerance: 0.03,
-            e_phi_placed: 0.04,
+            place_tolerance: 0.05,
             surface_tolerance: 0.015,
             min_thickness: 0.02,
             unknown_depth: 0.04,
@@ -440,6 +437,12 @@ pub fn update_state<const N: usize>(
         if matched[i].is_some() || relocated.iter().any(|&(r, _)| r == k) {
             continue;
         }
+        // The object the robot carried away is not where it was; not found where it was put
+        // nor hidden there, it is lost (fell, or slipped far): forgotten.
+        if held.is_some_and(|a| a.object == k) {
+            let _ = gone.push(k);
+            continue;
+        }
         let old = objects.get(k).clone();
         // Its place taken by a relocated object or a new primitive of another type: whatever
         // is seen there is that. An unused new fit of its own type over it is itself, partly
@@ -606,9 +609,9 @@ fn return_point(cam: &Camera, u: usize, v: usize, z: f32) -> crate::math::Point3
 }
 
 /// The fits of `new` (as bits) that may be `old` put down at `placed`: of its first
-/// primitive's type, and either overlapping where it was put (nothing else is there: the
-/// placement kept clear of everything known) or within `place_tolerance` of it and
-/// `e_phi_placed` of its dimensions.
+/// primitive's type, within `place_tolerance` of where it was put (nothing else known is
+/// there: the placement kept clear of everything known), whatever their dimensions — a fit of
+/// a partly seen side is smaller than the object, and the old fit may be the poorer one.
 fn fits_at_place(old: &Object, placed: &Object, new: &[Primitive], cfg: &UpdateConfig) -> u64 {
     let (first, at) = (old.primitive(0), placed.primitive(0));
     let mut out = 0;
@@ -617,7 +620,7 @@ fn fits_at_place(old: &Object, placed: &Object, new: &[Primitive], cfg: &UpdateC
             continue;
         };
         let d = gjk_distance(&at, f);
-        if d <= 0.0 || (d <= cfg.place_tolerance && phi <= cfg.e_phi_placed) {
+        if d <= cfg.place_tolerance && phi.is_finite() {
             out |= 1 << j;
         }
     }
