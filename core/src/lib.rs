@@ -20,6 +20,7 @@
 
 pub mod belief;
 pub mod camera;
+pub mod canopen;
 pub mod clearance;
 pub mod collision;
 pub mod distance;
