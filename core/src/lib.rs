@@ -26,6 +26,7 @@ pub mod collision;
 pub mod distance;
 pub mod grasp;
 pub mod grid;
+pub mod joint_guard;
 pub mod kinematics;
 pub mod math;
 pub mod object;
