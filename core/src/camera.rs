@@ -180,6 +180,18 @@ impl Camera {
         Ray::new(self.position(), self.pose.rotation * d)
     }
 
+    /// The world point a return of depth `z` (along the optical axis) at pixel `(u, v)` came
+    /// from: the pinhole model backwards.
+    pub fn point_at(&self, u: usize, v: usize, z: f32) -> Point3 {
+        let k = &self.intrinsics;
+        self.pose
+            * Point3::new(
+                (u as f32 - k.cx) / k.fx * z,
+                (v as f32 - k.cy) / k.fy * z,
+                z,
+            )
+    }
+
     /// Pixel coordinates of a world point, or `None` when it is not in front of the camera.
     pub fn project(&self, p: &Point3) -> Option<(f32, f32)> {
         let c = self.pose.inverse_transform_point(p);

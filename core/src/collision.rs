@@ -101,11 +101,7 @@ impl Capsule {
     }
 
     /// Its bounding box, grown by `grow` on every side.
-    pub fn bounds(&self, grow: f32) -> Aabb {
-        self.aabb(grow)
-    }
-
-    fn aabb(&self, grow: f32) -> Aabb {
+    pub fn aabb(&self, grow: f32) -> Aabb {
         let r = Vec3::repeat(self.radius + grow);
         let mut b = Aabb::from_points([self.a, self.b]);
         b.min -= r;

@@ -158,6 +158,30 @@ impl Presence {
         x as f32 / self.covered.max(1) as f32
     }
 
+    /// Whether the frame still shows its surface where it was: on at least
+    /// [`STILL_THERE_FRACTION`] of what it covers.
+    pub fn shows_surface(&self) -> bool {
+        self.covered > 0 && self.share(self.at_surface) >= STILL_THERE_FRACTION
+    }
+
+    /// Whether it may be hidden: out of view, or something in front of it (or no return) on
+    /// at least `fraction` of what it covers.
+    pub fn may_be_hidden(&self, fraction: f32) -> bool {
+        self.covered == 0 || self.share(self.in_front) >= fraction
+    }
+
+    /// [`Presence::of`] summed over an object's primitives.
+    pub fn of_object(o: &Object, frame: &DepthFrame<'_>, tolerance: f32) -> Self {
+        let mut out = Presence::default();
+        for p in o.primitives() {
+            let s = Presence::of(&p, frame, tolerance);
+            out.covered += s.covered;
+            out.in_front += s.in_front;
+            out.at_surface += s.at_surface;
+        }
+        out
+    }
+
     /// Looks at `p` in `frame` (an unusable frame rules nothing out: all in front).
     pub fn of(p: &Primitive, frame: &DepthFrame<'_>, tolerance: f32) -> Self {
         let mut out = Presence::default();
@@ -195,8 +219,7 @@ impl Presence {
 /// place it held, it is gone (taken off the table, or it fell), and the answer is no. A
 /// primitive out of view may be hidden.
 pub fn may_be_hidden(p: &Primitive, frame: &DepthFrame<'_>, tolerance: f32, fraction: f32) -> bool {
-    let s = Presence::of(p, frame, tolerance);
-    s.covered == 0 || s.in_front as f32 >= fraction * s.covered as f32
+    Presence::of(p, frame, tolerance).may_be_hidden(fraction)
 }
 
 /// What the robot did between the two frames. The thesis's standing assumption (3.1) is that
@@ -422,12 +445,8 @@ pub fn update_state<const N: usize>(
     // The object put down and not fitted there: where it was put if the frame shows it there
     // or cannot see there.
     if let Some(a) = held.filter(|a| !pairs.iter().any(|&(k, _)| k == a.object)) {
-        let at = presence(&a.placed, cur, cfg.hidden_tolerance);
-        if known_shape_at_place
-            || at.covered == 0
-            || at.share(at.at_surface) >= STILL_THERE_FRACTION
-            || at.share(at.in_front) >= cfg.hidden_fraction
-        {
+        let at = Presence::of_object(&a.placed, cur, cfg.hidden_tolerance);
+        if known_shape_at_place || at.shows_surface() || at.may_be_hidden(cfg.hidden_fraction) {
             belief.clear(a.object, objects.get(a.object));
             let _ = relocated.push((a.object, a.placed.clone()));
             let _ = report.relocated.push(objects.track(a.object));
@@ -461,12 +480,10 @@ pub fn update_state<const N: usize>(
             .iter()
             .enumerate()
             .any(|(j, q)| !fit_used[j] && phi_distance(&first, q).is_some() && overlaps(q));
-        let s = presence(&old, cur, cfg.hidden_tolerance);
-        if !taken && refitted {
+        let s = Presence::of_object(&old, cur, cfg.hidden_tolerance);
+        if !taken && (refitted || s.shows_surface()) {
             let _ = report.still_there.push(objects.track(k));
-        } else if !taken && s.covered > 0 && s.share(s.at_surface) >= STILL_THERE_FRACTION {
-            let _ = report.still_there.push(objects.track(k));
-        } else if !taken && (s.covered == 0 || s.share(s.in_front) >= cfg.hidden_fraction) {
+        } else if !taken && s.may_be_hidden(cfg.hidden_fraction) {
             let _ = report.hidden.push(objects.track(k));
         } else {
             let _ = gone.push(k);
@@ -474,7 +491,6 @@ pub fn update_state<const N: usize>(
     }
     if let Some(k) = empty {
         let _ = gone.push(k);
-        gone.sort_unstable();
     }
     // What a moved object's old fit explained is looked at again below: a fit may have been
     // larger than its object and taken in a neighbour it stood against.
@@ -549,7 +565,7 @@ pub fn update_state<const N: usize>(
     let w = cam.intrinsics.width as usize;
     let grid = *belief.grid();
     let tol = cfg.surface_tolerance;
-    let known = Explainer::new(objects, tol);
+    let known = Explainer::new(objects.iter().flat_map(Object::primitives), tol);
     for v in 0..cam.intrinsics.height {
         for u in 0..cam.intrinsics.width {
             let i = v as usize * w + u as usize;
@@ -581,9 +597,9 @@ struct Explainer {
 }
 
 impl Explainer {
-    fn new(objects: &ObjectSet, tol: f32) -> Self {
+    fn new(primitives: impl Iterator<Item = Primitive>, tol: f32) -> Self {
         let mut grown = heapless::Vec::new();
-        for q in objects.iter().flat_map(|o| o.primitives()) {
+        for q in primitives {
             let g = Primitive::new(q.shape.offset(tol), q.pose);
             let _ = grown.push((g.aabb(), g));
         }
@@ -597,17 +613,6 @@ impl Explainer {
     }
 }
 
-/// The point a return of depth `z` (along the optical axis) at pixel `(u, v)` came from.
-fn return_point(cam: &Camera, u: usize, v: usize, z: f32) -> crate::math::Point3 {
-    let k = &cam.intrinsics;
-    let local = crate::math::Point3::new(
-        (u as f32 - k.cx) / k.fx * z,
-        (v as f32 - k.cy) / k.fy * z,
-        z,
-    );
-    cam.pose * local
-}
-
 /// The fits of `new` (as bits) that may be `old` put down at `placed`: of its first
 /// primitive's type, within `place_tolerance` of where it was put (nothing else known is
 /// there: the placement kept clear of everything known), whatever their dimensions — a fit of
@@ -616,11 +621,7 @@ fn fits_at_place(old: &Object, placed: &Object, new: &[Primitive], cfg: &UpdateC
     let (first, at) = (old.primitive(0), placed.primitive(0));
     let mut out = 0;
     for (j, f) in new.iter().enumerate().take(64) {
-        let Some(phi) = phi_distance(&first, f) else {
-            continue;
-        };
-        let d = gjk_distance(&at, f);
-        if d <= cfg.place_tolerance && phi.is_finite() {
+        if phi_distance(&first, f).is_some() && gjk_distance(&at, f) <= cfg.place_tolerance {
             out |= 1 << j;
         }
     }
@@ -642,7 +643,7 @@ fn moved_with(old: &Object, f: &Primitive) -> Object {
 /// How well `o` explains `frame`: the pixels where the frame shows its surface, less those
 /// where the frame sees through it.
 fn agreement(o: &Object, frame: &DepthFrame<'_>, tolerance: f32) -> i64 {
-    let s = presence(o, frame, tolerance);
+    let s = Presence::of_object(o, frame, tolerance);
     let through = s.covered - s.in_front - s.at_surface;
     i64::from(s.at_surface) - i64::from(through)
 }
@@ -675,10 +676,8 @@ fn compose_moved_together(
             if !together || joined & (1 << kj) != 0 {
                 continue;
             }
-            let parts = oj.clone();
             let mut root = relocated[i].1.clone();
-            let fits = parts.primitives().all(|p| root.push_part(p).is_ok());
-            if fits {
+            if oj.primitives().all(|p| root.push_part(p).is_ok()) {
                 relocated[i].1 = root;
                 joined |= 1 << kj;
             }
@@ -701,18 +700,6 @@ fn thickness(s: &Shape) -> f32 {
     }
 }
 
-/// [`Presence`] summed over an object's primitives.
-fn presence(o: &Object, frame: &DepthFrame<'_>, tolerance: f32) -> Presence {
-    let mut out = Presence::default();
-    for p in o.primitives() {
-        let s = Presence::of(&p, frame, tolerance);
-        out.covered += s.covered;
-        out.in_front += s.in_front;
-        out.at_surface += s.at_surface;
-    }
-    out
-}
-
 /// Marks the pixels of `b`'s image rectangle moved (to be segmented or traced again).
 fn mark_pixels(cam: &Camera, b: &crate::math::Aabb, moved: &mut [u8]) {
     let w = cam.intrinsics.width as usize;
@@ -731,11 +718,7 @@ fn mark_pixels(cam: &Camera, b: &crate::math::Aabb, moved: &mut [u8]) {
 fn mark_returns_of(frame: &DepthFrame<'_>, o: &Object, tol: f32, bits: &mut [u8]) {
     let cam = &frame.camera;
     let w = cam.intrinsics.width as usize;
-    let mut one = ObjectSet::new();
-    if one.push(o.clone()).is_err() {
-        return;
-    }
-    let near = Explainer::new(&one, tol);
+    let near = Explainer::new(o.primitives(), tol);
     let mut b = o.aabb();
     b.min -= crate::math::Vec3::repeat(tol);
     b.max += crate::math::Vec3::repeat(tol);
@@ -744,7 +727,7 @@ fn mark_returns_of(frame: &DepthFrame<'_>, o: &Object, tol: f32, bits: &mut [u8]
         for u in r.u0 as usize..r.u1 as usize {
             let i = v * w + u;
             let z = frame.z(i);
-            if z > 0.0 && i < bits.len() && near.explains(&return_point(cam, u, v, z)) {
+            if z > 0.0 && i < bits.len() && near.explains(&cam.point_at(u, v, z)) {
                 bits[i] |= UNEXPLAINED;
             }
         }
@@ -773,7 +756,7 @@ pub fn mark_unexplained<const N: usize>(
         return 0;
     }
     let grid = belief.grid();
-    let known = Explainer::new(objects, tol);
+    let known = Explainer::new(objects.iter().flat_map(Object::primitives), tol);
     for v in 0..h {
         for u in 0..w {
             let i = v * w + u;
@@ -782,7 +765,7 @@ pub fn mark_unexplained<const N: usize>(
             if z <= 0.0 {
                 continue;
             }
-            let p = return_point(cam, u, v, z);
+            let p = cam.point_at(u, v, z);
             if p.z <= grid.origin().z + tol {
                 continue;
             }

@@ -371,14 +371,10 @@ pub fn write_outputs(all: &[Run], cfg: &StudyConfig, dir: &Path, wall_s: f64) ->
     }
 
     if e.perception {
-        let total = runs.iter().filter_map(|r| r.safety).fold(
-            crate::perceived::Safety::default(),
-            |a, b| crate::perceived::Safety {
-                phantom_picks: a.phantom_picks + b.phantom_picks,
-                placed_on_objects: a.placed_on_objects + b.placed_on_objects,
-                placed_in_occluded: a.placed_in_occluded + b.placed_in_occluded,
-            },
-        );
+        let total = runs
+            .iter()
+            .filter_map(|r| r.safety)
+            .fold(crate::perceived::Safety::default(), |a, b| a + b);
         let _ = writeln!(
             s,
             "\n## Perception in the loop\n\nThe tables below are of the {} runs that saw the world through rendered noisy frames, segmentation and Algorithm 3, never the true objects; each was also run from the true objects with the same seed (`perception` = `truth` in results.csv). Over all {} runs through the camera: picks of nothing **{}**, places on a true object **{}**, places over occluded cells **{}**.\n",
@@ -623,45 +619,37 @@ fn truth_vs_depth(all: &[Run], unsafe_total: crate::perceived::Safety) -> String
     let mut s = String::from(
         "| method | solved (truth) | solved (depth) | actions (truth) | actions (depth) | more actions |\n|---|---:|---:|---:|---:|---:|\n",
     );
-    let mut gpmp = (0.0, 0.0, 0.0);
+    // GPMP's solved share through the camera and its extra actions (%).
+    let (mut solved_share, mut more_actions) = (0.0, 0.0);
     for m in METHODS {
-        let of = |seen: bool| -> Vec<&Run> {
-            all.iter()
-                .filter(|r| r.method == m && r.perception == seen)
-                .collect()
-        };
-        let (t, d) = (of(false), of(true));
-        let solved = |v: &[&Run]| v.iter().filter(|r| r.solved).count();
-        let mean =
-            |v: &[&Run]| v.iter().map(|r| r.actions as f64).sum::<f64>() / v.len().max(1) as f64;
-        let (mt, md) = (mean(&t), mean(&d));
-        let more = 100.0 * (md / mt - 1.0);
+        let of = |seen: bool| move |r: &Run| r.method == m && r.perception == seen;
+        let (t, d) = (actions_of(all, of(false)), actions_of(all, of(true)));
+        let solved = |seen: bool| all.iter().filter(|r| of(seen)(r) && r.solved).count();
+        let more = 100.0 * (mean_ci(&d).0 / mean_ci(&t).0 - 1.0);
         let _ = writeln!(
             s,
             "| {} | {}/{} | {}/{} | {} | {} | {more:+.1} % |",
             m.name(),
-            solved(&t),
+            solved(false),
             t.len(),
-            solved(&d),
+            solved(true),
             d.len(),
-            fmt_ci(&t.iter().map(|r| r.actions as f64).collect::<Vec<_>>()),
-            fmt_ci(&d.iter().map(|r| r.actions as f64).collect::<Vec<_>>()),
+            fmt_ci(&t),
+            fmt_ci(&d),
         );
         if m == Method::Gpmp {
-            gpmp = (solved(&d) as f64 / d.len().max(1) as f64, more, 0.0);
+            solved_share = solved(true) as f64 / d.len().max(1) as f64;
+            more_actions = more;
         }
     }
     let holds = |ok: bool| if ok { "holds" } else { "FAILS" };
-    let bad = unsafe_total.phantom_picks
-        + unsafe_total.placed_on_objects
-        + unsafe_total.placed_in_occluded;
+    let bad = unsafe_total.total();
     let _ = writeln!(
         s,
-        "\nTargets (issue 5): GPMP solves ≥ 90 % through the camera: {} ({:.1} %); needs ≤ 25 % more actions than from the true objects: {} ({:+.1} %); nothing unsafe in any run: {} ({bad}).\n",
-        holds(gpmp.0 >= 0.9),
-        100.0 * gpmp.0,
-        holds(gpmp.1 <= 25.0),
-        gpmp.1,
+        "\nTargets (issue 5): GPMP solves ≥ 90 % through the camera: {} ({:.1} %); needs ≤ 25 % more actions than from the true objects: {} ({more_actions:+.1} %); nothing unsafe in any run: {} ({bad}).\n",
+        holds(solved_share >= 0.9),
+        100.0 * solved_share,
+        holds(more_actions <= 25.0),
         holds(bad == 0),
     );
     s

@@ -33,6 +33,24 @@ pub struct Safety {
     pub placed_in_occluded: usize,
 }
 
+impl Safety {
+    /// All of them.
+    pub fn total(&self) -> usize {
+        self.phantom_picks + self.placed_on_objects + self.placed_in_occluded
+    }
+}
+
+impl std::ops::Add for Safety {
+    type Output = Safety;
+    fn add(self, o: Safety) -> Safety {
+        Safety {
+            phantom_picks: self.phantom_picks + o.phantom_picks,
+            placed_on_objects: self.placed_on_objects + o.placed_on_objects,
+            placed_in_occluded: self.placed_in_occluded + o.placed_in_occluded,
+        }
+    }
+}
+
 /// The camera, its last frame and the update's buffers.
 pub struct Perception {
     bufs: Buffers,

@@ -234,17 +234,20 @@ impl World<'_> {
                 && bb.min.y >= bounds.min.y
                 && bb.max.x <= bounds.max.x
                 && bb.max.y <= bounds.max.y;
-            let clear = (0..self.truth.len()).filter(|&j| j != s).all(|j| {
-                self.truth
-                    .get(j)
-                    .primitives()
-                    .all(|q| noisy.primitives().all(|p| gjk_distance(&p, &q) > 0.0))
-            });
-            if inside && clear {
+            if inside && !self.meets_other_truth(&noisy, s) {
                 return Ok(noisy);
             }
         }
         Ok(target.clone())
+    }
+
+    /// Whether `o` touches or overlaps a true object other than true object `s`.
+    fn meets_other_truth(&self, o: &Object, s: usize) -> bool {
+        self.truth.iter().enumerate().any(|(j, t)| {
+            j != s
+                && t.primitives()
+                    .any(|q| o.primitives().any(|p| gjk_distance(&p, &q) <= 0.0))
+        })
     }
 
     /// [`World::execute`] seen through the camera: the true object the known one stands for is
@@ -279,13 +282,7 @@ impl World<'_> {
             })
         });
         safety.placed_in_occluded += usize::from(occluded);
-        let meets = (0..self.truth.len()).filter(|&j| j != s).any(|j| {
-            self.truth
-                .get(j)
-                .primitives()
-                .any(|q| planned.primitives().any(|p| gjk_distance(&p, &q) <= 0.0))
-        });
-        safety.placed_on_objects += usize::from(meets);
+        safety.placed_on_objects += usize::from(self.meets_other_truth(&planned, s));
         let mut landed = planned.clone();
         if s == crate::perceived::NO_TRUTH {
             safety.phantom_picks += 1;

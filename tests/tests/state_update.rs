@@ -59,6 +59,17 @@ fn first_view(scene: &Scene, frame: &Frame, bufs: &mut Buffers) -> (ObjectSet, B
     (known, belief)
 }
 
+/// Large N = 6 study scene `index`: the scene, its true objects, a noise-free frame of them,
+/// the buffers, and the known objects and belief of that first view.
+fn start(index: usize) -> (Scene, ObjectSet, Frame, Buffers, ObjectSet, Belief<CELLS>) {
+    let scene = random_scene(Size::Large, 6, index, 1).unwrap();
+    let truth = scene.object_set();
+    let frame = shoot(&scene, &truth);
+    let mut bufs = Buffers::new(640, 480);
+    let (known, belief) = first_view(&scene, &frame, &mut bufs);
+    (scene, truth, frame, bufs, known, belief)
+}
+
 /// Algorithm 3 from `before` to `after` with the default settings.
 fn update(
     bufs: &mut Buffers,
@@ -130,11 +141,7 @@ fn mover(scene: &Scene, truth: &ObjectSet, frame: &Frame) -> (usize, Vec3) {
 
 #[test]
 fn a_moved_object_is_found_again_with_its_track_and_the_rest_stay() {
-    let scene = random_scene(Size::Large, 6, 0, 1).unwrap();
-    let truth = scene.object_set();
-    let before = shoot(&scene, &truth);
-    let mut bufs = Buffers::new(640, 480);
-    let (mut known, mut belief) = first_view(&scene, &before, &mut bufs);
+    let (scene, truth, before, mut bufs, mut known, mut belief) = start(0);
     let (k, d) = mover(&scene, &truth, &before);
     let old_centre = truth.get(k).pose.translation.vector;
     let mut after_truth = truth.clone();
@@ -188,11 +195,7 @@ fn a_moved_object_is_found_again_with_its_track_and_the_rest_stay() {
 
 #[test]
 fn the_same_frame_again_changes_nothing() {
-    let scene = random_scene(Size::Large, 6, 1, 1).unwrap();
-    let truth = scene.object_set();
-    let frame = shoot(&scene, &truth);
-    let mut bufs = Buffers::new(640, 480);
-    let (mut known, mut belief) = first_view(&scene, &frame, &mut bufs);
+    let (_, _, frame, mut bufs, mut known, mut belief) = start(1);
     let (known0, belief0) = (known.clone(), belief.clone());
     let report = update(&mut bufs, &frame, &frame, &mut known, &mut belief);
     assert_eq!(report.moved_pixels, 0);
@@ -202,11 +205,7 @@ fn the_same_frame_again_changes_nothing() {
 
 #[test]
 fn an_object_that_fell_off_the_table_is_forgotten() {
-    let scene = random_scene(Size::Large, 6, 0, 1).unwrap();
-    let truth = scene.object_set();
-    let before = shoot(&scene, &truth);
-    let mut bufs = Buffers::new(640, 480);
-    let (mut known, mut belief) = first_view(&scene, &before, &mut bufs);
+    let (scene, truth, before, mut bufs, mut known, mut belief) = start(0);
     let (k, _) = mover(&scene, &truth, &before);
     let centre = truth.get(k).pose.translation.vector;
     let mut rest = ObjectSet::new();
@@ -238,11 +237,7 @@ fn an_object_that_fell_off_the_table_is_forgotten() {
 /// as a box at the new place, seen at an angle — a new object then, the old one forgotten).
 #[test]
 fn two_objects_that_swapped_places_leave_a_consistent_belief() {
-    let scene = random_scene(Size::Large, 6, 0, 1).unwrap();
-    let truth = scene.object_set();
-    let before = shoot(&scene, &truth);
-    let mut bufs = Buffers::new(640, 480);
-    let (mut known, mut belief) = first_view(&scene, &before, &mut bufs);
+    let (scene, truth, before, mut bufs, mut known, mut belief) = start(0);
     // Two well-visible objects of different types.
     let visible = |o: usize| before.truth.iter().filter(|&&t| t as usize == o).count();
     let kind = |o: &Object| o.primitive(0).shape.phi()[0];
@@ -401,11 +396,7 @@ fn capsule_solids(c: &Capsule) -> [Object; 3] {
 /// filter the same frame changes the belief (the arm is taken for the scene).
 #[test]
 fn a_frame_with_the_arm_in_view_changes_nothing_once_the_arm_is_filtered_out() {
-    let scene = random_scene(Size::Large, 6, 0, 1).unwrap();
-    let truth = scene.object_set();
-    let before = shoot(&scene, &truth);
-    let mut bufs = Buffers::new(640, 480);
-    let (known0, belief0) = first_view(&scene, &before, &mut bufs);
+    let (scene, truth, before, mut bufs, known0, belief0) = start(0);
     // A forearm and the gripper reaching down to 10 cm over the middle of the table.
     let b = scene.grid.aabb();
     let c = Point3::new(
@@ -466,11 +457,7 @@ fn a_frame_with_the_arm_in_view_changes_nothing_once_the_arm_is_filtered_out() {
 /// grasp missed it), so it is found again, as a new object.
 #[test]
 fn a_gripper_that_closed_on_nothing_forgets_the_object_and_looks_again() {
-    let scene = random_scene(Size::Large, 6, 0, 1).unwrap();
-    let truth = scene.object_set();
-    let frame = shoot(&scene, &truth);
-    let mut bufs = Buffers::new(640, 480);
-    let (mut known, mut belief) = first_view(&scene, &frame, &mut bufs);
+    let (scene, truth, frame, mut bufs, mut known, mut belief) = start(0);
     let (k, d) = mover(&scene, &truth, &frame);
     let centre = truth.get(k).pose.translation.vector;
     let id = nearest(&known, &centre);

@@ -59,12 +59,7 @@ pub fn backproject(
             let z = frame.z(i);
             points[i] = if z > 0.0 {
                 valid += 1;
-                let c = Point3::new(
-                    (u as f32 - k.cx) / k.fx * z,
-                    (v as f32 - k.cy) / k.fy * z,
-                    z,
-                );
-                frame.camera.pose * c
+                frame.camera.point_at(u, v, z)
             } else {
                 NO_POINT
             };

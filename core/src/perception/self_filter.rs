@@ -45,7 +45,7 @@ pub fn clear_robot_pixels(
             ..*c
         };
         let rect = camera
-            .rect_of(&grown.bounds(0.0))
+            .rect_of(&grown.aabb(0.0))
             .intersect(&camera.full_rect());
         for v in rect.v0..rect.v1 {
             for u in rect.u0..rect.u1 {
