@@ -51,6 +51,39 @@ pub struct Belief<const N: usize> {
     occluded: u32,
 }
 
+/// Why stored labels do not make a belief.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum LabelError {
+    /// The grid does not fit the storage.
+    Grid(GridError),
+    /// Not one label per cell.
+    Count {
+        /// Cells of the grid.
+        expected: usize,
+        /// Labels given.
+        got: usize,
+    },
+    /// A cell names an object that does not exist.
+    UnknownObject {
+        /// The cell.
+        cell: usize,
+    },
+}
+
+impl core::fmt::Display for LabelError {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        match self {
+            LabelError::Grid(e) => write!(f, "{e}"),
+            LabelError::Count { expected, got } => {
+                write!(f, "{got} labels for a grid of {expected} cells")
+            }
+            LabelError::UnknownObject { cell } => {
+                write!(f, "cell {cell} holds an object that is not known")
+            }
+        }
+    }
+}
+
 /// Which objects some ray struck first: bit `i` for object `i`.
 pub type StruckMask = u32;
 
@@ -85,6 +118,37 @@ impl<const N: usize> Belief<N> {
         }
         let struck = b.observe(camera, objects);
         Ok((b, struck))
+    }
+
+    /// A belief restored from its stored labels (a checkpoint): one label per cell of `grid`,
+    /// x fastest, each free, occluded or a primitive of one of the first `objects` objects.
+    pub fn from_labels(grid: GridSpec, labels: &[u8], objects: usize) -> Result<Self, LabelError> {
+        if grid.cells() > N {
+            return Err(LabelError::Grid(GridError::TooManyCells {
+                cells: grid.cells(),
+                capacity: N,
+            }));
+        }
+        if labels.len() != grid.cells() {
+            return Err(LabelError::Count {
+                expected: grid.cells(),
+                got: labels.len(),
+            });
+        }
+        if let Some(cell) = labels
+            .iter()
+            .position(|&l| label_object(l).is_some_and(|o| o >= objects))
+        {
+            return Err(LabelError::UnknownObject { cell });
+        }
+        let mut b = Self {
+            grid,
+            labels: [FREE; N],
+            occluded: 0,
+        };
+        b.labels[..labels.len()].copy_from_slice(labels);
+        b.occluded = labels.iter().filter(|&&l| l == OCCLUDED).count() as u32;
+        Ok(b)
     }
 
     /// The grid.
@@ -289,6 +353,40 @@ mod tests {
     use super::*;
     use crate::math::{Point3, Pose};
     use crate::primitive::{Primitive, Shape};
+
+    #[test]
+    fn a_belief_restored_from_its_labels_is_the_same_belief() {
+        let grid = GridSpec::new(Point3::origin(), [10, 1, 1], 0.02).unwrap();
+        let mut b = Belief::<10>::unseen(grid).unwrap();
+        for idx in 0..4 {
+            b.mark_seen(idx);
+        }
+        let cube = Object::single(Primitive::new(
+            Shape::Box { size: [0.019; 3] },
+            Pose::translation(0.13, 0.01, 0.01),
+        ));
+        b.stamp(0, &cube);
+        let back = Belief::<10>::from_labels(grid, b.labels(), 1).unwrap();
+        assert_eq!(back, b);
+        assert_eq!(back.occluded_count(), b.occluded_count());
+        // Labels that do not fit, or name an object that is not known, are refused.
+        assert_eq!(
+            Belief::<10>::from_labels(grid, &b.labels()[..9], 1),
+            Err(LabelError::Count {
+                expected: 10,
+                got: 9
+            })
+        );
+        assert_eq!(
+            Belief::<10>::from_labels(grid, b.labels(), 0),
+            Err(LabelError::UnknownObject { cell: 6 })
+        );
+        let big = GridSpec::new(Point3::origin(), [11, 1, 1], 0.02).unwrap();
+        assert!(matches!(
+            Belief::<10>::from_labels(big, &[FREE; 11], 0),
+            Err(LabelError::Grid(_))
+        ));
+    }
 
     /// Behind an unexplained return: the free cells from the return's own to `depth` beyond
     /// it turn occluded, none in front of it, none farther, and no object's cell.

@@ -5,4 +5,5 @@
 //! state machine in [`cia402`].
 
 pub mod cia402;
+pub mod master;
 pub mod wire;

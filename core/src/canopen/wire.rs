@@ -222,6 +222,32 @@ pub enum Message {
         /// Actual position (counts).
         position: i32,
     },
+    /// Expedited SDO download (client → server, 0x600 + node): write `size` (1, 2 or 4) bytes
+    /// of `value` to object `index`:`sub` of the node's dictionary.
+    SdoWrite {
+        /// The server.
+        node: NodeId,
+        /// Object index.
+        index: u16,
+        /// Sub-index.
+        sub: u8,
+        /// The value, little-endian in the frame; only its low `size` bytes may be set.
+        value: u32,
+        /// Bytes written: 1, 2 or 4.
+        size: u8,
+    },
+    /// The server's answer to an SDO request (0x580 + node): the download confirmed, or the
+    /// transfer aborted with a CiA 301 abort code.
+    SdoReply {
+        /// The server.
+        node: NodeId,
+        /// Object index.
+        index: u16,
+        /// Sub-index.
+        sub: u8,
+        /// `None`: download confirmed; `Some(code)`: aborted.
+        abort: Option<u32>,
+    },
 }
 
 const NMT: u16 = 0x000;
@@ -230,6 +256,17 @@ const EMCY: u16 = 0x080;
 const TPDO1: u16 = 0x180;
 const RPDO1: u16 = 0x200;
 const HEARTBEAT: u16 = 0x700;
+const SDO_TX: u16 = 0x580;
+const SDO_RX: u16 = 0x600;
+/// SDO command specifier of an initiate-download response.
+const SDO_DOWNLOAD_CONFIRM: u8 = 0x60;
+/// SDO command specifier of an abort.
+const SDO_ABORT: u8 = 0x80;
+
+/// The expedited initiate-download command byte for `size` bytes (1, 2 or 4).
+fn sdo_download_command(size: u8) -> u8 {
+    0x23 | ((4 - size.clamp(1, 4)) << 2)
+}
 
 impl Message {
     /// The message a frame carries.
@@ -291,6 +328,43 @@ impl Message {
                     })
                 }
             }
+            0x581..=0x5FF | 0x601..=0x67F => {
+                if d.len() != 8 {
+                    return Err(bad());
+                }
+                let index = u16::from_le_bytes([d[1], d[2]]);
+                let sub = d[3];
+                let value = u32::from_le_bytes([d[4], d[5], d[6], d[7]]);
+                if id >= SDO_RX {
+                    let size = match d[0] {
+                        0x23 => 4,
+                        0x2B => 2,
+                        0x2F => 1,
+                        c => return Err(WireError::BadCode(c)),
+                    };
+                    if size < 4 && value >> (8 * size) != 0 {
+                        return Err(WireError::BadCode(d[0]));
+                    }
+                    return Ok(Message::SdoWrite {
+                        node: node(SDO_RX)?,
+                        index,
+                        sub,
+                        value,
+                        size,
+                    });
+                }
+                let abort = match d[0] {
+                    SDO_DOWNLOAD_CONFIRM if value == 0 => None,
+                    SDO_ABORT => Some(value),
+                    c => return Err(WireError::BadCode(c)),
+                };
+                Ok(Message::SdoReply {
+                    node: node(SDO_TX)?,
+                    index,
+                    sub,
+                    abort,
+                })
+            }
             0x701..=0x77F => {
                 if d.len() != 1 {
                     return Err(bad());
@@ -344,8 +418,50 @@ impl Message {
                 status,
                 position,
             } => pdo(frame, TPDO1 + node.get() as u16, status, position),
+            Message::SdoWrite {
+                node,
+                index,
+                sub,
+                value,
+                size,
+            } => sdo(
+                frame,
+                SDO_RX + node.get() as u16,
+                sdo_download_command(size),
+                index,
+                sub,
+                value,
+            ),
+            Message::SdoReply {
+                node,
+                index,
+                sub,
+                abort,
+            } => {
+                let (command, value) = abort.map_or((SDO_DOWNLOAD_CONFIRM, 0), |c| (SDO_ABORT, c));
+                sdo(
+                    frame,
+                    SDO_TX + node.get() as u16,
+                    command,
+                    index,
+                    sub,
+                    value,
+                )
+            }
         }
     }
+}
+
+fn sdo(
+    frame: impl Fn(u16, &[u8]) -> CanFrame,
+    id: u16,
+    command: u8,
+    index: u16,
+    sub: u8,
+    value: u32,
+) -> CanFrame {
+    let (i, v) = (index.to_le_bytes(), value.to_le_bytes());
+    frame(id, &[command, i[0], i[1], sub, v[0], v[1], v[2], v[3]])
 }
 
 fn pdo(frame: impl Fn(u16, &[u8]) -> CanFrame, id: u16, word: u16, position: i32) -> CanFrame {
@@ -403,6 +519,36 @@ mod tests {
                     position,
                 }
             }),
+            (
+                node(),
+                any::<u16>(),
+                any::<u8>(),
+                any::<u32>(),
+                prop_oneof![Just(1u8), Just(2), Just(4)]
+            )
+                .prop_map(|(node, index, sub, value, size)| Message::SdoWrite {
+                    node,
+                    index,
+                    sub,
+                    value: if size == 4 {
+                        value
+                    } else {
+                        value & ((1 << (8 * size)) - 1)
+                    },
+                    size,
+                }),
+            (
+                node(),
+                any::<u16>(),
+                any::<u8>(),
+                proptest::option::of(any::<u32>())
+            )
+                .prop_map(|(node, index, sub, abort)| Message::SdoReply {
+                    node,
+                    index,
+                    sub,
+                    abort
+                }),
         ]
     }
 
@@ -457,8 +603,26 @@ mod tests {
             Err(WireError::BadLength { id: 0x203, len: 3 })
         );
         assert_eq!(
-            Message::parse(&CanFrame::new(0x603, &[0; 8]).unwrap()),
-            Err(WireError::UnknownId(0x603))
+            Message::parse(&CanFrame::new(0x383, &[0; 8]).unwrap()),
+            Err(WireError::UnknownId(0x383))
+        );
+        // Mode of operation = CSP, as the adapter sets it up (CiA 301 expedited download).
+        let mode = Message::SdoWrite {
+            node: n,
+            index: 0x6060,
+            sub: 0,
+            value: 8,
+            size: 1,
+        }
+        .emit();
+        assert_eq!(
+            (mode.id(), mode.data()),
+            (0x603, &[0x2F, 0x60, 0x60, 0x00, 0x08, 0, 0, 0][..])
+        );
+        // A one-byte write with more bytes set is refused, not truncated.
+        assert_eq!(
+            Message::parse(&CanFrame::new(0x603, &[0x2F, 0x60, 0x60, 0, 8, 1, 0, 0]).unwrap()),
+            Err(WireError::BadCode(0x2F))
         );
         assert_eq!(
             Message::parse(&CanFrame::new(0x000, &[0x07, 1]).unwrap()),

@@ -1,0 +1,954 @@
+//! The CANopen master of the arm's drives as a pure state machine over timestamps: it takes
+//! the frames the bus delivered and the time, and gives the frames to send this cycle. It sets
+//! each drive up (SDO: CSP mode, heartbeat, interpolation period), starts them (NMT), walks
+//! them through CiA 402 to operation enabled, streams targets, and supervises them: an EMCY, a
+//! heartbeat silent past its timeout, a following error above its threshold, the statusword's
+//! fault bit or a drive leaving NMT operational halts every drive in quick stop in the same
+//! cycle. The adapter owns the socket and the clock; the tests drive this with simulated time.
+
+use super::cia402::{towards_enabled, Command, State, MODE_CSP, STATUS_FAULT};
+use super::wire::{CanFrame, Message, NmtCommand, NmtState, NodeId, WireError};
+
+/// Drives one master handles (six joints and a gripper, and one to spare).
+pub const MAX_DRIVES: usize = 8;
+/// Frames one cycle may send: an NMT command, one SDO and one RPDO per drive, SYNC.
+pub const MAX_OUT: usize = 2 * MAX_DRIVES + 2;
+
+/// Frames to send in one cycle.
+pub type Outbox = heapless::Vec<CanFrame, MAX_OUT>;
+
+/// Timing and thresholds of the bus (all times in microseconds).
+#[derive(Clone, Copy, Debug, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+pub struct MasterConfig {
+    /// The SYNC period (µs).
+    pub cycle_us: u32,
+    /// The heartbeat each drive is set up to produce (ms, object 0x1017).
+    pub heartbeat_ms: u16,
+    /// A drive not heard (heartbeat or TPDO) for this long is lost (µs).
+    pub heartbeat_timeout_us: u32,
+    /// An SDO unanswered for this long fails the setup (µs).
+    pub sdo_timeout_us: u32,
+}
+
+impl Default for MasterConfig {
+    fn default() -> Self {
+        Self {
+            cycle_us: 4_000,
+            heartbeat_ms: 20,
+            heartbeat_timeout_us: 100_000,
+            sdo_timeout_us: 200_000,
+        }
+    }
+}
+
+/// One drive as the master knows it.
+#[derive(Clone, Copy, Debug, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+pub struct DriveConfig {
+    /// Its node id.
+    pub node: NodeId,
+    /// Largest |target − actual| tolerated (counts).
+    pub following_error: u32,
+}
+
+/// Why the drives were halted.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Fault {
+    /// The adapter asked for it (a signal, an error of its own).
+    Requested,
+    /// A drive sent an emergency.
+    Emcy {
+        /// The drive.
+        node: u8,
+        /// Its error code.
+        code: u16,
+    },
+    /// A drive was not heard within the heartbeat timeout.
+    HeartbeatLost {
+        /// The drive.
+        node: u8,
+    },
+    /// A drive's position fell too far behind its target.
+    FollowingError {
+        /// The drive.
+        node: u8,
+        /// |target − actual| (counts).
+        error: u32,
+    },
+    /// A drive's statusword reports a fault.
+    DriveFault {
+        /// The drive.
+        node: u8,
+        /// The statusword.
+        status: u16,
+    },
+    /// A drive left operation enabled by itself while targets were streamed.
+    NotEnabled {
+        /// The drive.
+        node: u8,
+        /// The statusword.
+        status: u16,
+    },
+    /// A drive left NMT operational (rebooted, stopped).
+    LeftOperational {
+        /// The drive.
+        node: u8,
+    },
+    /// A drive refused or did not answer its setup.
+    Setup {
+        /// The drive.
+        node: u8,
+        /// Object written.
+        index: u16,
+        /// The abort code, or `None` for no answer.
+        abort: Option<u32>,
+    },
+}
+
+impl core::fmt::Display for Fault {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        match *self {
+            Fault::Requested => write!(f, "quick stop requested"),
+            Fault::Emcy { node, code } => write!(f, "node {node}: emergency 0x{code:04X}"),
+            Fault::HeartbeatLost { node } => write!(f, "node {node}: heartbeat lost"),
+            Fault::FollowingError { node, error } => {
+                write!(f, "node {node}: following error of {error} counts")
+            }
+            Fault::DriveFault { node, status } => {
+                write!(f, "node {node}: drive fault (statusword 0x{status:04X})")
+            }
+            Fault::NotEnabled { node, status } => {
+                write!(
+                    f,
+                    "node {node}: left operation enabled (statusword 0x{status:04X})"
+                )
+            }
+            Fault::LeftOperational { node } => write!(f, "node {node}: left NMT operational"),
+            Fault::Setup {
+                node,
+                index,
+                abort: Some(code),
+            } => write!(
+                f,
+                "node {node}: setup of 0x{index:04X} aborted (0x{code:08X})"
+            ),
+            Fault::Setup {
+                node,
+                index,
+                abort: None,
+            } => write!(f, "node {node}: setup of 0x{index:04X} not answered"),
+        }
+    }
+}
+
+/// Where the master is with its drives.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Phase {
+    /// Writing each drive's setup over SDO.
+    Configuring,
+    /// NMT start sent; walking the drives to operation enabled.
+    Enabling,
+    /// Every drive in operation enabled: targets are streamed.
+    Ready,
+    /// Every drive held in quick stop until [`Master::resume`].
+    Halted,
+}
+
+/// Frames received and what became of them.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct Counters {
+    /// Frames taken in.
+    pub received: u64,
+    /// Frames with an id this profile does not use.
+    pub unknown: u64,
+    /// Frames of a known id that did not parse (length, codes, node 0).
+    pub malformed: u64,
+    /// Well-formed frames not addressed to this master (another node's traffic, unknown nodes).
+    pub ignored: u64,
+    /// Emergencies received.
+    pub emcy: u64,
+    /// Cycles run.
+    pub cycles: u64,
+}
+
+/// The setup each drive gets: (index, sub, value, size).
+fn setup_writes(cfg: &MasterConfig) -> [(u16, u8, u32, u8); 3] {
+    let period_ms = (cfg.cycle_us / 1000).clamp(1, 255);
+    [
+        // Mode of operation: cyclic synchronous position.
+        (0x6060, 0, MODE_CSP as u8 as u32, 1),
+        // Heartbeat producer time (ms).
+        (0x1017, 0, cfg.heartbeat_ms as u32, 2),
+        // Interpolation time period: the SYNC period in ms (10^-3 s, sub 2 keeps its default).
+        (0x60C2, 1, period_ms, 1),
+    ]
+}
+
+#[derive(Clone, Copy, Debug)]
+struct Drive {
+    cfg: DriveConfig,
+    status: Option<u16>,
+    actual: i32,
+    target: i32,
+    last_heard: u64,
+    nmt: Option<NmtState>,
+    /// Next setup write; `setup_writes().len()` when done.
+    setup: usize,
+    /// When the outstanding SDO was sent.
+    sdo_sent: Option<u64>,
+}
+
+impl Drive {
+    fn state(&self) -> Option<State> {
+        self.status.and_then(State::from_status)
+    }
+}
+
+/// The master of up to [`MAX_DRIVES`] drives.
+#[derive(Clone, Debug)]
+pub struct Master {
+    cfg: MasterConfig,
+    drives: heapless::Vec<Drive, MAX_DRIVES>,
+    phase: Phase,
+    halted_by: Option<Fault>,
+    /// A fault seen since the last cycle, to act on in the next.
+    pending: Option<Fault>,
+    started: bool,
+    counters: Counters,
+}
+
+/// Why a master cannot be made or a call cannot be honoured.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum MasterError {
+    /// No drives, or more than [`MAX_DRIVES`].
+    DriveCount(usize),
+    /// Two drives share a node id.
+    DuplicateNode(u8),
+    /// A cycle, timeout or threshold of zero.
+    BadTiming,
+    /// Targets given for a different number of drives.
+    TargetCount {
+        /// Drives.
+        expected: usize,
+        /// Targets given.
+        got: usize,
+    },
+    /// Resume refused: the cause of the halt is still there.
+    StillFaulted(Fault),
+}
+
+impl core::fmt::Display for MasterError {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        match self {
+            MasterError::DriveCount(n) => write!(f, "{n} drives (1 to {MAX_DRIVES} supported)"),
+            MasterError::DuplicateNode(n) => write!(f, "node id {n} is given to two drives"),
+            MasterError::BadTiming => write!(f, "cycle, timeouts and thresholds must be > 0"),
+            MasterError::TargetCount { expected, got } => {
+                write!(f, "{got} targets for {expected} drives")
+            }
+            MasterError::StillFaulted(c) => write!(f, "cannot resume: {c}"),
+        }
+    }
+}
+
+impl Master {
+    /// A master of `drives`, in this order (the order of the targets).
+    pub fn new(cfg: MasterConfig, drives: &[DriveConfig]) -> Result<Self, MasterError> {
+        if drives.is_empty() || drives.len() > MAX_DRIVES {
+            return Err(MasterError::DriveCount(drives.len()));
+        }
+        if cfg.cycle_us == 0
+            || cfg.heartbeat_ms == 0
+            || cfg.heartbeat_timeout_us == 0
+            || cfg.sdo_timeout_us == 0
+            || drives.iter().any(|d| d.following_error == 0)
+        {
+            return Err(MasterError::BadTiming);
+        }
+        let mut v = heapless::Vec::new();
+        for (i, d) in drives.iter().enumerate() {
+            if drives[..i].iter().any(|e| e.node == d.node) {
+                return Err(MasterError::DuplicateNode(d.node.get()));
+            }
+            let _ = v.push(Drive {
+                cfg: *d,
+                status: None,
+                actual: 0,
+                target: 0,
+                last_heard: 0,
+                nmt: None,
+                setup: 0,
+                sdo_sent: None,
+            });
+        }
+        Ok(Self {
+            cfg,
+            drives: v,
+            phase: Phase::Configuring,
+            halted_by: None,
+            pending: None,
+            started: false,
+            counters: Counters::default(),
+        })
+    }
+
+    /// Where the master is.
+    pub fn phase(&self) -> Phase {
+        self.phase
+    }
+
+    /// The fault that halted the drives, while halted.
+    pub fn halted_by(&self) -> Option<Fault> {
+        self.halted_by
+    }
+
+    /// Counters of frames and cycles.
+    pub fn counters(&self) -> Counters {
+        self.counters
+    }
+
+    /// Drives handled.
+    pub fn drives(&self) -> usize {
+        self.drives.len()
+    }
+
+    /// Drive `i`'s last reported position (counts) and CiA 402 state, once it has reported.
+    pub fn actual(&self, i: usize) -> Option<(i32, State)> {
+        let d = self.drives.get(i)?;
+        Some((d.actual, d.state()?))
+    }
+
+    /// Whether targets are being streamed.
+    pub fn ready(&self) -> bool {
+        self.phase == Phase::Ready
+    }
+
+    /// Halts every drive in quick stop from the next cycle on (a signal, the adapter's own
+    /// error).
+    pub fn halt(&mut self, why: Fault) {
+        self.pending.get_or_insert(why);
+    }
+
+    /// Takes in one received frame: a TPDO, heartbeat or EMCY of one of its drives, an SDO
+    /// answer; anything else is counted and ignored. A fault it shows halts the drives in the
+    /// next cycle.
+    pub fn on_frame(&mut self, now_us: u64, frame: &CanFrame) {
+        self.counters.received += 1;
+        match Message::parse(frame) {
+            Ok(m) => self.on_message(now_us, &m),
+            Err(WireError::UnknownId(_)) => self.counters.unknown += 1,
+            Err(_) => self.counters.malformed += 1,
+        }
+    }
+
+    fn drive_of(&mut self, node: NodeId) -> Option<&mut Drive> {
+        self.drives.iter_mut().find(|d| d.cfg.node == node)
+    }
+
+    fn on_message(&mut self, now: u64, m: &Message) {
+        let node = match *m {
+            Message::Emcy { node, .. }
+            | Message::Heartbeat { node, .. }
+            | Message::Actual { node, .. }
+            | Message::SdoReply { node, .. } => node,
+            _ => {
+                self.counters.ignored += 1;
+                return;
+            }
+        };
+        let phase = self.phase;
+        let writes = setup_writes(&self.cfg);
+        let Some(d) = self.drive_of(node) else {
+            self.counters.ignored += 1;
+            return;
+        };
+        let n = node.get();
+        let mut fault = None;
+        match *m {
+            Message::Emcy { code, .. } => {
+                self.counters.emcy += 1;
+                // 0x0000 is "error reset": the drive reports its error gone.
+                if code != 0 {
+                    fault = Some(Fault::Emcy { node: n, code });
+                }
+            }
+            Message::Heartbeat { state, .. } => {
+                d.last_heard = now;
+                let was = d.nmt.replace(state);
+                if was == Some(NmtState::Operational) && state != NmtState::Operational {
+                    fault = Some(Fault::LeftOperational { node: n });
+                }
+            }
+            Message::Actual {
+                status, position, ..
+            } => {
+                d.last_heard = now;
+                d.status = Some(status);
+                d.actual = position;
+                if status & STATUS_FAULT != 0 {
+                    fault = Some(Fault::DriveFault { node: n, status });
+                } else if phase == Phase::Ready
+                    && State::from_status(status) != Some(State::OperationEnabled)
+                {
+                    fault = Some(Fault::NotEnabled { node: n, status });
+                }
+            }
+            Message::SdoReply {
+                index, sub, abort, ..
+            } => {
+                let Some(&(want, want_sub, _, _)) = writes.get(d.setup) else {
+                    self.counters.ignored += 1;
+                    return;
+                };
+                if d.sdo_sent.is_none() || index != want || sub != want_sub {
+                    self.counters.ignored += 1;
+                    return;
+                }
+                d.last_heard = now;
+                d.sdo_sent = None;
+                match abort {
+                    None => d.setup += 1,
+                    Some(code) => {
+                        fault = Some(Fault::Setup {
+                            node: n,
+                            index,
+                            abort: Some(code),
+                        })
+                    }
+                }
+            }
+            _ => {}
+        }
+        if let Some(f) = fault {
+            self.pending.get_or_insert(f);
+        }
+    }
+
+    /// One cycle at `now_us`: supervision, then the frames to send — setup, NMT start, one
+    /// RPDO per drive (its controlword, and `targets[i]` when ready, else the position it
+    /// holds), SYNC. `targets` is ignored unless every drive is enabled.
+    pub fn cycle(
+        &mut self,
+        now_us: u64,
+        targets: Option<&[i32]>,
+        out: &mut Outbox,
+    ) -> Result<(), MasterError> {
+        out.clear();
+        if let Some(t) = targets {
+            if t.len() != self.drives.len() {
+                return Err(MasterError::TargetCount {
+                    expected: self.drives.len(),
+                    got: t.len(),
+                });
+            }
+        }
+        self.counters.cycles += 1;
+        if !self.started {
+            self.started = true;
+            for d in self.drives.iter_mut() {
+                d.last_heard = now_us;
+            }
+            // Whatever state the drives are in, SDO works in pre-operational.
+            push(
+                out,
+                Message::Nmt {
+                    command: NmtCommand::EnterPreOperational,
+                    node: None,
+                },
+            );
+        }
+        self.supervise(now_us);
+        if let Some(f) = self.pending.take() {
+            if self.phase != Phase::Halted {
+                self.halted_by = Some(f);
+                self.phase = Phase::Halted;
+            }
+        }
+        match self.phase {
+            Phase::Configuring => self.configure(now_us, out),
+            Phase::Enabling => {
+                if self
+                    .drives
+                    .iter()
+                    .all(|d| d.state() == Some(State::OperationEnabled))
+                {
+                    self.phase = Phase::Ready;
+                }
+            }
+            _ => {}
+        }
+        if matches!(self.phase, Phase::Enabling | Phase::Ready | Phase::Halted) {
+            for (i, d) in self.drives.iter_mut().enumerate() {
+                // A drive that has not reported yet is sent nothing: there is no position to
+                // hold.
+                let Some(state) = d.state() else { continue };
+                let (control, position) = match self.phase {
+                    Phase::Ready => (
+                        Command::EnableOperation.controlword(),
+                        targets.map_or(d.target, |t| t[i]),
+                    ),
+                    Phase::Halted => (Command::QuickStop.controlword(), d.actual),
+                    _ => (
+                        towards_enabled(state, true)
+                            .unwrap_or(Command::EnableOperation)
+                            .controlword(),
+                        d.actual,
+                    ),
+                };
+                d.target = position;
+                push(
+                    out,
+                    Message::Target {
+                        node: d.cfg.node,
+                        control,
+                        position,
+                    },
+                );
+            }
+        }
+        push(out, Message::Sync { counter: None });
+        Ok(())
+    }
+
+    /// Heartbeats, following errors and SDO answers overdue at `now`.
+    fn supervise(&mut self, now: u64) {
+        let cfg = self.cfg;
+        for d in &self.drives {
+            let n = d.cfg.node.get();
+            let fault = if now.saturating_sub(d.last_heard) > cfg.heartbeat_timeout_us as u64 {
+                Some(Fault::HeartbeatLost { node: n })
+            } else if d
+                .sdo_sent
+                .is_some_and(|t| now.saturating_sub(t) > cfg.sdo_timeout_us as u64)
+            {
+                Some(Fault::Setup {
+                    node: n,
+                    index: setup_writes(&cfg)[d.setup.min(2)].0,
+                    abort: None,
+                })
+            } else {
+                let err = (d.target as i64 - d.actual as i64).unsigned_abs();
+                (self.phase == Phase::Ready && err > d.cfg.following_error as u64).then_some(
+                    Fault::FollowingError {
+                        node: n,
+                        error: err.min(u32::MAX as u64) as u32,
+                    },
+                )
+            };
+            if let Some(f) = fault {
+                self.pending.get_or_insert(f);
+            }
+        }
+    }
+
+    /// Sends each drive its next setup write; all done: NMT start.
+    fn configure(&mut self, now: u64, out: &mut Outbox) {
+        let writes = setup_writes(&self.cfg);
+        for d in self.drives.iter_mut() {
+            if d.sdo_sent.is_some() {
+                continue;
+            }
+            if let Some(&(index, sub, value, size)) = writes.get(d.setup) {
+                d.sdo_sent = Some(now);
+                push(
+                    out,
+                    Message::SdoWrite {
+                        node: d.cfg.node,
+                        index,
+                        sub,
+                        value,
+                        size,
+                    },
+                );
+            }
+        }
+        if self.drives.iter().all(|d| d.setup == writes.len()) {
+            push(
+                out,
+                Message::Nmt {
+                    command: NmtCommand::Start,
+                    node: None,
+                },
+            );
+            self.phase = Phase::Enabling;
+        }
+    }
+
+    /// Leaves quick stop: the drives are walked back to operation enabled (fault reset where
+    /// needed), holding where they stand. Refused while a cause of the halt is still there (a
+    /// drive silent, in fault, or not operational).
+    pub fn resume(&mut self, now_us: u64) -> Result<(), MasterError> {
+        if self.phase != Phase::Halted {
+            return Ok(());
+        }
+        for d in &self.drives {
+            let n = d.cfg.node.get();
+            if now_us.saturating_sub(d.last_heard) > self.cfg.heartbeat_timeout_us as u64 {
+                return Err(MasterError::StillFaulted(Fault::HeartbeatLost { node: n }));
+            }
+            if d.nmt.is_some_and(|s| s != NmtState::Operational) {
+                return Err(MasterError::StillFaulted(Fault::LeftOperational {
+                    node: n,
+                }));
+            }
+        }
+        self.pending = None;
+        self.halted_by = None;
+        let setup_done = self
+            .drives
+            .iter()
+            .all(|d| d.setup == setup_writes(&self.cfg).len());
+        self.phase = if setup_done {
+            Phase::Enabling
+        } else {
+            Phase::Configuring
+        };
+        for d in self.drives.iter_mut() {
+            d.target = d.actual;
+            d.sdo_sent = None;
+        }
+        Ok(())
+    }
+}
+
+fn push(out: &mut Outbox, m: Message) {
+    // MAX_OUT holds a cycle's worst case; a full outbox drops the extra frame, never panics.
+    let _ = out.push(m.emit());
+}
+
+#[cfg(test)]
+mod tests {
+    use super::super::cia402::next_state;
+    use super::*;
+
+    /// In-process drives answering the master: SDO confirmed, NMT followed, the state machine
+    /// stepped by each controlword, targets taken at once.
+    struct Bench {
+        master: Master,
+        status: [State; 2],
+        nmt: [NmtState; 2],
+        position: [i32; 2],
+        silent: [bool; 2],
+        stuck: [bool; 2],
+        now: u64,
+        out: Outbox,
+        sent: heapless::Vec<CanFrame, 64>,
+    }
+
+    fn node(n: u8) -> NodeId {
+        NodeId::new(n).unwrap()
+    }
+
+    impl Bench {
+        fn new() -> Self {
+            let drives = [
+                DriveConfig {
+                    node: node(1),
+                    following_error: 1000,
+                },
+                DriveConfig {
+                    node: node(2),
+                    following_error: 1000,
+                },
+            ];
+            Self {
+                master: Master::new(MasterConfig::default(), &drives).unwrap(),
+                status: [State::SwitchOnDisabled; 2],
+                nmt: [NmtState::PreOperational; 2],
+                position: [100, -50],
+                silent: [false; 2],
+                stuck: [false; 2],
+                now: 0,
+                out: Outbox::new(),
+                sent: heapless::Vec::new(),
+            }
+        }
+
+        /// One cycle: the master sends, the drives act and answer.
+        fn step(&mut self, targets: Option<&[i32]>) {
+            self.master.cycle(self.now, targets, &mut self.out).unwrap();
+            self.sent.clear();
+            let mut replies: heapless::Vec<Message, 16> = heapless::Vec::new();
+            for f in &self.out {
+                let _ = self.sent.push(*f);
+                match Message::parse(f).unwrap() {
+                    Message::SdoWrite {
+                        node, index, sub, ..
+                    } => {
+                        let _ = replies.push(Message::SdoReply {
+                            node,
+                            index,
+                            sub,
+                            abort: None,
+                        });
+                    }
+                    Message::Nmt {
+                        command: NmtCommand::Start,
+                        ..
+                    } => self.nmt = [NmtState::Operational; 2],
+                    Message::Target {
+                        node,
+                        control,
+                        position,
+                    } => {
+                        let i = node.get() as usize - 1;
+                        self.status[i] = next_state(self.status[i], control);
+                        if self.status[i] == State::OperationEnabled && !self.stuck[i] {
+                            self.position[i] = position;
+                        }
+                    }
+                    Message::Sync { .. } => {
+                        for i in 0..2 {
+                            if self.nmt[i] == NmtState::Operational {
+                                let _ = replies.push(Message::Actual {
+                                    node: node(i as u8 + 1),
+                                    status: self.status[i].status(),
+                                    position: self.position[i],
+                                });
+                            }
+                            let _ = replies.push(Message::Heartbeat {
+                                node: node(i as u8 + 1),
+                                state: self.nmt[i],
+                            });
+                        }
+                    }
+                    _ => {}
+                }
+            }
+            self.now += 4_000;
+            for m in replies {
+                let n = match m {
+                    Message::Actual { node, .. }
+                    | Message::Heartbeat { node, .. }
+                    | Message::SdoReply { node, .. } => node.get() as usize - 1,
+                    _ => 0,
+                };
+                if !self.silent[n] {
+                    self.master.on_frame(self.now - 2_000, &m.emit());
+                }
+            }
+        }
+
+        fn ready(&mut self) {
+            for _ in 0..20 {
+                self.step(None);
+            }
+            assert_eq!(self.master.phase(), Phase::Ready);
+        }
+
+        /// Whether this cycle sent quick stop to every drive.
+        fn quick_stop_to_all(&self) -> bool {
+            let qs = self
+                .sent
+                .iter()
+                .filter_map(|f| match Message::parse(f) {
+                    Ok(Message::Target { control, .. }) => {
+                        Some(control == Command::QuickStop.controlword())
+                    }
+                    _ => None,
+                })
+                .collect::<heapless::Vec<bool, 8>>();
+            qs.len() == 2 && qs.iter().all(|&q| q)
+        }
+    }
+
+    #[test]
+    fn drives_are_set_up_started_and_enabled_then_follow_targets() {
+        let mut b = Bench::new();
+        b.ready();
+        // Enabled without moving: they held where they were.
+        assert_eq!(b.position, [100, -50]);
+        b.step(Some(&[110, -40]));
+        assert_eq!(b.position, [110, -40]);
+        // Every cycle ends with SYNC.
+        assert_eq!(b.sent.last().unwrap().id(), 0x080);
+        assert_eq!(b.master.counters().malformed, 0);
+    }
+
+    #[test]
+    fn targets_are_not_sent_before_every_drive_is_enabled() {
+        let mut b = Bench::new();
+        for _ in 0..3 {
+            b.step(Some(&[5_000, 5_000]));
+        }
+        assert_eq!(b.position, [100, -50]);
+        assert_ne!(b.master.phase(), Phase::Ready);
+    }
+
+    #[test]
+    fn each_fault_quick_stops_every_drive_in_the_next_cycle() {
+        type Inject = fn(&mut Bench);
+        let faults: [(&str, Inject); 6] = [
+            ("emcy", |b| {
+                let m = Message::Emcy {
+                    node: node(2),
+                    code: 0x8611,
+                    register: 0x80,
+                    vendor: [0; 5],
+                };
+                b.master.on_frame(b.now, &m.emit());
+            }),
+            ("status fault bit", |b| {
+                b.status[0] = State::Fault;
+            }),
+            ("heartbeat lost", |b| {
+                b.silent[1] = true;
+                for _ in 0..30 {
+                    b.step(Some(&[100, -50]));
+                    if b.master.phase() == Phase::Halted {
+                        break;
+                    }
+                }
+            }),
+            ("following error", |b| {
+                // The drive stops following while the targets move on.
+                b.stuck[0] = true;
+                b.step(Some(&[5_000, -50]));
+            }),
+            ("left operation enabled", |b| {
+                b.status[1] = State::SwitchOnDisabled;
+            }),
+            ("left operational", |b| {
+                b.nmt[1] = NmtState::PreOperational;
+            }),
+        ];
+        for (name, inject) in faults {
+            let mut b = Bench::new();
+            b.ready();
+            inject(&mut b);
+            // Let the drives report what happened, if they have not yet.
+            if b.master.phase() != Phase::Halted {
+                b.step(Some(&[100, -50]));
+            }
+            b.step(Some(&[100, -50]));
+            assert_eq!(b.master.phase(), Phase::Halted, "{name}");
+            assert!(b.quick_stop_to_all(), "{name}: {:?}", b.sent);
+            assert!(b.master.halted_by().is_some(), "{name}");
+            // Targets are ignored while halted: the drives hold.
+            let held = b.position;
+            b.step(Some(&[9_000, 9_000]));
+            assert!(b.position == held || b.status.contains(&State::QuickStopActive));
+        }
+    }
+
+    #[test]
+    fn a_fault_is_acted_on_in_the_cycle_right_after_it_arrives() {
+        let mut b = Bench::new();
+        b.ready();
+        let m = Message::Emcy {
+            node: node(1),
+            code: 0x2310,
+            register: 0x02,
+            vendor: [0; 5],
+        };
+        b.master.on_frame(b.now, &m.emit());
+        b.step(Some(&[120, -50]));
+        assert!(b.quick_stop_to_all());
+        assert_eq!(
+            b.master.halted_by(),
+            Some(Fault::Emcy {
+                node: 1,
+                code: 0x2310
+            })
+        );
+        // No target of the halted cycle moved a drive.
+        assert_eq!(b.position, [100, -50]);
+    }
+
+    #[test]
+    fn resume_waits_until_the_cause_is_gone_and_re_enables_in_place() {
+        let mut b = Bench::new();
+        b.ready();
+        b.silent[0] = true;
+        for _ in 0..40 {
+            b.step(None);
+        }
+        assert_eq!(b.master.phase(), Phase::Halted);
+        assert!(matches!(
+            b.master.resume(b.now),
+            Err(MasterError::StillFaulted(Fault::HeartbeatLost { node: 1 }))
+        ));
+        b.silent[0] = false;
+        b.step(None);
+        b.master.resume(b.now).unwrap();
+        for _ in 0..10 {
+            b.step(None);
+        }
+        assert_eq!(b.master.phase(), Phase::Ready);
+        assert_eq!(b.position, [100, -50]);
+        b.step(Some(&[101, -49]));
+        assert_eq!(b.position, [101, -49]);
+    }
+
+    #[test]
+    fn a_refused_setup_halts_with_the_object_named() {
+        let mut b = Bench::new();
+        b.master.cycle(0, None, &mut b.out).unwrap();
+        let abort = Message::SdoReply {
+            node: node(2),
+            index: 0x6060,
+            sub: 0,
+            abort: Some(0x0609_0030),
+        };
+        b.master.on_frame(1, &abort.emit());
+        b.master.cycle(4_000, None, &mut b.out).unwrap();
+        assert_eq!(
+            b.master.halted_by(),
+            Some(Fault::Setup {
+                node: 2,
+                index: 0x6060,
+                abort: Some(0x0609_0030)
+            })
+        );
+    }
+
+    #[test]
+    fn foreign_unknown_and_malformed_frames_are_counted_and_change_nothing() {
+        let mut b = Bench::new();
+        b.ready();
+        let before = b.master.phase();
+        let frames = [
+            CanFrame::new(0x383, &[1, 2]).unwrap(),    // unknown id
+            CanFrame::new(0x181, &[1, 2, 3]).unwrap(), // TPDO of wrong length
+            CanFrame::new(0x701, &[0x42]).unwrap(),    // undefined NMT state
+            CanFrame::new(0x209, &[0; 6]).unwrap(),    // another master's RPDO
+            CanFrame::new(0x189, &[0x37, 0, 0, 0, 0, 0]).unwrap(), // a node not ours
+        ];
+        for f in &frames {
+            b.master.on_frame(b.now, f);
+        }
+        let c = b.master.counters();
+        assert_eq!((c.unknown, c.malformed, c.ignored), (1, 2, 2));
+        b.step(Some(&[100, -50]));
+        assert_eq!(b.master.phase(), before);
+    }
+
+    #[test]
+    fn bad_setups_are_refused() {
+        let d = DriveConfig {
+            node: node(1),
+            following_error: 10,
+        };
+        let cfg = MasterConfig::default();
+        assert_eq!(
+            Master::new(cfg, &[]).err(),
+            Some(MasterError::DriveCount(0))
+        );
+        assert_eq!(
+            Master::new(cfg, &[d, d]).err(),
+            Some(MasterError::DuplicateNode(1))
+        );
+        let zero = MasterConfig { cycle_us: 0, ..cfg };
+        assert_eq!(Master::new(zero, &[d]).err(), Some(MasterError::BadTiming));
+        let mut m = Master::new(cfg, &[d]).unwrap();
+        let mut out = Outbox::new();
+        assert_eq!(
+            m.cycle(0, Some(&[1, 2]), &mut out),
+            Err(MasterError::TargetCount {
+                expected: 1,
+                got: 2
+            })
+        );
+    }
+}
