@@ -16,8 +16,7 @@ use gpmp_core::pickplace::PlanScratch;
 use gpmp_core::planner::Scratch;
 use rand::SeedableRng;
 
-/// Rays of the planner's camera (160 × 120).
-const RAYS: usize = 160 * 120;
+use gpmp_adapter::RAYS;
 
 #[derive(Parser)]
 #[command(
@@ -48,6 +47,25 @@ struct FrameArgs {
 
 #[derive(Subcommand)]
 enum Cmd {
+    /// Run the configured task on the robot: frames from the camera driver over iceoryx2,
+    /// joint targets to the drives over SocketCAN. SIGINT/SIGTERM halt the drives and
+    /// checkpoint; the next run resumes.
+    Run {
+        /// The robot's configuration (TOML).
+        #[arg(long)]
+        config: PathBuf,
+        /// Start afresh even if a checkpoint exists.
+        #[arg(long)]
+        fresh: bool,
+        /// Logs as JSON lines instead of text.
+        #[arg(long)]
+        log_json: bool,
+    },
+    /// Check a configuration and name every bad field.
+    CheckConfig {
+        /// The robot's configuration (TOML).
+        config: PathBuf,
+    },
     /// Print the size of the planner's whole working state (fixed storage, no heap).
     Memory,
     /// Fit geometric primitives to one depth frame (Algorithm 2).
@@ -81,6 +99,35 @@ enum Cmd {
     },
 }
 
+fn run_task(config: &std::path::Path, fresh: bool, log_json: bool) -> Result<()> {
+    use std::sync::atomic::AtomicBool;
+    use std::sync::Arc;
+    let filter = tracing_subscriber::EnvFilter::try_from_default_env()
+        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info"));
+    if log_json {
+        tracing_subscriber::fmt()
+            .json()
+            .with_env_filter(filter)
+            .init();
+    } else {
+        tracing_subscriber::fmt().with_env_filter(filter).init();
+    }
+    let setup = gpmp_adapter::config::Setup::load(config).map_err(|problems| {
+        let list: Vec<String> = problems.iter().map(|p| p.to_string()).collect();
+        anyhow!("{}:\n  {}", config.display(), list.join("\n  "))
+    })?;
+    let stop = Arc::new(AtomicBool::new(false));
+    for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
+        signal_hook::flag::register(sig, stop.clone())?;
+    }
+    let port = gpmp_adapter::can_port::SocketCanPort::open(&setup.file.can.interface)?;
+    let mut opts = gpmp_adapter::run::RunOptions::new(stop);
+    opts.resume = !fresh;
+    let ended = gpmp_adapter::run::run(&setup, Box::new(port), &opts)?;
+    println!("{ended:?}");
+    Ok(())
+}
+
 fn main() -> ExitCode {
     match run(Cli::parse()) {
         Ok(()) => ExitCode::SUCCESS,
@@ -96,6 +143,36 @@ const MOTION_TREE: usize = 4096;
 
 fn run(cli: Cli) -> Result<()> {
     match cli.cmd {
+        Cmd::Run {
+            config,
+            fresh,
+            log_json,
+        } => run_task(&config, fresh, log_json),
+        Cmd::CheckConfig { config } => match gpmp_adapter::config::Setup::load(&config) {
+            Ok(s) => {
+                println!(
+                    "{}: ok — {} drives on {} ({} µs cycle), {} voxels, camera {} × {}",
+                    config.display(),
+                    s.drives.len(),
+                    s.file.can.interface,
+                    s.master.cycle_us,
+                    s.grid.cells(),
+                    s.camera.intrinsics.width,
+                    s.camera.intrinsics.height
+                );
+                Ok(())
+            }
+            Err(problems) => {
+                for p in &problems {
+                    eprintln!("{}: {p}", config.display());
+                }
+                Err(anyhow!(
+                    "{} problem(s) in {}",
+                    problems.len(),
+                    config.display()
+                ))
+            }
+        },
         Cmd::Memory => {
             let belief = core::mem::size_of::<Belief<CELLS>>();
             let scratch = core::mem::size_of::<Scratch<CELLS, RAYS>>();

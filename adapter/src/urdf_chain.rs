@@ -25,6 +25,16 @@ pub fn chain_from_urdf(
     tip: &str,
     world_from_base: Pose,
 ) -> Result<Chain> {
+    Ok(named_chain_from_urdf(text, base, tip, world_from_base)?.0)
+}
+
+/// [`chain_from_urdf`], with the URDF names of the chain's actuated joints, base to tip.
+pub fn named_chain_from_urdf(
+    text: &str,
+    base: Option<&str>,
+    tip: &str,
+    world_from_base: Pose,
+) -> Result<(Chain, Vec<String>)> {
     let robot = urdf_rs::read_from_string(text).map_err(|e| anyhow!("URDF: {e}"))?;
     let links: HashSet<&str> = robot.links.iter().map(|l| l.name.as_str()).collect();
     let mut parent_of: HashMap<&str, &urdf_rs::Joint> = HashMap::new();
@@ -66,6 +76,7 @@ pub fn chain_from_urdf(
     }
     path.reverse();
     let mut joints: Vec<Joint> = Vec::new();
+    let mut names: Vec<String> = Vec::new();
     let mut pending = Pose::identity();
     for j in path {
         let origin = pending * pose_of(&j.origin);
@@ -95,6 +106,7 @@ pub fn chain_from_urdf(
             (l.lower as f32, l.upper as f32)
         };
         let a = j.axis.xyz.0;
+        names.push(j.name.clone());
         joints.push(Joint {
             kind,
             origin,
@@ -110,19 +122,19 @@ pub fn chain_from_urdf(
     }
     let chain = Chain::new(world_from_base, &joints, pending).map_err(|e| anyhow!("URDF: {e}"))?;
     // A UR5e gets its closed-form IK; any other chain is solved numerically.
-    Ok(gpmp_core::kinematics::with_ur5e_closed_form(chain))
+    Ok((gpmp_core::kinematics::with_ur5e_closed_form(chain), names))
 }
 
-/// Reads a URDF file into a chain.
+/// Reads a URDF file into a chain and its actuated joints' names.
 pub fn read(
     path: &std::path::Path,
     base: Option<&str>,
     tip: &str,
     world_from_base: Pose,
-) -> Result<Chain> {
+) -> Result<(Chain, Vec<String>)> {
     let text =
         std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
-    chain_from_urdf(&text, base, tip, world_from_base)
+    named_chain_from_urdf(&text, base, tip, world_from_base)
         .with_context(|| format!("in {}", path.display()))
 }
 

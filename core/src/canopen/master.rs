@@ -308,6 +308,11 @@ impl Master {
         self.counters
     }
 
+    /// The cycle period (µs).
+    pub fn cycle_us(&self) -> u32 {
+        self.cfg.cycle_us
+    }
+
     /// Drives handled.
     pub fn drives(&self) -> usize {
         self.drives.len()

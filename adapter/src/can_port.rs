@@ -1,0 +1,116 @@
+//! The CAN bus as the adapter's cycle sees it: send a frame, take the frames that arrived.
+//! [`SocketCanPort`] is a SocketCAN raw socket (the robot, vcan); [`MemoryPort`] a pair of
+//! in-process ends, for tests against simulated drives where the kernel has no CAN.
+
+use std::io;
+use std::sync::mpsc;
+
+use gpmp_core::canopen::wire::CanFrame;
+
+/// One thing taken off the bus.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Received {
+    /// A classic data frame with an 11-bit id.
+    Frame(CanFrame),
+    /// Something this profile never uses: an extended id, a remote frame, an error frame, a
+    /// CAN FD frame. Counted, never acted on.
+    Foreign(&'static str),
+}
+
+/// A CAN interface.
+pub trait CanPort: Send {
+    /// Queues one frame for the bus.
+    fn send(&mut self, f: &CanFrame) -> io::Result<()>;
+    /// The next frame that arrived, without waiting; `None` when there is none.
+    fn recv(&mut self) -> io::Result<Option<Received>>;
+}
+
+/// A SocketCAN raw socket, non-blocking.
+pub struct SocketCanPort {
+    socket: socketcan::CanSocket,
+}
+
+impl SocketCanPort {
+    /// Opens interface `name` (`can0`, `vcan0`).
+    pub fn open(name: &str) -> io::Result<Self> {
+        use socketcan::{Socket, SocketOptions};
+        let socket = socketcan::CanSocket::open(name)
+            .map_err(|e| io::Error::new(e.kind(), format!("CAN interface '{name}': {e}")))?;
+        socket.set_nonblocking(true)?;
+        // Error frames are reported (and counted), not hidden.
+        socket.set_error_filter_accept_all()?;
+        Ok(Self { socket })
+    }
+}
+
+impl CanPort for SocketCanPort {
+    fn send(&mut self, f: &CanFrame) -> io::Result<()> {
+        use socketcan::{EmbeddedFrame, Socket, StandardId};
+        let id = StandardId::new(f.id())
+            .ok_or_else(|| io::Error::new(io::ErrorKind::InvalidInput, "id beyond 11 bits"))?;
+        let frame = socketcan::CanFrame::new(id, f.data())
+            .ok_or_else(|| io::Error::new(io::ErrorKind::InvalidInput, "frame"))?;
+        self.socket.write_frame(&frame)
+    }
+
+    fn recv(&mut self) -> io::Result<Option<Received>> {
+        use socketcan::{EmbeddedFrame, Id, Socket};
+        match self.socket.read_frame() {
+            Ok(socketcan::CanFrame::Data(d)) => Ok(Some(match d.id() {
+                Id::Standard(s) => match CanFrame::new(s.as_raw(), d.data()) {
+                    Ok(f) => Received::Frame(f),
+                    Err(_) => Received::Foreign("unusable data frame"),
+                },
+                Id::Extended(_) => Received::Foreign("extended id"),
+            })),
+            Ok(socketcan::CanFrame::Remote(_)) => Ok(Some(Received::Foreign("remote frame"))),
+            Ok(socketcan::CanFrame::Error(_)) => Ok(Some(Received::Foreign("error frame"))),
+            Err(e) if e.kind() == io::ErrorKind::WouldBlock => Ok(None),
+            Err(e) => Err(e),
+        }
+    }
+}
+
+/// One end of an in-process bus: what it sends the other end receives.
+pub struct MemoryPort {
+    tx: mpsc::Sender<Received>,
+    rx: mpsc::Receiver<Received>,
+}
+
+impl MemoryPort {
+    /// Two connected ends.
+    pub fn pair() -> (MemoryPort, MemoryPort) {
+        let (a_tx, b_rx) = mpsc::channel();
+        let (b_tx, a_rx) = mpsc::channel();
+        (
+            MemoryPort { tx: a_tx, rx: a_rx },
+            MemoryPort { tx: b_tx, rx: b_rx },
+        )
+    }
+
+    /// Puts something on the bus that is not a frame of this profile (tests).
+    pub fn send_foreign(&mut self, what: &'static str) -> io::Result<()> {
+        self.tx
+            .send(Received::Foreign(what))
+            .map_err(|_| io::Error::new(io::ErrorKind::BrokenPipe, "the other end is gone"))
+    }
+}
+
+impl CanPort for MemoryPort {
+    fn send(&mut self, f: &CanFrame) -> io::Result<()> {
+        self.tx
+            .send(Received::Frame(*f))
+            .map_err(|_| io::Error::new(io::ErrorKind::BrokenPipe, "the other end is gone"))
+    }
+
+    fn recv(&mut self) -> io::Result<Option<Received>> {
+        match self.rx.try_recv() {
+            Ok(r) => Ok(Some(r)),
+            Err(mpsc::TryRecvError::Empty) => Ok(None),
+            Err(mpsc::TryRecvError::Disconnected) => Err(io::Error::new(
+                io::ErrorKind::BrokenPipe,
+                "the other end is gone",
+            )),
+        }
+    }
+}

@@ -1,0 +1,595 @@
+//! `gpmp run`: the task on the robot. Frames in from the camera link, Algorithm 1 on the
+//! pipeline, trajectories out through the CAN cycle, the state checkpointed after every step.
+//! A drive fault pauses the task (the drives are already in quick stop); once the fault
+//! clears the arm goes back to home along the path it came and the task goes on from a new
+//! look. A stop request (SIGINT, SIGTERM) halts the drives, checkpoints and returns; a later
+//! run resumes from the checkpoint.
+
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::mpsc::Sender;
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+use anyhow::{anyhow, bail, Result};
+use gpmp_core::canopen::master::{Fault, Master, Phase, MAX_DRIVES};
+use gpmp_core::object::Object;
+use gpmp_core::planner::Action;
+use gpmp_core::update::{Acted, UpdateReport};
+use tracing::{info, warn};
+
+use crate::arm_plan::{samples_for, Jaws};
+use crate::bus::{Bus, BusStatus, Sample};
+use crate::can_port::CanPort;
+use crate::checkpoint::{Checkpoint, InFlight};
+use crate::config::Setup;
+use crate::frame_ipc::{CameraLink, Frame, Polled};
+use crate::pipeline::{Depth, Pipeline};
+
+/// How far from home (rad) the arm may stand when a run starts.
+pub const HOME_TOLERANCE: f32 = 0.05;
+
+/// How a run is steered from outside.
+#[derive(Clone)]
+pub struct RunOptions {
+    /// Set by a signal: halt, checkpoint, return.
+    pub stop: Arc<AtomicBool>,
+    /// Resume from the checkpoint if there is one (else start afresh and overwrite it).
+    pub resume: bool,
+    /// Longest wait for the drives to come up, a frame to arrive or a motion to end.
+    pub timeout: Duration,
+    /// Told of every step (hil's world, tests).
+    pub events: Option<Sender<Event>>,
+}
+
+impl RunOptions {
+    /// Defaults: resume, 60 s timeouts, no events.
+    pub fn new(stop: Arc<AtomicBool>) -> Self {
+        Self {
+            stop,
+            resume: true,
+            timeout: Duration::from_secs(60),
+            events: None,
+        }
+    }
+}
+
+/// What happened, for whoever listens.
+#[derive(Clone, Debug)]
+pub enum Event {
+    /// The drives are enabled and the first look is taken.
+    Started {
+        /// Objects known.
+        objects: usize,
+        /// Resumed from a checkpoint.
+        resumed: bool,
+    },
+    /// A pick-and-place was sent to the drives.
+    Streaming {
+        /// The action.
+        action: Action,
+        /// The object as known when it was picked.
+        object: Object,
+        /// Samples in its trajectory.
+        samples: usize,
+        /// Time from the frame it was planned on to its first sample queued (ms).
+        frame_to_target_ms: f64,
+    },
+    /// The motion finished and the drives stand still.
+    Executed {
+        /// The action.
+        action: Action,
+        /// The gripper closed on something.
+        held: bool,
+    },
+    /// The drives were halted.
+    Halted(Fault),
+    /// The state was updated from a new frame.
+    Updated(UpdateReport),
+    /// The run ended.
+    Ended(Ended),
+}
+
+/// How a run ended.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Ended {
+    /// Task complete.
+    Complete {
+        /// Actions done in all (across restarts).
+        actions: u32,
+    },
+    /// Stopped on request, state checkpointed.
+    Stopped {
+        /// Actions done.
+        actions: u32,
+    },
+    /// The action cap was reached.
+    Cap {
+        /// Actions done.
+        actions: u32,
+    },
+    /// No action the arm can carry out.
+    Stuck {
+        /// Actions done.
+        actions: u32,
+    },
+}
+
+struct Runner<'a> {
+    setup: &'a Setup,
+    opts: &'a RunOptions,
+    cam: CameraLink,
+    bus: Bus,
+    pipe: Pipeline,
+    ckpt: Checkpoint,
+    jaws: Jaws,
+    last_wait: Option<String>,
+}
+
+fn emit(opts: &RunOptions, e: Event) {
+    if let Some(tx) = &opts.events {
+        let _ = tx.send(e);
+    }
+}
+
+/// Runs the configured task on `port` until it ends, a stop is requested or an error that
+/// leaves nothing to do (the drives are halted before it returns).
+pub fn run(setup: &Setup, port: Box<dyn CanPort>, opts: &RunOptions) -> Result<Ended> {
+    let master = Master::new(setup.master, &setup.drives).map_err(|e| anyhow!("CAN: {e}"))?;
+    let cam = CameraLink::new(
+        &setup.file.camera.service,
+        setup.camera.intrinsics,
+        Duration::from_millis(setup.file.camera.max_age_ms as u64),
+    )
+    .map_err(|e| anyhow!("camera: {e}"))?;
+    let g = &setup.file.can.gripper;
+    let mut r = Runner {
+        setup,
+        opts,
+        cam,
+        bus: Bus::start(port, master, setup.axes.clone()),
+        pipe: Pipeline::new(setup)?,
+        ckpt: Checkpoint::new(&setup.checkpoint),
+        jaws: Jaws {
+            speed: g.speed,
+            squeeze: g.squeeze,
+            settle: 0.25,
+        },
+        last_wait: None,
+    };
+    let out = r.run();
+    if !matches!(out, Ok(Ended::Complete { .. })) {
+        // Whatever ended it, the drives hold.
+        r.bus.halt(Fault::Requested);
+        r.bus.wait_for(Duration::from_millis(100), |s| {
+            s.phase == Some(Phase::Halted)
+        });
+    }
+    if let Ok(e) = &out {
+        emit(opts, Event::Ended(*e));
+    }
+    out
+}
+
+impl Runner<'_> {
+    fn stopping(&self) -> bool {
+        self.opts.stop.load(Ordering::SeqCst)
+    }
+
+    fn stopped(&mut self) -> Result<Ended> {
+        info!(
+            actions = self.pipe.actions,
+            "stop requested: drives halted, state checkpointed"
+        );
+        Ok(Ended::Stopped {
+            actions: self.pipe.actions,
+        })
+    }
+
+    fn run(&mut self) -> Result<Ended> {
+        let Some(q) = self.drives_ready()? else {
+            return self.stopped();
+        };
+        let home = self.pipe.arm().home;
+        let dof = self.pipe.arm().chain.dof();
+        let far = (0..dof).map(|i| (q[i] - home[i]).abs()).fold(0.0, f32::max);
+        let mut resumed = false;
+        let loaded = if self.opts.resume && self.ckpt.exists() {
+            Some(self.ckpt.load()?)
+        } else {
+            None
+        };
+        if far > HOME_TOLERANCE {
+            // Killed mid-motion: back to home along the path it came, if it is on it.
+            let path = loaded
+                .as_ref()
+                .and_then(|l| l.state.in_flight.as_ref())
+                .map(|f| &f.path);
+            match path.and_then(|p| retrace_from(p, &q)) {
+                Some(back) => {
+                    info!(samples = back.len(), "the arm is on the interrupted path: back to home along it");
+                    if !self.move_and_wait(back)? {
+                        return self.stopped();
+                    }
+                }
+                None => bail!(
+                    "the arm stands {far:.3} rad from home (more than {HOME_TOLERANCE}) and not on a path the checkpoint knows: bring it home first"
+                ),
+            }
+        }
+        let Some(frame) = self.next_frame(Instant::now())? else {
+            return self.stopped();
+        };
+        let depth = self.pipe.prepare(frame, &home)?;
+        if let Some(l) = loaded {
+            let (w, h) = (l.state.width, l.state.height);
+            let k = self.setup.camera.intrinsics;
+            if (w, h) != (k.width as u32, k.height as u32) {
+                bail!(
+                    "the checkpoint's frame is {w} × {h}, the camera's {} × {}",
+                    k.width,
+                    k.height
+                );
+            }
+            let acted = l.state.in_flight.as_ref().map(|f| Acted {
+                object: f.object,
+                placed: f.placed.clone(),
+                // Unknown after a kill; the update looks for it at its place and where it was.
+                held: true,
+            });
+            let actions = l.state.actions + u32::from(acted.is_some());
+            self.pipe.restore(
+                l.belief,
+                l.state.known,
+                actions,
+                Depth::Owned(l.depth, l.state.depth_scale),
+            )?;
+            let rep = self.pipe.update(depth, acted.as_ref())?;
+            info!(
+                actions,
+                objects = self.pipe.known.len(),
+                "resumed from the checkpoint"
+            );
+            emit(self.opts, Event::Updated(rep));
+            resumed = true;
+        } else {
+            let n = self.pipe.first_view(depth)?;
+            info!(
+                objects = n,
+                occluded = self.pipe.belief.occluded_count(),
+                "first view"
+            );
+        }
+        emit(
+            self.opts,
+            Event::Started {
+                objects: self.pipe.known.len(),
+                resumed,
+            },
+        );
+        loop {
+            self.save(None)?;
+            if self.stopping() {
+                return self.stopped();
+            }
+            if self.pipe.complete() {
+                info!(actions = self.pipe.actions, "task complete");
+                self.ckpt.clear()?;
+                return Ok(Ended::Complete {
+                    actions: self.pipe.actions,
+                });
+            }
+            if self.pipe.actions >= self.setup.file.task.max_actions {
+                warn!(
+                    actions = self.pipe.actions,
+                    "action cap reached, task not complete"
+                );
+                return Ok(Ended::Cap {
+                    actions: self.pipe.actions,
+                });
+            }
+            let since_frame = Instant::now();
+            let Some(planned) = self.pipe.plan_next()? else {
+                warn!("no action the arm can carry out");
+                return Ok(Ended::Stuck {
+                    actions: self.pipe.actions,
+                });
+            };
+            let dt = self.bus.period.as_secs_f32();
+            let mut buf = Vec::new();
+            let opening = self.jaw_now()?;
+            let samples = samples_for(
+                &planned.plan,
+                self.pipe.arm(),
+                &self.jaws,
+                self.setup.axes.len(),
+                opening,
+                dt,
+                &mut buf,
+            )
+            .map_err(|e| anyhow!("trajectory: {e}"))?;
+            let a = planned.action;
+            let object = self.pipe.known.get(a.object).clone();
+            let placed = a.target(&self.pipe.known);
+            let path: Vec<Vec<f32>> = samples
+                .iter()
+                .map(|s| s.q[..self.setup.axes.len()].to_vec())
+                .collect();
+            self.save(Some(InFlight {
+                object: a.object,
+                placed: placed.clone(),
+                path,
+            }))?;
+            let total = samples.len();
+            let streamed_before = self.bus.status().streamed;
+            self.bus.stream(samples.iter().copied());
+            let frame_to_target_ms = since_frame.elapsed().as_secs_f64() * 1e3;
+            emit(
+                self.opts,
+                Event::Streaming {
+                    action: a,
+                    object: object.clone(),
+                    samples: total,
+                    frame_to_target_ms,
+                },
+            );
+            let done = self.follow(total)?;
+            let st = self.bus.status();
+            let acted = match done {
+                Motion::Done => {
+                    let closed = planned.plan.grasp.width - self.jaws.squeeze;
+                    let held = st
+                        .grasp_width
+                        .is_some_and(|w| w > closed + 0.5 * self.jaws.squeeze);
+                    emit(self.opts, Event::Executed { action: a, held });
+                    Some(Acted {
+                        object: a.object,
+                        placed,
+                        held,
+                    })
+                }
+                Motion::Stopped => return self.stopped(),
+                Motion::Halted(f) => {
+                    let sent = (st.streamed - streamed_before) as usize;
+                    if !self.recover(f, &samples[..sent.min(total)])? {
+                        return self.stopped();
+                    }
+                    // The action did not finish: look again, with nothing known done.
+                    None
+                }
+            };
+            self.pipe.actions += u32::from(acted.is_some());
+            let Some(frame) = self.next_frame(Instant::now())? else {
+                return self.stopped();
+            };
+            let depth = self.pipe.prepare(frame, &home)?;
+            let rep = self.pipe.update(depth, acted.as_ref())?;
+            let bus = self.bus.status();
+            info!(
+                "action {}: object {} moved by ({:.3}, {:.3}) m; reward {:.1}; select {:.1} ms, motion {:.1} ms ({} tried); {} objects, {} occluded voxels; frames {} taken {} rejected; CAN {} unknown {} malformed {} foreign, {} clamped",
+                self.pipe.actions,
+                a.object,
+                a.translation.x,
+                a.translation.y,
+                planned.reward,
+                planned.select_ms,
+                planned.plan_ms,
+                planned.tried,
+                self.pipe.known.len(),
+                self.pipe.belief.occluded_count(),
+                self.cam.counters.accepted,
+                self.cam.counters.rejected,
+                bus.counters.unknown,
+                bus.counters.malformed,
+                bus.foreign,
+                bus.clamped,
+            );
+            emit(self.opts, Event::Updated(rep));
+        }
+    }
+
+    fn save(&self, in_flight: Option<InFlight>) -> Result<()> {
+        let d = self
+            .pipe
+            .last_depth()
+            .ok_or_else(|| anyhow!("no frame to checkpoint"))?;
+        let k = self.setup.camera.intrinsics;
+        self.ckpt.save(
+            self.pipe.actions,
+            &self.pipe.belief,
+            &self.pipe.known,
+            in_flight,
+            d.values(),
+            k.width as u32,
+            k.height as u32,
+            d.scale(),
+        )
+    }
+
+    /// The gripper's opening now.
+    fn jaw_now(&self) -> Result<f32> {
+        self.bus
+            .status()
+            .actual
+            .and_then(|a| a.last().copied())
+            .ok_or_else(|| anyhow!("the gripper has not reported its position"))
+    }
+
+    /// Waits until every drive is enabled; while halted, logs why and retries the resume.
+    /// Returns the axes' positions, or `None` on a stop request.
+    fn drives_ready(&mut self) -> Result<Option<Vec<f32>>> {
+        let t0 = Instant::now();
+        let mut reported = None;
+        loop {
+            if self.stopping() {
+                return Ok(None);
+            }
+            let st = self.bus.status();
+            match (st.phase, st.actual) {
+                (Some(Phase::Ready), Some(a)) => {
+                    info!("drives enabled");
+                    return Ok(Some(a));
+                }
+                (Some(Phase::Halted), _) => {
+                    if reported != st.halted_by {
+                        warn!(fault = %st.halted_by.map(|f| f.to_string()).unwrap_or_default(), "drives halted; waiting for the fault to clear");
+                        reported = st.halted_by;
+                        if let Some(f) = st.halted_by {
+                            emit(self.opts, Event::Halted(f));
+                        }
+                    }
+                    self.bus.resume();
+                }
+                _ => {}
+            }
+            if t0.elapsed() > self.opts.timeout {
+                bail!(
+                    "the drives did not come up within {:?} (phase {:?}, {})",
+                    self.opts.timeout,
+                    st.phase,
+                    st.halted_by
+                        .map(|f| f.to_string())
+                        .unwrap_or_else(|| "no fault".into())
+                );
+            }
+            std::thread::sleep(Duration::from_millis(20));
+        }
+    }
+
+    /// The first accepted frame captured after `after`; every rejected one logged with its
+    /// reason. `None` on a stop request.
+    fn next_frame(&mut self, after: Instant) -> Result<Option<Frame>> {
+        let after_ns = crate::frame_ipc::now_ns() - after.elapsed().as_nanos() as u64;
+        let t0 = Instant::now();
+        let mut rejects = Vec::new();
+        loop {
+            if self.stopping() {
+                return Ok(None);
+            }
+            let polled = self.cam.poll(&mut rejects);
+            for r in rejects.drain(..) {
+                warn!(reason = %r, "frame rejected");
+            }
+            match polled {
+                Polled::Frame(f) if f.header().stamp_ns >= after_ns => {
+                    self.last_wait = None;
+                    return Ok(Some(f));
+                }
+                Polled::Frame(_) | Polled::Nothing => {}
+                Polled::Waiting(why) => {
+                    if self.last_wait.as_deref() != Some(why.as_str()) {
+                        warn!(reason = %why, "waiting for the camera");
+                        self.last_wait = Some(why);
+                    }
+                }
+            }
+            if t0.elapsed() > self.opts.timeout {
+                bail!("no usable frame within {:?}", self.opts.timeout);
+            }
+            std::thread::sleep(Duration::from_millis(2));
+        }
+    }
+
+    /// Follows the queued motion of `total` samples to its end and the drives' settling.
+    fn follow(&mut self, total: usize) -> Result<Motion> {
+        let period = self.bus.period;
+        let limit = self.opts.timeout + period * total as u32;
+        let t0 = Instant::now();
+        loop {
+            if self.stopping() {
+                self.bus.halt(Fault::Requested);
+                return Ok(Motion::Stopped);
+            }
+            let st = self.bus.status();
+            if st.phase == Some(Phase::Halted) {
+                let f = st.halted_by.unwrap_or(Fault::Requested);
+                warn!(fault = %f, "drives halted mid-motion: task paused");
+                emit(self.opts, Event::Halted(f));
+                return Ok(Motion::Halted(f));
+            }
+            if st.queued == 0 {
+                // A few cycles for the last targets to be reached.
+                std::thread::sleep(period * 10);
+                return Ok(Motion::Done);
+            }
+            if t0.elapsed() > limit {
+                bail!("the motion did not end within {limit:?}");
+            }
+            std::thread::sleep(period * 5);
+        }
+    }
+
+    /// Streams `samples` and waits for them to be done; `false` on a stop request or a halt.
+    fn move_and_wait(&mut self, samples: Vec<Sample>) -> Result<bool> {
+        let n = samples.len();
+        self.bus.stream(samples);
+        Ok(matches!(self.follow(n)?, Motion::Done))
+    }
+
+    /// After a halt mid-motion: waits for the fault to clear (retrying the resume), then goes
+    /// back to home along the `sent` part of the path. `false` on a stop request.
+    fn recover(&mut self, fault: Fault, sent: &[Sample]) -> Result<bool> {
+        let mut reported = Some(fault);
+        loop {
+            if self.stopping() {
+                return Ok(false);
+            }
+            let st: BusStatus = self.bus.status();
+            match st.phase {
+                Some(Phase::Ready) => break,
+                Some(Phase::Halted) if st.halted_by != reported => {
+                    warn!(fault = %st.halted_by.map(|f| f.to_string()).unwrap_or_default(), "still halted");
+                    reported = st.halted_by;
+                }
+                _ => {}
+            }
+            self.bus.resume();
+            std::thread::sleep(Duration::from_millis(50));
+        }
+        info!("fault cleared: back to home along the path");
+        let back: Vec<Sample> = sent.iter().rev().copied().collect();
+        if back.is_empty() {
+            return Ok(true);
+        }
+        self.move_and_wait(back)
+    }
+}
+
+enum Motion {
+    Done,
+    Stopped,
+    Halted(Fault),
+}
+
+/// The path back from where the arm stands (`q`) to the path's start: the samples up to the
+/// one nearest `q`, reversed, if that one is within [`HOME_TOLERANCE`] of it.
+pub fn retrace_from(path: &[Vec<f32>], q: &[f32]) -> Option<Vec<Sample>> {
+    let dist = |p: &[f32]| {
+        p.iter()
+            .zip(q)
+            .map(|(a, b)| (a - b).abs())
+            .fold(0.0f32, f32::max)
+    };
+    let (i, d) = path
+        .iter()
+        .enumerate()
+        .map(|(i, p)| (i, dist(p)))
+        .min_by(|a, b| a.1.total_cmp(&b.1))?;
+    if d > HOME_TOLERANCE {
+        return None;
+    }
+    Some(
+        path[..=i]
+            .iter()
+            .rev()
+            .map(|p| {
+                let mut s = Sample {
+                    q: [0.0; MAX_DRIVES],
+                    mark: false,
+                };
+                let n = p.len().min(MAX_DRIVES);
+                s.q[..n].copy_from_slice(&p[..n]);
+                s
+            })
+            .collect(),
+    )
+}
