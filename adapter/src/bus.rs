@@ -235,7 +235,11 @@ fn run_cycle(
             let want: Vec<f32> = wanted.map_or_else(|| last_sent.clone(), |w| w.q[..n].to_vec());
             match clamp_targets(&limits, &last_sent, &want, dt, &mut clamped) {
                 Ok(c) if have_last => {
-                    if c.position + c.velocity + c.not_a_number > 0 {
+                    // A change below half a count is float rounding at the velocity bound, not
+                    // on the wire.
+                    let changed = (0..n)
+                        .any(|i| (clamped[i] - want[i]).abs() * axes[i].counts_per_unit > 0.5);
+                    if c.not_a_number > 0 || ((c.position + c.velocity) > 0 && changed) {
                         n_clamped += 1;
                     }
                     let ok =

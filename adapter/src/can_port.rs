@@ -3,7 +3,7 @@
 //! in-process ends, for tests against simulated drives where the kernel has no CAN.
 
 use std::io;
-use std::sync::mpsc;
+use std::sync::{mpsc, Arc, Mutex};
 
 use gpmp_core::canopen::wire::CanFrame;
 
@@ -71,46 +71,90 @@ impl CanPort for SocketCanPort {
     }
 }
 
-/// One end of an in-process bus: what it sends the other end receives.
+/// An in-process CAN bus: every frame one port sends reaches every other port attached, as
+/// on a real bus; ports attach and detach at any time (an adapter restarted on the same
+/// drives).
+#[derive(Clone, Default)]
+pub struct MemoryBus {
+    ports: Arc<Mutex<Vec<(u64, mpsc::Sender<Received>)>>>,
+    next: Arc<Mutex<u64>>,
+}
+
+impl MemoryBus {
+    /// An empty bus.
+    pub fn new() -> Self {
+        Self::default()
+    }
+
+    /// A new port on the bus.
+    pub fn port(&self) -> MemoryPort {
+        let (tx, rx) = mpsc::channel();
+        let id = {
+            let mut n = self.next.lock().unwrap_or_else(|p| p.into_inner());
+            *n += 1;
+            *n
+        };
+        self.ports
+            .lock()
+            .unwrap_or_else(|p| p.into_inner())
+            .push((id, tx));
+        MemoryPort {
+            id,
+            bus: self.clone(),
+            rx,
+        }
+    }
+
+    fn broadcast(&self, from: u64, r: Received) {
+        let mut ports = self.ports.lock().unwrap_or_else(|p| p.into_inner());
+        // A port whose receiver is gone has left the bus.
+        ports.retain(|(id, tx)| *id == from || tx.send(r).is_ok());
+    }
+}
+
+/// One port of a [`MemoryBus`].
 pub struct MemoryPort {
-    tx: mpsc::Sender<Received>,
+    id: u64,
+    bus: MemoryBus,
     rx: mpsc::Receiver<Received>,
 }
 
 impl MemoryPort {
-    /// Two connected ends.
+    /// Two ports on a bus of their own.
     pub fn pair() -> (MemoryPort, MemoryPort) {
-        let (a_tx, b_rx) = mpsc::channel();
-        let (b_tx, a_rx) = mpsc::channel();
-        (
-            MemoryPort { tx: a_tx, rx: a_rx },
-            MemoryPort { tx: b_tx, rx: b_rx },
-        )
+        let bus = MemoryBus::new();
+        (bus.port(), bus.port())
     }
 
     /// Puts something on the bus that is not a frame of this profile (tests).
     pub fn send_foreign(&mut self, what: &'static str) -> io::Result<()> {
-        self.tx
-            .send(Received::Foreign(what))
-            .map_err(|_| io::Error::new(io::ErrorKind::BrokenPipe, "the other end is gone"))
+        self.bus.broadcast(self.id, Received::Foreign(what));
+        Ok(())
     }
 }
 
 impl CanPort for MemoryPort {
     fn send(&mut self, f: &CanFrame) -> io::Result<()> {
-        self.tx
-            .send(Received::Frame(*f))
-            .map_err(|_| io::Error::new(io::ErrorKind::BrokenPipe, "the other end is gone"))
+        self.bus.broadcast(self.id, Received::Frame(*f));
+        Ok(())
     }
 
     fn recv(&mut self) -> io::Result<Option<Received>> {
         match self.rx.try_recv() {
             Ok(r) => Ok(Some(r)),
-            Err(mpsc::TryRecvError::Empty) => Ok(None),
-            Err(mpsc::TryRecvError::Disconnected) => Err(io::Error::new(
-                io::ErrorKind::BrokenPipe,
-                "the other end is gone",
-            )),
+            // The bus holds a sender while the port is attached.
+            Err(_) => Ok(None),
         }
+    }
+}
+
+impl Drop for MemoryPort {
+    fn drop(&mut self) {
+        let id = self.id;
+        self.bus
+            .ports
+            .lock()
+            .unwrap_or_else(|p| p.into_inner())
+            .retain(|(i, _)| *i != id);
     }
 }

@@ -28,6 +28,9 @@ pub struct InFlight {
     pub placed: Object,
     /// Its trajectory, one position per axis and cycle: after a kill, the way back home.
     pub path: Vec<Vec<f32>>,
+    /// Once the motion has ended: whether the gripper held the object. `None`: the motion
+    /// had not ended (a restart goes back along the path, undoing it).
+    pub executed: Option<bool>,
 }
 
 /// `state.json`.
@@ -266,6 +269,7 @@ mod tests {
             object: 0,
             placed: o.translated(&gpmp_core::math::Vec3::new(0.05, 0.0, 0.0)),
             path: vec![vec![0.0, 0.1], vec![0.01, 0.1]],
+            executed: None,
         });
         c.save(3, &belief, &known, flight.clone(), &depth, 4, 3, 0.001)
             .unwrap();

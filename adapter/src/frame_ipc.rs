@@ -295,7 +295,7 @@ impl CameraLink {
             .signal_handling_mode(SignalHandlingMode::Disabled)
             .create::<ipc::Service>()
             .map_err(|e| format!("iceoryx2 node: {e:?}"))?;
-        Ok(Self {
+        let mut link = Self {
             node,
             service_name: service.into(),
             service: None,
@@ -306,7 +306,11 @@ impl CameraLink {
             last_origin: None,
             last_problem: None,
             counters: FrameCounters::default(),
-        })
+        };
+        // Subscribe now if the service can be opened, so no frame published from here on is
+        // missed; else every poll tries again.
+        let _ = link.connect();
+        Ok(link)
     }
 
     /// Forgets the last frame id (after a restart the next frame is taken whatever its id).

@@ -71,6 +71,8 @@ pub enum Event {
         object: Object,
         /// Samples in its trajectory.
         samples: usize,
+        /// The grasp's width across the jaws (m).
+        grasp_width: f32,
         /// Time from the frame it was planned on to its first sample queued (ms).
         frame_to_target_ms: f64,
     },
@@ -85,8 +87,40 @@ pub enum Event {
     Halted(Fault),
     /// The state was updated from a new frame.
     Updated(UpdateReport),
+    /// The arm goes back to home along the path it came (after a fault or a restart).
+    Returning {
+        /// Samples of the way back.
+        samples: usize,
+    },
+    /// The counters after a step, and at the end.
+    Counters(Counters),
     /// The run ended.
     Ended(Ended),
+}
+
+/// What the run has counted.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct Counters {
+    /// Frames taken.
+    pub frames_accepted: u64,
+    /// Frames rejected (size, camera, scale, id, age).
+    pub frames_rejected: u64,
+    /// Publisher restarts seen.
+    pub publisher_restarts: u64,
+    /// CAN frames of ids this profile does not use.
+    pub can_unknown: u64,
+    /// CAN frames of known ids that did not parse.
+    pub can_malformed: u64,
+    /// Well-formed CAN frames not for the adapter.
+    pub can_ignored: u64,
+    /// Bus traffic that is not classic 11-bit data frames (extended, remote, error frames).
+    pub can_foreign: u64,
+    /// Send or receive errors of the interface.
+    pub can_io_errors: u64,
+    /// Samples the last-line clamp changed.
+    pub clamped: u64,
+    /// Cycles that started more than a period late.
+    pub overruns: u64,
 }
 
 /// How a run ended.
@@ -157,6 +191,7 @@ pub fn run(setup: &Setup, port: Box<dyn CanPort>, opts: &RunOptions) -> Result<E
         last_wait: None,
     };
     let out = r.run();
+    emit(opts, Event::Counters(r.counters()));
     if !matches!(out, Ok(Ended::Complete { .. })) {
         // Whatever ended it, the drives hold.
         r.bus.halt(Fault::Requested);
@@ -230,11 +265,14 @@ impl Runner<'_> {
                     k.height
                 );
             }
-            let acted = l.state.in_flight.as_ref().map(|f| Acted {
-                object: f.object,
-                placed: f.placed.clone(),
-                // Unknown after a kill; the update looks for it at its place and where it was.
-                held: true,
+            // An action whose motion ended counts as done; one cut short was undone on the
+            // way back (or never started) and the new look finds things as they are.
+            let acted = l.state.in_flight.as_ref().and_then(|f| {
+                f.executed.map(|held| Acted {
+                    object: f.object,
+                    placed: f.placed.clone(),
+                    held,
+                })
             });
             let actions = l.state.actions + u32::from(acted.is_some());
             self.pipe.restore(
@@ -314,11 +352,13 @@ impl Runner<'_> {
                 .iter()
                 .map(|s| s.q[..self.setup.axes.len()].to_vec())
                 .collect();
-            self.save(Some(InFlight {
+            let mut in_flight = InFlight {
                 object: a.object,
                 placed: placed.clone(),
                 path,
-            }))?;
+                executed: None,
+            };
+            self.save(Some(in_flight.clone()))?;
             let total = samples.len();
             let streamed_before = self.bus.status().streamed;
             self.bus.stream(samples.iter().copied());
@@ -329,6 +369,7 @@ impl Runner<'_> {
                     action: a,
                     object: object.clone(),
                     samples: total,
+                    grasp_width: planned.plan.grasp.width,
                     frame_to_target_ms,
                 },
             );
@@ -341,6 +382,8 @@ impl Runner<'_> {
                         .grasp_width
                         .is_some_and(|w| w > closed + 0.5 * self.jaws.squeeze);
                     emit(self.opts, Event::Executed { action: a, held });
+                    in_flight.executed = Some(held);
+                    self.save(Some(in_flight))?;
                     Some(Acted {
                         object: a.object,
                         placed,
@@ -384,6 +427,24 @@ impl Runner<'_> {
                 bus.clamped,
             );
             emit(self.opts, Event::Updated(rep));
+            emit(self.opts, Event::Counters(self.counters()));
+        }
+    }
+
+    fn counters(&self) -> Counters {
+        let b = self.bus.status();
+        let c = self.cam.counters;
+        Counters {
+            frames_accepted: c.accepted,
+            frames_rejected: c.rejected,
+            publisher_restarts: c.restarts,
+            can_unknown: b.counters.unknown,
+            can_malformed: b.counters.malformed,
+            can_ignored: b.counters.ignored,
+            can_foreign: b.foreign,
+            can_io_errors: b.io_errors,
+            clamped: b.clamped,
+            overruns: b.overruns,
         }
     }
 
@@ -494,10 +555,17 @@ impl Runner<'_> {
         let period = self.bus.period;
         let limit = self.opts.timeout + period * total as u32;
         let t0 = Instant::now();
+        let mut rejects = Vec::new();
         loop {
             if self.stopping() {
                 self.bus.halt(Fault::Requested);
                 return Ok(Motion::Stopped);
+            }
+            // Frames taken while the arm moves are of no use; taking them keeps the link's
+            // view of its publisher current and the queue short.
+            let _ = self.cam.poll(&mut rejects);
+            for r in rejects.drain(..) {
+                warn!(reason = %r, "frame rejected");
             }
             let st = self.bus.status();
             if st.phase == Some(Phase::Halted) {
@@ -518,9 +586,11 @@ impl Runner<'_> {
         }
     }
 
-    /// Streams `samples` and waits for them to be done; `false` on a stop request or a halt.
+    /// Streams `samples` back to home and waits for them to be done; `false` on a stop
+    /// request or a halt.
     fn move_and_wait(&mut self, samples: Vec<Sample>) -> Result<bool> {
         let n = samples.len();
+        emit(self.opts, Event::Returning { samples: n });
         self.bus.stream(samples);
         Ok(matches!(self.follow(n)?, Motion::Done))
     }

@@ -69,8 +69,12 @@ pub enum PickPlaceError {
 pub struct PickPlacePlan {
     /// The grasp used.
     pub grasp: Grasp,
-    /// Joint waypoints from home to the retreat, every edge collision-checked.
+    /// Joint waypoints from home, through the grasp, the placement and the retreat above it,
+    /// back to home; every edge collision-checked (the way home with the object at its
+    /// placement).
     pub waypoints: Path,
+    /// Index of the retreat waypoint: after it the arm returns home.
+    pub retreat_at: usize,
     /// Index of the waypoint where the jaws close.
     pub close_at: usize,
     /// Index of the waypoint where the jaws open.
@@ -308,6 +312,21 @@ pub fn plan_pick_place<const N: usize, const M: usize>(
             Err(MotionError::Capacity) => return Err(PickPlaceError::Capacity),
             Err(_) => continue,
         };
+        // Back home, with the object where it was put.
+        let mut placed_set = objects.clone();
+        *placed_set.get_mut(k) = obj.translated(translation);
+        let back_world = Obstacles {
+            objects: Some(&placed_set),
+            ..world
+        };
+        let mut back = ArmValidity::new(chain, shape, back_world, table, None);
+        let home_path = match rrt_connect(
+            &arm.chain, &q_ret, &arm.home, &mut back, &arm.rrt, rng, ta, tb,
+        ) {
+            Ok(p) => p,
+            Err(MotionError::Capacity) => return Err(PickPlaceError::Capacity),
+            Err(_) => continue,
+        };
         let mut waypoints = Path::new();
         let cap = |_| PickPlaceError::Capacity;
         for q in &to_pre {
@@ -322,11 +341,17 @@ pub fn plan_pick_place<const N: usize, const M: usize>(
         waypoints.push(q_place).map_err(cap)?;
         let open_at = waypoints.len() - 1;
         waypoints.push(q_ret).map_err(cap)?;
+        let retreat_at = waypoints.len() - 1;
+        // The way home starts at the retreat pose.
+        for q in home_path.iter().skip(1) {
+            waypoints.push(*q).map_err(cap)?;
+        }
         return Ok(PickPlacePlan {
             grasp: *g,
             waypoints,
             close_at,
             open_at,
+            retreat_at,
             tried: tried + 1,
             opening,
         });

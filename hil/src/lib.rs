@@ -2,6 +2,8 @@
 //! study (4.2), its experiments, reports and pictures.
 
 pub mod arm_picture;
+pub mod cell;
+pub mod drive;
 pub mod experiment;
 pub mod motion;
 pub mod motion_report;

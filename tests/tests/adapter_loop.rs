@@ -1,0 +1,297 @@
+//! The adapter's whole loop in one process: hil's world rendered and published over real
+//! iceoryx2 shared memory, the adapter's run (pipeline, CAN cycle, checkpoints), and simulated
+//! CiA 402 drives on an in-process CAN bus (this machine's kernel has no CAN; the HIL tests
+//! run the same over vcan).
+
+use std::path::PathBuf;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::mpsc::Sender;
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+use gpmp_adapter::can_port::MemoryBus;
+use gpmp_adapter::config::Setup;
+use gpmp_adapter::run::{run, Ended, Event, RunOptions};
+use gpmp_core::canopen::cia402::State;
+use gpmp_core::canopen::master::{Fault, Phase};
+use gpmp_hil::cell::SimCell;
+use gpmp_hil::study::{random_scene, Size};
+
+fn setup(name: &str) -> Setup {
+    let path = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../adapter/robot.toml");
+    let mut s = Setup::load(&path).unwrap_or_else(|p| panic!("{p:?}"));
+    s.file.camera.service = format!("gpmp/test/loop/{name}/{}", std::process::id());
+    s.checkpoint = std::env::temp_dir().join(format!("gpmp-loop-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&s.checkpoint);
+    s.file.task.max_actions = 3;
+    s
+}
+
+/// Forwards the adapter's events to the cell and keeps them for the test.
+fn tee(to_cell: Sender<Event>) -> (Sender<Event>, Arc<Mutex<Vec<Event>>>) {
+    let (tx, rx) = std::sync::mpsc::channel::<Event>();
+    let kept = Arc::new(Mutex::new(Vec::new()));
+    let k = kept.clone();
+    std::thread::spawn(move || {
+        for e in rx {
+            let _ = to_cell.send(e.clone());
+            k.lock().unwrap().push(e);
+        }
+    });
+    (tx, kept)
+}
+
+struct Loop {
+    cell: SimCell,
+    bus: MemoryBus,
+    opts: RunOptions,
+    events: Arc<Mutex<Vec<Event>>>,
+}
+
+fn start(setup: &Setup) -> Loop {
+    let scene = random_scene(Size::Large, 6, 0, 1).unwrap();
+    let bus = MemoryBus::new();
+    let (cell, to_cell) = SimCell::start(scene, setup, Box::new(bus.port()), 7).unwrap();
+    let (tx, events) = tee(to_cell);
+    let mut opts = RunOptions::new(Arc::new(AtomicBool::new(false)));
+    opts.events = Some(tx);
+    opts.timeout = Duration::from_secs(30);
+    Loop {
+        cell,
+        bus,
+        opts,
+        events,
+    }
+}
+
+/// Runs the adapter on its own thread.
+fn spawn_run(l: &Loop, s: &Setup) -> std::thread::JoinHandle<anyhow::Result<Ended>> {
+    let (s, opts, port) = (s.clone(), l.opts.clone(), l.bus.port());
+    std::thread::spawn(move || run(&s, Box::new(port), &opts))
+}
+
+/// Waits until `f` holds for the events so far (at most `secs`).
+fn wait_event(l: &Loop, secs: u64, f: impl Fn(&[Event]) -> bool) -> bool {
+    let t0 = Instant::now();
+    while t0.elapsed() < Duration::from_secs(secs) {
+        if f(&l.events.lock().unwrap()) {
+            return true;
+        }
+        std::thread::sleep(Duration::from_millis(2));
+    }
+    false
+}
+
+fn count(events: &[Event], f: impl Fn(&Event) -> bool) -> usize {
+    events.iter().filter(|e| f(e)).count()
+}
+
+/// Waits until every drive but `except` is in quick stop; the time it took.
+fn all_quick_stopped(l: &Loop, except: Option<usize>) -> Option<Duration> {
+    let t0 = Instant::now();
+    while t0.elapsed() < Duration::from_secs(2) {
+        let all = (0..7)
+            .filter(|&i| Some(i) != except)
+            .all(|i| matches!(l.cell.rack.drive(i), Some((State::QuickStopActive, _, _))));
+        if all {
+            return Some(t0.elapsed());
+        }
+        std::thread::sleep(Duration::from_micros(200));
+    }
+    None
+}
+
+#[test]
+fn the_task_runs_from_frames_to_drive_targets_and_the_world_follows() {
+    let s = setup("run");
+    let l = start(&s);
+    // Another node on the bus sends garbage all along: unknown ids, bad lengths, frames for
+    // nodes that are not ours, an extended-id frame now and then.
+    let stop_noise = Arc::new(AtomicBool::new(false));
+    let noise = {
+        let (stop, mut port) = (stop_noise.clone(), l.bus.port());
+        std::thread::spawn(move || {
+            use gpmp_adapter::can_port::CanPort;
+            use gpmp_core::canopen::wire::CanFrame;
+            let mut n = 0u64;
+            while !stop.load(Ordering::SeqCst) {
+                let f = match n % 4 {
+                    0 => CanFrame::new(0x3A5, &[1, 2, 3]),
+                    1 => CanFrame::new(0x181, &[0xFF; 3]),
+                    2 => CanFrame::new(0x18F, &[0x37, 0, 0, 0, 0, 0]),
+                    _ => CanFrame::new(0x701, &[0x42]),
+                }
+                .unwrap();
+                let _ = port.send(&f);
+                if n % 16 == 0 {
+                    let _ = port.send_foreign("extended id");
+                }
+                n += 1;
+                std::thread::sleep(Duration::from_millis(3));
+            }
+            n
+        })
+    };
+    let ended = run(&s, Box::new(l.bus.port()), &l.opts).unwrap();
+    stop_noise.store(true, Ordering::SeqCst);
+    let sent_noise = noise.join().unwrap();
+    let events = l.events.lock().unwrap().clone();
+    let executed: Vec<bool> = events
+        .iter()
+        .filter_map(|e| match e {
+            Event::Executed { held, .. } => Some(*held),
+            _ => None,
+        })
+        .collect();
+    let latencies: Vec<f64> = events
+        .iter()
+        .filter_map(|e| match e {
+            Event::Streaming {
+                frame_to_target_ms, ..
+            } => Some(*frame_to_target_ms),
+            _ => None,
+        })
+        .collect();
+    let counters = events
+        .iter()
+        .rev()
+        .find_map(|e| match e {
+            Event::Counters(c) => Some(*c),
+            _ => None,
+        })
+        .unwrap();
+    println!("ended {ended:?}; held {executed:?}; frame → first target {latencies:?} ms; {sent_noise} garbage frames sent; {counters:?}");
+    // Every garbage frame was counted, none acted on (the run went on undisturbed).
+    let garbage = counters.can_unknown + counters.can_malformed + counters.can_ignored;
+    assert!(garbage >= sent_noise * 9 / 10, "{garbage} of {sent_noise}");
+    assert!(counters.can_foreign >= sent_noise / 16 * 9 / 10);
+    assert_eq!(
+        counters.clamped, 0,
+        "the planner's trajectories needed no clamping"
+    );
+    assert!(
+        matches!(ended, Ended::Cap { actions: 3 } | Ended::Complete { .. }),
+        "{ended:?}"
+    );
+    assert!(
+        !executed.is_empty() && executed.iter().all(|&h| h),
+        "{executed:?}"
+    );
+    assert!(
+        events.iter().all(|e| !matches!(e, Event::Halted(_))),
+        "{events:?}"
+    );
+    let log = l.cell.log.lock().unwrap().clone();
+    assert_eq!(log.moved, executed.len());
+    assert_eq!(log.picks_of_nothing, 0);
+    // Every drive ended enabled (the run ended at the cap, the drives held in quick stop).
+    for i in 0..7 {
+        let (state, _, _) = l.cell.rack.drive(i).unwrap();
+        assert!(
+            matches!(state, State::OperationEnabled | State::QuickStopActive),
+            "drive {i}: {state:?}"
+        );
+    }
+    let _ = std::fs::remove_dir_all(&s.checkpoint);
+}
+
+#[test]
+fn drive_faults_mid_motion_halt_every_drive_pause_the_task_and_it_resumes_when_they_clear() {
+    let s = setup("faults");
+    let l = start(&s);
+    let h = spawn_run(&l, &s);
+    // An emergency from the elbow drive while the arm moves.
+    assert!(wait_event(&l, 60, |e| count(e, |e| matches!(
+        e,
+        Event::Streaming { .. }
+    )) >= 1));
+    std::thread::sleep(Duration::from_millis(800));
+    l.cell.rack.inject(2, |i| i.emcy = Some(0x2310));
+    let emcy_stop = all_quick_stopped(&l, Some(2));
+    assert!(wait_event(&l, 5, |e| e.iter().any(|e| matches!(
+        e,
+        Event::Halted(Fault::Emcy {
+            node: 3,
+            code: 0x2310
+        })
+    ))));
+    // Then the wrist's drive falls silent during a later motion.
+    assert!(wait_event(&l, 60, |e| count(e, |e| matches!(
+        e,
+        Event::Streaming { .. }
+    )) >= 2));
+    std::thread::sleep(Duration::from_millis(800));
+    l.cell.rack.inject(4, |i| i.silent = true);
+    let silent_stop = all_quick_stopped(&l, Some(4));
+    assert!(wait_event(&l, 5, |e| e.iter().any(|e| matches!(
+        e,
+        Event::Halted(Fault::HeartbeatLost { node: 5 })
+    ))));
+    // While it is silent the task stays paused.
+    std::thread::sleep(Duration::from_millis(500));
+    let streaming = count(&l.events.lock().unwrap(), |e| {
+        matches!(e, Event::Streaming { .. })
+    });
+    assert_eq!(streaming, 2);
+    l.cell.rack.inject(4, |i| i.silent = false);
+    let ended = h.join().unwrap().unwrap();
+    let events = l.events.lock().unwrap().clone();
+    println!(
+        "ended {ended:?}; quick stop of the other drives {emcy_stop:?} after the EMCY, {silent_stop:?} after the silence (heartbeat timeout {} ms)",
+        s.file.can.heartbeat_timeout_ms
+    );
+    assert!(emcy_stop.is_some() && silent_stop.is_some());
+    assert!(
+        matches!(ended, Ended::Cap { .. } | Ended::Complete { .. }),
+        "{ended:?}"
+    );
+    // Both interrupted actions were looked at again; the task went on to the cap.
+    assert!(count(&events, |e| matches!(e, Event::Executed { .. })) >= 1);
+    assert_eq!(l.cell.log.lock().unwrap().picks_of_nothing, 0);
+    let _ = std::fs::remove_dir_all(&s.checkpoint);
+}
+
+#[test]
+fn a_stopped_adapter_checkpoints_and_a_restarted_one_resumes_the_task() {
+    let s = setup("restart");
+    let l = start(&s);
+    let h = spawn_run(&l, &s);
+    assert!(wait_event(&l, 60, |e| count(e, |e| matches!(
+        e,
+        Event::Executed { .. }
+    )) >= 1));
+    assert!(wait_event(&l, 60, |e| count(e, |e| matches!(
+        e,
+        Event::Streaming { .. }
+    )) >= 2));
+    std::thread::sleep(Duration::from_millis(1500));
+    // SIGINT/SIGTERM set this flag.
+    l.opts.stop.store(true, Ordering::SeqCst);
+    let ended = h.join().unwrap().unwrap();
+    assert_eq!(ended, Ended::Stopped { actions: 1 });
+    assert!(all_quick_stopped(&l, None).is_some());
+    let ck = gpmp_adapter::checkpoint::Checkpoint::new(&s.checkpoint)
+        .load()
+        .unwrap();
+    assert_eq!(ck.state.actions, 1);
+    assert!(
+        ck.state.in_flight.is_some(),
+        "the interrupted action is in the checkpoint"
+    );
+    let known_before = ck.state.known.len();
+    // A new adapter on the same drives, the arm where the first one left it.
+    l.opts.stop.store(false, Ordering::SeqCst);
+    let ended = spawn_run(&l, &s).join().unwrap().unwrap();
+    let events = l.events.lock().unwrap().clone();
+    println!("resumed: {ended:?}; {known_before} objects known at the stop");
+    assert!(events
+        .iter()
+        .any(|e| matches!(e, Event::Started { resumed: true, .. })));
+    // It was stopped mid-motion: the restarted adapter took the arm home along its path.
+    assert!(events.iter().any(|e| matches!(e, Event::Returning { .. })));
+    assert!(
+        matches!(ended, Ended::Cap { actions: 3 } | Ended::Complete { .. }),
+        "{ended:?}"
+    );
+    let _ = std::fs::remove_dir_all(&s.checkpoint);
+}
