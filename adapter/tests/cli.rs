@@ -96,3 +96,88 @@ fn bad_inputs_are_reported() {
     assert!(err.contains("--grid"));
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// `gpmp check-config`: the shipped file passes; a broken one fails with every bad field
+/// named, each on its own line, exit code 1.
+#[test]
+fn check_config_names_every_bad_field() {
+    let shipped = concat!(env!("CARGO_MANIFEST_DIR"), "/robot.toml");
+    let out = Command::new(env!("CARGO_BIN_EXE_gpmp"))
+        .args(["check-config", shipped])
+        .output()
+        .unwrap();
+    assert_eq!(
+        out.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(String::from_utf8_lossy(&out.stdout).contains("7 drives"));
+    let text = std::fs::read_to_string(shipped).unwrap();
+    let dir = std::env::temp_dir().join(format!("gpmp-cfg-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let write = |name: &str, t: &str| {
+        let p = dir.join(name);
+        std::fs::write(&p, t).unwrap();
+        p.to_string_lossy().into_owned()
+    };
+    // Paths inside are relative to the file: point them back at the shipped ones.
+    let robots = concat!(env!("CARGO_MANIFEST_DIR"), "/robots/");
+    let base = text.replace("\"robots/", &format!("\"{robots}"));
+    let bad = base
+        .replace("node = 3\n", "node = 0\n")
+        .replace("node = 5\n", "node = 4\n")
+        .replace("name = \"wrist_2_joint\"", "name = \"wrist2\"")
+        .replace("cycle_ms = 4 ", "cycle_ms = 0.5 ")
+        .replace("voxel = 0.02", "voxel = 0.004")
+        .replace("kind = \"singulation\"", "kind = \"dance\"")
+        .replace("heartbeat_timeout_ms = 100", "heartbeat_timeout_ms = 30")
+        .replace(
+            "pose = [0.5, -0.9, 0.8, -0.8637294, 0.0, 0.0, 0.5039557]",
+            "pose = [0.5, -0.9, 0.8, 1.0, 1.0, 0.0, 0.0]",
+        );
+    let (code, err) = gpmp(&["check-config", &write("bad.toml", &bad)]);
+    assert_eq!(code, Some(1), "{err}");
+    for field in [
+        "can.joint[2].node",
+        "can.joint[4].node",
+        "can.joint[4].name",
+        "can.cycle_ms",
+        "workspace.voxel",
+        "task.kind",
+        "can.heartbeat_timeout_ms",
+        "camera.pose",
+    ] {
+        assert!(
+            err.lines().any(|l| l.contains(&format!(": {field}: "))),
+            "{field} not named in:\n{err}"
+        );
+    }
+    // A typo'd key, a wrong type, a missing file: named too, never a panic.
+    for (t, want) in [
+        (base.replace("max_age_ms", "max_agee_ms"), "max_agee_ms"),
+        (
+            base.replace("bitrate = 1000000", "bitrate = \"fast\""),
+            "bitrate",
+        ),
+        (
+            base.replace("ur5e_gripper.urdf", "nothere.urdf"),
+            "robot.urdf",
+        ),
+        (
+            base.replace("depth_camera_info.yaml", "nothere.yaml"),
+            "camera.camera_info",
+        ),
+    ] {
+        let (code, err) = gpmp(&["check-config", &write("one.toml", &t)]);
+        assert_eq!(code, Some(1));
+        assert!(
+            err.contains(want) && !err.contains("panicked"),
+            "{want}: {err}"
+        );
+    }
+    let (code, err) = gpmp(&["check-config", &dir.join("absent.toml").to_string_lossy()]);
+    assert_eq!(code, Some(1));
+    assert!(err.contains("absent.toml"), "{err}");
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -10,10 +10,10 @@ use gpmp_core::distance::gjk_distance;
 use gpmp_core::kinematics::MAX_JOINTS;
 use gpmp_core::math::Point3;
 use gpmp_core::object::{ObjectId, ObjectSet};
-use gpmp_core::pickplace::{plan_pick_place, ArmSetup, PickPlaceError, PickPlacePlan, PlanScratch};
+use gpmp_core::pickplace::{ArmSetup, PickPlacePlan, PlanScratch};
 use gpmp_core::planner::Action;
 use gpmp_core::rrt::Q;
-use gpmp_core::trajectory::{parameterise, TimingLimits};
+use gpmp_core::trajectory::parameterise;
 
 use crate::CELLS;
 
@@ -67,8 +67,9 @@ impl ArmRig {
         }
     }
 
-    /// Plans the first action of `ranked` (best first) that can be carried out; an object found
-    /// not graspable (3.5) loses all its actions this step. `None`: none could.
+    /// Plans the first action of `ranked` (best first) that can be carried out (the
+    /// adapter's [`gpmp_adapter::arm_plan::plan_first`]); an object found not graspable (3.5)
+    /// loses all its actions this step. `None`: none could.
     pub fn plan_first(
         &mut self,
         belief: &Belief<CELLS>,
@@ -77,43 +78,24 @@ impl ArmRig {
         rng: &mut impl rand::RngCore,
     ) -> (Option<(Action, PickPlacePlan)>, Executed) {
         let t0 = Instant::now();
-        let mut ungraspable = vec![false; known.len()];
-        let mut ex = Executed::default();
-        for a in ranked {
-            if ex.tried >= MAX_TRIES {
-                break;
-            }
-            if ungraspable[a.object] {
-                continue;
-            }
-            ex.tried += 1;
-            match plan_pick_place(
-                &self.arm,
-                belief,
-                known,
-                a.object,
-                &a.translation,
-                rng,
-                &mut self.scratch,
-            ) {
-                Ok(p) => {
-                    ex.plan_ms = t0.elapsed().as_secs_f64() * 1e3;
-                    return (Some((*a, p)), ex);
-                }
-                Err(PickPlaceError::NoGrasp) => {
-                    ungraspable[a.object] = true;
-                    ex.ungraspable.push(a.object);
-                }
-                Err(PickPlaceError::NotGraspable(stage)) => {
-                    ungraspable[a.object] = true;
-                    ex.ungraspable.push(a.object);
-                    ex.not_graspable[(stage as usize).min(4)] += 1;
-                }
-                Err(_) => ex.no_placement += 1,
-            }
-        }
-        ex.plan_ms = t0.elapsed().as_secs_f64() * 1e3;
-        (None, ex)
+        let (found, t) = gpmp_adapter::arm_plan::plan_first(
+            &self.arm,
+            belief,
+            known,
+            ranked,
+            MAX_TRIES,
+            rng,
+            &mut self.scratch,
+        );
+        let ex = Executed {
+            plan_ms: t0.elapsed().as_secs_f64() * 1e3,
+            tried: t.tried,
+            not_graspable: t.not_graspable,
+            no_placement: t.no_placement,
+            ungraspable: t.ungraspable,
+            ..Executed::default()
+        };
+        (found, ex)
     }
 
     /// Samples the plan's trajectory and checks each sample against the true objects: the arm
@@ -129,15 +111,7 @@ impl ArmRig {
     ) -> anyhow::Result<()> {
         let chain = &self.arm.chain;
         let dof = chain.dof();
-        let mut limits = TimingLimits {
-            velocity: [1.0; MAX_JOINTS],
-            acceleration: [1.0; MAX_JOINTS],
-            dt: DT,
-        };
-        for (i, j) in chain.joints().iter().enumerate() {
-            limits.velocity[i] = j.max_velocity;
-            limits.acceleration[i] = 2.0 * j.max_velocity;
-        }
+        let limits = gpmp_adapter::arm_plan::timing_limits(&self.arm, DT);
         // The object in the gripper and where it sits in it.
         let held = handled.map(|h| {
             let obj = truth.get(h).clone();

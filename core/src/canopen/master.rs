@@ -172,8 +172,8 @@ pub struct Counters {
     pub cycles: u64,
 }
 
-/// The setup each drive gets: (index, sub, value, size).
-fn setup_writes(cfg: &MasterConfig) -> [(u16, u8, u32, u8); 3] {
+/// The setup each drive gets over SDO: (index, sub, value, size in bytes).
+pub fn setup_writes(cfg: &MasterConfig) -> [(u16, u8, u32, u8); 3] {
     let period_ms = (cfg.cycle_us / 1000).clamp(1, 255);
     [
         // Mode of operation: cyclic synchronous position.

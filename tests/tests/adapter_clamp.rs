@@ -1,0 +1,104 @@
+//! Whatever trajectory the pipeline hands the CAN cycle — out of range, too fast, not a number
+//! — every target that goes out on the bus is inside the URDF's limits and within one cycle's
+//! velocity step of the one before: the frames are recorded off the bus by a listener and
+//! decoded with core's codec.
+
+use std::path::PathBuf;
+use std::sync::{Arc, Mutex};
+use std::time::Duration;
+
+use gpmp_adapter::bus::{Bus, Sample};
+use gpmp_adapter::can_port::{CanPort, MemoryBus, Received};
+use gpmp_adapter::config::Setup;
+use gpmp_core::canopen::master::{Master, Phase, MAX_DRIVES};
+use gpmp_core::canopen::wire::Message;
+use gpmp_hil::drive::{specs_for, Rack};
+use proptest::prelude::*;
+
+fn setup() -> Setup {
+    let path = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../adapter/robot.toml");
+    Setup::load(&path).unwrap_or_else(|p| panic!("{p:?}"))
+}
+
+/// A wanted value for an axis: anything at all, relative to its range.
+fn wanted() -> impl Strategy<Value = f32> {
+    prop_oneof![
+        4 => -3.0f32..3.0,           // fraction of the range: far outside it too
+        1 => Just(f32::NAN),
+        1 => Just(f32::INFINITY),
+        1 => Just(f32::NEG_INFINITY),
+    ]
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 6, ..ProptestConfig::default() })]
+    #[test]
+    fn no_target_on_the_bus_leaves_the_limits_or_outruns_the_velocity_bound(
+        seq in proptest::collection::vec(proptest::collection::vec(wanted(), 7), 20..120),
+    ) {
+        let s = setup();
+        let dof = s.arm.chain.dof();
+        let mut home: Vec<f32> = s.arm.home[..dof].to_vec();
+        home.push(s.file.robot.max_opening);
+        let bus = MemoryBus::new();
+        let _rack = Rack::start(Box::new(bus.port()), &specs_for(&s, &home), 0.004);
+        // The listener: every frame on the bus.
+        let seen = Arc::new(Mutex::new(Vec::new()));
+        let (stop, mut listen) = (Arc::new(std::sync::atomic::AtomicBool::new(false)), bus.port());
+        let (st, sn) = (stop.clone(), seen.clone());
+        let listener = std::thread::spawn(move || {
+            while !st.load(std::sync::atomic::Ordering::SeqCst) {
+                while let Ok(Some(Received::Frame(f))) = listen.recv() {
+                    sn.lock().unwrap().push(f);
+                }
+                std::thread::sleep(Duration::from_micros(300));
+            }
+        });
+        let master = Master::new(s.master, &s.drives).unwrap();
+        let mut cycle = Bus::start(Box::new(bus.port()), master, s.axes.clone());
+        let (ok, _) = cycle.wait_for(Duration::from_secs(5), |st| st.phase == Some(Phase::Ready));
+        prop_assert!(ok);
+        // Each wanted value: home plus the fraction of the axis's range.
+        let samples: Vec<Sample> = seq.iter().map(|w| {
+            let mut q = [0.0; MAX_DRIVES];
+            for (i, a) in s.axes.iter().enumerate() {
+                let span = a.limit.upper - a.limit.lower;
+                q[i] = home[i] + w[i] * span;
+            }
+            Sample { q, mark: false }
+        }).collect();
+        cycle.stream(samples);
+        let (ok, st) = cycle.wait_for(Duration::from_secs(5), |st| st.queued == 0);
+        prop_assert!(ok);
+        std::thread::sleep(Duration::from_millis(20));
+        cycle.stop();
+        stop.store(true, std::sync::atomic::Ordering::SeqCst);
+        listener.join().unwrap();
+        prop_assert!(st.clamped > 0, "the sequence needed the clamp");
+        let frames = seen.lock().unwrap().clone();
+        let dt = s.master.cycle_us as f32 * 1e-6;
+        let mut last: Vec<Option<i64>> = vec![None; s.axes.len()];
+        let mut targets = 0;
+        for f in &frames {
+            let Ok(Message::Target { node, position, control }) = Message::parse(f) else { continue };
+            let i = s.drives.iter().position(|d| d.node == node).unwrap();
+            let a = s.axes[i];
+            let c = a.counts_per_unit;
+            // Only targets the drive follows (operation enabled) move it.
+            if control != 0x000F {
+                last[i] = Some(position as i64);
+                continue;
+            }
+            targets += 1;
+            let lo = (a.limit.lower * c).floor() as i64;
+            let hi = (a.limit.upper * c).ceil() as i64;
+            prop_assert!((lo..=hi).contains(&(position as i64)), "axis {i}: {position} outside [{lo}, {hi}]");
+            if let Some(p) = last[i] {
+                let step = (a.limit.velocity * dt * c).ceil() as i64 + 1;
+                prop_assert!((position as i64 - p).abs() <= step, "axis {i}: {p} → {position}, more than {step}");
+            }
+            last[i] = Some(position as i64);
+        }
+        prop_assert!(targets >= seq.len() * s.axes.len() / 2, "{targets} targets seen");
+    }
+}
