@@ -51,6 +51,8 @@ pub struct BusStatus {
     pub overruns: u64,
     /// Wake-up lateness of recent cycles (µs), for jitter figures.
     pub lateness_us: VecDeque<u32>,
+    /// Whether the cycle's thread was made real-time (`None`: not asked).
+    pub realtime: Option<Result<(), String>>,
 }
 
 #[derive(Default)]
@@ -80,14 +82,32 @@ fn lock(s: &Mutex<Shared>) -> std::sync::MutexGuard<'_, Shared> {
 }
 
 impl Bus {
-    /// Starts the cycle on `port` for `master`'s drives, one [`Axis`] each.
-    pub fn start(mut port: Box<dyn CanPort>, mut master: Master, axes: Vec<Axis>) -> Bus {
+    /// Starts the cycle on `port` for `master`'s drives, one [`Axis`] each, at normal
+    /// priority.
+    pub fn start(port: Box<dyn CanPort>, master: Master, axes: Vec<Axis>) -> Bus {
+        Self::start_with_priority(port, master, axes, 0)
+    }
+
+    /// [`Bus::start`] with the cycle's thread real-time at `priority` (1–99; 0: normal). If the
+    /// system refuses, the cycle runs at normal priority and [`BusStatus::realtime`] says why.
+    pub fn start_with_priority(
+        mut port: Box<dyn CanPort>,
+        mut master: Master,
+        axes: Vec<Axis>,
+        priority: i32,
+    ) -> Bus {
         let shared = Arc::new(Mutex::new(Shared::default()));
         let period = Duration::from_micros(master_period_us(&master) as u64);
         let s = shared.clone();
         let thread = std::thread::Builder::new()
             .name("gpmp-can".into())
-            .spawn(move || run_cycle(&mut *port, &mut master, &axes, &s, period))
+            .spawn(move || {
+                if priority > 0 {
+                    let r = crate::realtime::make_current_thread_realtime(priority);
+                    lock(&s).status.realtime = Some(r);
+                }
+                run_cycle(&mut *port, &mut master, &axes, &s, period)
+            })
             .ok();
         Bus {
             shared,

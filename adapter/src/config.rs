@@ -133,6 +133,9 @@ pub struct CanSection {
     /// Following error that faults a joint (rad).
     #[serde(default = "default_following_error")]
     pub following_error_rad: f32,
+    /// SCHED_FIFO priority of the cycle's thread (1–99; 0: normal scheduling).
+    #[serde(default = "default_realtime_priority")]
+    pub realtime_priority: i32,
     /// One per arm joint, base to tool, named as in the URDF.
     pub joint: Vec<JointDrive>,
     /// The gripper's drive.
@@ -226,6 +229,9 @@ fn default_heartbeat_timeout_ms() -> u32 {
 }
 fn default_following_error() -> f32 {
     0.05
+}
+fn default_realtime_priority() -> i32 {
+    80
 }
 fn default_jaw_speed() -> f32 {
     0.1
@@ -529,6 +535,12 @@ impl Setup {
                     "must be at least twice the heartbeat ({} ms), or one late heartbeat faults the bus",
                     can.heartbeat_ms
                 ),
+            ));
+        }
+        if !(0..=99).contains(&can.realtime_priority) {
+            p.push(problem(
+                "can.realtime_priority",
+                "must be 0 (normal scheduling) or a SCHED_FIFO priority 1–99",
             ));
         }
         if !(can.following_error_rad.is_finite() && can.following_error_rad > 0.0) {

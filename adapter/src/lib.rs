@@ -12,6 +12,7 @@ pub mod frame_ipc;
 pub mod pipeline;
 pub mod pose_arg;
 pub mod primitives_json;
+pub mod realtime;
 pub mod run;
 pub mod segment_tool;
 pub mod urdf_chain;

@@ -121,6 +121,9 @@ pub struct Counters {
     pub clamped: u64,
     /// Cycles that started more than a period late.
     pub overruns: u64,
+    /// Wake-up lateness of the CAN cycle over its recent cycles (µs): median, 99th
+    /// percentile, largest.
+    pub cycle_late_us: [u32; 3],
 }
 
 /// How a run ended.
@@ -180,7 +183,12 @@ pub fn run(setup: &Setup, port: Box<dyn CanPort>, opts: &RunOptions) -> Result<E
         setup,
         opts,
         cam,
-        bus: Bus::start(port, master, setup.axes.clone()),
+        bus: Bus::start_with_priority(
+            port,
+            master,
+            setup.axes.clone(),
+            setup.file.can.realtime_priority,
+        ),
         pipe: Pipeline::new(setup)?,
         ckpt: Checkpoint::new(&setup.checkpoint),
         jaws: Jaws {
@@ -221,6 +229,15 @@ impl Runner<'_> {
     }
 
     fn run(&mut self) -> Result<Ended> {
+        std::thread::sleep(self.bus.period * 2);
+        match self.bus.status().realtime {
+            Some(Ok(())) => info!(
+                priority = self.setup.file.can.realtime_priority,
+                "CAN cycle runs SCHED_FIFO"
+            ),
+            Some(Err(why)) => warn!(reason = %why, "CAN cycle runs at normal priority"),
+            None => {}
+        }
         let Some(q) = self.drives_ready()? else {
             return self.stopped();
         };
@@ -445,6 +462,11 @@ impl Runner<'_> {
             can_io_errors: b.io_errors,
             clamped: b.clamped,
             overruns: b.overruns,
+            cycle_late_us: [
+                crate::bus::percentile(&b.lateness_us, 50.0),
+                crate::bus::percentile(&b.lateness_us, 99.0),
+                b.lateness_us.iter().copied().max().unwrap_or(0),
+            ],
         }
     }
 

@@ -181,3 +181,27 @@ fn check_config_names_every_bad_field() {
     assert!(err.contains("absent.toml"), "{err}");
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// `gpmp run` with a CAN interface that does not exist: a clear error, exit code 1, and the
+/// config's problems come first when it has any.
+#[test]
+fn run_reports_a_missing_can_interface_and_a_bad_config() {
+    let text = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/robot.toml")).unwrap();
+    let robots = concat!(env!("CARGO_MANIFEST_DIR"), "/robots/");
+    let base = text
+        .replace("\"robots/", &format!("\"{robots}"))
+        .replace("interface = \"can0\"", "interface = \"gpmpnone0\"");
+    let dir = std::env::temp_dir().join(format!("gpmp-run-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let good = dir.join("robot.toml");
+    std::fs::write(&good, &base).unwrap();
+    let (code, err) = gpmp(&["run", "--config", &good.to_string_lossy()]);
+    assert_eq!(code, Some(1), "{err}");
+    assert!(err.contains("CAN interface 'gpmpnone0'"), "{err}");
+    let bad = dir.join("bad.toml");
+    std::fs::write(&bad, base.replace("node = 2\n", "node = 200\n")).unwrap();
+    let (code, err) = gpmp(&["run", "--config", &bad.to_string_lossy()]);
+    assert_eq!(code, Some(1));
+    assert!(err.contains("can.joint[1].node"), "{err}");
+    let _ = std::fs::remove_dir_all(&dir);
+}

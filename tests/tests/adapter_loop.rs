@@ -161,6 +161,10 @@ fn the_task_runs_from_frames_to_drive_targets_and_the_world_follows() {
         })
         .unwrap();
     println!("ended {ended:?}; held {executed:?}; frame → first target {latencies:?} ms; {sent_noise} garbage frames sent; {counters:?}");
+    println!(
+        "CAN cycle wake-up lateness (in-process bus): median {} µs, p99 {} µs, max {} µs",
+        counters.cycle_late_us[0], counters.cycle_late_us[1], counters.cycle_late_us[2]
+    );
     // Every garbage frame was counted, none acted on (the run went on undisturbed).
     let garbage = counters.can_unknown + counters.can_malformed + counters.can_ignored;
     assert!(garbage >= sent_noise * 9 / 10, "{garbage} of {sent_noise}");
