@@ -49,8 +49,8 @@ pub struct BusStatus {
     pub streamed: u64,
     /// Cycles that started later than one period after their deadline.
     pub overruns: u64,
-    /// Wake-up lateness of recent cycles (µs), for jitter figures.
-    pub lateness_us: VecDeque<u32>,
+    /// Cycles that found the shared state busy and held their targets.
+    pub lock_misses: u64,
     /// Whether the cycle's thread was made real-time (`None`: not asked).
     pub realtime: Option<Result<(), String>>,
 }
@@ -62,6 +62,8 @@ struct Shared {
     resume: bool,
     stop: bool,
     status: BusStatus,
+    /// Wake-up lateness of recent cycles (µs), refreshed every second.
+    lateness_us: VecDeque<u32>,
 }
 
 /// The running cycle.
@@ -140,6 +142,17 @@ impl Bus {
         lock(&self.shared).status.clone()
     }
 
+    /// The cycle's wake-up lateness over its recent cycles (µs): median, 99th percentile and
+    /// largest.
+    pub fn lateness_us(&self) -> [u32; 3] {
+        let v = lock(&self.shared).lateness_us.clone();
+        [
+            percentile(&v, 50.0),
+            percentile(&v, 99.0),
+            v.iter().copied().max().unwrap_or(0),
+        ]
+    }
+
     /// Waits until `done` holds for the status, or `timeout`; the last status either way.
     pub fn wait_for(
         &self,
@@ -196,7 +209,12 @@ fn run_cycle(
     let mut counts = vec![0i32; n];
     let mut clamped = vec![0.0f32; n];
     let (mut foreign, mut io_errors, mut overruns, mut streamed, mut n_clamped) = (0, 0, 0, 0, 0);
-    let mut lateness: VecDeque<u32> = VecDeque::new();
+    let mut lock_misses = 0;
+    // Every buffer is made here: a cycle allocates nothing (the status snapshot of the
+    // lateness, once a second, aside).
+    let mut lateness: VecDeque<u32> = VecDeque::with_capacity(LATENESS_KEPT);
+    let mut actual = [0.0f32; MAX_DRIVES];
+    let mut want = [0.0f32; MAX_DRIVES];
     loop {
         let now = Instant::now();
         if deadline > now {
@@ -226,14 +244,31 @@ fn run_cycle(
                 }
             }
         }
-        let actual: Option<Vec<f32>> = (0..n)
-            .map(|i| {
-                master
-                    .actual(i)
-                    .map(|(c, _)| c as f32 / axes[i].counts_per_unit)
-            })
-            .collect();
-        let mut s = lock(shared);
+        let mut have_actual = true;
+        for (i, a) in actual.iter_mut().enumerate().take(n) {
+            match master.actual(i) {
+                Some((c, _)) => *a = c as f32 / axes[i].counts_per_unit,
+                None => have_actual = false,
+            }
+        }
+        // The cycle never waits for the pipeline: with the shared state busy it holds the
+        // last targets (the trajectory resumes one cycle later) and tries again next cycle.
+        let mut s = match shared.try_lock() {
+            Ok(s) => s,
+            Err(std::sync::TryLockError::Poisoned(p)) => p.into_inner(),
+            Err(std::sync::TryLockError::WouldBlock) => {
+                lock_misses += 1;
+                let hold = (master.ready() && master.halted_by().is_none() && have_last)
+                    .then_some(counts.as_slice());
+                let _ = master.cycle(now_us, hold, &mut out);
+                for f in &out {
+                    if port.send(f).is_err() {
+                        io_errors += 1;
+                    }
+                }
+                continue;
+            }
+        };
         if s.stop {
             return;
         }
@@ -245,15 +280,16 @@ fn run_cycle(
         }
         let mut grasp_width = None;
         let targets = if master.ready() && master.halted_by().is_none() {
-            if !have_last {
-                if let Some(a) = &actual {
-                    last_sent.copy_from_slice(a);
-                    have_last = true;
-                }
+            if !have_last && have_actual {
+                last_sent.copy_from_slice(&actual[..n]);
+                have_last = true;
             }
             let wanted = s.queue.pop_front();
-            let want: Vec<f32> = wanted.map_or_else(|| last_sent.clone(), |w| w.q[..n].to_vec());
-            match clamp_targets(&limits, &last_sent, &want, dt, &mut clamped) {
+            match wanted {
+                Some(w) => want[..n].copy_from_slice(&w.q[..n]),
+                None => want[..n].copy_from_slice(&last_sent),
+            }
+            match clamp_targets(&limits, &last_sent, &want[..n], dt, &mut clamped) {
                 Ok(c) if have_last => {
                     // A change below half a count is float rounding at the velocity bound, not
                     // on the wire.
@@ -277,8 +313,9 @@ fn run_cycle(
                         if wanted.is_some() {
                             streamed += 1;
                         }
-                        if wanted.is_some_and(|w| w.mark) {
-                            grasp_width = actual.as_ref().map(|a| a[n - 1]);
+                        if wanted.is_some_and(|w| w.mark) && have_actual {
+                            // The gripper is the last axis.
+                            grasp_width = Some(actual[n - 1]);
                         }
                         Some(counts.as_slice())
                     } else {
@@ -300,7 +337,11 @@ fn run_cycle(
         let st = &mut s.status;
         st.phase = Some(master.phase());
         st.halted_by = master.halted_by();
-        st.actual = actual;
+        match (&mut st.actual, have_actual) {
+            (Some(v), true) => v.copy_from_slice(&actual[..n]),
+            (a, true) => *a = Some(actual[..n].to_vec()),
+            (a, false) => *a = None,
+        }
         st.queued = queued;
         if grasp_width.is_some() {
             st.grasp_width = grasp_width;
@@ -311,8 +352,9 @@ fn run_cycle(
         st.clamped = n_clamped;
         st.streamed = streamed;
         st.overruns = overruns;
-        if lateness.len() % 250 == 0 || st.lateness_us.is_empty() {
-            st.lateness_us = lateness.clone();
+        st.lock_misses = lock_misses;
+        if master.counters().cycles % 250 == 0 || s.lateness_us.is_empty() {
+            s.lateness_us.clone_from(&lateness);
         }
         drop(s);
         for f in &out {

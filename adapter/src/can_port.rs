@@ -3,6 +3,7 @@
 //! in-process ends, for tests against simulated drives where the kernel has no CAN.
 
 use std::io;
+use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{mpsc, Arc, Mutex};
 
 use gpmp_core::canopen::wire::CanFrame;
@@ -73,11 +74,14 @@ impl CanPort for SocketCanPort {
 
 /// An in-process CAN bus: every frame one port sends reaches every other port attached, as
 /// on a real bus; ports attach and detach at any time (an adapter restarted on the same
-/// drives).
+/// drives). Sending takes no lock shared with other ports (each keeps its own list of peers,
+/// refreshed when a port attaches or leaves), so a real-time sender is never held up by
+/// another port's thread.
 #[derive(Clone, Default)]
 pub struct MemoryBus {
     ports: Arc<Mutex<Vec<(u64, mpsc::Sender<Received>)>>>,
-    next: Arc<Mutex<u64>>,
+    generation: Arc<AtomicU64>,
+    next: Arc<AtomicU64>,
 }
 
 impl MemoryBus {
@@ -89,26 +93,19 @@ impl MemoryBus {
     /// A new port on the bus.
     pub fn port(&self) -> MemoryPort {
         let (tx, rx) = mpsc::channel();
-        let id = {
-            let mut n = self.next.lock().unwrap_or_else(|p| p.into_inner());
-            *n += 1;
-            *n
-        };
+        let id = self.next.fetch_add(1, Ordering::SeqCst) + 1;
         self.ports
             .lock()
             .unwrap_or_else(|p| p.into_inner())
             .push((id, tx));
+        self.generation.fetch_add(1, Ordering::SeqCst);
         MemoryPort {
             id,
             bus: self.clone(),
             rx,
+            peers: Vec::new(),
+            seen: u64::MAX,
         }
-    }
-
-    fn broadcast(&self, from: u64, r: Received) {
-        let mut ports = self.ports.lock().unwrap_or_else(|p| p.into_inner());
-        // A port whose receiver is gone has left the bus.
-        ports.retain(|(id, tx)| *id == from || tx.send(r).is_ok());
     }
 }
 
@@ -117,6 +114,8 @@ pub struct MemoryPort {
     id: u64,
     bus: MemoryBus,
     rx: mpsc::Receiver<Received>,
+    peers: Vec<mpsc::Sender<Received>>,
+    seen: u64,
 }
 
 impl MemoryPort {
@@ -128,14 +127,31 @@ impl MemoryPort {
 
     /// Puts something on the bus that is not a frame of this profile (tests).
     pub fn send_foreign(&mut self, what: &'static str) -> io::Result<()> {
-        self.bus.broadcast(self.id, Received::Foreign(what));
+        self.broadcast(Received::Foreign(what));
         Ok(())
+    }
+
+    fn broadcast(&mut self, r: Received) {
+        let g = self.bus.generation.load(Ordering::SeqCst);
+        if g != self.seen {
+            let ports = self.bus.ports.lock().unwrap_or_else(|p| p.into_inner());
+            self.peers = ports
+                .iter()
+                .filter(|(id, _)| *id != self.id)
+                .map(|(_, tx)| tx.clone())
+                .collect();
+            self.seen = g;
+        }
+        for p in &self.peers {
+            // A peer that has left is dropped at the next refresh.
+            let _ = p.send(r);
+        }
     }
 }
 
 impl CanPort for MemoryPort {
     fn send(&mut self, f: &CanFrame) -> io::Result<()> {
-        self.bus.broadcast(self.id, Received::Frame(*f));
+        self.broadcast(Received::Frame(*f));
         Ok(())
     }
 
@@ -156,5 +172,6 @@ impl Drop for MemoryPort {
             .lock()
             .unwrap_or_else(|p| p.into_inner())
             .retain(|(i, _)| *i != id);
+        self.bus.generation.fetch_add(1, Ordering::SeqCst);
     }
 }

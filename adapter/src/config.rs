@@ -628,10 +628,12 @@ impl Setup {
         } else if can.bitrate == 0 {
             p.push(problem("can.bitrate", "must be > 0"));
         }
-        if !p.is_empty() {
+        let (Some(chain), Some(grid), Some(camera), Some(planner_camera), true) =
+            (chain, grid, camera, planner_camera, p.is_empty())
+        else {
             return Err(p);
-        }
-        let chain = chain.expect("checked above");
+        };
+        let node = |n: u8| NodeId::new(n).map_err(|_| vec![problem("can", "node id")]);
         let mut axes: Vec<Axis> = chain
             .joints()
             .iter()
@@ -656,16 +658,17 @@ impl Setup {
         let mut drives: Vec<DriveConfig> = can
             .joint
             .iter()
-            .map(|j| DriveConfig {
-                node: NodeId::new(j.node).expect("checked above"),
-                following_error: (can.following_error_rad * j.counts_per_rad).max(1.0) as u32,
+            .map(|j| {
+                Ok(DriveConfig {
+                    node: node(j.node)?,
+                    following_error: (can.following_error_rad * j.counts_per_rad).max(1.0) as u32,
+                })
             })
-            .collect();
+            .collect::<Result<_, Vec<Problem>>>()?;
         drives.push(DriveConfig {
-            node: NodeId::new(g.node).expect("checked above"),
+            node: node(g.node)?,
             following_error: (g.following_error_m * g.counts_per_m).max(1.0) as u32,
         });
-        let grid = grid.expect("checked above");
         let arm = ArmSetup {
             chain,
             shape: gpmp_core::collision::ArmShape::ur5e(),
@@ -690,8 +693,8 @@ impl Setup {
         };
         Ok(Setup {
             checkpoint: resolve(&file.run.checkpoint),
-            camera: camera.expect("checked above"),
-            planner_camera: planner_camera.expect("checked above"),
+            camera,
+            planner_camera,
             grid,
             task,
             arm,

@@ -462,11 +462,7 @@ impl Runner<'_> {
             can_io_errors: b.io_errors,
             clamped: b.clamped,
             overruns: b.overruns,
-            cycle_late_us: [
-                crate::bus::percentile(&b.lateness_us, 50.0),
-                crate::bus::percentile(&b.lateness_us, 99.0),
-                b.lateness_us.iter().copied().max().unwrap_or(0),
-            ],
+            cycle_late_us: self.bus.lateness_us(),
         }
     }
 

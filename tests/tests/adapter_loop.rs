@@ -13,7 +13,7 @@ use gpmp_adapter::can_port::MemoryBus;
 use gpmp_adapter::config::Setup;
 use gpmp_adapter::run::{run, Ended, Event, RunOptions};
 use gpmp_core::canopen::cia402::State;
-use gpmp_core::canopen::master::{Fault, Phase};
+use gpmp_core::canopen::master::Fault;
 use gpmp_hil::cell::SimCell;
 use gpmp_hil::study::{random_scene, Size};
 
