@@ -35,7 +35,8 @@ pub struct RunOptions {
     pub stop: Arc<AtomicBool>,
     /// Resume from the checkpoint if there is one (else start afresh and overwrite it).
     pub resume: bool,
-    /// Longest wait for the drives to come up, a frame to arrive or a motion to end.
+    /// How often a wait for the drives or the camera is logged again, and how much longer
+    /// than planned a motion may take before the run stops with an error.
     pub timeout: Duration,
     /// Told of every step (hil's world, tests).
     pub events: Option<Sender<Event>>,
@@ -496,7 +497,7 @@ impl Runner<'_> {
     /// Waits until every drive is enabled; while halted, logs why and retries the resume.
     /// Returns the axes' positions, or `None` on a stop request.
     fn drives_ready(&mut self) -> Result<Option<Vec<f32>>> {
-        let t0 = Instant::now();
+        let mut t0 = Instant::now();
         let mut reported = None;
         loop {
             if self.stopping() {
@@ -521,24 +522,27 @@ impl Runner<'_> {
                 _ => {}
             }
             if t0.elapsed() > self.opts.timeout {
-                bail!(
-                    "the drives did not come up within {:?} (phase {:?}, {})",
-                    self.opts.timeout,
+                // Not an error: the drives may be powered later. Said again every timeout.
+                warn!(
+                    "the drives are not up after {:?} (phase {:?}, {}); still waiting",
+                    t0.elapsed(),
                     st.phase,
                     st.halted_by
                         .map(|f| f.to_string())
                         .unwrap_or_else(|| "no fault".into())
                 );
+                t0 = Instant::now();
             }
             std::thread::sleep(Duration::from_millis(20));
         }
     }
 
-    /// The first accepted frame captured after `after`; every rejected one logged with its
+    /// The first accepted frame captured after `after`, however long it takes (the camera may
+    /// stall, vanish or restart; the drives hold meanwhile); every rejected one logged with its
     /// reason. `None` on a stop request.
     fn next_frame(&mut self, after: Instant) -> Result<Option<Frame>> {
         let after_ns = crate::frame_ipc::now_ns() - after.elapsed().as_nanos() as u64;
-        let t0 = Instant::now();
+        let mut t0 = Instant::now();
         let mut rejects = Vec::new();
         loop {
             if self.stopping() {
@@ -562,7 +566,14 @@ impl Runner<'_> {
                 }
             }
             if t0.elapsed() > self.opts.timeout {
-                bail!("no usable frame within {:?}", self.opts.timeout);
+                warn!(
+                    "no usable frame for {:?}; still waiting ({})",
+                    t0.elapsed(),
+                    self.last_wait
+                        .as_deref()
+                        .unwrap_or("frames arrive but none is usable")
+                );
+                t0 = Instant::now();
             }
             std::thread::sleep(Duration::from_millis(2));
         }

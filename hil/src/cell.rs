@@ -36,6 +36,18 @@ pub struct CellLog {
     pub events: Vec<String>,
 }
 
+/// What the simulated camera driver does.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum CameraMode {
+    /// Publishes at 30 Hz.
+    Running,
+    /// Publishes nothing but stays connected (a stalled driver).
+    Stalled,
+    /// Its publisher is gone (the driver process died); back to `Running`, it starts anew and
+    /// counts its frames from 1 again.
+    Gone,
+}
+
 /// The running cell.
 pub struct SimCell {
     /// The true objects.
@@ -44,6 +56,8 @@ pub struct SimCell {
     pub rack: Rack,
     /// What happened.
     pub log: Arc<Mutex<CellLog>>,
+    /// What the camera does (fault injection).
+    pub camera_mode: Arc<Mutex<CameraMode>>,
     stop: Arc<AtomicBool>,
     camera: Option<JoinHandle<()>>,
 }
@@ -83,6 +97,8 @@ impl SimCell {
         let gripper = setup.axes.len() - 1;
         let counts_per_m = setup.axes[gripper].counts_per_unit;
         let (t, l, st) = (truth.clone(), log.clone(), stop.clone());
+        let camera_mode = Arc::new(Mutex::new(CameraMode::Running));
+        let mode = camera_mode.clone();
         let injected = rack.injected.clone();
         let camera = std::thread::Builder::new()
             .name("hil-camera".into())
@@ -91,7 +107,7 @@ impl SimCell {
                 let mut publisher = match FramePublisher::new(&service, 640 * 480) {
                     Ok(p) => {
                         let _ = ready_tx.send(Ok(()));
-                        p
+                        Some(p)
                     }
                     Err(e) => {
                         let _ = ready_tx.send(Err(e));
@@ -112,11 +128,19 @@ impl SimCell {
                             x.stop_below = w.map(|w| (w * counts_per_m).round() as i32);
                         }
                     });
-                    let objects = lock(&t).clone();
-                    let frame = render(&scene, &objects, &cam, Some(&mut noise), &model);
-                    let h = DepthFrameHeader::new(0, stamp, &cam.intrinsics, 0.001);
-                    if publisher.publish(h, &frame.depth, false).is_ok() {
-                        lock(&l).frames += 1;
+                    let m = *lock(&mode);
+                    if m == CameraMode::Gone {
+                        publisher = None;
+                    } else if publisher.is_none() {
+                        publisher = FramePublisher::new(&service, 640 * 480).ok();
+                    }
+                    if let (CameraMode::Running, Some(p)) = (m, publisher.as_mut()) {
+                        let objects = lock(&t).clone();
+                        let frame = render(&scene, &objects, &cam, Some(&mut noise), &model);
+                        let h = DepthFrameHeader::new(0, stamp, &cam.intrinsics, 0.001);
+                        if p.publish(h, &frame.depth, false).is_ok() {
+                            lock(&l).frames += 1;
+                        }
                     }
                     if let Some(rest) = period.checked_sub(t0.elapsed()) {
                         std::thread::sleep(rest);
@@ -132,6 +156,7 @@ impl SimCell {
                 truth,
                 rack,
                 log,
+                camera_mode,
                 stop,
                 camera: Some(camera),
             },

@@ -299,3 +299,60 @@ fn a_stopped_adapter_checkpoints_and_a_restarted_one_resumes_the_task() {
     );
     let _ = std::fs::remove_dir_all(&s.checkpoint);
 }
+
+#[test]
+fn a_camera_that_stalls_or_vanishes_is_waited_out_and_the_task_goes_on() {
+    use gpmp_hil::cell::CameraMode;
+    let s = setup("camera");
+    let l = start(&s);
+    let h = spawn_run(&l, &s);
+    // Once the first action is under way the driver dies; the adapter waits for it.
+    assert!(wait_event(&l, 60, |e| count(e, |e| matches!(
+        e,
+        Event::Streaming { .. }
+    )) >= 1));
+    *l.cell.camera_mode.lock().unwrap() = CameraMode::Gone;
+    assert!(wait_event(&l, 60, |e| count(e, |e| matches!(
+        e,
+        Event::Executed { .. }
+    )) >= 1));
+    std::thread::sleep(Duration::from_millis(1500));
+    let updates = |l: &Loop| {
+        count(&l.events.lock().unwrap(), |e| {
+            matches!(e, Event::Updated(_))
+        })
+    };
+    assert_eq!(updates(&l), 0, "an update without a frame");
+    // It restarts, then stalls for a while during the next action.
+    *l.cell.camera_mode.lock().unwrap() = CameraMode::Running;
+    assert!(wait_event(&l, 60, |e| count(e, |e| matches!(
+        e,
+        Event::Streaming { .. }
+    )) >= 2));
+    *l.cell.camera_mode.lock().unwrap() = CameraMode::Stalled;
+    assert!(wait_event(&l, 60, |e| count(e, |e| matches!(
+        e,
+        Event::Executed { .. }
+    )) >= 2));
+    std::thread::sleep(Duration::from_millis(1000));
+    assert_eq!(updates(&l), 1);
+    *l.cell.camera_mode.lock().unwrap() = CameraMode::Running;
+    let ended = h.join().unwrap().unwrap();
+    let events = l.events.lock().unwrap().clone();
+    let c = events
+        .iter()
+        .rev()
+        .find_map(|e| match e {
+            Event::Counters(c) => Some(*c),
+            _ => None,
+        })
+        .unwrap();
+    println!("ended {ended:?}; {c:?}");
+    assert!(
+        matches!(ended, Ended::Cap { actions: 3 } | Ended::Complete { .. }),
+        "{ended:?}"
+    );
+    assert!(c.publisher_restarts >= 1, "{c:?}");
+    assert_eq!(l.cell.log.lock().unwrap().picks_of_nothing, 0);
+    let _ = std::fs::remove_dir_all(&s.checkpoint);
+}

@@ -735,6 +735,17 @@ mod tests {
             }
         }
 
+        /// Drive `n` raises emergency `code`.
+        fn emcy(&mut self, n: u8, code: u16) {
+            let m = Message::Emcy {
+                node: node(n),
+                code,
+                register: 0x01,
+                vendor: [0; 5],
+            };
+            self.master.on_frame(self.now, &m.emit());
+        }
+
         fn ready(&mut self) {
             for _ in 0..20 {
                 self.step(None);
@@ -785,15 +796,7 @@ mod tests {
     fn each_fault_quick_stops_every_drive_in_the_next_cycle() {
         type Inject = fn(&mut Bench);
         let faults: [(&str, Inject); 6] = [
-            ("emcy", |b| {
-                let m = Message::Emcy {
-                    node: node(2),
-                    code: 0x8611,
-                    register: 0x80,
-                    vendor: [0; 5],
-                };
-                b.master.on_frame(b.now, &m.emit());
-            }),
+            ("emcy", |b| b.emcy(2, 0x8611)),
             ("status fault bit", |b| {
                 b.status[0] = State::Fault;
             }),
@@ -841,13 +844,7 @@ mod tests {
     fn a_fault_is_acted_on_in_the_cycle_right_after_it_arrives() {
         let mut b = Bench::new();
         b.ready();
-        let m = Message::Emcy {
-            node: node(1),
-            code: 0x2310,
-            register: 0x02,
-            vendor: [0; 5],
-        };
-        b.master.on_frame(b.now, &m.emit());
+        b.emcy(1, 0x2310);
         b.step(Some(&[120, -50]));
         assert!(b.quick_stop_to_all());
         assert_eq!(
