@@ -79,7 +79,7 @@ impl CanPort for SocketCanPort {
 /// another port's thread.
 #[derive(Clone, Default)]
 pub struct MemoryBus {
-    ports: Arc<Mutex<Vec<(u64, mpsc::Sender<Received>)>>>,
+    ports: Arc<Mutex<Vec<Attached>>>,
     generation: Arc<AtomicU64>,
     next: Arc<AtomicU64>,
 }
@@ -108,6 +108,9 @@ impl MemoryBus {
         }
     }
 }
+
+/// A port's id and the sender of its receive queue.
+type Attached = (u64, mpsc::Sender<Received>);
 
 /// One port of a [`MemoryBus`].
 pub struct MemoryPort {

@@ -199,6 +199,13 @@ pub fn check_frame(
 /// A received sample: the header and the depth, in shared memory.
 pub type FrameSample = Sample<ipc::Service, [u16], DepthFrameHeader>;
 
+/// The service's port factory.
+type FrameService = iceoryx2::service::port_factory::publish_subscribe::PortFactory<
+    ipc::Service,
+    [u16],
+    DepthFrameHeader,
+>;
+
 /// An accepted frame, borrowed in place from shared memory.
 pub struct Frame {
     sample: FrameSample,
@@ -263,17 +270,7 @@ pub struct CameraLink {
 }
 
 /// The service as both ends open it (the QoS a driver must match).
-fn service_builder(
-    node: &Node<ipc::Service>,
-    name: &str,
-) -> Result<
-    iceoryx2::service::port_factory::publish_subscribe::PortFactory<
-        ipc::Service,
-        [u16],
-        DepthFrameHeader,
-    >,
-    String,
-> {
+fn service_builder(node: &Node<ipc::Service>, name: &str) -> Result<FrameService, String> {
     let name: ServiceName = name
         .try_into()
         .map_err(|e| format!("service name '{name}': {e:?}"))?;
@@ -348,10 +345,7 @@ impl CameraLink {
             .as_ref()
             .map_or(0, |s| s.dynamic_config().number_of_publishers());
         let mut newest: Option<FrameSample> = None;
-        loop {
-            let Some(sub) = self.subscriber.as_ref() else {
-                break;
-            };
+        while let Some(sub) = self.subscriber.as_ref() {
             match sub.receive() {
                 Ok(Some(s)) => {
                     let origin = format!("{:?}", s.origin());
@@ -491,7 +485,8 @@ mod tests {
         let good = DepthFrameHeader::new(5, now - 1_000_000, &k(), 0.001);
         let n = 640 * 480;
         assert_eq!(check_frame(&good, n, &k(), Some(4), now, age), Ok(()));
-        let cases: [(DepthFrameHeader, usize, Option<u64>, fn(&Reject) -> bool); 8] = [
+        type Case = (DepthFrameHeader, usize, Option<u64>, fn(&Reject) -> bool);
+        let cases: [Case; 8] = [
             (good, n - 1, None, |r| matches!(r, Reject::Size { .. })),
             (
                 DepthFrameHeader {

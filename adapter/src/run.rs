@@ -69,7 +69,7 @@ pub enum Event {
         /// The action.
         action: Action,
         /// The object as known when it was picked.
-        object: Object,
+        object: Box<Object>,
         /// Samples in its trajectory.
         samples: usize,
         /// The grasp's width across the jaws (m).
@@ -87,7 +87,7 @@ pub enum Event {
     /// The drives were halted.
     Halted(Fault),
     /// The state was updated from a new frame.
-    Updated(UpdateReport),
+    Updated(Box<UpdateReport>),
     /// The arm goes back to home along the path it came (after a fault or a restart).
     Returning {
         /// Samples of the way back.
@@ -305,7 +305,7 @@ impl Runner<'_> {
                 objects = self.pipe.known.len(),
                 "resumed from the checkpoint"
             );
-            emit(self.opts, Event::Updated(rep));
+            emit(self.opts, Event::Updated(Box::new(rep)));
             resumed = true;
         } else {
             let n = self.pipe.first_view(depth)?;
@@ -385,7 +385,7 @@ impl Runner<'_> {
                 self.opts,
                 Event::Streaming {
                     action: a,
-                    object: object.clone(),
+                    object: Box::new(object.clone()),
                     samples: total,
                     grasp_width: planned.plan.grasp.width,
                     frame_to_target_ms,
@@ -444,7 +444,7 @@ impl Runner<'_> {
                 bus.foreign,
                 bus.clamped,
             );
-            emit(self.opts, Event::Updated(rep));
+            emit(self.opts, Event::Updated(Box::new(rep)));
             emit(self.opts, Event::Counters(self.counters()));
         }
     }

@@ -29,7 +29,7 @@ fn eds() -> Sections {
     out
 }
 
-fn entry<'a>(e: &'a Sections, index: u16, sub: Option<u8>) -> &'a HashMap<String, String> {
+fn entry(e: &Sections, index: u16, sub: Option<u8>) -> &HashMap<String, String> {
     let name = match sub {
         Some(s) => format!("{index:04X}SUB{s}"),
         None => format!("{index:04X}"),

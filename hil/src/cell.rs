@@ -189,7 +189,7 @@ fn world_events(
                 ..
             } => {
                 let mut one = ObjectSet::new();
-                let _ = one.push(object);
+                let _ = one.push(*object);
                 *picked = match_truth(&one, &lock(truth))[0];
                 if *picked == NO_TRUTH {
                     lock(log).picks_of_nothing += 1;

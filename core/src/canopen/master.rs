@@ -472,14 +472,13 @@ impl Master {
         }
         match self.phase {
             Phase::Configuring => self.configure(now_us, out),
-            Phase::Enabling => {
+            Phase::Enabling
                 if self
                     .drives
                     .iter()
-                    .all(|d| d.state() == Some(State::OperationEnabled))
-                {
-                    self.phase = Phase::Ready;
-                }
+                    .all(|d| d.state() == Some(State::OperationEnabled)) =>
+            {
+                self.phase = Phase::Ready;
             }
             _ => {}
         }
