@@ -160,6 +160,56 @@ impl SceneArgs {
 
 #[derive(Subcommand)]
 enum Cmd {
+    /// The arm's joints and gripper as simulated CiA 402 drives on a CAN interface, and the
+    /// world that answers them (published for `gpmp-hil camera`). Stops on SIGINT/SIGTERM.
+    Drives {
+        /// The adapter's robot.toml (axes, node ids, the arm).
+        #[arg(long)]
+        config: PathBuf,
+        #[command(flatten)]
+        scene: SceneArgs,
+        /// CAN interface.
+        #[arg(long, default_value = "vcan0")]
+        can: String,
+        /// iceoryx2 service of the world state.
+        #[arg(long, default_value = gpmp_hil::world_link::WORLD_SERVICE)]
+        world_service: String,
+        /// Write the final world (objects, grasps, collisions) here as JSON on exit.
+        #[arg(long)]
+        report: Option<PathBuf>,
+        /// Inject a fault, counted from all drives enabled: silent:D@T+S, emcy:D@T[:CODE],
+        /// garbage@T[:N] (D: axis index, T and S in seconds). Repeatable.
+        #[arg(long)]
+        fault: Vec<String>,
+    },
+    /// A camera driver: renders the world of `gpmp-hil drives` (or replays recorded PNGs) and
+    /// publishes depth frames over iceoryx2 in the adapter's frame type.
+    Camera {
+        /// The adapter's robot.toml (camera and its service).
+        #[arg(long)]
+        config: PathBuf,
+        #[command(flatten)]
+        scene: SceneArgs,
+        /// iceoryx2 service of the world state.
+        #[arg(long, default_value = gpmp_hil::world_link::WORLD_SERVICE)]
+        world_service: String,
+        /// Frames per second at most.
+        #[arg(long, default_value_t = 30.0)]
+        rate: f32,
+        /// Publish the 16-bit PNG depth frames of this folder (name order, looped) instead.
+        #[arg(long)]
+        replay: Option<PathBuf>,
+        /// Seed of the sensor noise.
+        #[arg(long, default_value_t = 1)]
+        noise_seed: u64,
+        /// Stop after this many frames (0: until SIGINT/SIGTERM).
+        #[arg(long, default_value_t = 0)]
+        frames: u64,
+        /// Inject a fault, counted from the first frame: stall@T+S, drop@T:N, corrupt@T:N.
+        /// Repeatable.
+        #[arg(long)]
+        fault: Vec<String>,
+    },
     /// The full-factorial study of 4.2: 2 sizes × 3 object counts × 5 scenes × reps × 2 methods.
     Experiment {
         /// Repetitions of each (scene, method).
@@ -338,6 +388,46 @@ fn main() -> ExitCode {
 
 fn run(cli: Cli) -> Result<()> {
     match cli.cmd {
+        Cmd::Drives {
+            config,
+            scene,
+            can,
+            world_service,
+            report,
+            fault,
+        } => gpmp_hil::drives_process::run(&gpmp_hil::drives_process::DrivesOptions {
+            config,
+            scene: scene.load()?,
+            can,
+            world_service,
+            report,
+            faults: fault
+                .iter()
+                .map(|f| gpmp_hil::drives_process::DriveFault::parse(f))
+                .collect::<Result<_>>()?,
+        }),
+        Cmd::Camera {
+            config,
+            scene,
+            world_service,
+            rate,
+            replay,
+            noise_seed,
+            frames,
+            fault,
+        } => gpmp_hil::camera_process::run(&gpmp_hil::camera_process::CameraOptions {
+            config,
+            scene: scene.load()?,
+            world_service,
+            rate,
+            replay,
+            seed: noise_seed,
+            frames,
+            faults: fault
+                .iter()
+                .map(|f| gpmp_hil::camera_process::CameraFault::parse(f))
+                .collect::<Result<_>>()?,
+        }),
         Cmd::Experiment {
             reps,
             seed,

@@ -7,6 +7,7 @@
 use gpmp_core::camera::Camera;
 use gpmp_core::math::{Point3, Vec3};
 use gpmp_core::object::ObjectSet;
+use gpmp_core::primitive::Primitive;
 use gpmp_core::ray::Ray;
 use gpmp_core::sensor::SensorModel;
 use rand::Rng;
@@ -55,16 +56,51 @@ struct Hit {
     label: u8,
 }
 
-fn cast(objects: &ObjectSet, scene: &Scene, ray: &Ray) -> Option<Hit> {
+/// Every primitive of the objects with the pixels its rays can meet (its box's projection,
+/// grown by `SLACK` pixels for the lateral noise's offsets): a pixel tests only the primitives
+/// whose rectangle holds it.
+struct Visible {
+    prims: Vec<(u8, Primitive, [f32; 4])>,
+}
+
+/// Pixels a noisy ray may stray from its pixel and still be tested against the rectangles.
+const SLACK: f32 = 3.0;
+
+impl Visible {
+    fn new(objects: &ObjectSet, camera: &Camera) -> Self {
+        let mut prims = Vec::new();
+        for (i, o) in objects.iter().enumerate() {
+            for p in o.primitives() {
+                let r = camera.rect_of(&p.aabb());
+                prims.push((
+                    i as u8,
+                    p,
+                    [
+                        r.u0 as f32 - SLACK,
+                        r.u1 as f32 + SLACK,
+                        r.v0 as f32 - SLACK,
+                        r.v1 as f32 + SLACK,
+                    ],
+                ));
+            }
+        }
+        Self { prims }
+    }
+}
+
+fn cast(vis: &Visible, scene: &Scene, ray: &Ray, (u, v): (f32, f32)) -> Option<Hit> {
     let mut best: Option<Hit> = None;
-    for (i, o) in objects.iter().enumerate() {
-        for p in o.primitives() {
+    for &(i, p, r) in &vis.prims {
+        if u < r[0] || u >= r[1] || v < r[2] || v >= r[3] {
+            continue;
+        }
+        {
             if let Some(t) = p.ray_entry(ray) {
                 if t > 0.0 && best.as_ref().is_none_or(|b| t < b.t) {
                     best = Some(Hit {
                         t,
                         normal: p.surface_normal(&ray.at(t)),
-                        label: i as u8,
+                        label: i,
                     });
                 }
             }
@@ -130,10 +166,11 @@ pub fn render(
     let mut clean = vec![0f32; w * h];
     let mut theta = vec![0f32; w * h];
     let mut truth = vec![NOTHING; w * h];
+    let vis = Visible::new(objects, camera);
     for v in 0..h {
         for u in 0..w {
             let ray = ray_at(camera, u as f32, v as f32);
-            if let Some(hit) = cast(objects, scene, &ray) {
+            if let Some(hit) = cast(&vis, scene, &ray, (u as f32, v as f32)) {
                 let i = u + w * v;
                 let p: Point3 = ray.at(hit.t);
                 clean[i] = (p - eye).dot(&axis);
@@ -170,8 +207,9 @@ pub fn render(
                     let sl = model.lateral_sigma_px(theta[i]);
                     let du: f32 = StandardNormal.sample(r);
                     let dv: f32 = StandardNormal.sample(r);
-                    let ray = ray_at(camera, u as f32 + du * sl, v as f32 + dv * sl);
-                    let Some(hit) = cast(objects, scene, &ray) else {
+                    let (uu, vv) = (u as f32 + du * sl, v as f32 + dv * sl);
+                    let ray = ray_at(camera, uu, vv);
+                    let Some(hit) = cast(&vis, scene, &ray, (uu, vv)) else {
                         continue;
                     };
                     let zl = (ray.at(hit.t) - eye).dot(&axis);

@@ -1,0 +1,131 @@
+//! The world's response to the arm for the HIL drives: the jaws close on a true object when the
+//! tool centre point is inside it (they stop at its width across the jaws), a held object moves
+//! with the tool, and it stays where the jaws let it go.
+
+use gpmp_core::collision::{capsules, ArmShape, Capsule, MAX_CAPSULES};
+use gpmp_core::distance::gjk_distance;
+use gpmp_core::kinematics::Chain;
+use gpmp_core::math::{Point3, Pose, Vec3};
+use gpmp_core::object::ObjectSet;
+
+/// Jaws this much wider than the object let it go (m).
+const RELEASE_GAP: f32 = 0.005;
+/// Jaws within this of the object's width hold it (m).
+const HOLD_GAP: f32 = 0.002;
+
+/// The true objects and what the gripper holds.
+#[derive(Clone, Debug)]
+pub struct Physics {
+    /// The true objects.
+    pub truth: ObjectSet,
+    chain: Chain,
+    /// The object held, its pose in the tool frame and its width across the jaws.
+    held: Option<(usize, Pose, f32)>,
+    /// Grasps that took an object.
+    pub grasps: usize,
+    shape: ArmShape,
+    /// Steps in which the arm, or the object it holds, met another true object.
+    pub collisions: usize,
+    /// The first of them, described.
+    pub first_collision: Option<String>,
+}
+
+/// Width of object `o`'s primitives across direction `y` (unit).
+fn width_along(truth: &ObjectSet, o: usize, y: &Vec3) -> f32 {
+    truth
+        .get(o)
+        .primitives()
+        .map(|p| (p.support(y) - p.support(&-y)).dot(y))
+        .fold(0.0, f32::max)
+}
+
+impl Physics {
+    /// The world of `truth` for an arm of `chain` with collision shape `shape`.
+    pub fn new(truth: ObjectSet, chain: Chain, shape: ArmShape) -> Self {
+        Self {
+            truth,
+            chain,
+            held: None,
+            grasps: 0,
+            shape,
+            collisions: 0,
+            first_collision: None,
+        }
+    }
+
+    /// Whether the arm at `q` with the jaws `jaw` apart, or the object it holds, meets a true
+    /// object (other than the one held, or the one the jaws are round); counted.
+    fn check_collision(&mut self, q: &[f32], jaw: f32, round: Option<usize>) {
+        let mut caps = [Capsule {
+            a: Point3::origin(),
+            b: Point3::origin(),
+            radius: 0.0,
+        }; MAX_CAPSULES];
+        let n = capsules(&self.chain, &self.shape.opened(jaw), q, &mut caps);
+        let held = self.held.map(|h| h.0).or(round);
+        let hit = (0..self.truth.len())
+            .filter(|&o| Some(o) != held)
+            .find_map(|o| {
+                let t = self.truth.get(o);
+                let arm = caps[..n]
+                    .iter()
+                    .position(|c| t.primitives().any(|p| gjk_distance(c, &p) <= 0.0))
+                    .map(|c| format!("capsule {c} met object {o}"));
+                arm.or_else(|| {
+                    let h = self.held.map(|h| h.0)?;
+                    let carried = self.truth.get(h);
+                    t.primitives()
+                        .any(|p| carried.primitives().any(|c| gjk_distance(&c, &p) <= 0.0))
+                        .then(|| format!("the held object {h} met object {o}"))
+                })
+            });
+        if let Some(what) = hit {
+            self.collisions += 1;
+            self.first_collision.get_or_insert(what);
+        }
+    }
+
+    /// The object held, if any.
+    pub fn held(&self) -> Option<usize> {
+        self.held.map(|h| h.0)
+    }
+
+    /// One step with the arm at `q` and the jaws `jaw` apart: moves a held object with the
+    /// tool, takes or lets go of one. Returns the width below which the jaws cannot close (an
+    /// object between them), if any.
+    pub fn step(&mut self, q: &[f32], jaw: f32) -> Option<f32> {
+        let stop = self.move_world(q, jaw);
+        // The jaws' own object is between them, not in their way.
+        let round = stop.and(self.touching(q));
+        self.check_collision(q, jaw, round);
+        stop
+    }
+
+    /// The object the tool centre point at `q` is inside, if any.
+    fn touching(&self, q: &[f32]) -> Option<usize> {
+        let tcp = self.chain.fk(q).translation.vector.into();
+        (0..self.truth.len()).find(|&o| self.truth.get(o).primitives().any(|p| p.contains(&tcp)))
+    }
+
+    fn move_world(&mut self, q: &[f32], jaw: f32) -> Option<f32> {
+        let tool = self.chain.fk(q);
+        if let Some((i, tool_from_object, w)) = self.held {
+            if jaw > w + RELEASE_GAP {
+                self.held = None;
+                return None;
+            }
+            self.truth.get_mut(i).pose = tool * tool_from_object;
+            return Some(w);
+        }
+        let tcp = tool.translation.vector.into();
+        let y = tool.rotation * Vec3::y();
+        let inside = (0..self.truth.len())
+            .find(|&o| self.truth.get(o).primitives().any(|p| p.contains(&tcp)))?;
+        let w = width_along(&self.truth, inside, &y);
+        if jaw <= w + HOLD_GAP {
+            self.held = Some((inside, tool.inverse() * self.truth.get(inside).pose, w));
+            self.grasps += 1;
+        }
+        Some(w)
+    }
+}
