@@ -25,6 +25,9 @@ use crate::config::Setup;
 use crate::frame_ipc::{CameraLink, Frame, Polled};
 use crate::pipeline::{Depth, Pipeline};
 
+/// How long the drives stay in quick stop after a fault before the run asks them back.
+pub const RESUME_AFTER: Duration = Duration::from_millis(500);
+
 /// How far from home (rad) the arm may stand when a run starts.
 pub const HOME_TOLERANCE: f32 = 0.05;
 
@@ -628,6 +631,9 @@ impl Runner<'_> {
     /// back to home along the `sent` part of the path. `false` on a stop request.
     fn recover(&mut self, fault: Fault, sent: &[Sample]) -> Result<bool> {
         let mut reported = Some(fault);
+        // Let the drives come to rest in quick stop, and the frames of before the halt
+        // drain, before asking them back.
+        std::thread::sleep(RESUME_AFTER);
         loop {
             if self.stopping() {
                 return Ok(false);

@@ -6,7 +6,9 @@
 //! fault bit or a drive leaving NMT operational halts every drive in quick stop in the same
 //! cycle. The adapter owns the socket and the clock; the tests drive this with simulated time.
 
-use super::cia402::{towards_enabled, Command, State, MODE_CSP, STATUS_FAULT};
+use super::cia402::{
+    towards_enabled, Command, State, MODE_CSP, STATUS_FAULT, STATUS_FOLLOWING_ERROR,
+};
 use super::wire::{CanFrame, Message, NmtCommand, NmtState, NodeId, WireError};
 
 /// Drives one master handles (six joints and a gripper, and one to spare).
@@ -185,12 +187,19 @@ pub fn setup_writes(cfg: &MasterConfig) -> [(u16, u8, u32, u8); 3] {
     ]
 }
 
+/// Cycles a drive's reported position may lag the targets sent (the RPDO reaches it, it acts
+/// on the next SYNC, the TPDO comes back): the following error is the actual position's
+/// distance to the nearest of the last `TARGET_LAG` targets.
+pub const TARGET_LAG: usize = 4;
+
 #[derive(Clone, Copy, Debug)]
 struct Drive {
     cfg: DriveConfig,
     status: Option<u16>,
     actual: i32,
     target: i32,
+    /// The last targets sent, newest first.
+    recent: [i32; TARGET_LAG],
     last_heard: u64,
     nmt: Option<NmtState>,
     /// Next setup write; `setup_writes().len()` when done.
@@ -276,6 +285,7 @@ impl Master {
                 status: None,
                 actual: 0,
                 target: 0,
+                recent: [0; TARGET_LAG],
                 last_heard: 0,
                 nmt: None,
                 setup: 0,
@@ -393,6 +403,12 @@ impl Master {
                 d.actual = position;
                 if status & STATUS_FAULT != 0 {
                     fault = Some(Fault::DriveFault { node: n, status });
+                } else if phase == Phase::Ready && status & STATUS_FOLLOWING_ERROR != 0 {
+                    // The drive's own following-error window (0x6065) was exceeded.
+                    fault = Some(Fault::FollowingError {
+                        node: n,
+                        error: following_error(&d.recent, position),
+                    });
                 } else if phase == Phase::Ready
                     && State::from_status(status) != Some(State::OperationEnabled)
                 {
@@ -501,6 +517,8 @@ impl Master {
                     ),
                 };
                 d.target = position;
+                d.recent.copy_within(0..TARGET_LAG - 1, 1);
+                d.recent[0] = position;
                 push(
                     out,
                     Message::Target {
@@ -532,13 +550,9 @@ impl Master {
                     abort: None,
                 })
             } else {
-                let err = (d.target as i64 - d.actual as i64).unsigned_abs();
-                (self.phase == Phase::Ready && err > d.cfg.following_error as u64).then_some(
-                    Fault::FollowingError {
-                        node: n,
-                        error: err.min(u32::MAX as u64) as u32,
-                    },
-                )
+                let error = following_error(&d.recent, d.actual);
+                (self.phase == Phase::Ready && error > d.cfg.following_error)
+                    .then_some(Fault::FollowingError { node: n, error })
             };
             if let Some(f) = fault {
                 self.pending.get_or_insert(f);
@@ -610,10 +624,21 @@ impl Master {
         };
         for d in self.drives.iter_mut() {
             d.target = d.actual;
+            d.recent = [d.actual; TARGET_LAG];
             d.sdo_sent = None;
         }
         Ok(())
     }
+}
+
+/// |actual − target| for the nearest of the recent targets (counts, saturated).
+fn following_error(recent: &[i32; TARGET_LAG], actual: i32) -> u32 {
+    recent
+        .iter()
+        .map(|&t| (t as i64 - actual as i64).unsigned_abs())
+        .min()
+        .unwrap_or(0)
+        .min(u32::MAX as u64) as u32
 }
 
 fn push(out: &mut Outbox, m: Message) {
@@ -809,9 +834,12 @@ mod tests {
                 }
             }),
             ("following error", |b| {
-                // The drive stops following while the targets move on.
+                // The drive stops following while the targets move on: once every target it
+                // might still be acting on is far off, it is a fault.
                 b.stuck[0] = true;
-                b.step(Some(&[5_000, -50]));
+                for _ in 0..TARGET_LAG {
+                    b.step(Some(&[5_000, -50]));
+                }
             }),
             ("left operation enabled", |b| {
                 b.status[1] = State::SwitchOnDisabled;
@@ -837,6 +865,48 @@ mod tests {
             b.step(Some(&[9_000, 9_000]));
             assert!(b.position == held || b.status.contains(&State::QuickStopActive));
         }
+    }
+
+    #[test]
+    fn a_drive_that_lags_a_few_cycles_behind_a_moving_target_is_no_following_error() {
+        let mut b = Bench::new();
+        b.ready();
+        // Targets ramp by 900 counts a cycle (under the 1000-count threshold each, far over it
+        // in three); the drive reports the target of three cycles ago.
+        let mut history = [100i32; TARGET_LAG];
+        for k in 1..40 {
+            let t = 100 + 900 * k;
+            b.master.cycle(b.now, Some(&[t, -50]), &mut b.out).unwrap();
+            history.copy_within(0..TARGET_LAG - 1, 1);
+            history[0] = t;
+            b.now += 4_000;
+            for (i, pos) in [(1u8, history[TARGET_LAG - 1]), (2, -50)] {
+                let m = Message::Actual {
+                    node: node(i),
+                    status: State::OperationEnabled.status(),
+                    position: pos,
+                };
+                b.master.on_frame(b.now, &m.emit());
+                let hb = Message::Heartbeat {
+                    node: node(i),
+                    state: NmtState::Operational,
+                };
+                b.master.on_frame(b.now, &hb.emit());
+            }
+        }
+        assert_eq!(b.master.phase(), Phase::Ready, "{:?}", b.master.halted_by());
+        // The drive's own following-error bit is a fault whatever the master computes.
+        let m = Message::Actual {
+            node: node(2),
+            status: State::OperationEnabled.status() | STATUS_FOLLOWING_ERROR,
+            position: -50,
+        };
+        b.master.on_frame(b.now, &m.emit());
+        b.master.cycle(b.now, None, &mut b.out).unwrap();
+        assert!(matches!(
+            b.master.halted_by(),
+            Some(Fault::FollowingError { node: 2, .. })
+        ));
     }
 
     #[test]
