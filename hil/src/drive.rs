@@ -211,7 +211,19 @@ pub struct Rack {
 impl Rack {
     /// Starts `specs` on `port`; `cycle` is the SYNC period the drives assume for their speed
     /// bound (s).
-    pub fn start(mut port: Box<dyn CanPort>, specs: &[DriveSpec], cycle: f32) -> Rack {
+    pub fn start(port: Box<dyn CanPort>, specs: &[DriveSpec], cycle: f32) -> Rack {
+        Self::start_with_priority(port, specs, cycle, 0)
+    }
+
+    /// [`Rack::start`] with the drives' thread SCHED_FIFO at `priority` (1–99; 0: normal) —
+    /// real drives have processors of their own; a simulated one must not lag behind the bus.
+    /// If the system refuses, the thread runs at normal priority.
+    pub fn start_with_priority(
+        mut port: Box<dyn CanPort>,
+        specs: &[DriveSpec],
+        cycle: f32,
+        priority: i32,
+    ) -> Rack {
         let drives = Arc::new(Mutex::new(
             specs.iter().map(|s| SimDrive::new(*s)).collect::<Vec<_>>(),
         ));
@@ -227,6 +239,11 @@ impl Rack {
         let thread = std::thread::Builder::new()
             .name("hil-drives".into())
             .spawn(move || {
+                if priority > 0 {
+                    if let Err(e) = gpmp_adapter::realtime::make_current_thread_realtime(priority) {
+                        eprintln!("hil drives: normal priority ({e})");
+                    }
+                }
                 let mut out = Vec::new();
                 // Boot-up messages.
                 for dr in d.lock().unwrap_or_else(|p| p.into_inner()).iter() {

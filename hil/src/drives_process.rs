@@ -148,7 +148,7 @@ pub fn run(o: &DrivesOptions) -> Result<()> {
     let port = SocketCanPort::open(&o.can)?;
     let mut garbage_port = SocketCanPort::open(&o.can)?;
     let cycle = setup.master.cycle_us as f32 * 1e-6;
-    let rack = Rack::start(Box::new(port), &specs_for(&setup, &start), cycle);
+    let rack = Rack::start_with_priority(Box::new(port), &specs_for(&setup, &start), cycle, 70);
     let mut physics = Physics::new(
         o.scene.object_set(),
         setup.arm.chain.clone(),

@@ -1,7 +1,8 @@
 //! The world's state between the HIL processes: the drives process owns the true objects (it
 //! moves them with the gripper) and publishes them; the camera process renders the latest.
 //! An iceoryx2 publish-subscribe service of JSON bytes (`[u8]`, the true objects as core's
-//! serde `ObjectSet`), history 1 so a late subscriber gets the current state at once.
+//! serde `ObjectSet`), history 1 so a late subscriber gets the current state with the next publication
+//! (the drives process publishes every 20 ms).
 
 use gpmp_core::object::ObjectSet;
 use iceoryx2::port::publisher::Publisher;
@@ -108,5 +109,37 @@ impl WorldSubscriber {
             newest = Some(serde_json::from_slice(s.payload()).map_err(|e| e.to_string())?);
         }
         Ok(newest)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use gpmp_core::math::Pose;
+    use gpmp_core::object::Object;
+    use gpmp_core::primitive::{Primitive, Shape};
+
+    #[test]
+    fn the_camera_side_gets_the_latest_world_even_when_it_subscribes_late() {
+        let name = format!("gpmp/test/world/{}", std::process::id());
+        let p = WorldPublisher::new(&name).unwrap();
+        let mut w = ObjectSet::new();
+        w.push(Object::single(Primitive::new(
+            Shape::Sphere { radius: 0.05 },
+            Pose::translation(0.1, 0.2, 0.05),
+        )))
+        .unwrap();
+        p.publish(&w).unwrap();
+        let s = WorldSubscriber::new(&name).unwrap();
+        // The publisher hands its history to a new subscriber when it next sends.
+        p.publish(&w).unwrap();
+        assert_eq!(s.latest().unwrap(), Some(w.clone()));
+        assert_eq!(s.latest().unwrap(), None);
+        *w.get_mut(0) = w
+            .get(0)
+            .translated(&gpmp_core::math::Vec3::new(0.3, 0.0, 0.0));
+        p.publish(&w).unwrap();
+        p.publish(&w).unwrap();
+        assert_eq!(s.latest().unwrap(), Some(w));
     }
 }
