@@ -1,12 +1,14 @@
-//! The world's response to the arm for the HIL drives: the jaws close on a true object when the
-//! tool centre point is inside it (they stop at its width across the jaws), a held object moves
-//! with the tool, and it stays where the jaws let it go.
+//! The world's response to the arm for the HIL drives: the jaws close on a true object that lies
+//! between them (the segment across the tool centre point along the closing axis meets it;
+//! they stop at its width across the jaws), a held object moves with the tool, and it stays
+//! where the jaws let it go.
 
 use gpmp_core::collision::{capsules, ArmShape, Capsule, MAX_CAPSULES};
 use gpmp_core::distance::gjk_distance;
 use gpmp_core::kinematics::Chain;
 use gpmp_core::math::{Point3, Pose, Vec3};
 use gpmp_core::object::ObjectSet;
+use gpmp_core::ray::Ray;
 
 /// Jaws this much wider than the object let it go (m).
 const RELEASE_GAP: f32 = 0.005;
@@ -96,15 +98,27 @@ impl Physics {
     pub fn step(&mut self, q: &[f32], jaw: f32) -> Option<f32> {
         let stop = self.move_world(q, jaw);
         // The jaws' own object is between them, not in their way.
-        let round = stop.and(self.touching(q));
+        let round = stop.and(self.touching(q, jaw));
         self.check_collision(q, jaw, round);
         stop
     }
 
-    /// The object the tool centre point at `q` is inside, if any.
-    fn touching(&self, q: &[f32]) -> Option<usize> {
-        let tcp = self.chain.fk(q).translation.vector.into();
-        (0..self.truth.len()).find(|&o| self.truth.get(o).primitives().any(|p| p.contains(&tcp)))
+    /// The object between the jaws at `q` (the `jaw`-wide segment across the tool centre
+    /// point, along the jaws' closing axis, meets it), if any.
+    fn touching(&self, q: &[f32], jaw: f32) -> Option<usize> {
+        self.between_jaws(&self.chain.fk(q), jaw)
+    }
+
+    fn between_jaws(&self, tool: &Pose, jaw: f32) -> Option<usize> {
+        let tcp: Point3 = tool.translation.vector.into();
+        let y = tool.rotation * Vec3::y();
+        let from = tcp - y * (0.5 * jaw);
+        let ray = Ray::new(from, y);
+        (0..self.truth.len()).find(|&o| {
+            self.truth.get(o).primitives().any(|p| {
+                p.contains(&tcp) || p.contains(&from) || p.ray_entry(&ray).is_some_and(|t| t <= jaw)
+            })
+        })
     }
 
     fn move_world(&mut self, q: &[f32], jaw: f32) -> Option<f32> {
@@ -117,15 +131,67 @@ impl Physics {
             self.truth.get_mut(i).pose = tool * tool_from_object;
             return Some(w);
         }
-        let tcp = tool.translation.vector.into();
         let y = tool.rotation * Vec3::y();
-        let inside = (0..self.truth.len())
-            .find(|&o| self.truth.get(o).primitives().any(|p| p.contains(&tcp)))?;
+        let inside = self.between_jaws(&tool, jaw)?;
         let w = width_along(&self.truth, inside, &y);
         if jaw <= w + HOLD_GAP {
             self.held = Some((inside, tool.inverse() * self.truth.get(inside).pose, w));
             self.grasps += 1;
         }
         Some(w)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use gpmp_core::object::Object;
+    use gpmp_core::primitive::{Primitive, Shape};
+
+    /// A one-joint "arm" whose tool is the prismatic joint's position along x, jaws along y.
+    fn slider() -> Chain {
+        use gpmp_core::kinematics::{Joint, JointKind};
+        let j = Joint {
+            kind: JointKind::Prismatic,
+            origin: Pose::identity(),
+            axis: Vec3::x(),
+            lower: -1.0,
+            upper: 1.0,
+            max_velocity: 1.0,
+        };
+        Chain::new(Pose::identity(), &[j], Pose::identity()).unwrap()
+    }
+
+    #[test]
+    fn jaws_close_on_an_object_between_them_carry_it_and_let_it_go() {
+        let cube = Object::single(Primitive::new(
+            Shape::Box {
+                size: [0.04, 0.06, 0.04],
+            },
+            Pose::translation(0.3, 0.04, 0.0),
+        ));
+        let mut set = ObjectSet::new();
+        set.push(cube).unwrap();
+        let mut w = Physics::new(set, slider(), ArmShape::ur5e());
+        // Far away, or beside it along the approach: nothing between the jaws.
+        assert_eq!(w.step(&[0.0], 0.10), None);
+        assert_eq!(w.step(&[0.3 - 0.035], 0.10), None);
+        // The tool centre 1 cm beside the box (across the jaws), jaws 10 cm apart: the box is
+        // between them though the tool centre is not inside it.
+        let stop = w.step(&[0.3], 0.10).unwrap();
+        assert!((stop - 0.06).abs() < 1e-4, "{stop}");
+        assert_eq!(w.held(), None);
+        // Closed on it: held, and it moves with the tool.
+        w.step(&[0.3], 0.061);
+        assert_eq!(w.held(), Some(0));
+        w.step(&[0.5], 0.061);
+        let p = w.truth.get(0).pose.translation.vector;
+        assert!((p.x - 0.5).abs() < 1e-4, "{p:?}");
+        // Opened: let go where it is.
+        assert_eq!(w.step(&[0.5], 0.08), None);
+        assert_eq!(w.held(), None);
+        w.step(&[0.0], 0.08);
+        assert!((w.truth.get(0).pose.translation.vector.x - 0.5).abs() < 1e-4);
+        assert_eq!(w.grasps, 1);
     }
 }
