@@ -347,6 +347,14 @@ impl Setup {
         Setup::check(file, dir)
     }
 
+    /// [`Setup::load`] with the problems as one error, each on a line of its own.
+    pub fn read(path: &Path) -> anyhow::Result<Setup> {
+        Setup::load(path).map_err(|problems| {
+            let list: Vec<String> = problems.iter().map(|p| p.to_string()).collect();
+            anyhow::anyhow!("{}:\n  {}", path.display(), list.join("\n  "))
+        })
+    }
+
     /// Checks a parsed file; relative paths are taken from `dir`.
     pub fn check(file: RobotConfig, dir: &Path) -> Result<Setup, Vec<Problem>> {
         let mut p = Vec::new();

@@ -112,10 +112,7 @@ fn run_task(config: &std::path::Path, fresh: bool, log_json: bool) -> Result<()>
     } else {
         tracing_subscriber::fmt().with_env_filter(filter).init();
     }
-    let setup = gpmp_adapter::config::Setup::load(config).map_err(|problems| {
-        let list: Vec<String> = problems.iter().map(|p| p.to_string()).collect();
-        anyhow!("{}:\n  {}", config.display(), list.join("\n  "))
-    })?;
+    let setup = gpmp_adapter::config::Setup::read(config)?;
     let stop = Arc::new(AtomicBool::new(false));
     for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
         signal_hook::flag::register(sig, stop.clone())?;

@@ -126,16 +126,7 @@ fn replay_frames(dir: &std::path::Path, w: u32, h: u32) -> Result<Vec<Vec<u16>>>
 
 /// Runs the camera until SIGINT/SIGTERM (or `frames` frames).
 pub fn run(o: &CameraOptions) -> Result<()> {
-    let setup = Setup::load(&o.config).map_err(|p| {
-        anyhow!(
-            "{}: {}",
-            o.config.display(),
-            p.iter()
-                .map(|p| p.to_string())
-                .collect::<Vec<_>>()
-                .join("; ")
-        )
-    })?;
+    let setup = Setup::read(&o.config)?;
     if !(o.rate.is_finite() && o.rate > 0.0) {
         bail!("--rate: must be a positive number of frames per second");
     }

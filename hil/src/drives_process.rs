@@ -126,16 +126,7 @@ pub struct DrivesOptions {
 
 /// Runs the drives and the world until SIGINT/SIGTERM.
 pub fn run(o: &DrivesOptions) -> Result<()> {
-    let setup = Setup::load(&o.config).map_err(|p| {
-        anyhow!(
-            "{}: {}",
-            o.config.display(),
-            p.iter()
-                .map(|p| p.to_string())
-                .collect::<Vec<_>>()
-                .join("; ")
-        )
-    })?;
+    let setup = Setup::read(&o.config)?;
     let dof = setup.arm.chain.dof();
     if setup.axes.len() != dof + 1 {
         bail!(

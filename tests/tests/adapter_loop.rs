@@ -82,6 +82,11 @@ fn wait_event(l: &Loop, secs: u64, f: impl Fn(&[Event]) -> bool) -> bool {
     false
 }
 
+/// Waits (at most a minute) until `n` events satisfy `f`.
+fn wait_n(l: &Loop, n: usize, f: fn(&Event) -> bool) -> bool {
+    wait_event(l, 60, |e| count(e, f) >= n)
+}
+
 fn count(events: &[Event], f: impl Fn(&Event) -> bool) -> usize {
     events.iter().filter(|e| f(e)).count()
 }
@@ -205,10 +210,7 @@ fn drive_faults_mid_motion_halt_every_drive_pause_the_task_and_it_resumes_when_t
     let l = start(&s);
     let h = spawn_run(&l, &s);
     // An emergency from the elbow drive while the arm moves.
-    assert!(wait_event(&l, 60, |e| count(e, |e| matches!(
-        e,
-        Event::Streaming { .. }
-    )) >= 1));
+    assert!(wait_n(&l, 1, |e| matches!(e, Event::Streaming { .. })));
     std::thread::sleep(Duration::from_millis(800));
     l.cell.rack.inject(2, |i| i.emcy = Some(0x2310));
     let emcy_stop = all_quick_stopped(&l, Some(2));
@@ -220,10 +222,7 @@ fn drive_faults_mid_motion_halt_every_drive_pause_the_task_and_it_resumes_when_t
         })
     ))));
     // Then the wrist's drive falls silent during a later motion.
-    assert!(wait_event(&l, 60, |e| count(e, |e| matches!(
-        e,
-        Event::Streaming { .. }
-    )) >= 2));
+    assert!(wait_n(&l, 2, |e| matches!(e, Event::Streaming { .. })));
     std::thread::sleep(Duration::from_millis(800));
     l.cell.rack.inject(4, |i| i.silent = true);
     let silent_stop = all_quick_stopped(&l, Some(4));
@@ -260,14 +259,8 @@ fn a_stopped_adapter_checkpoints_and_a_restarted_one_resumes_the_task() {
     let s = setup("restart");
     let l = start(&s);
     let h = spawn_run(&l, &s);
-    assert!(wait_event(&l, 60, |e| count(e, |e| matches!(
-        e,
-        Event::Executed { .. }
-    )) >= 1));
-    assert!(wait_event(&l, 60, |e| count(e, |e| matches!(
-        e,
-        Event::Streaming { .. }
-    )) >= 2));
+    assert!(wait_n(&l, 1, |e| matches!(e, Event::Executed { .. })));
+    assert!(wait_n(&l, 2, |e| matches!(e, Event::Streaming { .. })));
     std::thread::sleep(Duration::from_millis(1500));
     // SIGINT/SIGTERM set this flag.
     l.opts.stop.store(true, Ordering::SeqCst);
@@ -307,15 +300,9 @@ fn a_camera_that_stalls_or_vanishes_is_waited_out_and_the_task_goes_on() {
     let l = start(&s);
     let h = spawn_run(&l, &s);
     // Once the first action is under way the driver dies; the adapter waits for it.
-    assert!(wait_event(&l, 60, |e| count(e, |e| matches!(
-        e,
-        Event::Streaming { .. }
-    )) >= 1));
+    assert!(wait_n(&l, 1, |e| matches!(e, Event::Streaming { .. })));
     *l.cell.camera_mode.lock().unwrap() = CameraMode::Gone;
-    assert!(wait_event(&l, 60, |e| count(e, |e| matches!(
-        e,
-        Event::Executed { .. }
-    )) >= 1));
+    assert!(wait_n(&l, 1, |e| matches!(e, Event::Executed { .. })));
     std::thread::sleep(Duration::from_millis(1500));
     let updates = |l: &Loop| {
         count(&l.events.lock().unwrap(), |e| {
@@ -325,15 +312,9 @@ fn a_camera_that_stalls_or_vanishes_is_waited_out_and_the_task_goes_on() {
     assert_eq!(updates(&l), 0, "an update without a frame");
     // It restarts, then stalls for a while during the next action.
     *l.cell.camera_mode.lock().unwrap() = CameraMode::Running;
-    assert!(wait_event(&l, 60, |e| count(e, |e| matches!(
-        e,
-        Event::Streaming { .. }
-    )) >= 2));
+    assert!(wait_n(&l, 2, |e| matches!(e, Event::Streaming { .. })));
     *l.cell.camera_mode.lock().unwrap() = CameraMode::Stalled;
-    assert!(wait_event(&l, 60, |e| count(e, |e| matches!(
-        e,
-        Event::Executed { .. }
-    )) >= 2));
+    assert!(wait_n(&l, 2, |e| matches!(e, Event::Executed { .. })));
     std::thread::sleep(Duration::from_millis(1000));
     assert_eq!(updates(&l), 1);
     *l.cell.camera_mode.lock().unwrap() = CameraMode::Running;
