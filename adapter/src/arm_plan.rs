@@ -161,11 +161,8 @@ pub fn samples_for(
             out.push(sample(q, width, false));
         }
     }
+    // The plan ends at home, after the retreat: the jaws opened at `open_at` above.
     let last = *plan.waypoints.last().ok_or("the plan has no waypoints")?;
-    if plan.open_at + 1 >= plan.waypoints.len() {
-        jaw_move(&mut out, &last, width, plan.opening);
-        width = plan.opening;
-    }
     jaw_move(&mut out, &last, width, start_opening);
     Ok(out)
 }

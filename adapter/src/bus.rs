@@ -99,7 +99,7 @@ impl Bus {
         priority: i32,
     ) -> Bus {
         let shared = Arc::new(Mutex::new(Shared::default()));
-        let period = Duration::from_micros(master_period_us(&master) as u64);
+        let period = Duration::from_micros(master.cycle_us() as u64);
         let s = shared.clone();
         let thread = std::thread::Builder::new()
             .name("gpmp-can".into())
@@ -187,8 +187,13 @@ impl Drop for Bus {
     }
 }
 
-fn master_period_us(m: &Master) -> u32 {
-    m.cycle_us()
+/// Sends the cycle's frames; a failed send is counted.
+fn send_all(port: &mut dyn CanPort, out: &Outbox, io_errors: &mut u64) {
+    for f in out {
+        if port.send(f).is_err() {
+            *io_errors += 1;
+        }
+    }
 }
 
 fn run_cycle(
@@ -208,7 +213,8 @@ fn run_cycle(
     let mut have_last = false;
     let mut counts = vec![0i32; n];
     let mut clamped = vec![0.0f32; n];
-    let (mut foreign, mut io_errors, mut overruns, mut streamed, mut n_clamped) = (0, 0, 0, 0, 0);
+    let (mut foreign, mut overruns, mut streamed, mut n_clamped) = (0, 0, 0, 0);
+    let mut io_errors = 0u64;
     let mut lock_misses = 0;
     // Every buffer is made here: a cycle allocates nothing (the status snapshot of the
     // lateness, once a second, aside).
@@ -261,11 +267,7 @@ fn run_cycle(
                 let hold = (master.ready() && master.halted_by().is_none() && have_last)
                     .then_some(counts.as_slice());
                 let _ = master.cycle(now_us, hold, &mut out);
-                for f in &out {
-                    if port.send(f).is_err() {
-                        io_errors += 1;
-                    }
-                }
+                send_all(port, &out, &mut io_errors);
                 continue;
             }
         };
@@ -298,17 +300,16 @@ fn run_cycle(
                     if c.not_a_number > 0 || ((c.position + c.velocity) > 0 && changed) {
                         n_clamped += 1;
                     }
-                    let ok =
-                        (0..n).all(
-                            |i| match to_counts(i, clamped[i], axes[i].counts_per_unit) {
-                                Ok(v) => {
-                                    counts[i] = v;
-                                    true
-                                }
-                                Err(_) => false,
-                            },
-                        );
+                    // All axes convert or none is sent (`counts` keeps the last targets sent,
+                    // which a busy cycle holds).
+                    let mut next = [0i32; MAX_DRIVES];
+                    let ok = (0..n).all(|i| {
+                        to_counts(i, clamped[i], axes[i].counts_per_unit)
+                            .map(|v| next[i] = v)
+                            .is_ok()
+                    });
                     if ok {
+                        counts.copy_from_slice(&next[..n]);
                         last_sent.copy_from_slice(&clamped);
                         if wanted.is_some() {
                             streamed += 1;
@@ -357,11 +358,7 @@ fn run_cycle(
             s.lateness_us.clone_from(&lateness);
         }
         drop(s);
-        for f in &out {
-            if port.send(f).is_err() {
-                io_errors += 1;
-            }
-        }
+        send_all(port, &out, &mut io_errors);
     }
 }
 

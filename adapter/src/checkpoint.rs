@@ -4,6 +4,7 @@
 //! temporary files that are synced and renamed into place, the state last, so a crash at any
 //! point leaves the previous checkpoint or the new one, never a mix.
 
+use std::cell::Cell;
 use std::fs::{self, File};
 use std::io::Write;
 use std::path::{Path, PathBuf};
@@ -93,6 +94,12 @@ fn write_synced(path: &Path, bytes: &[u8]) -> Result<()> {
 /// The checkpoint directory.
 pub struct Checkpoint {
     dir: PathBuf,
+    /// The frame this process last wrote, by its sequence number: a step saves its state
+    /// several times with the same frame, which is written once.
+    written: Cell<Option<u64>>,
+    /// Tells this process's frame files from an earlier one's (a file the state on disk names
+    /// is never overwritten).
+    session: u64,
 }
 
 /// A loaded checkpoint.
@@ -110,6 +117,8 @@ impl Checkpoint {
     pub fn new(dir: &Path) -> Self {
         Self {
             dir: dir.to_path_buf(),
+            written: Cell::new(None),
+            session: crate::frame_ipc::now_ns(),
         }
     }
 
@@ -122,7 +131,8 @@ impl Checkpoint {
         self.state_path().exists()
     }
 
-    /// Saves the state, with `depth` as its frame.
+    /// Saves the state, with `depth` as its frame; `frame` numbers the frames the state was
+    /// updated with, so a frame already saved by this process is not written again.
     #[allow(clippy::too_many_arguments)]
     pub fn save(
         &self,
@@ -130,6 +140,7 @@ impl Checkpoint {
         belief: &Belief<CELLS>,
         known: &ObjectSet,
         in_flight: Option<InFlight>,
+        frame: u64,
         depth: &[u16],
         width: u32,
         height: u32,
@@ -145,13 +156,16 @@ impl Checkpoint {
         }
         // The frame under a name of its own, so the state now on disk keeps its frame until
         // the new state replaces it.
-        let frame_file = format!("frame-{actions}-{}.png", in_flight.is_some() as u8);
-        let tmp = self.dir.join(format!(".tmp-{frame_file}"));
-        crate::depth_png::write(&tmp, width, height, depth)?;
-        File::open(&tmp)
-            .and_then(|f| f.sync_all())
-            .with_context(|| format!("syncing {}", tmp.display()))?;
-        fs::rename(&tmp, self.dir.join(&frame_file)).context("checkpoint frame")?;
+        let frame_file = format!("frame-{}-{frame}.png", self.session);
+        if self.written.get() != Some(frame) {
+            let tmp = self.dir.join(format!(".tmp-{frame_file}"));
+            crate::depth_png::write(&tmp, width, height, depth)?;
+            File::open(&tmp)
+                .and_then(|f| f.sync_all())
+                .with_context(|| format!("syncing {}", tmp.display()))?;
+            fs::rename(&tmp, self.dir.join(&frame_file)).context("checkpoint frame")?;
+            self.written.set(Some(frame));
+        }
         let state = State {
             version: VERSION,
             actions,
@@ -271,10 +285,10 @@ mod tests {
             path: vec![vec![0.0, 0.1], vec![0.01, 0.1]],
             executed: None,
         });
-        c.save(3, &belief, &known, flight.clone(), &depth, 4, 3, 0.001)
+        c.save(3, &belief, &known, flight.clone(), 1, &depth, 4, 3, 0.001)
             .unwrap();
         // A second save replaces the first whole and leaves one frame.
-        c.save(4, &belief, &known, flight.clone(), &depth, 4, 3, 0.001)
+        c.save(4, &belief, &known, flight.clone(), 2, &depth, 4, 3, 0.001)
             .unwrap();
         let l = c.load().unwrap();
         assert_eq!(l.state.actions, 4);

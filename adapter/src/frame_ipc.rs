@@ -263,8 +263,6 @@ pub struct CameraLink {
     max_age: Duration,
     last_id: Option<u64>,
     last_origin: Option<String>,
-    /// What was wrong last (to log each change once).
-    pub last_problem: Option<String>,
     /// Counters.
     pub counters: FrameCounters,
 }
@@ -301,18 +299,12 @@ impl CameraLink {
             max_age,
             last_id: None,
             last_origin: None,
-            last_problem: None,
             counters: FrameCounters::default(),
         };
         // Subscribe now if the service can be opened, so no frame published from here on is
         // missed; else every poll tries again.
         let _ = link.connect();
         Ok(link)
-    }
-
-    /// Forgets the last frame id (after a restart the next frame is taken whatever its id).
-    pub fn reset_sequence(&mut self) {
-        self.last_id = None;
     }
 
     fn connect(&mut self) -> Result<(), String> {

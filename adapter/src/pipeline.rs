@@ -16,7 +16,7 @@ use gpmp_core::perception::free_space::belief_from_depth;
 use gpmp_core::perception::segment::SegmentConfig;
 use gpmp_core::perception::self_filter::clear_robot_pixels;
 use gpmp_core::pickplace::{PickPlacePlan, PlanScratch};
-use gpmp_core::planner::{evaluate_actions, Action, PlannerConfig, Scratch};
+use gpmp_core::planner::{evaluate_actions, Action, PlannerConfig, Scored, Scratch};
 use gpmp_core::singulation::Singulation;
 use gpmp_core::task::Task;
 use gpmp_core::update::{Acted, UpdateConfig, UpdateReport};
@@ -79,6 +79,32 @@ pub struct Planned {
     pub plan_ms: f64,
 }
 
+/// Every action of the belief with its predicted reward (the planner's enumeration).
+pub fn scored_actions(
+    belief: &Belief<CELLS>,
+    known: &ObjectSet,
+    camera: &Camera,
+    task: &Singulation,
+    planner: &PlannerConfig,
+    scratch: &mut Scratch<CELLS, RAYS>,
+) -> Result<Vec<Scored>> {
+    let mut scored = Vec::new();
+    evaluate_actions(belief, known, camera, task, planner, scratch, |a| {
+        scored.push(*a)
+    })
+    .map_err(|e| anyhow!("action selection: {e}"))?;
+    Ok(scored)
+}
+
+/// Sorts actions by reward, best first (stable: equals keep their order).
+pub fn best_first(scored: &mut [Scored]) {
+    scored.sort_by(|a, b| {
+        b.reward
+            .partial_cmp(&a.reward)
+            .unwrap_or(std::cmp::Ordering::Equal)
+    });
+}
+
 /// The planner's state and working memory.
 pub struct Pipeline {
     /// The depth camera.
@@ -100,6 +126,8 @@ pub struct Pipeline {
     /// Actions executed.
     pub actions: u32,
     prev: Option<Depth>,
+    /// Frames the state has been built or updated from (numbers the last one).
+    frames: u64,
 }
 
 impl Pipeline {
@@ -125,6 +153,7 @@ impl Pipeline {
             seed: setup.file.task.seed,
             actions: 0,
             prev: None,
+            frames: 0,
         })
     }
 
@@ -136,9 +165,9 @@ impl Pipeline {
         )
     }
 
-    /// The last frame looked at.
-    pub fn last_depth(&self) -> Option<&Depth> {
-        self.prev.as_ref()
+    /// The last frame the state was built or updated from, and its number.
+    pub fn last_depth(&self) -> Option<(u64, &Depth)> {
+        self.prev.as_ref().map(|d| (self.frames, d))
     }
 
     /// The arm's capsules at `q`.
@@ -158,28 +187,13 @@ impl Pipeline {
         caps[..n].to_vec()
     }
 
-    /// Whether any part of the arm at `q` may show in the camera's image: a corner of a
-    /// capsule's box projects into it in front of the camera (conservative).
+    /// Whether any part of the arm at `q` may show in the camera's image: the image
+    /// rectangle of some capsule's box is not empty (conservative: the whole image when the
+    /// box reaches behind the camera).
     pub fn arm_in_view(&self, q: &[f32]) -> bool {
-        let k = self.camera.intrinsics;
-        let inv = self.camera.pose.inverse();
-        self.arm_capsules(q).iter().any(|c| {
-            let bb = c.aabb(0.0);
-            (0..8).any(|i| {
-                let p = Point3::new(
-                    if i & 1 == 0 { bb.min.x } else { bb.max.x },
-                    if i & 2 == 0 { bb.min.y } else { bb.max.y },
-                    if i & 4 == 0 { bb.min.z } else { bb.max.z },
-                );
-                let o = inv * p;
-                if o.z <= 0.0 {
-                    return false;
-                }
-                let u = k.fx * o.x / o.z + k.cx;
-                let v = k.fy * o.y / o.z + k.cy;
-                u >= 0.0 && v >= 0.0 && u < k.width as f32 && v < k.height as f32
-            })
-        })
+        self.arm_capsules(q)
+            .iter()
+            .any(|c| !self.camera.rect_of(&c.aabb(0.0)).is_empty())
     }
 
     /// A received frame made ready to look at: read in place, or, when the arm at `q` may be
@@ -224,6 +238,7 @@ impl Pipeline {
         *self.belief = belief;
         self.known = known;
         self.prev = Some(depth);
+        self.frames += 1;
         Ok(self.known.len())
     }
 
@@ -247,6 +262,7 @@ impl Pipeline {
         self.known = known;
         self.actions = actions;
         self.prev = Some(depth);
+        self.frames += 1;
         Ok(())
     }
 
@@ -280,7 +296,12 @@ impl Pipeline {
             )
             .map_err(|e| anyhow!("state update: {e}"));
         // On failure the last frame stays the reference.
-        self.prev = Some(if report.is_ok() { cur } else { prev });
+        self.prev = Some(if report.is_ok() {
+            self.frames += 1;
+            cur
+        } else {
+            prev
+        });
         report
     }
 
@@ -294,19 +315,16 @@ impl Pipeline {
     pub fn plan_next(&mut self) -> Result<Option<Planned>> {
         let mut rng = self.rng(self.actions + 1, 0xac7);
         let t0 = Instant::now();
-        let mut scored = Vec::new();
-        evaluate_actions(
+        let mut scored = scored_actions(
             &self.belief,
             &self.known,
             &self.planner_camera,
             &self.task,
             &self.planner,
             &mut self.scratch,
-            |a| scored.push(*a),
-        )
-        .map_err(|e| anyhow!("action selection: {e}"))?;
+        )?;
         scored.shuffle(&mut rng);
-        scored.sort_by(|a, b| b.reward.total_cmp(&a.reward));
+        best_first(&mut scored);
         let select_ms = t0.elapsed().as_secs_f64() * 1e3;
         let ranked: Vec<Action> = scored.iter().map(|s| s.action).collect();
         let t1 = Instant::now();

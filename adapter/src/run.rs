@@ -18,7 +18,7 @@ use gpmp_core::update::{Acted, UpdateReport};
 use tracing::{info, warn};
 
 use crate::arm_plan::{samples_for, Jaws};
-use crate::bus::{Bus, BusStatus, Sample};
+use crate::bus::{Bus, Sample};
 use crate::can_port::CanPort;
 use crate::checkpoint::{Checkpoint, InFlight};
 use crate::config::Setup;
@@ -77,8 +77,9 @@ pub enum Event {
         samples: usize,
         /// The grasp's width across the jaws (m).
         grasp_width: f32,
-        /// Time from the frame it was planned on to its first sample queued (ms).
-        frame_to_target_ms: f64,
+        /// Time from the start of planning (the frame already looked at) to the trajectory
+        /// queued: selection, motion planning, the trajectory, the checkpoint (ms).
+        plan_to_queue_ms: f64,
     },
     /// The motion finished and the drives stand still.
     Executed {
@@ -164,6 +165,8 @@ struct Runner<'a> {
     ckpt: Checkpoint,
     jaws: Jaws,
     last_wait: Option<String>,
+    /// The trajectory sampler's buffer, kept from step to step.
+    traj_buf: Vec<gpmp_core::rrt::Q>,
 }
 
 fn emit(opts: &RunOptions, e: Event) {
@@ -201,6 +204,7 @@ pub fn run(setup: &Setup, port: Box<dyn CanPort>, opts: &RunOptions) -> Result<E
             settle: 0.25,
         },
         last_wait: None,
+        traj_buf: Vec::new(),
     };
     let out = r.run();
     emit(opts, Event::Counters(r.counters()));
@@ -272,7 +276,7 @@ impl Runner<'_> {
                 ),
             }
         }
-        let Some(frame) = self.next_frame(Instant::now())? else {
+        let Some(frame) = self.next_frame()? else {
             return self.stopped();
         };
         let depth = self.pipe.prepare(frame, &home)?;
@@ -346,7 +350,7 @@ impl Runner<'_> {
                     actions: self.pipe.actions,
                 });
             }
-            let since_frame = Instant::now();
+            let since_plan = Instant::now();
             let Some(planned) = self.pipe.plan_next()? else {
                 warn!("no action the arm can carry out");
                 return Ok(Ended::Stuck {
@@ -354,7 +358,6 @@ impl Runner<'_> {
                 });
             };
             let dt = self.bus.period.as_secs_f32();
-            let mut buf = Vec::new();
             let opening = self.jaw_now()?;
             let samples = samples_for(
                 &planned.plan,
@@ -363,7 +366,7 @@ impl Runner<'_> {
                 self.setup.axes.len(),
                 opening,
                 dt,
-                &mut buf,
+                &mut self.traj_buf,
             )
             .map_err(|e| anyhow!("trajectory: {e}"))?;
             let a = planned.action;
@@ -383,7 +386,7 @@ impl Runner<'_> {
             let total = samples.len();
             let streamed_before = self.bus.status().streamed;
             self.bus.stream(samples.iter().copied());
-            let frame_to_target_ms = since_frame.elapsed().as_secs_f64() * 1e3;
+            let plan_to_queue_ms = since_plan.elapsed().as_secs_f64() * 1e3;
             emit(
                 self.opts,
                 Event::Streaming {
@@ -391,7 +394,7 @@ impl Runner<'_> {
                     object: Box::new(object.clone()),
                     samples: total,
                     grasp_width: planned.plan.grasp.width,
-                    frame_to_target_ms,
+                    plan_to_queue_ms,
                 },
             );
             let done = self.follow(total)?;
@@ -422,7 +425,7 @@ impl Runner<'_> {
                 }
             };
             self.pipe.actions += u32::from(acted.is_some());
-            let Some(frame) = self.next_frame(Instant::now())? else {
+            let Some(frame) = self.next_frame()? else {
                 return self.stopped();
             };
             let depth = self.pipe.prepare(frame, &home)?;
@@ -471,7 +474,7 @@ impl Runner<'_> {
     }
 
     fn save(&self, in_flight: Option<InFlight>) -> Result<()> {
-        let d = self
+        let (frame, d) = self
             .pipe
             .last_depth()
             .ok_or_else(|| anyhow!("no frame to checkpoint"))?;
@@ -481,6 +484,7 @@ impl Runner<'_> {
             &self.pipe.belief,
             &self.pipe.known,
             in_flight,
+            frame,
             d.values(),
             k.width as u32,
             k.height as u32,
@@ -497,21 +501,28 @@ impl Runner<'_> {
             .ok_or_else(|| anyhow!("the gripper has not reported its position"))
     }
 
-    /// Waits until every drive is enabled; while halted, logs why and retries the resume.
-    /// Returns the axes' positions, or `None` on a stop request.
+    /// Waits until every drive is enabled; returns the axes' positions, or `None` on a stop
+    /// request.
     fn drives_ready(&mut self) -> Result<Option<Vec<f32>>> {
+        let q = self.until_enabled(None)?;
+        if q.is_some() {
+            info!("drives enabled");
+        }
+        Ok(q)
+    }
+
+    /// Waits until every drive is enabled, retrying the resume while they are halted and
+    /// reporting each fault other than `reported` (logged and sent as an event). Never an
+    /// error: the drives may be powered later; the wait is logged again every timeout.
+    fn until_enabled(&mut self, mut reported: Option<Fault>) -> Result<Option<Vec<f32>>> {
         let mut t0 = Instant::now();
-        let mut reported = None;
         loop {
             if self.stopping() {
                 return Ok(None);
             }
             let st = self.bus.status();
             match (st.phase, st.actual) {
-                (Some(Phase::Ready), Some(a)) => {
-                    info!("drives enabled");
-                    return Ok(Some(a));
-                }
+                (Some(Phase::Ready), Some(a)) => return Ok(Some(a)),
                 (Some(Phase::Halted), _) => {
                     if reported != st.halted_by {
                         warn!(fault = %st.halted_by.map(|f| f.to_string()).unwrap_or_default(), "drives halted; waiting for the fault to clear");
@@ -525,7 +536,6 @@ impl Runner<'_> {
                 _ => {}
             }
             if t0.elapsed() > self.opts.timeout {
-                // Not an error: the drives may be powered later. Said again every timeout.
                 warn!(
                     "the drives are not up after {:?} (phase {:?}, {}); still waiting",
                     t0.elapsed(),
@@ -540,11 +550,11 @@ impl Runner<'_> {
         }
     }
 
-    /// The first accepted frame captured after `after`, however long it takes (the camera may
+    /// The first accepted frame captured from now on, however long it takes (the camera may
     /// stall, vanish or restart; the drives hold meanwhile); every rejected one logged with its
     /// reason. `None` on a stop request.
-    fn next_frame(&mut self, after: Instant) -> Result<Option<Frame>> {
-        let after_ns = crate::frame_ipc::now_ns() - after.elapsed().as_nanos() as u64;
+    fn next_frame(&mut self) -> Result<Option<Frame>> {
+        let after_ns = crate::frame_ipc::now_ns();
         let mut t0 = Instant::now();
         let mut rejects = Vec::new();
         loop {
@@ -630,25 +640,11 @@ impl Runner<'_> {
     /// After a halt mid-motion: waits for the fault to clear (retrying the resume), then goes
     /// back to home along the `sent` part of the path. `false` on a stop request.
     fn recover(&mut self, fault: Fault, sent: &[Sample]) -> Result<bool> {
-        let mut reported = Some(fault);
         // Let the drives come to rest in quick stop, and the frames of before the halt
         // drain, before asking them back.
         std::thread::sleep(RESUME_AFTER);
-        loop {
-            if self.stopping() {
-                return Ok(false);
-            }
-            let st: BusStatus = self.bus.status();
-            match st.phase {
-                Some(Phase::Ready) => break,
-                Some(Phase::Halted) if st.halted_by != reported => {
-                    warn!(fault = %st.halted_by.map(|f| f.to_string()).unwrap_or_default(), "still halted");
-                    reported = st.halted_by;
-                }
-                _ => {}
-            }
-            self.bus.resume();
-            std::thread::sleep(Duration::from_millis(50));
+        if self.until_enabled(Some(fault))?.is_none() {
+            return Ok(false);
         }
         info!("fault cleared: back to home along the path");
         let back: Vec<Sample> = sent.iter().rev().copied().collect();

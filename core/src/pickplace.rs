@@ -73,8 +73,6 @@ pub struct PickPlacePlan {
     /// back to home; every edge collision-checked (the way home with the object at its
     /// placement).
     pub waypoints: Path,
-    /// Index of the retreat waypoint: after it the arm returns home.
-    pub retreat_at: usize,
     /// Index of the waypoint where the jaws close.
     pub close_at: usize,
     /// Index of the waypoint where the jaws open.
@@ -341,7 +339,6 @@ pub fn plan_pick_place<const N: usize, const M: usize>(
         waypoints.push(q_place).map_err(cap)?;
         let open_at = waypoints.len() - 1;
         waypoints.push(q_ret).map_err(cap)?;
-        let retreat_at = waypoints.len() - 1;
         // The way home starts at the retreat pose.
         for q in home_path.iter().skip(1) {
             waypoints.push(*q).map_err(cap)?;
@@ -351,7 +348,6 @@ pub fn plan_pick_place<const N: usize, const M: usize>(
             waypoints,
             close_at,
             open_at,
-            retreat_at,
             tried: tried + 1,
             opening,
         });

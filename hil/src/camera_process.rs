@@ -180,9 +180,13 @@ pub fn run(o: &CameraOptions) -> Result<()> {
                 truth = t;
             }
         }
-        let depth = match &recorded {
-            Some(frames) => frames[(n as usize) % frames.len()].clone(),
-            None => render(&o.scene, &truth, &cam, Some(&mut noise), &model).depth,
+        let rendered;
+        let depth: &[u16] = match &recorded {
+            Some(frames) => &frames[(n as usize) % frames.len()],
+            None => {
+                rendered = render(&o.scene, &truth, &cam, Some(&mut noise), &model);
+                &rendered.depth
+            }
         };
         let t = first.get_or_insert(t0).elapsed().as_secs_f32();
         n += 1;
@@ -208,7 +212,7 @@ pub fn run(o: &CameraOptions) -> Result<()> {
         }
         if !skip {
             let id = publisher
-                .publish(header, &depth, keep_id)
+                .publish(header, depth, keep_id)
                 .map_err(|e| anyhow!(e))?;
             if !keep_id {
                 last_id = id;

@@ -255,8 +255,11 @@ impl Rack {
                         .emit(),
                     );
                 }
+                let mut injs: Vec<Injected> = Vec::new();
                 while !st.load(Ordering::SeqCst) {
                     let mut got = false;
+                    // The injected faults as they stand for this batch of frames.
+                    injs.clone_from(&inj.lock().unwrap_or_else(|p| p.into_inner()));
                     while let Ok(Some(r)) = port.recv() {
                         got = true;
                         let f: CanFrame = match r {
@@ -271,7 +274,6 @@ impl Rack {
                             continue;
                         };
                         let mut ds = d.lock().unwrap_or_else(|p| p.into_inner());
-                        let injs = inj.lock().unwrap_or_else(|p| p.into_inner()).clone();
                         for (dr, i) in ds.iter_mut().zip(&injs) {
                             let mut o = Vec::new();
                             dr.on_message(&m, i, cycle, &mut o);

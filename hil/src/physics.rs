@@ -96,19 +96,14 @@ impl Physics {
     /// tool, takes or lets go of one. Returns the width below which the jaws cannot close (an
     /// object between them), if any.
     pub fn step(&mut self, q: &[f32], jaw: f32) -> Option<f32> {
-        let stop = self.move_world(q, jaw);
+        let between = self.move_world(&self.chain.fk(q), jaw);
         // The jaws' own object is between them, not in their way.
-        let round = stop.and(self.touching(q, jaw));
-        self.check_collision(q, jaw, round);
-        stop
+        self.check_collision(q, jaw, between.map(|b| b.0));
+        between.map(|b| b.1)
     }
 
-    /// The object between the jaws at `q` (the `jaw`-wide segment across the tool centre
-    /// point, along the jaws' closing axis, meets it), if any.
-    fn touching(&self, q: &[f32], jaw: f32) -> Option<usize> {
-        self.between_jaws(&self.chain.fk(q), jaw)
-    }
-
+    /// The object between the jaws (the `jaw`-wide segment across the tool centre point,
+    /// along the jaws' closing axis, meets it), if any.
     fn between_jaws(&self, tool: &Pose, jaw: f32) -> Option<usize> {
         let tcp: Point3 = tool.translation.vector.into();
         let y = tool.rotation * Vec3::y();
@@ -121,24 +116,25 @@ impl Physics {
         })
     }
 
-    fn move_world(&mut self, q: &[f32], jaw: f32) -> Option<f32> {
-        let tool = self.chain.fk(q);
+    /// Moves the held object with the tool, lets it go or takes one; the object held or
+    /// between the jaws, and its width across them.
+    fn move_world(&mut self, tool: &Pose, jaw: f32) -> Option<(usize, f32)> {
         if let Some((i, tool_from_object, w)) = self.held {
             if jaw > w + RELEASE_GAP {
                 self.held = None;
                 return None;
             }
             self.truth.get_mut(i).pose = tool * tool_from_object;
-            return Some(w);
+            return Some((i, w));
         }
         let y = tool.rotation * Vec3::y();
-        let inside = self.between_jaws(&tool, jaw)?;
+        let inside = self.between_jaws(tool, jaw)?;
         let w = width_along(&self.truth, inside, &y);
         if jaw <= w + HOLD_GAP {
             self.held = Some((inside, tool.inverse() * self.truth.get(inside).pose, w));
             self.grasps += 1;
         }
-        Some(w)
+        Some((inside, w))
     }
 }
 

@@ -316,31 +316,7 @@ impl World<'_> {
     }
 }
 
-/// Every action of the belief with its predicted reward (the planner's enumeration).
-pub fn scored_actions(
-    belief: &Belief<CELLS>,
-    known: &ObjectSet,
-    camera: &gpmp_core::camera::Camera,
-    task: &Singulation,
-    planner: &PlannerConfig,
-    scratch: &mut Scratch<CELLS, RAYS>,
-) -> Result<Vec<gpmp_core::planner::Scored>> {
-    let mut scored = Vec::new();
-    gpmp_core::planner::evaluate_actions(belief, known, camera, task, planner, scratch, |a| {
-        scored.push(*a)
-    })
-    .map_err(|e| anyhow::anyhow!("{e}"))?;
-    Ok(scored)
-}
-
-/// Sorts actions by reward, best first (stable: equals keep their order).
-pub fn best_first(scored: &mut [gpmp_core::planner::Scored]) {
-    scored.sort_by(|a, b| {
-        b.reward
-            .partial_cmp(&a.reward)
-            .unwrap_or(std::cmp::Ordering::Equal)
-    });
-}
+pub use gpmp_adapter::pipeline::{best_first, scored_actions};
 
 fn origin_of(o: &Object) -> Vec3 {
     o.pose.translation.vector

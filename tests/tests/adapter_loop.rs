@@ -87,6 +87,18 @@ fn wait_n(l: &Loop, n: usize, f: fn(&Event) -> bool) -> bool {
     wait_event(l, 60, |e| count(e, f) >= n)
 }
 
+/// The run's last counters.
+fn last_counters(events: &[Event]) -> gpmp_adapter::run::Counters {
+    events
+        .iter()
+        .rev()
+        .find_map(|e| match e {
+            Event::Counters(c) => Some(*c),
+            _ => None,
+        })
+        .expect("the run reports its counters")
+}
+
 fn count(events: &[Event], f: impl Fn(&Event) -> bool) -> usize {
     events.iter().filter(|e| f(e)).count()
 }
@@ -152,20 +164,13 @@ fn the_task_runs_from_frames_to_drive_targets_and_the_world_follows() {
         .iter()
         .filter_map(|e| match e {
             Event::Streaming {
-                frame_to_target_ms, ..
-            } => Some(*frame_to_target_ms),
+                plan_to_queue_ms, ..
+            } => Some(*plan_to_queue_ms),
             _ => None,
         })
         .collect();
-    let counters = events
-        .iter()
-        .rev()
-        .find_map(|e| match e {
-            Event::Counters(c) => Some(*c),
-            _ => None,
-        })
-        .unwrap();
-    println!("ended {ended:?}; held {executed:?}; frame → first target {latencies:?} ms; {sent_noise} garbage frames sent; {counters:?}");
+    let counters = last_counters(&events);
+    println!("ended {ended:?}; held {executed:?}; planning → trajectory queued {latencies:?} ms; {sent_noise} garbage frames sent; {counters:?}");
     println!(
         "CAN cycle wake-up lateness (in-process bus): median {} µs, p99 {} µs, max {} µs",
         counters.cycle_late_us[0], counters.cycle_late_us[1], counters.cycle_late_us[2]
@@ -320,14 +325,7 @@ fn a_camera_that_stalls_or_vanishes_is_waited_out_and_the_task_goes_on() {
     *l.cell.camera_mode.lock().unwrap() = CameraMode::Running;
     let ended = h.join().unwrap().unwrap();
     let events = l.events.lock().unwrap().clone();
-    let c = events
-        .iter()
-        .rev()
-        .find_map(|e| match e {
-            Event::Counters(c) => Some(*c),
-            _ => None,
-        })
-        .unwrap();
+    let c = last_counters(&events);
     println!("ended {ended:?}; {c:?}");
     assert!(
         matches!(ended, Ended::Cap { actions: 3 } | Ended::Complete { .. }),

@@ -197,7 +197,6 @@ struct Drive {
     cfg: DriveConfig,
     status: Option<u16>,
     actual: i32,
-    target: i32,
     /// The last targets sent, newest first.
     recent: [i32; TARGET_LAG],
     last_heard: u64,
@@ -284,7 +283,6 @@ impl Master {
                 cfg: *d,
                 status: None,
                 actual: 0,
-                target: 0,
                 recent: [0; TARGET_LAG],
                 last_heard: 0,
                 nmt: None,
@@ -506,7 +504,7 @@ impl Master {
                 let (control, position) = match self.phase {
                     Phase::Ready => (
                         Command::EnableOperation.controlword(),
-                        targets.map_or(d.target, |t| t[i]),
+                        targets.map_or(d.recent[0], |t| t[i]),
                     ),
                     Phase::Halted => (Command::QuickStop.controlword(), d.actual),
                     _ => (
@@ -516,7 +514,6 @@ impl Master {
                         d.actual,
                     ),
                 };
-                d.target = position;
                 d.recent.copy_within(0..TARGET_LAG - 1, 1);
                 d.recent[0] = position;
                 push(
@@ -546,7 +543,7 @@ impl Master {
             {
                 Some(Fault::Setup {
                     node: n,
-                    index: setup_writes(&cfg)[d.setup.min(2)].0,
+                    index: setup_writes(&cfg).get(d.setup).map_or(0, |w| w.0),
                     abort: None,
                 })
             } else {
@@ -623,7 +620,6 @@ impl Master {
             Phase::Configuring
         };
         for d in self.drives.iter_mut() {
-            d.target = d.actual;
             d.recent = [d.actual; TARGET_LAG];
             d.sdo_sent = None;
         }
