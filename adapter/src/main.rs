@@ -205,6 +205,7 @@ fn run(cli: Cli) -> Result<()> {
                 depth: &depth,
                 camera: cam,
                 scale: 0.001,
+                free_to: &[],
             };
             let mut bufs = Buffers::new(
                 cam.intrinsics.width as usize,
@@ -257,6 +258,7 @@ fn run(cli: Cli) -> Result<()> {
                         depth: &depth,
                         camera: cam,
                         scale: 0.001,
+                        free_to: &[],
                     },
                     &mut pts,
                 )

@@ -41,8 +41,16 @@ const SELF_FILTER_MARGIN: f32 = 0.02;
 pub enum Depth {
     /// A received frame, read in place.
     Shared(Frame),
-    /// An owned copy and its scale (m per unit).
-    Owned(Vec<u16>, f32),
+    /// An owned copy.
+    Owned {
+        /// The values.
+        depth: Vec<u16>,
+        /// Metres per unit.
+        scale: f32,
+        /// Where the arm's pixels were cleared: free space seen up to the arm
+        /// ([`DepthFrame::free_to`]); empty if none.
+        free_to: Vec<u16>,
+    },
 }
 
 impl Depth {
@@ -50,7 +58,25 @@ impl Depth {
     pub fn values(&self) -> &[u16] {
         match self {
             Depth::Shared(f) => f.depth(),
-            Depth::Owned(v, _) => v,
+            Depth::Owned { depth, .. } => depth,
+        }
+    }
+
+    /// Free space seen without a return ([`DepthFrame::free_to`]).
+    pub fn free_to(&self) -> &[u16] {
+        match self {
+            Depth::Shared(_) => &[],
+            Depth::Owned { free_to, .. } => free_to,
+        }
+    }
+
+    /// As core's frame, from `camera`.
+    pub fn frame(&self, camera: Camera) -> DepthFrame<'_> {
+        DepthFrame {
+            depth: self.values(),
+            camera,
+            scale: self.scale(),
+            free_to: self.free_to(),
         }
     }
 
@@ -58,7 +84,7 @@ impl Depth {
     pub fn scale(&self) -> f32 {
         match self {
             Depth::Shared(f) => f.header().depth_scale,
-            Depth::Owned(_, s) => *s,
+            Depth::Owned { scale, .. } => *scale,
         }
     }
 }
@@ -203,26 +229,28 @@ impl Pipeline {
             return Ok(Depth::Shared(frame));
         }
         let scale = frame.header().depth_scale;
-        let mut v = frame.depth().to_vec();
+        let mut depth = frame.depth().to_vec();
+        let mut free_to = vec![0; depth.len()];
         clear_robot_pixels(
             &self.camera,
-            &mut v,
+            &mut depth,
             scale,
             &self.arm_capsules(q),
             SELF_FILTER_MARGIN,
+            &mut free_to,
         )
         .map_err(|e| anyhow!("self-filter: {e}"))?;
-        Ok(Depth::Owned(v, scale))
+        Ok(Depth::Owned {
+            depth,
+            scale,
+            free_to,
+        })
     }
 
     /// The first view (Algorithm 2 and the belief of 3.3): returns the objects found.
     pub fn first_view(&mut self, depth: Depth) -> Result<usize> {
         let mut rng = self.rng(0, 0x5e9);
-        let df = DepthFrame {
-            depth: depth.values(),
-            camera: self.camera,
-            scale: depth.scale(),
-        };
+        let df = depth.frame(self.camera);
         let (fits, _) = self
             .bufs
             .segment(&df, &SegmentConfig::default(), &mut rng)
@@ -278,16 +306,8 @@ impl Pipeline {
         let report = self
             .bufs
             .update_state(
-                &DepthFrame {
-                    depth: prev.values(),
-                    camera: cam,
-                    scale: prev.scale(),
-                },
-                &DepthFrame {
-                    depth: cur.values(),
-                    camera: cam,
-                    scale: cur.scale(),
-                },
+                &prev.frame(cam),
+                &cur.frame(cam),
                 &mut self.known,
                 &mut self.belief,
                 &self.update_cfg,

@@ -304,7 +304,11 @@ impl Runner<'_> {
                 l.belief,
                 l.state.known,
                 actions,
-                Depth::Owned(l.depth, l.state.depth_scale),
+                Depth::Owned {
+                    depth: l.depth,
+                    scale: l.state.depth_scale,
+                    free_to: Vec::new(),
+                },
             )?;
             let rep = self.pipe.update(depth, acted.as_ref())?;
             info!(

@@ -245,6 +245,7 @@ pub fn frame_belief(
         depth,
         camera: *cam,
         scale: 0.001,
+        free_to: &[],
     };
     let mut bufs = Buffers::new(
         cam.intrinsics.width as usize,

@@ -26,6 +26,7 @@ fn bench(c: &mut Criterion) {
             depth,
             camera: *cam,
             scale: 0.001,
+            free_to: &[],
         };
         for (name, cfg) in [
             ("gpmp", SegmentConfig::default()),
@@ -49,6 +50,7 @@ fn bench(c: &mut Criterion) {
             depth,
             camera: *cam,
             scale: 0.001,
+            free_to: &[],
         };
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(1);
         let mut fits = heapless::Vec::new();
@@ -74,6 +76,7 @@ fn bench(c: &mut Criterion) {
         depth,
         camera: *cam,
         scale: 0.001,
+        free_to: &[],
     };
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(1);
     let mut fits = heapless::Vec::new();

@@ -32,6 +32,7 @@ fn bench(c: &mut Criterion) {
             depth: &d0,
             camera: cam,
             scale: 0.001,
+            free_to: &[],
         };
         let f1 = DepthFrame { depth: &d1, ..f0 };
         let mut fits = heapless::Vec::new();

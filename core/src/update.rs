@@ -570,7 +570,12 @@ pub fn update_state<const N: usize>(
         for u in 0..cam.intrinsics.width {
             let i = v as usize * w + u as usize;
             let z = cur.z(i);
-            if z > 0.0 && (cfg.trace_all || moved[i] != 0) {
+            let free = cur.free_z(i);
+            if free > 0.0 && (cfg.trace_all || moved[i] != 0) {
+                // The arm (self-filtered): free up to it, nothing known behind it.
+                let ray = cam.ray(u, v);
+                belief.reveal_along(&ray, free / ray.dir.dot(&axis));
+            } else if z > 0.0 && (cfg.trace_all || moved[i] != 0) {
                 let ray = cam.ray(u, v);
                 let t = z / ray.dir.dot(&axis);
                 belief.reveal_along(&ray, t);
@@ -861,6 +866,7 @@ mod tests {
                 depth: d,
                 camera,
                 scale: 0.001,
+                free_to: &[],
             }
         }
         let f = |d| frame(d, cam);
@@ -923,6 +929,7 @@ mod tests {
             depth: &depth,
             camera: cam,
             scale: 0.001,
+            free_to: &[],
         };
         let (mut bits, mut tmp) = ([0u8; 64 * 48], [0u8; 64 * 48]);
         let n = mark_unexplained(&frame, &belief, &objects, 0.015, &mut bits, &mut tmp);

@@ -104,6 +104,8 @@ pub struct WorldReport {
     pub collisions: usize,
     /// The first such contact.
     pub first_collision: Option<String>,
+    /// The contacts, run by run.
+    pub contacts: Vec<crate::physics::Contact>,
     /// Garbage frames sent by injection.
     pub garbage_sent: usize,
 }
@@ -231,6 +233,7 @@ pub fn run(o: &DrivesOptions) -> Result<()> {
         grasps: physics.grasps,
         collisions: physics.collisions,
         first_collision: physics.first_collision.clone(),
+        contacts: physics.contacts.clone(),
         garbage_sent,
     };
     if let Some(p) = &o.report {

@@ -70,6 +70,7 @@ fn depth_frame(f: &Frame) -> DepthFrame<'_> {
         depth: &f.depth,
         camera: f.camera,
         scale: 0.001,
+        free_to: &[],
     }
 }
 

@@ -270,6 +270,7 @@ pub fn run_report(
                         depth: &frame.depth,
                         camera: frame.camera,
                         scale: 0.001,
+                        free_to: &[],
                     };
                     let mut per = Vec::new();
                     for (_, cfg) in configs {

@@ -14,6 +14,25 @@ use gpmp_core::ray::Ray;
 const RELEASE_GAP: f32 = 0.005;
 /// Jaws within this of the object's width hold it (m).
 const HOLD_GAP: f32 = 0.002;
+/// Contacts kept in full (the count goes on past them).
+const MAX_CONTACTS: usize = 64;
+
+/// A run of consecutive world steps in which the same part met the same true object.
+#[derive(Clone, Debug, PartialEq, serde::Serialize)]
+pub struct Contact {
+    /// What met what ("capsule 6 met object 0", "the held object 1 met object 2").
+    pub what: String,
+    /// Steps it lasted.
+    pub steps: usize,
+    /// Tool position at its first step (m, world).
+    pub tool: [f32; 3],
+    /// Jaw opening then (m).
+    pub jaw: f32,
+    /// The object held then.
+    pub held: Option<usize>,
+    /// The object between the jaws then (not a collision itself).
+    pub between: Option<usize>,
+}
 
 /// The true objects and what the gripper holds.
 #[derive(Clone, Debug)]
@@ -30,6 +49,10 @@ pub struct Physics {
     pub collisions: usize,
     /// The first of them, described.
     pub first_collision: Option<String>,
+    /// The contacts, run by run (the first [`MAX_CONTACTS`]).
+    pub contacts: Vec<Contact>,
+    /// Whether the last step was one of the last contact's run.
+    in_contact: bool,
 }
 
 /// Width of object `o`'s primitives across direction `y` (unit).
@@ -52,12 +75,14 @@ impl Physics {
             shape,
             collisions: 0,
             first_collision: None,
+            contacts: Vec::new(),
+            in_contact: false,
         }
     }
 
     /// Whether the arm at `q` with the jaws `jaw` apart, or the object it holds, meets a true
     /// object (other than the one held, or the one the jaws are round); counted.
-    fn check_collision(&mut self, q: &[f32], jaw: f32, round: Option<usize>) {
+    fn check_collision(&mut self, q: &[f32], tool: &Pose, jaw: f32, round: Option<usize>) {
         let mut caps = [Capsule {
             a: Point3::origin(),
             b: Point3::origin(),
@@ -81,10 +106,29 @@ impl Physics {
                         .then(|| format!("the held object {h} met object {o}"))
                 })
             });
-        if let Some(what) = hit {
-            self.collisions += 1;
-            self.first_collision.get_or_insert(what);
+        let Some(what) = hit else {
+            self.in_contact = false;
+            return;
+        };
+        self.collisions += 1;
+        self.first_collision.get_or_insert_with(|| what.clone());
+        let full = self.contacts.len() >= MAX_CONTACTS;
+        match self.contacts.last_mut() {
+            Some(c) if self.in_contact && c.what == what => c.steps += 1,
+            _ if full => {}
+            _ => {
+                let t = tool.translation.vector;
+                self.contacts.push(Contact {
+                    what,
+                    steps: 1,
+                    tool: [t.x, t.y, t.z],
+                    jaw,
+                    held: self.held.map(|h| h.0),
+                    between: round,
+                })
+            }
         }
+        self.in_contact = true;
     }
 
     /// The object held, if any.
@@ -96,9 +140,10 @@ impl Physics {
     /// tool, takes or lets go of one. Returns the width below which the jaws cannot close (an
     /// object between them), if any.
     pub fn step(&mut self, q: &[f32], jaw: f32) -> Option<f32> {
-        let between = self.move_world(&self.chain.fk(q), jaw);
+        let tool = self.chain.fk(q);
+        let between = self.move_world(&tool, jaw);
         // The jaws' own object is between them, not in their way.
-        self.check_collision(q, jaw, between.map(|b| b.0));
+        self.check_collision(q, &tool, jaw, between.map(|b| b.0));
         between.map(|b| b.1)
     }
 
@@ -120,12 +165,12 @@ impl Physics {
     /// between the jaws, and its width across them.
     fn move_world(&mut self, tool: &Pose, jaw: f32) -> Option<(usize, f32)> {
         if let Some((i, tool_from_object, w)) = self.held {
-            if jaw > w + RELEASE_GAP {
-                self.held = None;
-                return None;
+            if jaw <= w + RELEASE_GAP {
+                self.truth.get_mut(i).pose = tool * tool_from_object;
+                return Some((i, w));
             }
-            self.truth.get_mut(i).pose = tool * tool_from_object;
-            return Some((i, w));
+            // Let go: it stays where it is, between the jaws until they have left it.
+            self.held = None;
         }
         let y = tool.rotation * Vec3::y();
         let inside = self.between_jaws(tool, jaw)?;
@@ -183,9 +228,17 @@ mod tests {
         w.step(&[0.5], 0.061);
         let p = w.truth.get(0).pose.translation.vector;
         assert!((p.x - 0.5).abs() < 1e-4, "{p:?}");
-        // Opened: let go where it is.
-        assert_eq!(w.step(&[0.5], 0.08), None);
+        // Opened: let go where it is, still between the jaws (not met by them) until they
+        // have left it.
+        let before = w.collisions;
+        let stop = w.step(&[0.5], 0.08).unwrap();
+        assert!((stop - 0.06).abs() < 1e-4, "{stop}");
         assert_eq!(w.held(), None);
+        assert_eq!(
+            w.step(&[0.5], 0.09).map(|s| (s - 0.06).abs() < 1e-4),
+            Some(true)
+        );
+        assert_eq!(w.collisions, before, "{:?}", w.contacts);
         w.step(&[0.0], 0.08);
         assert!((w.truth.get(0).pose.translation.vector.x - 0.5).abs() < 1e-4);
         assert_eq!(w.grasps, 1);

@@ -58,7 +58,11 @@ fn frame_to_first_target(c: &mut Criterion) {
         let mut out = vec![0.0f32; s.axes.len()];
         g.bench_function(BenchmarkId::from_parameter(format!("large6_{i}")), |b| {
             b.iter_batched(
-                || Depth::Owned(frame.depth.clone(), 0.001),
+                || Depth::Owned {
+                    depth: frame.depth.clone(),
+                    scale: 0.001,
+                    free_to: Vec::new(),
+                },
                 |depth| {
                     pipe.first_view(depth).unwrap();
                     let planned = pipe.plan_next().unwrap().expect("an action");

@@ -39,6 +39,7 @@ fn noise_free_frames_give_every_visible_object_its_type() {
             depth: &frame.depth,
             camera: frame.camera,
             scale: 0.001,
+            free_to: &[],
         };
         let (fits, rep) = bufs
             .segment(
@@ -100,6 +101,7 @@ fn fast_belief_from_depth_equals_the_ray_by_ray_one() {
             depth: &frame.depth,
             camera: frame.camera,
             scale: 0.001,
+            free_to: &[],
         };
         let (fits, _) = bufs
             .segment(&df, &SegmentConfig::default(), &mut rng)
@@ -158,6 +160,7 @@ fn bad_frames_get_errors_or_empty_results() {
                 depth: &short,
                 camera: cam,
                 scale: 0.001,
+                free_to: &[],
             },
             &cfg,
             &mut rng,
@@ -178,6 +181,7 @@ fn bad_frames_get_errors_or_empty_results() {
                 depth: &zero,
                 camera: cam,
                 scale: 0.001,
+                free_to: &[],
             },
             &cfg,
             &mut rng,
@@ -196,7 +200,8 @@ fn bad_frames_get_errors_or_empty_results() {
             &DepthFrame {
                 depth: &zero,
                 camera: bad,
-                scale: 0.001
+                scale: 0.001,
+                free_to: &[],
             },
             &cfg,
             &mut rng
@@ -208,7 +213,8 @@ fn bad_frames_get_errors_or_empty_results() {
             &DepthFrame {
                 depth: &zero,
                 camera: cam,
-                scale: -1.0
+                scale: -1.0,
+                free_to: &[],
             },
             &cfg,
             &mut rng
@@ -234,6 +240,7 @@ fn bad_frames_get_errors_or_empty_results() {
                 depth: &frame.depth,
                 camera: up,
                 scale: 0.001,
+                free_to: &[],
             },
             &cfg,
             &mut rng,
@@ -250,6 +257,7 @@ fn bad_frames_get_errors_or_empty_results() {
                 depth: &noise,
                 camera: cam,
                 scale: 0.001,
+                free_to: &[],
             },
             &cfg,
             &mut rng,
@@ -331,6 +339,7 @@ fn segmentation_keeps_to_its_region() {
         depth: &frame.depth,
         camera: frame.camera,
         scale: 0.001,
+        free_to: &[],
     };
     let cfg = SegmentConfig::default();
     let rng = || ChaCha8Rng::seed_from_u64(3);

@@ -37,6 +37,7 @@ fn depth_frame(f: &Frame) -> DepthFrame<'_> {
         depth: &f.depth,
         camera: f.camera,
         scale: 0.001,
+        free_to: &[],
     }
 }
 
@@ -432,7 +433,15 @@ fn a_frame_with_the_arm_in_view_changes_nothing_once_the_arm_is_filtered_out() {
             "the arm left no trace without the filter: this scene tests nothing"
         );
     }
-    let cleared = clear_robot_pixels(&after.camera, &mut after.depth, 0.001, &links, 0.01).unwrap();
+    let cleared = clear_robot_pixels(
+        &after.camera,
+        &mut after.depth,
+        0.001,
+        &links,
+        0.01,
+        &mut [],
+    )
+    .unwrap();
     assert!(cleared > 1000, "{cleared} pixels of the arm");
     let (mut known, mut belief) = (known0.clone(), belief0.clone());
     let report = update(&mut bufs, &before, &after, &mut known, &mut belief);
@@ -573,4 +582,97 @@ fn primitives_that_move_together_become_one_object() {
     assert_eq!(known.len(), 1);
     near_truth(&known, &truth);
     labels_name_known_objects(&belief, &known);
+}
+
+/// The arm in view, self-filtered with `free_to`: the rays of its pixels still free the cells
+/// before the arm, and nothing behind it. On noise-free frames of a scene with and without the
+/// arm: every cell the filtered frame frees is free without the arm too (the arm hides, never
+/// reveals); it frees more than the filter that only clears the pixels (the rays before the
+/// arm count); and the fast belief agrees with the ray-by-ray one on it.
+#[test]
+fn a_self_filtered_arm_frees_the_space_before_it_and_nothing_behind_it() {
+    use gpmp_core::belief::Cell;
+    use gpmp_core::perception::free_space::belief_from_depth_reference;
+    let scene = random_scene(Size::Large, 4, 1, 1).unwrap();
+    let truth = scene.object_set();
+    let b = scene.grid.aabb();
+    let c = Point3::new(0.5 * (b.min.x + b.max.x), b.max.y, b.min.z);
+    // An upper arm rising behind the task space and a forearm reaching over its back half.
+    let elbow = c + Vec3::new(0.1, 0.1, 0.55);
+    let links = [
+        Capsule {
+            a: c + Vec3::new(0.0, 0.15, 0.0),
+            b: elbow,
+            radius: 0.06,
+        },
+        Capsule {
+            a: elbow,
+            b: c + Vec3::new(-0.1, -0.2, 0.3),
+            radius: 0.05,
+        },
+    ];
+    let mut with_arm = truth.clone();
+    for l in &links {
+        for o in capsule_solids(l) {
+            with_arm.push(o).unwrap();
+        }
+    }
+    let mut bufs = Buffers::new(640, 480);
+    let (_, clear_view) = first_view(&scene, &shoot(&scene, &truth), &mut bufs);
+    let mut seen = shoot(&scene, &with_arm);
+    let mut free = vec![0u16; seen.depth.len()];
+    let cleared = clear_robot_pixels(
+        &seen.camera,
+        &mut seen.depth,
+        0.001,
+        &links,
+        0.01,
+        &mut free,
+    )
+    .unwrap();
+    assert!(cleared > 2000, "{cleared} pixels of the arm");
+    let beliefs = |free_to: &[u16], bufs: &mut Buffers| {
+        let df = DepthFrame {
+            free_to,
+            ..depth_frame(&seen)
+        };
+        let (fits, _) = bufs
+            .segment(
+                &df,
+                &SegmentConfig::default(),
+                &mut ChaCha8Rng::seed_from_u64(3),
+            )
+            .unwrap();
+        let fast = belief_from_depth::<CELLS>(&df, &bufs.mask, scene.grid, &fits).unwrap();
+        let slow =
+            belief_from_depth_reference::<CELLS>(&df, bufs.points(), &bufs.mask, scene.grid, &fits)
+                .unwrap();
+        (fast, slow)
+    };
+    let (with_free, reference) = beliefs(&free, &mut bufs);
+    let (cleared_only, _) = beliefs(&[], &mut bufs);
+    let cells = scene.grid.cells();
+    let is_free = |bl: &Belief<CELLS>, c: usize| bl.cell(c) == Cell::Free;
+    let count = |f: &dyn Fn(usize) -> bool| (0..cells).filter(|&c| f(c)).count();
+    let revealed = count(&|c| is_free(&with_free, c) && !is_free(&clear_view, c));
+    let gained = count(&|c| is_free(&with_free, c) && !is_free(&cleared_only, c));
+    let lost = count(&|c| is_free(&cleared_only, c) && !is_free(&with_free, c));
+    let hidden = count(&|c| is_free(&clear_view, c) && !is_free(&with_free, c));
+    let differ = count(&|c| with_free.cell(c) != reference.cell(c));
+    println!("free to the arm: {gained} more cells free; {hidden} hidden behind it");
+    // Segmentation may label a few table pixels differently; a grazing ray may round apart.
+    assert!(
+        revealed * 1000 <= cells,
+        "{revealed} cells freed that the arm hides"
+    );
+    assert!(gained > 500, "only {gained} cells freed before the arm");
+    assert_eq!(lost, 0);
+    assert!(
+        hidden > 100,
+        "{hidden} cells behind the arm: the arm hides nothing here"
+    );
+    assert!(
+        differ * 2000 <= cells,
+        "{differ} cells differ from the reference"
+    );
 }

@@ -206,6 +206,7 @@ mod tests {
                 pose: Pose::identity(),
             },
             scale: 0.001,
+            free_to: &[],
         }
     }
 

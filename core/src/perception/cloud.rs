@@ -14,6 +14,11 @@ pub struct DepthFrame<'a> {
     pub camera: Camera,
     /// Metres per depth unit (0.001 for millimetres).
     pub scale: f32,
+    /// Free space seen without a return: for a pixel whose `depth` is 0, the depth (same units)
+    /// up to which its ray is known to cross free space — the robot self-filter's arm surface
+    /// (the camera saw the arm there, so nothing stood before it); 0 where nothing is known.
+    /// Empty: no pixel has any.
+    pub free_to: &'a [u16],
 }
 
 impl DepthFrame<'_> {
@@ -30,12 +35,27 @@ impl DepthFrame<'_> {
         if !(self.scale.is_finite() && self.scale > 0.0) {
             return Err(PerceptionError::BadScale);
         }
+        if !self.free_to.is_empty() && self.free_to.len() != n {
+            return Err(PerceptionError::WrongSize {
+                expected: n,
+                got: self.free_to.len(),
+            });
+        }
         Ok(())
     }
 
     /// Depth of pixel `i` in metres (0 for none).
     pub fn z(&self, i: usize) -> f32 {
         self.depth[i] as f32 * self.scale
+    }
+
+    /// For a pixel without a return, the depth in metres up to which its ray is known free
+    /// ([`DepthFrame::free_to`]); 0 for none, and for every pixel with a return.
+    pub fn free_z(&self, i: usize) -> f32 {
+        if self.depth[i] != 0 {
+            return 0.0;
+        }
+        self.free_to.get(i).map_or(0.0, |&d| d as f32 * self.scale)
     }
 }
 

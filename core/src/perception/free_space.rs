@@ -51,7 +51,8 @@ fn end_depth(
 ) -> Option<f32> {
     let z = frame.z(i);
     if z <= 0.0 {
-        return None;
+        let free = frame.free_z(i);
+        return (free > 0.0).then_some(free);
     }
     if mask.get(i) == Some(&TABLE) && dir_z_world < 0.0 {
         return Some((bottom - eye_z) / dir_z_world);
@@ -181,8 +182,16 @@ pub fn belief_from_depth_reference<const N: usize>(
     let mut b = Belief::<N>::unseen(grid).map_err(BeliefError::Grid)?;
     let eye = frame.camera.position();
     let bottom = grid.origin().z;
+    let w = frame.camera.intrinsics.width as usize;
+    let axis = frame.camera.pose.rotation * Vec3::z();
     for (i, p) in points.iter().take(n).enumerate() {
         if !p.x.is_finite() {
+            // No return, but maybe free space seen up to the arm.
+            let free = frame.free_z(i);
+            if free > 0.0 {
+                let ray = frame.camera.ray((i % w) as u16, (i / w) as u16);
+                b.reveal_along(&ray, free / ray.dir.dot(&axis));
+            }
             continue;
         }
         let d = p - eye;
