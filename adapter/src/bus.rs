@@ -47,6 +47,8 @@ pub struct BusStatus {
     pub clamped: u64,
     /// Samples sent.
     pub streamed: u64,
+    /// When the first sample of the latest motion went out (the cycle that sent it).
+    pub motion_started: Option<Instant>,
     /// Cycles that started later than one period after their deadline.
     pub overruns: u64,
     /// Cycles that found the shared state busy and held their targets.
@@ -211,9 +213,11 @@ fn run_cycle(
     let mut out = Outbox::new();
     let mut last_sent = vec![0.0f32; n];
     let mut have_last = false;
+    let mut was_streaming = false;
     let mut counts = vec![0i32; n];
     let mut clamped = vec![0.0f32; n];
     let (mut foreign, mut overruns, mut streamed, mut n_clamped) = (0, 0, 0, 0);
+    let mut motion_started: Option<Instant> = None;
     let mut io_errors = 0u64;
     let mut lock_misses = 0;
     // Every buffer is made here: a cycle allocates nothing (the status snapshot of the
@@ -313,7 +317,11 @@ fn run_cycle(
                         last_sent.copy_from_slice(&clamped);
                         if wanted.is_some() {
                             streamed += 1;
+                            if !was_streaming {
+                                motion_started = Some(Instant::now());
+                            }
                         }
+                        was_streaming = wanted.is_some();
                         if wanted.is_some_and(|w| w.mark) && have_actual {
                             // The gripper is the last axis.
                             grasp_width = Some(actual[n - 1]);
@@ -330,6 +338,7 @@ fn run_cycle(
             // where the drives stand.
             s.queue.clear();
             have_last = false;
+            was_streaming = false;
             None
         };
         // Master errors are only wrong target counts, which cannot happen here.
@@ -352,6 +361,9 @@ fn run_cycle(
         st.io_errors = io_errors;
         st.clamped = n_clamped;
         st.streamed = streamed;
+        if motion_started.is_some() {
+            st.motion_started = motion_started.take();
+        }
         st.overruns = overruns;
         st.lock_misses = lock_misses;
         if master.counters().cycles % 250 == 0 || s.lateness_us.is_empty() {

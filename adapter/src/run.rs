@@ -165,6 +165,8 @@ struct Runner<'a> {
     ckpt: Checkpoint,
     jaws: Jaws,
     last_wait: Option<String>,
+    /// When the last frame taken arrived.
+    frame_in: Instant,
     /// The trajectory sampler's buffer, kept from step to step.
     traj_buf: Vec<gpmp_core::rrt::Q>,
 }
@@ -204,6 +206,7 @@ pub fn run(setup: &Setup, port: Box<dyn CanPort>, opts: &RunOptions) -> Result<E
             settle: 0.25,
         },
         last_wait: None,
+        frame_in: Instant::now(),
         traj_buf: Vec::new(),
     };
     let out = r.run();
@@ -355,6 +358,7 @@ impl Runner<'_> {
                 });
             }
             let since_plan = Instant::now();
+            let frame_in = self.frame_in;
             let Some(planned) = self.pipe.plan_next()? else {
                 warn!("no action the arm can carry out");
                 return Ok(Ended::Stuck {
@@ -403,6 +407,11 @@ impl Runner<'_> {
             );
             let done = self.follow(total)?;
             let st = self.bus.status();
+            // Frame in (the one this plan was made on) → the motion's first target out.
+            let frame_to_target_ms = st
+                .motion_started
+                .filter(|t| *t >= since_plan)
+                .map_or(f64::NAN, |t| (t - frame_in).as_secs_f64() * 1e3);
             let acted = match done {
                 Motion::Done => {
                     let closed = planned.plan.grasp.width - self.jaws.squeeze;
@@ -436,6 +445,7 @@ impl Runner<'_> {
             let rep = self.pipe.update(depth, acted.as_ref())?;
             let bus = self.bus.status();
             info!(
+                frame_to_target_ms = format_args!("{frame_to_target_ms:.1}"),
                 "action {}: object {} moved by ({:.3}, {:.3}) m; reward {:.1}; select {:.1} ms, motion {:.1} ms ({} tried); {} objects, {} occluded voxels; frames {} taken {} rejected; CAN {} unknown {} malformed {} foreign, {} clamped",
                 self.pipe.actions,
                 a.object,
@@ -572,6 +582,7 @@ impl Runner<'_> {
             match polled {
                 Polled::Frame(f) if f.header().stamp_ns >= after_ns => {
                     self.last_wait = None;
+                    self.frame_in = Instant::now();
                     return Ok(Some(f));
                 }
                 Polled::Frame(_) | Polled::Nothing => {}
@@ -616,7 +627,12 @@ impl Runner<'_> {
             let st = self.bus.status();
             if st.phase == Some(Phase::Halted) {
                 let f = st.halted_by.unwrap_or(Fault::Requested);
-                warn!(fault = %f, "drives halted mid-motion: task paused");
+                warn!(
+                    fault = %f,
+                    objects = self.pipe.known.len(),
+                    occluded = self.pipe.belief.occluded_count(),
+                    "drives halted mid-motion: task paused"
+                );
                 emit(self.opts, Event::Halted(f));
                 return Ok(Motion::Halted(f));
             }
@@ -650,7 +666,12 @@ impl Runner<'_> {
         if self.until_enabled(Some(fault))?.is_none() {
             return Ok(false);
         }
-        info!("fault cleared: back to home along the path");
+        info!(
+            objects = self.pipe.known.len(),
+            occluded = self.pipe.belief.occluded_count(),
+            actions = self.pipe.actions,
+            "fault cleared: back to home along the path, the belief kept"
+        );
         let back: Vec<Sample> = sent.iter().rev().copied().collect();
         if back.is_empty() {
             return Ok(true);

@@ -1,7 +1,8 @@
 //! `gpmp-hil drives`: the arm's joints and the gripper as simulated CiA 402 drives on a CAN
 //! interface, and the world that answers them — the jaws stop on a true object, a held object
 //! moves with the tool — published for the camera process. Faults are injected on a schedule
-//! counted from the moment every drive is enabled.
+//! counted from the arm's first move (so that `emcy:2@1.5` lands mid-trajectory of the first
+//! pick-and-place however long the adapter took to look and plan).
 
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -20,7 +21,7 @@ use crate::physics::Physics;
 use crate::scene::Scene;
 use crate::world_link::WorldPublisher;
 
-/// A fault to inject, `at` seconds after every drive is first enabled.
+/// A fault to inject, `at` seconds after the arm first moves.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum DriveFault {
     /// Drive `drive` (axis index) sends nothing for `secs`.
@@ -93,6 +94,9 @@ impl DriveFault {
     }
 }
 
+/// A joint this far from where it started (rad) has moved.
+const FIRST_MOVE: f32 = 0.005;
+
 /// What the drives process leaves behind when it stops.
 #[derive(Clone, Debug, Serialize)]
 pub struct WorldReport {
@@ -154,7 +158,7 @@ pub fn run(o: &DrivesOptions) -> Result<()> {
     }
     let gripper = dof;
     let cpm = setup.axes[gripper].counts_per_unit;
-    let mut enabled_at: Option<Instant> = None;
+    let (mut enabled, mut moved_at): (bool, Option<Instant>) = (false, None);
     let mut pending: Vec<DriveFault> = o.faults.clone();
     let mut silent_until: Vec<Option<Instant>> = vec![None; setup.axes.len()];
     let mut garbage_sent = 0;
@@ -174,15 +178,20 @@ pub fn run(o: &DrivesOptions) -> Result<()> {
                 all_enabled &= state == State::OperationEnabled;
             }
         }
-        if all_enabled && enabled_at.is_none() {
-            enabled_at = Some(Instant::now());
+        if all_enabled && !enabled {
+            enabled = true;
             eprintln!("gpmp-hil drives: every drive enabled");
+        }
+        let moved = (0..dof).any(|i| (q[i] - start[i]).abs() > FIRST_MOVE);
+        if enabled && moved && moved_at.is_none() {
+            moved_at = Some(Instant::now());
+            eprintln!("gpmp-hil drives: the arm moves; faults counted from now");
         }
         let stop_at = physics.step(&q[..dof], q[gripper]);
         rack.inject(gripper, |i| {
             i.stop_below = stop_at.map(|w| (w * cpm).round() as i32)
         });
-        if let Some(t0) = enabled_at {
+        if let Some(t0) = moved_at {
             let t = t0.elapsed().as_secs_f32();
             let (due, later): (Vec<_>, Vec<_>) = pending.iter().partition(|f| f.at() <= t);
             pending = later;

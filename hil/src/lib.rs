@@ -2,8 +2,10 @@
 //! study (4.2), its experiments, reports and pictures.
 
 pub mod arm_picture;
+pub mod bus_log;
 pub mod camera_process;
 pub mod cell;
+pub mod cell_run;
 pub mod drive;
 pub mod drives_process;
 pub mod experiment;

@@ -150,6 +150,32 @@ struct SceneArgs {
 }
 
 impl SceneArgs {
+    /// The same scene as arguments of another `gpmp-hil` command.
+    fn to_args(&self) -> Vec<String> {
+        match &self.scene {
+            Some(p) => vec!["--scene".into(), p.display().to_string()],
+            None => {
+                let s = &self.study;
+                let size = match s.size {
+                    SizeArg::Large => "large",
+                    SizeArg::Small => "small",
+                };
+                [
+                    "--size",
+                    size,
+                    "--objects",
+                    &s.objects.to_string(),
+                    "--index",
+                    &s.index.to_string(),
+                    "--seed",
+                    &s.seed.to_string(),
+                ]
+                .map(String::from)
+                .to_vec()
+            }
+        }
+    }
+
     fn load(&self) -> Result<Scene> {
         match &self.scene {
             Some(p) => Scene::from_file(p),
@@ -177,7 +203,7 @@ enum Cmd {
         /// Write the final world (objects, grasps, collisions) here as JSON on exit.
         #[arg(long)]
         report: Option<PathBuf>,
-        /// Inject a fault, counted from all drives enabled: silent:D@T+S, emcy:D@T[:CODE],
+        /// Inject a fault, counted from the arm's first move: silent:D@T+S, emcy:D@T[:CODE],
         /// garbage@T[:N] (D: axis index, T and S in seconds). Repeatable.
         #[arg(long)]
         fault: Vec<String>,
@@ -209,6 +235,44 @@ enum Cmd {
         /// Repeatable.
         #[arg(long)]
         fault: Vec<String>,
+    },
+    /// The whole loop as processes on a CAN interface: `gpmp-hil drives`, `gpmp-hil camera`,
+    /// `candump -L` and the adapter `gpmp run`, until the adapter ends (or --timeout). Shows the
+    /// adapter's progress; writes the config used, every log, the candump log, the world's
+    /// report, the bus checked against CiA 402 (summary.json) and timing.md into --out. Exits 0
+    /// when the task completed with a clean bus. Needs the interface up (hil/run-cell.sh brings
+    /// one up in a VM where the kernel has no vcan).
+    Cell {
+        /// The robot's config to start from.
+        #[arg(long, default_value = "adapter/robot.toml")]
+        config: PathBuf,
+        #[command(flatten)]
+        scene: SceneArgs,
+        /// Output folder.
+        #[arg(long, default_value = "target/hil/cell")]
+        out: PathBuf,
+        /// CAN interface.
+        #[arg(long, default_value = "vcan0")]
+        can: String,
+        /// Running under emulation (the VM): frames may be 15 s old, the camera renders at
+        /// 2 Hz. Default: set when GPMP_IN_VM is.
+        #[arg(long)]
+        emulated: bool,
+        /// Action cap.
+        #[arg(long, default_value_t = 30)]
+        max_actions: u32,
+        /// A drive fault (as `gpmp-hil drives --fault`, counted from the arm's first move).
+        #[arg(long)]
+        drive_fault: Vec<String>,
+        /// A camera fault (as `gpmp-hil camera --fault`).
+        #[arg(long)]
+        camera_fault: Vec<String>,
+        /// SIGKILL the adapter this many seconds after its first view, then start it again.
+        #[arg(long)]
+        kill_after: Option<f32>,
+        /// Give up after this many seconds.
+        #[arg(long, default_value_t = 900.0)]
+        timeout: f32,
     },
     /// The full-factorial study of 4.2: 2 sizes × 3 object counts × 5 scenes × reps × 2 methods.
     Experiment {
@@ -428,6 +492,63 @@ fn run(cli: Cli) -> Result<()> {
                 .map(|f| gpmp_hil::camera_process::CameraFault::parse(f))
                 .collect::<Result<_>>()?,
         }),
+        Cmd::Cell {
+            config,
+            scene,
+            out,
+            can,
+            emulated,
+            max_actions,
+            drive_fault,
+            camera_fault,
+            kill_after,
+            timeout,
+        } => {
+            if !(timeout.is_finite() && timeout > 0.0) {
+                bail!("--timeout: must be a positive number of seconds");
+            }
+            if kill_after.is_some_and(|k| !(k.is_finite() && k >= 0.0)) {
+                bail!("--kill-after: must be a number of seconds, at least 0");
+            }
+            scene.load()?;
+            for f in &drive_fault {
+                gpmp_hil::drives_process::DriveFault::parse(f)?;
+            }
+            for f in &camera_fault {
+                gpmp_hil::camera_process::CameraFault::parse(f)?;
+            }
+            let s = gpmp_hil::cell_run::run(&gpmp_hil::cell_run::CellOptions {
+                config,
+                scene_args: scene.to_args(),
+                out: out.clone(),
+                can,
+                emulated: emulated || std::env::var_os("GPMP_IN_VM").is_some(),
+                max_actions,
+                drive_faults: drive_fault,
+                camera_faults: camera_fault,
+                kill_after,
+                timeout,
+            })?;
+            print!("{}", gpmp_hil::cell_run::timing_report(&s));
+            println!(
+                "cell: {} after {:.0} s; {} adapter run(s); bus: {} violations",
+                if s.complete {
+                    "task complete"
+                } else {
+                    "task NOT complete"
+                },
+                s.seconds,
+                s.runs.len(),
+                s.violations.len()
+            );
+            for v in &s.violations {
+                println!("  {v}");
+            }
+            if !(s.complete && s.violations.is_empty()) {
+                bail!("see {}", out.join("summary.json").display());
+            }
+            Ok(())
+        }
         Cmd::Experiment {
             reps,
             seed,
