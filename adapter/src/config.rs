@@ -78,6 +78,10 @@ pub struct TaskSection {
     /// e_s: the distance every object must keep from every other (m).
     #[serde(default = "default_separation")]
     pub separation: f32,
+    /// What perception may be off by (m): the planner keeps the objects it sees
+    /// `separation + fit_margin` apart, so that the true objects end `separation` apart.
+    #[serde(default = "default_fit_margin")]
+    pub fit_margin: f32,
     /// β of Eq. 3.16.
     #[serde(default = "default_beta")]
     pub beta: f32,
@@ -203,6 +207,11 @@ fn default_decimation() -> u16 {
 fn default_separation() -> f32 {
     Singulation::default().e_s
 }
+/// The fits of the perception report are off by a few millimetres (its centre and size
+/// errors); 1 cm covers them.
+fn default_fit_margin() -> f32 {
+    0.01
+}
 fn default_beta() -> f32 {
     Singulation::default().beta
 }
@@ -281,7 +290,8 @@ pub struct Setup {
     pub planner_camera: Camera,
     /// The task space.
     pub grid: GridSpec,
-    /// The task.
+    /// The task, as the planner runs it on the objects it sees: its e_s is `task.separation`
+    /// plus `task.fit_margin`.
     pub task: Singulation,
     /// The arm.
     pub arm: ArmSetup,
@@ -471,6 +481,9 @@ impl Setup {
                 "must be a positive distance (m)",
             ));
         }
+        if !(t.fit_margin.is_finite() && t.fit_margin >= 0.0) {
+            p.push(problem("task.fit_margin", "must be a distance ≥ 0 (m)"));
+        }
         if !(t.beta.is_finite() && t.beta >= 0.0) {
             p.push(problem("task.beta", "must be finite and ≥ 0"));
         }
@@ -478,7 +491,7 @@ impl Setup {
             p.push(problem("task.max_actions", "must be > 0"));
         }
         let task = Singulation {
-            e_s: t.separation,
+            e_s: t.separation + t.fit_margin.max(0.0),
             beta: t.beta,
             v_max_unknown: t.max_unknown,
         };

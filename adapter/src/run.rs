@@ -267,7 +267,7 @@ impl Runner<'_> {
                 .as_ref()
                 .and_then(|l| l.state.in_flight.as_ref())
                 .map(|f| &f.path);
-            match path.and_then(|p| retrace_from(p, &q)) {
+            match path.and_then(|p| retrace_from(p, &q, &self.max_step())) {
                 Some(back) => {
                     info!(samples = back.len(), "the arm is on the interrupted path: back to home along it");
                     if !self.move_and_wait(back)? {
@@ -395,6 +395,13 @@ impl Runner<'_> {
             let streamed_before = self.bus.status().streamed;
             self.bus.stream(samples.iter().copied());
             let plan_to_queue_ms = since_plan.elapsed().as_secs_f64() * 1e3;
+            info!(
+                action = self.pipe.actions + 1,
+                object = a.object,
+                seconds = format_args!("{:.1}", total as f32 * dt),
+                "moving: the pick-and-place of object {}",
+                a.object
+            );
             emit(
                 self.opts,
                 Event::Streaming {
@@ -444,11 +451,18 @@ impl Runner<'_> {
             let depth = self.pipe.prepare(frame, &home)?;
             let rep = self.pipe.update(depth, acted.as_ref())?;
             let bus = self.bus.status();
+            let what = if acted.is_some() {
+                format!("action {}: object {} moved by", self.pipe.actions, a.object)
+            } else {
+                format!(
+                    "interrupted, looked again (action {} to do again): object {} was to move by",
+                    self.pipe.actions + 1,
+                    a.object
+                )
+            };
             info!(
                 frame_to_target_ms = format_args!("{frame_to_target_ms:.1}"),
-                "action {}: object {} moved by ({:.3}, {:.3}) m; reward {:.1}; select {:.1} ms, motion {:.1} ms ({} tried); {} objects, {} occluded voxels; frames {} taken {} rejected; CAN {} unknown {} malformed {} foreign, {} clamped",
-                self.pipe.actions,
-                a.object,
+                "{what} ({:.3}, {:.3}) m; reward {:.1}; select {:.1} ms, motion {:.1} ms ({} tried); {} objects, {} occluded voxels; frames {} taken {} rejected; CAN {} unknown {} malformed {} foreign, {} clamped",
                 a.translation.x,
                 a.translation.y,
                 planned.reward,
@@ -467,6 +481,17 @@ impl Runner<'_> {
             emit(self.opts, Event::Updated(Box::new(rep)));
             emit(self.opts, Event::Counters(self.counters()));
         }
+    }
+
+    /// The largest step per sample of each axis on a lead-in onto a path: half its speed
+    /// limit over one cycle.
+    fn max_step(&self) -> Vec<f32> {
+        let dt = self.bus.period.as_secs_f32();
+        self.setup
+            .axes
+            .iter()
+            .map(|a| 0.5 * a.limit.velocity * dt)
+            .collect()
     }
 
     fn counters(&self) -> Counters {
@@ -663,19 +688,24 @@ impl Runner<'_> {
         // Let the drives come to rest in quick stop, and the frames of before the halt
         // drain, before asking them back.
         std::thread::sleep(RESUME_AFTER);
-        if self.until_enabled(Some(fault))?.is_none() {
+        let Some(q) = self.until_enabled(Some(fault))? else {
             return Ok(false);
-        }
+        };
         info!(
             objects = self.pipe.known.len(),
             occluded = self.pipe.belief.occluded_count(),
             actions = self.pipe.actions,
             "fault cleared: back to home along the path, the belief kept"
         );
-        let back: Vec<Sample> = sent.iter().rev().copied().collect();
-        if back.is_empty() {
+        if sent.is_empty() {
             return Ok(true);
         }
+        let path: Vec<Vec<f32>> = sent.iter().map(|s| s.q[..q.len()].to_vec()).collect();
+        let Some(back) = retrace_from(&path, &q, &self.max_step()) else {
+            bail!(
+                "after the fault the arm stands off the path it was on (more than {HOME_TOLERANCE} from every sample): bring it home first"
+            );
+        };
         self.move_and_wait(back)
     }
 }
@@ -686,9 +716,10 @@ enum Motion {
     Halted(Fault),
 }
 
-/// The path back from where the arm stands (`q`) to the path's start: the samples up to the
-/// one nearest `q`, reversed, if that one is within [`HOME_TOLERANCE`] of it.
-pub fn retrace_from(path: &[Vec<f32>], q: &[f32]) -> Option<Vec<Sample>> {
+/// The path back from where the arm stands (`q`) to the path's start: a straight lead-in from
+/// `q` to the sample nearest it (each axis moving at most its `max_step` per sample), then the
+/// samples before that one, reversed — if that sample is within [`HOME_TOLERANCE`] of `q`.
+pub fn retrace_from(path: &[Vec<f32>], q: &[f32], max_step: &[f32]) -> Option<Vec<Sample>> {
     let dist = |p: &[f32]| {
         p.iter()
             .zip(q)
@@ -700,22 +731,84 @@ pub fn retrace_from(path: &[Vec<f32>], q: &[f32]) -> Option<Vec<Sample>> {
         .enumerate()
         .map(|(i, p)| (i, dist(p)))
         .min_by(|a, b| a.1.total_cmp(&b.1))?;
-    if d > HOME_TOLERANCE {
+    if d > HOME_TOLERANCE
+        || max_step.len() < q.len()
+        || !max_step.iter().all(|m| m.is_finite() && *m > 0.0)
+    {
         return None;
     }
-    Some(
-        path[..=i]
+    let sample = |p: &[f32]| {
+        let mut s = Sample {
+            q: [0.0; MAX_DRIVES],
+            mark: false,
+        };
+        let n = p.len().min(MAX_DRIVES);
+        s.q[..n].copy_from_slice(&p[..n]);
+        s
+    };
+    // From where the arm stopped (a quick stop brakes past the last target it followed) onto
+    // the path, without a jump the clamp would have to cut.
+    let steps = q
+        .iter()
+        .zip(&path[i])
+        .zip(max_step)
+        .map(|((a, b), m)| ((b - a).abs() / m).ceil() as usize)
+        .max()
+        .unwrap_or(0);
+    let lead = (1..steps).map(|k| {
+        let f = k as f32 / steps as f32;
+        let p: Vec<f32> = q
             .iter()
-            .rev()
-            .map(|p| {
-                let mut s = Sample {
-                    q: [0.0; MAX_DRIVES],
-                    mark: false,
-                };
-                let n = p.len().min(MAX_DRIVES);
-                s.q[..n].copy_from_slice(&p[..n]);
-                s
-            })
+            .zip(&path[i])
+            .map(|(a, b)| a + (b - a) * f)
+            .collect();
+        sample(&p)
+    });
+    Some(
+        lead.chain(path[..=i].iter().rev().map(|p| sample(p)))
             .collect(),
     )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_way_back_leads_onto_the_path_without_a_jump_and_follows_it_home() {
+        let path: Vec<Vec<f32>> = (0..100)
+            .map(|k| vec![0.01 * k as f32, -0.005 * k as f32])
+            .collect();
+        // Braked 0.03 rad past sample 60 on both axes (the nearest sample).
+        let q = [0.63, -0.27];
+        let max = [0.001, 0.002];
+        let back = retrace_from(&path, &q, &max).unwrap();
+        let first = &back[0].q;
+        assert!((first[0] - q[0]).abs() <= max[0] + 1e-6, "{first:?}");
+        let mut prev = q.to_vec();
+        for s in &back {
+            let step: Vec<f32> = (0..2).map(|i| (s.q[i] - prev[i]).abs()).collect();
+            // On the lead-in within the axes' steps; along the path its own spacing.
+            assert!(
+                (step[0] <= max[0] + 1e-6 && step[1] <= max[1] + 1e-6)
+                    || (step[0] <= 0.0100 + 1e-6 && step[1] <= 0.0050 + 1e-6),
+                "{step:?}"
+            );
+            prev = s.q[..2].to_vec();
+        }
+        let lead = back
+            .iter()
+            .take_while(|s| (s.q[0] - path[60][0]).abs() > 1e-6)
+            .count();
+        // 0.03 rad at 0.001 per sample: 29 between (30 where the division rounds up).
+        assert!((29..=30).contains(&lead), "{lead}");
+        assert!((back[lead].q[1] - path[60][1]).abs() < 1e-6);
+        let last = &back.last().unwrap().q;
+        assert_eq!(&last[..2], &path[0][..]);
+        // Off the path, or no speed to lead in with: no way back.
+        assert!(retrace_from(&path, &[0.63, 0.2], &max).is_none());
+        assert!(retrace_from(&path, &q, &[0.0, 0.001]).is_none());
+        assert!(retrace_from(&path, &q, &[0.001]).is_none());
+        assert!(retrace_from(&[], &q, &max).is_none());
+    }
 }

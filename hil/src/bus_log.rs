@@ -174,7 +174,8 @@ impl BusReport {
         for d in &self.drives {
             let n = d.node;
             match (d.started_at, d.enabled_at, d.first_target_at) {
-                (_, _, None) => v.push(format!("node {n}: never sent a motion target")),
+                // A joint the task never had to turn (a wrist kept level) is fine.
+                (_, _, None) => {}
                 (None, _, Some(_)) => v.push(format!("node {n}: targets but no NMT start")),
                 (_, None, Some(_)) => v.push(format!("node {n}: targets but never enabled")),
                 (Some(s), Some(e), Some(t)) => {
@@ -506,7 +507,7 @@ mod tests {
             100.0,
         );
         assert!(r.violations().iter().any(|v| v.contains("out of limits")));
-        // A drive that never got a target at all.
+        // A drive that never moved is no violation; one moved without an NMT start is.
         let r = check(
             &log,
             &[
@@ -524,7 +525,27 @@ mod tests {
             4.0,
             100.0,
         );
-        assert!(r.violations().iter().any(|v| v.starts_with("node 2")));
+        assert!(r.violations().is_empty(), "{:?}", r.violations());
+        let unstarted: String = trace(true)
+            .lines()
+            .skip(1)
+            .map(|l| format!("{l}\n"))
+            .collect();
+        let r = check(
+            &parse(&unstarted).unwrap(),
+            &[AxisCheck {
+                node: 1,
+                lo: 0,
+                hi: 1000,
+            }],
+            4.0,
+            100.0,
+        );
+        assert!(
+            r.violations().iter().any(|v| v.contains("no NMT start")),
+            "{:?}",
+            r.violations()
+        );
     }
 
     #[test]

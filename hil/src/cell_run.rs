@@ -37,7 +37,7 @@ pub struct CellOptions {
     pub drive_faults: Vec<String>,
     /// Faults for the camera process.
     pub camera_faults: Vec<String>,
-    /// SIGKILL the adapter this long after its first view, then start it again.
+    /// SIGKILL the adapter this long after its first motion began, then start it again.
     pub kill_after: Option<f32>,
     /// Give up after this long (s).
     pub timeout: f32,
@@ -75,6 +75,49 @@ pub struct CellSummary {
     pub bus: BusReport,
     /// CiA 402 and limit violations on the bus.
     pub violations: Vec<String>,
+    /// The world at the end, as the drives process reported it.
+    pub world: Option<WorldCheck>,
+}
+
+/// The true world at the end of a run.
+#[derive(Clone, Debug, Serialize)]
+pub struct WorldCheck {
+    /// Grasps that took an object.
+    pub grasps: usize,
+    /// World steps with the arm or its load in contact with another true object.
+    pub collisions: usize,
+    /// Those contacts, run by run.
+    pub contacts: Vec<crate::physics::Contact>,
+    /// The least distance between two true objects (m; infinite for fewer than two).
+    pub min_gap_m: f32,
+    /// Every true object at least e_s from every other.
+    pub singulated: bool,
+}
+
+fn world_check(path: &Path, setup: &Setup) -> Result<WorldCheck> {
+    let text = std::fs::read_to_string(path)
+        .with_context(|| format!("reading the world report {}", path.display()))?;
+    let w: crate::drives_process::WorldReport = serde_json::from_str(&text)
+        .with_context(|| format!("{}: not a world report", path.display()))?;
+    let o = &w.objects;
+    let mut gap = f32::INFINITY;
+    for i in 0..o.len() {
+        for j in i + 1..o.len() {
+            gap = gap.min(gpmp_core::object::object_distance(o.get(i), o.get(j)));
+        }
+    }
+    Ok(WorldCheck {
+        grasps: w.grasps,
+        collisions: w.collisions,
+        contacts: w.contacts,
+        min_gap_m: gap,
+        // The true objects against the task's own e_s (the planner kept its fits farther).
+        singulated: gpmp_core::singulation::Singulation {
+            e_s: setup.file.task.separation,
+            ..setup.task
+        }
+        .singulated(o),
+    })
 }
 
 /// The config of a run: `base` with absolute paths, the interface, the frame age, the cap and
@@ -321,7 +364,7 @@ pub fn run(o: &CellOptions) -> Result<CellSummary> {
     let mut timed_out = false;
     loop {
         while let Ok(line) = rx.try_recv() {
-            if line.contains("first view") && !killed_once {
+            if line.contains("moving: the pick-and-place") && !killed_once && kill_at.is_none() {
                 kill_at = o
                     .kill_after
                     .map(|s| Instant::now() + Duration::from_secs_f32(s));
@@ -431,7 +474,12 @@ pub fn run(o: &CellOptions) -> Result<CellSummary> {
             .find(|s| !s.is_empty())
             .and_then(|s| s.parse().ok())
     });
+    let world = world_check(&o.out.join("world.json"), &setup);
+    if let Err(e) = &world {
+        println!("cell: {e:#}");
+    }
     let summary = CellSummary {
+        world: world.ok(),
         complete: !timed_out && last.as_deref().is_some_and(|e| e.starts_with("Complete")),
         actions,
         runs,

@@ -14,7 +14,7 @@ use gpmp_adapter::can_port::{CanPort, SocketCanPort};
 use gpmp_adapter::config::Setup;
 use gpmp_core::canopen::cia402::State;
 use gpmp_core::canopen::wire::CanFrame;
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 use crate::drive::{specs_for, Rack};
 use crate::physics::Physics;
@@ -98,7 +98,7 @@ impl DriveFault {
 const FIRST_MOVE: f32 = 0.005;
 
 /// What the drives process leaves behind when it stops.
-#[derive(Clone, Debug, Serialize)]
+#[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct WorldReport {
     /// The true objects at the end.
     pub objects: gpmp_core::object::ObjectSet,

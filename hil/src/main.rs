@@ -240,7 +240,8 @@ enum Cmd {
     /// `candump -L` and the adapter `gpmp run`, until the adapter ends (or --timeout). Shows the
     /// adapter's progress; writes the config used, every log, the candump log, the world's
     /// report, the bus checked against CiA 402 (summary.json) and timing.md into --out. Exits 0
-    /// when the task completed with a clean bus. Needs the interface up (hil/run-cell.sh brings
+    /// when the task completed, the bus was clean and the true objects end singulated with no
+    /// collision. Needs the interface up (hil/run-cell.sh brings
     /// one up in a VM where the kernel has no vcan).
     Cell {
         /// The robot's config to start from.
@@ -267,7 +268,8 @@ enum Cmd {
         /// A camera fault (as `gpmp-hil camera --fault`).
         #[arg(long)]
         camera_fault: Vec<String>,
-        /// SIGKILL the adapter this many seconds after its first view, then start it again.
+        /// SIGKILL the adapter this many seconds into its first motion, then start it again
+        /// (it resumes from its checkpoint).
         #[arg(long)]
         kill_after: Option<f32>,
         /// Give up after this many seconds.
@@ -544,7 +546,20 @@ fn run(cli: Cli) -> Result<()> {
             for v in &s.violations {
                 println!("  {v}");
             }
-            if !(s.complete && s.violations.is_empty()) {
+            let world_ok = match &s.world {
+                Some(w) => {
+                    println!(
+                        "cell: world: {} grasps, {} colliding steps, objects {} (least gap {:.3} m)",
+                        w.grasps,
+                        w.collisions,
+                        if w.singulated { "singulated" } else { "NOT singulated" },
+                        w.min_gap_m
+                    );
+                    w.singulated && w.collisions == 0
+                }
+                None => false,
+            };
+            if !(s.complete && s.violations.is_empty() && world_ok) {
                 bail!("see {}", out.join("summary.json").display());
             }
             Ok(())

@@ -18,7 +18,7 @@ const HOLD_GAP: f32 = 0.002;
 const MAX_CONTACTS: usize = 64;
 
 /// A run of consecutive world steps in which the same part met the same true object.
-#[derive(Clone, Debug, PartialEq, serde::Serialize)]
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Contact {
     /// What met what ("capsule 6 met object 0", "the held object 1 met object 2").
     pub what: String,

@@ -389,7 +389,11 @@ impl Master {
             Message::Heartbeat { state, .. } => {
                 d.last_heard = now;
                 let was = d.nmt.replace(state);
-                if was == Some(NmtState::Operational) && state != NmtState::Operational {
+                // Only once this master started them: before, the drives may still be
+                // operational from a master before it (the adapter restarted), and its own
+                // "enter pre-operational" takes them out.
+                let started = matches!(phase, Phase::Enabling | Phase::Ready);
+                if started && was == Some(NmtState::Operational) && state != NmtState::Operational {
                     fault = Some(Fault::LeftOperational { node: n });
                 }
             }
@@ -493,6 +497,11 @@ impl Master {
                     .all(|d| d.state() == Some(State::OperationEnabled)) =>
             {
                 self.phase = Phase::Ready;
+                // Hold where they stand until targets come: drives found already enabled
+                // (a restarted master) were never sent a hold to remember.
+                for d in self.drives.iter_mut() {
+                    d.recent = [d.actual; TARGET_LAG];
+                }
             }
             _ => {}
         }
@@ -586,6 +595,10 @@ impl Master {
                     node: None,
                 },
             );
+            // What they said before the start no longer tells.
+            for d in self.drives.iter_mut() {
+                d.nmt = None;
+            }
             self.phase = Phase::Enabling;
         }
     }
@@ -712,6 +725,10 @@ mod tests {
                         command: NmtCommand::Start,
                         ..
                     } => self.nmt = [NmtState::Operational; 2],
+                    Message::Nmt {
+                        command: NmtCommand::EnterPreOperational,
+                        ..
+                    } => self.nmt = [NmtState::PreOperational; 2],
                     Message::Target {
                         node,
                         control,
@@ -800,6 +817,52 @@ mod tests {
         // Every cycle ends with SYNC.
         assert_eq!(b.sent.last().unwrap().id(), 0x080);
         assert_eq!(b.master.counters().malformed, 0);
+    }
+
+    /// The adapter killed and started again: its new master finds the drives operational and
+    /// enabled (a heartbeat of before its first frame arrives first), takes them to
+    /// pre-operational for the setup and enables them again — no fault.
+    #[test]
+    fn a_new_master_takes_over_drives_a_killed_one_left_operational() {
+        let mut b = Bench::new();
+        b.ready();
+        b.step(Some(&[120, -30]));
+        let drives = [
+            DriveConfig {
+                node: node(1),
+                following_error: 1000,
+            },
+            DriveConfig {
+                node: node(2),
+                following_error: 1000,
+            },
+        ];
+        b.master = Master::new(MasterConfig::default(), &drives).unwrap();
+        for n in [1, 2] {
+            let hb = Message::Heartbeat {
+                node: node(n),
+                state: NmtState::Operational,
+            };
+            b.master.on_frame(b.now, &hb.emit());
+        }
+        for _ in 0..20 {
+            b.step(None);
+        }
+        assert_eq!(b.master.halted_by(), None);
+        assert_eq!(b.master.phase(), Phase::Ready);
+        assert_eq!(
+            b.position,
+            [120, -30],
+            "held where the first master left them"
+        );
+        // Leaving operational after this master started them is still a fault.
+        b.nmt[1] = NmtState::PreOperational;
+        b.step(None);
+        b.step(None);
+        assert_eq!(
+            b.master.halted_by(),
+            Some(Fault::LeftOperational { node: 2 })
+        );
     }
 
     #[test]

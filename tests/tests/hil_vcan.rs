@@ -1,0 +1,400 @@
+//! The HIL scenarios on a real CAN bus (vcan) and real iceoryx2 shared memory: the real adapter
+//! binary (`gpmp run`) against `gpmp-hil drives` (simulated CiA 402 drives and the world) and
+//! `gpmp-hil camera`, with `candump -L` recording the bus — all run by `gpmp-hil cell`,
+//! natively where the kernel has vcan, else inside `hil/vm/gpmp-vm` (qemu, TCG). The release
+//! binaries are built first; the scenarios run one at a time (each VM takes both cores).
+//!
+//! Each scenario reads what `gpmp-hil cell` left in `target/hil/test-<name>`: the summary
+//! (the bus decoded from the candump log and checked, the true world at the end), the
+//! adapter's log and the timing report.
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+use std::sync::{Mutex, MutexGuard, OnceLock};
+
+use serde_json::Value;
+
+fn repo() -> PathBuf {
+    let r = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
+    r.canonicalize().unwrap_or(r)
+}
+
+/// One scenario at a time — across threads and across test processes (a file lock): a VM run
+/// uses both cores, and the scenarios' timing must not suffer from each other.
+struct Serial {
+    _thread: MutexGuard<'static, ()>,
+    _file: std::fs::File,
+}
+
+fn serial() -> Serial {
+    static LOCK: Mutex<()> = Mutex::new(());
+    let thread = LOCK.lock().unwrap_or_else(|p| p.into_inner());
+    let dir = repo().join("target/hil");
+    std::fs::create_dir_all(&dir).unwrap();
+    let file = std::fs::File::create(dir.join(".scenario.lock")).unwrap();
+    file.lock().expect("locking target/hil/.scenario.lock");
+    Serial {
+        _thread: thread,
+        _file: file,
+    }
+}
+
+fn build_once() {
+    static BUILT: OnceLock<()> = OnceLock::new();
+    BUILT.get_or_init(|| {
+        let st = Command::new(env!("CARGO"))
+            .args([
+                "build",
+                "--release",
+                "-p",
+                "gpmp-adapter",
+                "-p",
+                "gpmp-hil",
+                "--bins",
+            ])
+            .current_dir(repo())
+            .status()
+            .expect("cargo build");
+        assert!(st.success(), "building the release binaries failed");
+    });
+}
+
+/// Whether this kernel has vcan (vcan0 exists, or can be made).
+fn native_vcan() -> bool {
+    let up = |args: &[&str]| {
+        Command::new("ip")
+            .args(args)
+            .output()
+            .is_ok_and(|o| o.status.success())
+    };
+    up(&["link", "show", "vcan0"])
+        || (up(&["link", "add", "dev", "vcan0", "type", "vcan"])
+            && up(&["link", "set", "up", "vcan0"]))
+}
+
+/// What a run left behind.
+struct Run {
+    summary: Value,
+    adapter_log: String,
+    timing: String,
+    emulated: bool,
+}
+
+/// Runs `gpmp-hil cell` on a three-object scene with `args`, into `target/hil/test-<name>`.
+fn cell(name: &str, args: &[&str]) -> Run {
+    build_once();
+    let out = repo().join("target/hil").join(format!("test-{name}"));
+    let _ = std::fs::remove_dir_all(&out);
+    let mut cell_args: Vec<String> = [
+        "cell",
+        "--objects",
+        "3",
+        "--index",
+        "0",
+        "--seed",
+        "1",
+        "--timeout",
+        "400",
+        "--out",
+    ]
+    .map(String::from)
+    .to_vec();
+    cell_args.push(out.display().to_string());
+    cell_args.extend(args.iter().map(|s| s.to_string()));
+    let gpmp_hil = repo().join("target/release/gpmp-hil");
+    let emulated = !native_vcan();
+    let output = if emulated {
+        Command::new(repo().join("hil/vm/gpmp-vm"))
+            .arg("--")
+            .arg(&gpmp_hil)
+            .arg(&cell_args[0])
+            .arg("--emulated")
+            .args(&cell_args[1..])
+            .current_dir(repo())
+            .output()
+    } else {
+        Command::new(&gpmp_hil)
+            .args(&cell_args)
+            .current_dir(repo())
+            .output()
+    }
+    .expect("running gpmp-hil cell");
+    let text = String::from_utf8_lossy(&output.stdout).to_string()
+        + &String::from_utf8_lossy(&output.stderr);
+    let read = |f: &str| {
+        std::fs::read_to_string(out.join(f))
+            .unwrap_or_else(|e| panic!("{name}: no {f} ({e}); the run said:\n{text}"))
+    };
+    let summary: Value = serde_json::from_str(&read("summary.json")).unwrap();
+    Run {
+        summary,
+        adapter_log: read("adapter.log"),
+        timing: read("timing.md"),
+        emulated,
+    }
+}
+
+impl Run {
+    fn complete(&self) -> bool {
+        self.summary["complete"].as_bool() == Some(true)
+    }
+
+    fn halts(&self) -> Vec<Value> {
+        self.summary["bus"]["halts"]
+            .as_array()
+            .cloned()
+            .unwrap_or_default()
+    }
+
+    /// The bus obeyed CiA 402 (no violations: enabled before the first target, within the
+    /// limits, nothing dropped by the recorder) and held its SYNC period.
+    fn assert_clean_bus(&self, name: &str) {
+        let v = self.summary["violations"].as_array().unwrap();
+        assert!(v.is_empty(), "{name}: {v:?}");
+        let bus = &self.summary["bus"];
+        assert_eq!(bus["dropped"].as_u64(), Some(0), "{name}");
+        let drives = bus["drives"].as_array().unwrap();
+        assert_eq!(drives.len(), 7, "{name}: six joints and the gripper");
+        let mut moved = 0;
+        for d in drives {
+            let (s, e) = (
+                d["started_at"].as_f64().unwrap(),
+                d["enabled_at"].as_f64().unwrap(),
+            );
+            assert!(s <= e, "{name}: {d}");
+            // A joint the task never turns (a wrist kept level) has no motion target.
+            if let Some(t) = d["first_target_at"].as_f64() {
+                assert!(e < t, "{name}: {d}");
+                moved += 1;
+            }
+            assert_eq!(d["out_of_limits"].as_u64(), Some(0), "{name}: {d}");
+            assert_eq!(d["moved_unenabled"].as_u64(), Some(0), "{name}: {d}");
+        }
+        assert!(
+            moved >= 5,
+            "{name}: only {moved} drives were moved: {drives:?}"
+        );
+        let sync = &bus["sync"];
+        let (nominal, median) = (
+            sync["nominal_ms"].as_f64().unwrap(),
+            sync["median_ms"].as_f64().unwrap(),
+        );
+        assert!(sync["count"].as_u64().unwrap() > 1000, "{name}: {sync}");
+        // Emulated, the cycle also waits for the host to run the VM's vCPU.
+        let tolerance = if self.emulated { 0.05 } else { 0.02 };
+        assert!(
+            (median - nominal).abs() <= tolerance * nominal,
+            "{name}: SYNC median {median} ms, nominal {nominal} ms"
+        );
+        // Held: no gap the drives' own SYNC supervision would take for a lost master (the
+        // heartbeat timeout, 100 ms).
+        assert!(
+            sync["longest_ms"].as_f64().unwrap() < 100.0,
+            "{name}: {sync}"
+        );
+    }
+
+    /// The true objects end singulated, and nothing of the arm or its load met an object.
+    fn assert_world_singulated_without_collision(&self, name: &str) {
+        let w = &self.summary["world"];
+        assert_eq!(w["singulated"].as_bool(), Some(true), "{name}: {w}");
+        assert_eq!(w["collisions"].as_u64(), Some(0), "{name}: {w}");
+        assert!(w["min_gap_m"].as_f64().unwrap() >= 0.05, "{name}: {w}");
+        assert!(w["grasps"].as_u64().unwrap() >= 1, "{name}: {w}");
+    }
+}
+
+/// The fault-free run, shared by the scenario that checks it and the one that reads its
+/// timing.
+fn clean_run() -> &'static Run {
+    static RUN: OnceLock<Run> = OnceLock::new();
+    RUN.get_or_init(|| cell("singulation", &[]))
+}
+
+/// Scenario 1: the whole singulation task over real iceoryx2 and real vcan, camera process →
+/// adapter → drives process → world → camera, until task-complete.
+#[test]
+fn singulation_over_vcan_completes_with_the_objects_singulated_and_a_clean_bus() {
+    let _one = serial();
+    let r = clean_run();
+    assert!(r.complete(), "{}", r.adapter_log);
+    let runs = r.summary["runs"].as_array().unwrap();
+    assert_eq!(runs.len(), 1);
+    assert_eq!(runs[0]["exit"].as_i64(), Some(0));
+    r.assert_clean_bus("singulation");
+    r.assert_world_singulated_without_collision("singulation");
+    assert!(r.halts().is_empty(), "{:?}", r.halts());
+    assert!(
+        !r.adapter_log.contains("frame rejected"),
+        "{}",
+        r.adapter_log
+    );
+}
+
+/// Scenario 4: the CAN cycle's period and jitter and the frame-to-target latency, written to
+/// a report that says whether the figures are emulated.
+#[test]
+fn the_timing_report_gives_the_cycle_and_frame_to_target_figures() {
+    let _one = serial();
+    let r = clean_run();
+    let actions = r.summary["actions"].as_u64().unwrap() as usize;
+    let f2t = r.summary["frame_to_target_ms"].as_array().unwrap();
+    assert_eq!(f2t.len(), actions, "one figure per action");
+    assert!(
+        f2t.iter().all(|v| v.as_f64().is_some_and(|x| x > 0.0)),
+        "{f2t:?}"
+    );
+    assert!(r.timing.contains("CAN cycle") && r.timing.contains("frame in → first target"));
+    assert_eq!(
+        r.timing.contains("**emulated**"),
+        r.emulated,
+        "{}",
+        r.timing
+    );
+    println!("{}", r.timing);
+}
+
+/// The halt with a cause starting with `cause`.
+fn halt_by<'a>(halts: &'a [Value], cause: &str) -> &'a Value {
+    halts
+        .iter()
+        .find(|h| h["cause"].as_str().is_some_and(|c| c.starts_with(cause)))
+        .unwrap_or_else(|| panic!("no halt by {cause:?}: {halts:?}"))
+}
+
+/// The adapter reported the halt and kept its belief: the objects and occluded cells it held
+/// when it paused are what it held when the fault had cleared.
+fn assert_paused_and_kept_belief(log: &str, fault: &str) {
+    let halted = log
+        .lines()
+        .find(|l| l.contains("drives halted mid-motion"))
+        .unwrap_or_else(|| panic!("no halt reported:\n{log}"));
+    assert!(halted.contains(fault), "{halted}");
+    let cleared = log
+        .lines()
+        .find(|l| l.contains("fault cleared"))
+        .unwrap_or_else(|| panic!("no recovery reported:\n{log}"));
+    let field = |l: &str, k: &str| {
+        l.split_whitespace()
+            .find_map(|w| w.strip_prefix(k)?.strip_prefix('=').map(str::to_string))
+    };
+    for k in ["objects", "occluded"] {
+        assert_eq!(
+            field(halted, k),
+            field(cleared, k),
+            "{k}: {halted} / {cleared}"
+        );
+        assert!(field(halted, k).is_some(), "{halted}");
+    }
+    assert_eq!(
+        log.matches("first view").count(),
+        1,
+        "the belief was built again:\n{log}"
+    );
+}
+
+/// Scenario 2, EMCY: a drive raises EMCY mid-trajectory; every drive is in quick stop within
+/// one cycle of it, the adapter reports it, keeps its belief, and finishes once the fault is
+/// reset.
+#[test]
+fn an_emcy_mid_motion_quick_stops_every_drive_within_a_cycle_and_the_task_resumes() {
+    let _one = serial();
+    let r = cell("emcy", &["--drive-fault", "emcy:2@2"]);
+    let halts = r.halts();
+    let h = halt_by(&halts, "EMCY node 3");
+    assert!(h["cycles_after"].as_u64().unwrap() <= 1, "{h}");
+    assert_paused_and_kept_belief(&r.adapter_log, "emergency 0x8612");
+    assert!(r.complete(), "{}", r.adapter_log);
+    r.assert_clean_bus("emcy");
+    r.assert_world_singulated_without_collision("emcy");
+}
+
+/// Scenario 2, silence: a drive stops talking mid-trajectory for 1.5 s; the adapter halts
+/// every drive once the heartbeat timeout has passed, and resumes when it talks again.
+#[test]
+fn a_drive_gone_silent_mid_motion_halts_all_drives_and_the_task_resumes() {
+    let _one = serial();
+    let r = cell("silent", &["--drive-fault", "silent:4@2+1.5"]);
+    let halts = r.halts();
+    let h = halt_by(&halts, "node 5 silent");
+    let after = h["after_ms"].as_f64().unwrap();
+    // The heartbeat timeout (100 ms) plus the cycle that reacts; the VM wakes timers late.
+    let slack = if r.emulated { 60.0 } else { 10.0 };
+    assert!(after <= 100.0 + 4.0 + slack, "{h}");
+    assert_paused_and_kept_belief(&r.adapter_log, "heartbeat");
+    assert!(r.complete(), "{}", r.adapter_log);
+    r.assert_clean_bus("silent");
+    r.assert_world_singulated_without_collision("silent");
+}
+
+/// Scenario 2, garbage: a burst of 500 frames of no drive's profile is counted and acted on
+/// never — no halt, the task completes.
+#[test]
+fn a_burst_of_garbage_frames_is_counted_and_ignored() {
+    let _one = serial();
+    let r = cell("garbage", &["--drive-fault", "garbage@2:500"]);
+    assert!(r.halts().is_empty(), "{:?}", r.halts());
+    assert!(r.summary["bus"]["unknown"].as_u64().unwrap() > 0);
+    let counted = r
+        .adapter_log
+        .lines()
+        .filter(|l| l.contains(" action "))
+        .any(|l| !l.contains("CAN 0 unknown 0 malformed"));
+    assert!(
+        counted,
+        "the adapter counted no garbage:\n{}",
+        r.adapter_log
+    );
+    assert!(r.complete(), "{}", r.adapter_log);
+    r.assert_clean_bus("garbage");
+    r.assert_world_singulated_without_collision("garbage");
+}
+
+/// Scenario 2, camera: the driver stalls for 8 s, drops every third frame and corrupts every
+/// second; the adapter rejects the bad frames (naming why), waits out the stall, never halts
+/// the drives, and completes.
+#[test]
+fn a_camera_that_stalls_drops_and_corrupts_frames_is_waited_out() {
+    let _one = serial();
+    let r = cell(
+        "camera",
+        &[
+            "--camera-fault",
+            "stall@4+8",
+            "--camera-fault",
+            "drop@0:3",
+            "--camera-fault",
+            "corrupt@0:2",
+        ],
+    );
+    assert!(r.halts().is_empty(), "{:?}", r.halts());
+    assert!(
+        r.adapter_log.contains("frame rejected"),
+        "{}",
+        r.adapter_log
+    );
+    assert!(r.complete(), "{}", r.adapter_log);
+    r.assert_clean_bus("camera");
+    r.assert_world_singulated_without_collision("camera");
+}
+
+/// Scenario 3: the adapter SIGKILLed 4 s into its first pick-and-place and started again
+/// resumes from its checkpoint (back to home along the interrupted path) and completes the
+/// task.
+#[test]
+fn the_adapter_killed_mid_task_resumes_from_its_checkpoint_and_completes() {
+    let _one = serial();
+    let r = cell("restart", &["--kill-after", "4"]);
+    let runs = r.summary["runs"].as_array().unwrap();
+    assert_eq!(runs.len(), 2, "{runs:?}");
+    assert_eq!(runs[0]["killed"].as_bool(), Some(true));
+    assert!(
+        r.adapter_log.contains("resumed from the checkpoint"),
+        "{}",
+        r.adapter_log
+    );
+    assert!(r.complete(), "{}", r.adapter_log);
+    r.assert_world_singulated_without_collision("restart");
+    let v = r.summary["violations"].as_array().unwrap();
+    assert!(v.is_empty(), "{v:?}");
+}
