@@ -38,7 +38,7 @@ pub enum CameraFault {
         every: u32,
     },
     /// Every `every`-th frame from `at` on goes out with a corrupted header (wrong intrinsics,
-    /// a repeated id, or a stale stamp, in turn).
+    /// a repeated id, or a stamp 60 s old, in turn; a drop at the same frame wins).
     Corrupt {
         /// Start (s).
         at: f32,
@@ -204,7 +204,7 @@ pub fn run(o: &CameraOptions) -> Result<()> {
                             header.frame_id = last_id;
                             keep_id = true;
                         }
-                        _ => header.stamp_ns = stamp.saturating_sub(10_000_000_000),
+                        _ => header.stamp_ns = stamp.saturating_sub(60_000_000_000),
                     }
                 }
                 _ => {}

@@ -350,7 +350,7 @@ fn a_burst_of_garbage_frames_is_counted_and_ignored() {
     r.assert_world_singulated_without_collision("garbage");
 }
 
-/// Scenario 2, camera: the driver stalls for 8 s, drops every third frame and corrupts every
+/// Scenario 2, camera: the driver stalls for 8 s, drops every fifth frame and corrupts every
 /// second; the adapter rejects the bad frames (naming why), waits out the stall, never halts
 /// the drives, and completes.
 #[test]
@@ -362,7 +362,7 @@ fn a_camera_that_stalls_drops_and_corrupts_frames_is_waited_out() {
             "--camera-fault",
             "stall@4+8",
             "--camera-fault",
-            "drop@0:3",
+            "drop@0:5",
             "--camera-fault",
             "corrupt@0:2",
         ],
