@@ -46,9 +46,15 @@ struct Loop {
     bus: MemoryBus,
     opts: RunOptions,
     events: Arc<Mutex<Vec<Event>>>,
+    /// One loop at a time: each runs a real-time CAN cycle and simulated drives whose timing
+    /// two loops side by side on two cores disturb (a starved drive lags into a following
+    /// error before the fault a test injects).
+    _serial: std::sync::MutexGuard<'static, ()>,
 }
 
 fn start(setup: &Setup) -> Loop {
+    static SERIAL: Mutex<()> = Mutex::new(());
+    let serial = SERIAL.lock().unwrap_or_else(|p| p.into_inner());
     let scene = random_scene(Size::Large, 6, 0, 1).unwrap();
     let bus = MemoryBus::new();
     let (cell, to_cell) = SimCell::start(scene, setup, Box::new(bus.port()), 7).unwrap();
@@ -61,6 +67,7 @@ fn start(setup: &Setup) -> Loop {
         bus,
         opts,
         events,
+        _serial: serial,
     }
 }
 
