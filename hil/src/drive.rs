@@ -1,6 +1,7 @@
 //! Simulated CiA 402 drives: the arm's joints and the gripper as CANopen nodes on a
 //! [`CanPort`] — NMT, the SDO objects the adapter sets up, the CiA 402 state machine, cyclic
-//! synchronous position under a velocity bound, a TPDO per SYNC, heartbeats, and an EMCY on a
+//! synchronous position under a velocity and an acceleration bound (braking in time for the
+//! target, quick stop braking at the same rate), a TPDO per SYNC, heartbeats, and an EMCY on a
 //! target outside the drive's range. Faults are injected through [`Injected`]. The codec and
 //! the state machine's transitions are core's, the same the adapter's master uses.
 
@@ -29,6 +30,10 @@ pub struct DriveSpec {
     pub upper: i32,
     /// Largest speed (counts/s).
     pub max_velocity: f32,
+    /// Largest acceleration (counts/s²).
+    pub max_acceleration: f32,
+    /// Deceleration of a quick stop (counts/s², as object 0x6085): much harder than a move.
+    pub quick_stop_deceleration: f32,
     /// Where it stands at power-up (counts).
     pub start: i32,
 }
@@ -57,11 +62,15 @@ pub struct SimDrive {
     pub state: State,
     /// Position (counts).
     pub position: f32,
+    /// Velocity (counts/s).
+    pub velocity: f32,
     mode: i8,
     heartbeat_ms: u16,
     last_heartbeat: Option<Instant>,
     control: u16,
     target: i32,
+    /// The target of the cycle before.
+    last_target: i32,
     /// Targets taken (for reports).
     pub targets_taken: u64,
 }
@@ -74,13 +83,48 @@ impl SimDrive {
             nmt: NmtState::PreOperational,
             state: State::SwitchOnDisabled,
             position: spec.start as f32,
+            velocity: 0.0,
             mode: 0,
             heartbeat_ms: 0,
             last_heartbeat: None,
             control: 0,
             target: spec.start,
+            last_target: spec.start,
             targets_taken: 0,
         }
+    }
+
+    /// One cycle towards `target` (counts): the speed it asks for, within the speed limit and
+    /// what the acceleration limit allows from the last cycle's; a target that stands still
+    /// (the end of a move, a step) is braked for in time and not overshot. Jaws meeting an
+    /// object (`stop_below`) stop there, unless already past it.
+    fn follow(&mut self, target: f32, cycle: f32, stop_below: Option<i32>) {
+        let (vmax, a) = (self.spec.max_velocity, self.spec.max_acceleration);
+        let still = self.target == self.last_target;
+        self.last_target = self.target;
+        let e = target - self.position;
+        let mut wanted = (e / cycle).clamp(-vmax, vmax);
+        if still {
+            // The fastest speed from which braking at `a`, one cycle at a time, stops within
+            // |e|: v with v·dt + (v − a·dt)·dt + … ≤ |e|.
+            let adt = a * cycle;
+            let brake = adt * (-0.5 + (0.25 + 2.0 * e.abs() / (adt * cycle)).sqrt());
+            wanted = wanted.clamp(-brake, brake);
+        }
+        let dv = a * cycle;
+        let v = wanted.clamp(self.velocity - dv, self.velocity + dv);
+        let mut to = self.position + v * cycle;
+        if still && (to - target) * e > 0.0 {
+            to = target;
+        }
+        self.velocity = (to - self.position) / cycle;
+        if let Some(b) = stop_below {
+            if to < b as f32 && self.position >= b as f32 {
+                to = b as f32;
+                self.velocity = 0.0;
+            }
+        }
+        self.position = to;
     }
 
     fn tpdo(&self) -> Message {
@@ -155,22 +199,23 @@ impl SimDrive {
             }
             Message::Sync { .. } if self.nmt == NmtState::Operational => {
                 self.state = next_state(self.state, self.control);
-                if self.state == State::OperationEnabled && self.mode == MODE_CSP && !inj.stuck {
-                    if self.target < self.spec.lower || self.target > self.spec.upper {
-                        self.fault(EMCY_REFERENCE_LIMIT, out);
-                    } else {
-                        let step = self.spec.max_velocity * cycle;
-                        let mut to =
-                            self.position + (self.target as f32 - self.position).clamp(-step, step);
-                        if let Some(b) = inj.stop_below {
-                            // Jaws meeting an object stop there, unless already past it.
-                            if to < b as f32 && self.position >= b as f32 {
-                                to = b as f32;
-                            }
-                        }
-                        self.position = to;
-                        self.targets_taken += 1;
-                    }
+                let following =
+                    self.state == State::OperationEnabled && self.mode == MODE_CSP && !inj.stuck;
+                if following && (self.target < self.spec.lower || self.target > self.spec.upper) {
+                    self.fault(EMCY_REFERENCE_LIMIT, out);
+                    self.velocity = 0.0;
+                } else if following {
+                    self.follow(self.target as f32, cycle, inj.stop_below);
+                    self.targets_taken += 1;
+                } else if self.state == State::QuickStopActive {
+                    // Brakes to a stop where it is going.
+                    let v = self.velocity;
+                    let dv = self.spec.quick_stop_deceleration * cycle;
+                    self.velocity = v.signum() * (v.abs() - dv).max(0.0);
+                    self.position += self.velocity * cycle;
+                } else {
+                    // Disabled or in fault: the brake holds it.
+                    self.velocity = 0.0;
                 }
                 out.push(self.tpdo());
             }
@@ -359,7 +404,121 @@ pub fn specs_for(setup: &gpmp_adapter::config::Setup, start: &[f32]) -> Vec<Driv
             upper: (a.limit.upper * a.counts_per_unit).ceil() as i32,
             // A little above the limit the adapter clamps to, so a clamped target is followed.
             max_velocity: 1.05 * a.limit.velocity * a.counts_per_unit,
+            // The planner's trajectories accelerate at twice the speed limit per second, the
+            // gripper's moves start at full speed: reaching full speed in 0.1 s, the drives
+            // follow the first exactly and lag the second by a twentieth of its speed.
+            max_acceleration: 10.0 * a.limit.velocity * a.counts_per_unit,
+            // From full speed to rest in 25 ms (0.039 rad at the UR5e's 3.14 rad/s): the arm stays
+            // within the adapter's 0.05 rad of the path it was on.
+            quick_stop_deceleration: 40.0 * a.limit.velocity * a.counts_per_unit,
             start: (s * a.counts_per_unit).round() as i32,
         })
         .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use gpmp_core::canopen::cia402::Command;
+
+    const CYCLE: f32 = 0.004;
+    /// 1 rad/s and 10 rad/s² at 83 443 counts per radian, as the reference arm's joints.
+    const VMAX: f32 = 83_443.0;
+    const AMAX: f32 = 834_430.0;
+
+    fn enabled() -> SimDrive {
+        let mut d = SimDrive::new(DriveSpec {
+            node: NodeId::new(1).unwrap(),
+            lower: -1_000_000,
+            upper: 1_000_000,
+            max_velocity: VMAX,
+            max_acceleration: AMAX,
+            quick_stop_deceleration: 4.0 * AMAX,
+            start: 0,
+        });
+        d.nmt = NmtState::Operational;
+        d.state = State::OperationEnabled;
+        d.mode = MODE_CSP;
+        d.control = Command::EnableOperation.controlword();
+        d
+    }
+
+    /// One cycle with `target`; the position after it.
+    fn cycle(d: &mut SimDrive, target: i32, control: Command) -> f32 {
+        let mut out = Vec::new();
+        let inj = Injected::default();
+        let node = d.spec.node;
+        let t = Message::Target {
+            node,
+            control: control.controlword(),
+            position: target,
+        };
+        d.on_message(&t, &inj, CYCLE, &mut out);
+        d.on_message(&Message::Sync { counter: None }, &inj, CYCLE, &mut out);
+        d.position
+    }
+
+    #[test]
+    fn a_step_is_followed_within_the_speed_and_acceleration_limits_without_overshoot() {
+        let mut d = enabled();
+        let (mut v0, mut p0) = (0.0f32, 0.0f32);
+        let mut arrived = None;
+        // Speeds from f32 positions of 10^5 counts carry a few counts/s of rounding.
+        let tol = 1e-4 * VMAX;
+        for k in 0..600 {
+            let p = cycle(&mut d, 100_000, Command::EnableOperation);
+            let v = (p - p0) / CYCLE;
+            assert!(v.abs() <= VMAX + tol, "cycle {k}: {v} counts/s");
+            // The cycle that lands on the target takes up what rounding to whole cycles left.
+            let landing = p == 100_000.0 && p0 < 100_000.0;
+            let dv = if landing {
+                1.2 * AMAX * CYCLE
+            } else {
+                AMAX * CYCLE
+            };
+            assert!((v - v0).abs() <= dv + tol, "cycle {k}: {v0} → {v}");
+            assert!(p <= 100_000.0, "cycle {k}: overshot to {p}");
+            if p == 100_000.0 && arrived.is_none() {
+                arrived = Some(k);
+            }
+            (v0, p0) = (v, p);
+        }
+        // 0.1 s to full speed, 0.1 s to stop, 1.1 s between: 1.3 s, 325 cycles.
+        let k = arrived.expect("never arrived");
+        assert!((320..=335).contains(&k), "arrived after {k} cycles");
+        assert_eq!(cycle(&mut d, 100_000, Command::EnableOperation), 100_000.0);
+    }
+
+    #[test]
+    fn a_trajectory_within_the_limits_is_followed_exactly_and_quick_stop_brakes() {
+        let mut d = enabled();
+        // The planner's profile: 2 rad/s² up to 0.9 rad/s.
+        let mut target = 0.0f32;
+        let mut v = 0.0f32;
+        for _ in 0..200 {
+            v = (v + 0.2 * AMAX * CYCLE).min(0.9 * VMAX);
+            target += v * CYCLE;
+            let p = cycle(&mut d, target.round() as i32, Command::EnableOperation);
+            assert!((p - target.round()).abs() < 0.5, "{p} behind {target}");
+        }
+        // Quick stop at 0.9 rad/s: brakes at the quick-stop deceleration, then holds.
+        let p0 = d.position;
+        let mut last = p0;
+        let mut speeds = Vec::new();
+        for _ in 0..100 {
+            let p = cycle(&mut d, target.round() as i32, Command::QuickStop);
+            speeds.push((p - last) / CYCLE);
+            last = p;
+        }
+        assert_eq!(d.state, State::QuickStopActive);
+        let tol = 1e-4 * VMAX;
+        assert!(speeds
+            .windows(2)
+            .all(|w| w[1] <= w[0] + tol && w[0] - w[1] <= 4.0 * AMAX * CYCLE + tol));
+        assert_eq!(*speeds.last().unwrap(), 0.0);
+        // 0.9 rad/s braked at 40 rad/s²: 0.0101 rad, 845 counts (less half a cycle's worth,
+        // 150 counts: each cycle brakes before it moves).
+        let run = last - p0;
+        assert!((650.0..=850.0).contains(&run), "stopped {run} counts on");
+    }
 }
