@@ -400,6 +400,11 @@ mod tests {
         NodeId::new(n).unwrap()
     }
 
+    /// The trace checked for node 1 with targets allowed in 0..=`hi`.
+    fn check_node_1(log: &BusLog, hi: i32) -> BusReport {
+        check(log, &[AxisCheck { node: 1, lo: 0, hi }], 4.0, 100.0)
+    }
+
     /// A trace of one drive as the master writes it (each cycle: RPDOs, then SYNC): started,
     /// reporting `first` (operation enabled, or not), moved, halted by an EMCY in the next
     /// cycle.
@@ -456,16 +461,7 @@ mod tests {
     fn a_good_trace_passes_and_its_halt_is_found() {
         let log = parse(&trace(true)).unwrap();
         assert_eq!(log.foreign, 1);
-        let r = check(
-            &log,
-            &[AxisCheck {
-                node: 1,
-                lo: 0,
-                hi: 1000,
-            }],
-            4.0,
-            100.0,
-        );
+        let r = check_node_1(&log, 1000);
         assert!(r.violations().is_empty(), "{:?}", r.violations());
         assert_eq!(r.sync.count, 7);
         assert!((r.sync.median_ms - 4.0).abs() < 1e-6 && r.sync.jitter_max_ms < 1e-6);
@@ -478,16 +474,7 @@ mod tests {
     #[test]
     fn targets_before_enabling_or_out_of_limits_are_violations() {
         let log = parse(&trace(false)).unwrap();
-        let r = check(
-            &log,
-            &[AxisCheck {
-                node: 1,
-                lo: 0,
-                hi: 1000,
-            }],
-            4.0,
-            100.0,
-        );
+        let r = check_node_1(&log, 1000);
         assert!(
             r.violations()
                 .iter()
@@ -496,16 +483,7 @@ mod tests {
             r.violations()
         );
         let log = parse(&trace(true)).unwrap();
-        let r = check(
-            &log,
-            &[AxisCheck {
-                node: 1,
-                lo: 0,
-                hi: 250,
-            }],
-            4.0,
-            100.0,
-        );
+        let r = check_node_1(&log, 250);
         assert!(r.violations().iter().any(|v| v.contains("out of limits")));
         // A drive that never moved is no violation; one moved without an NMT start is.
         let r = check(

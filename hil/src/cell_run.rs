@@ -229,6 +229,20 @@ fn field<'a>(line: &'a str, key: &str) -> Option<&'a str> {
         .find_map(|w| w.strip_prefix(key)?.strip_prefix('='))
 }
 
+/// What a line of the adapter's log tells the harness: how the run ended (the line `gpmp run`
+/// prints last: `Complete { actions: 3 }`, …), and an action's frame-to-target time.
+fn read_line(line: &str, ended: &mut Option<String>, frame_to_target: &mut Vec<f64>) {
+    if ["Complete {", "Stopped {", "Cap {", "Stuck {"]
+        .iter()
+        .any(|k| line.starts_with(k))
+    {
+        *ended = Some(line.to_string());
+    }
+    if let Some(v) = field(line, "frame_to_target_ms").and_then(|v| v.parse().ok()) {
+        frame_to_target.push(v);
+    }
+}
+
 /// Starts the adapter; its output goes to `log` and to this process's stdout, line by line,
 /// and to `lines`.
 fn start_adapter(
@@ -369,27 +383,13 @@ pub fn run(o: &CellOptions) -> Result<CellSummary> {
                     .kill_after
                     .map(|s| Instant::now() + Duration::from_secs_f32(s));
             }
-            if let Some(v) = field(&line, "frame_to_target_ms").and_then(|v| v.parse().ok()) {
-                frame_to_target.push(v);
-            }
-            for k in ["Complete {", "Stopped {", "Cap {", "Stuck {"] {
-                if line.starts_with(k) {
-                    ended = Some(line.clone());
-                }
-            }
+            read_line(&line, &mut ended, &mut frame_to_target);
         }
         if let Ok(Some(st)) = adapter.try_wait() {
             // Let the reader threads hand over the last lines.
             std::thread::sleep(Duration::from_millis(300));
             while let Ok(line) = rx.try_recv() {
-                for k in ["Complete {", "Stopped {", "Cap {", "Stuck {"] {
-                    if line.starts_with(k) {
-                        ended = Some(line.clone());
-                    }
-                }
-                if let Some(v) = field(&line, "frame_to_target_ms").and_then(|v| v.parse().ok()) {
-                    frame_to_target.push(v);
-                }
+                read_line(&line, &mut ended, &mut frame_to_target);
             }
             runs.push(AdapterRun {
                 exit: st.code(),
@@ -426,9 +426,7 @@ pub fn run(o: &CellOptions) -> Result<CellSummary> {
             let code = reap(&mut adapter, Duration::from_secs(30));
             std::thread::sleep(Duration::from_millis(300));
             while let Ok(line) = rx.try_recv() {
-                if line.starts_with("Stopped {") {
-                    ended = Some(line);
-                }
+                read_line(&line, &mut ended, &mut frame_to_target);
             }
             runs.push(AdapterRun {
                 exit: code,

@@ -391,6 +391,17 @@ fn capsule_solids(c: &Capsule) -> [Object; 3] {
     [Object::single(body), ball(c.a), ball(c.b)]
 }
 
+/// The true objects and the arm's links as solids (for the renderer).
+fn with_arm(truth: &ObjectSet, links: &[Capsule]) -> ObjectSet {
+    let mut all = truth.clone();
+    for l in links {
+        for o in capsule_solids(l) {
+            all.push(o).unwrap();
+        }
+    }
+    all
+}
+
 /// A frame taken with the arm still over the table: the self-filter takes the arm's pixels
 /// out, and the update then changes nothing — no object added or lost, not one cell
 /// relabelled; the next frame, the arm gone, finds every object where it was. Without the
@@ -418,12 +429,7 @@ fn a_frame_with_the_arm_in_view_changes_nothing_once_the_arm_is_filtered_out() {
             radius: 0.05,
         },
     ];
-    let mut with_arm = truth.clone();
-    for l in &links {
-        for o in capsule_solids(l) {
-            with_arm.push(o).unwrap();
-        }
-    }
+    let with_arm = with_arm(&truth, &links);
     let mut after = shoot(&scene, &with_arm);
     {
         let (mut k, mut bl) = (known0.clone(), belief0.clone());
@@ -611,12 +617,7 @@ fn a_self_filtered_arm_frees_the_space_before_it_and_nothing_behind_it() {
             radius: 0.05,
         },
     ];
-    let mut with_arm = truth.clone();
-    for l in &links {
-        for o in capsule_solids(l) {
-            with_arm.push(o).unwrap();
-        }
-    }
+    let with_arm = with_arm(&truth, &links);
     let mut bufs = Buffers::new(640, 480);
     let (_, clear_view) = first_view(&scene, &shoot(&scene, &truth), &mut bufs);
     let mut seen = shoot(&scene, &with_arm);

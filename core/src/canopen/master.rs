@@ -678,20 +678,18 @@ mod tests {
         NodeId::new(n).unwrap()
     }
 
+    /// The bench's two drives.
+    fn two_drives() -> [DriveConfig; 2] {
+        [1, 2].map(|n| DriveConfig {
+            node: node(n),
+            following_error: 1000,
+        })
+    }
+
     impl Bench {
         fn new() -> Self {
-            let drives = [
-                DriveConfig {
-                    node: node(1),
-                    following_error: 1000,
-                },
-                DriveConfig {
-                    node: node(2),
-                    following_error: 1000,
-                },
-            ];
             Self {
-                master: Master::new(MasterConfig::default(), &drives).unwrap(),
+                master: Master::new(MasterConfig::default(), &two_drives()).unwrap(),
                 status: [State::SwitchOnDisabled; 2],
                 nmt: [NmtState::PreOperational; 2],
                 position: [100, -50],
@@ -827,17 +825,7 @@ mod tests {
         let mut b = Bench::new();
         b.ready();
         b.step(Some(&[120, -30]));
-        let drives = [
-            DriveConfig {
-                node: node(1),
-                following_error: 1000,
-            },
-            DriveConfig {
-                node: node(2),
-                following_error: 1000,
-            },
-        ];
-        b.master = Master::new(MasterConfig::default(), &drives).unwrap();
+        b.master = Master::new(MasterConfig::default(), &two_drives()).unwrap();
         for n in [1, 2] {
             let hb = Message::Heartbeat {
                 node: node(n),
