@@ -718,7 +718,8 @@ enum Motion {
 
 /// The path back from where the arm stands (`q`) to the path's start: a straight lead-in from
 /// `q` to the sample nearest it (each axis moving at most its `max_step` per sample), then the
-/// samples before that one, reversed — if that sample is within [`HOME_TOLERANCE`] of `q`.
+/// samples before that one, reversed — if that sample is within [`HOME_TOLERANCE`] of `q` —
+/// played from rest ([`ease_in`]).
 pub fn retrace_from(path: &[Vec<f32>], q: &[f32], max_step: &[f32]) -> Option<Vec<Sample>> {
     let dist = |p: &[f32]| {
         p.iter()
@@ -755,7 +756,7 @@ pub fn retrace_from(path: &[Vec<f32>], q: &[f32], max_step: &[f32]) -> Option<Ve
         .map(|((a, b), m)| ((b - a).abs() / m).ceil() as usize)
         .max()
         .unwrap_or(0);
-    let lead = (1..steps).map(|k| {
+    let lead = (0..steps).map(|k| {
         let f = k as f32 / steps as f32;
         let p: Vec<f32> = q
             .iter()
@@ -764,10 +765,47 @@ pub fn retrace_from(path: &[Vec<f32>], q: &[f32], max_step: &[f32]) -> Option<Ve
             .collect();
         sample(&p)
     });
-    Some(
-        lead.chain(path[..=i].iter().rev().map(|p| sample(p)))
-            .collect(),
-    )
+    let back: Vec<Sample> = lead
+        .chain(path[..=i].iter().rev().map(|p| sample(p)))
+        .collect();
+    Some(ease_in(&back, RETRACE_RAMP))
+}
+
+/// Cycles over which the way back gathers speed.
+const RETRACE_RAMP: usize = 125;
+
+/// `samples` played from rest: the first `ramp` cycles advance along them at a speed growing
+/// from 0 to theirs (the time warp s(τ) = τ²/2r, then s = τ − r/2), so a drive that stopped —
+/// in quick stop, or at the end of the lead-in — is not asked to jump to the path's speed
+/// there (the arm's drives bound their acceleration). The added acceleration is at most the
+/// samples' speed over the ramp.
+pub fn ease_in(samples: &[Sample], ramp: usize) -> Vec<Sample> {
+    let n = samples.len();
+    if n < 2 || ramp == 0 {
+        return samples.to_vec();
+    }
+    let r = ramp as f32;
+    let mut out = Vec::with_capacity(n + ramp / 2 + 1);
+    for k in 0.. {
+        let tau = k as f32;
+        let s = if tau < r {
+            tau * tau / (2.0 * r)
+        } else {
+            r / 2.0 + (tau - r)
+        };
+        if s >= (n - 1) as f32 {
+            out.push(samples[n - 1]);
+            break;
+        }
+        let (j, f) = (s.floor() as usize, s - s.floor());
+        let mut q = samples[j];
+        for (x, y) in q.q.iter_mut().zip(&samples[j + 1].q) {
+            *x += (*y - *x) * f;
+        }
+        q.mark = false;
+        out.push(q);
+    }
+    out
 }
 
 #[cfg(test)]
@@ -798,11 +836,16 @@ mod tests {
         }
         let lead = back
             .iter()
-            .take_while(|s| (s.q[0] - path[60][0]).abs() > 1e-6)
-            .count();
-        // 0.03 rad at 0.001 per sample: 29 between (30 where the division rounds up).
-        assert!((29..=30).contains(&lead), "{lead}");
-        assert!((back[lead].q[1] - path[60][1]).abs() < 1e-6);
+            .position(|s| s.q[0] <= path[60][0] + 1e-6)
+            .expect("onto the path");
+        // 0.03 rad at 0.001 per sample: 29 between, more while it gathers speed.
+        assert!(lead >= 29, "{lead}");
+        // From rest: the first steps are a small fraction of the lead-in's.
+        assert!(
+            (back[0].q[0] - q[0]).abs() < 0.1 * max[0],
+            "{:?}",
+            back[0].q
+        );
         let last = &back.last().unwrap().q;
         assert_eq!(&last[..2], &path[0][..]);
         // Off the path, or no speed to lead in with: no way back.
@@ -810,5 +853,37 @@ mod tests {
         assert!(retrace_from(&path, &q, &[0.0, 0.001]).is_none());
         assert!(retrace_from(&path, &q, &[0.001]).is_none());
         assert!(retrace_from(&[], &q, &max).is_none());
+    }
+
+    #[test]
+    fn easing_in_starts_from_rest_keeps_the_path_and_ends_where_it_did() {
+        let samples: Vec<Sample> = (0..300)
+            .map(|k| {
+                let mut q = [0.0; MAX_DRIVES];
+                q[0] = 0.01 * k as f32;
+                q[1] = (0.02 * k as f32).sin();
+                Sample { q, mark: k == 7 }
+            })
+            .collect();
+        let eased = ease_in(&samples, 100);
+        // Ends at the same place, 50 cycles later (the ramp's r/2).
+        assert_eq!(eased.last().unwrap().q, samples[299].q);
+        assert!((eased.len() as i64 - 350).abs() <= 1, "{}", eased.len());
+        // Speed grows from 0 by at most 0.01/100 per cycle, never above the original's.
+        let v: Vec<f32> = eased.windows(2).map(|w| w[1].q[0] - w[0].q[0]).collect();
+        assert!(v[0] < 0.001, "{}", v[0]);
+        assert!(v.windows(2).all(|w| w[1] - w[0] <= 0.01 / 100.0 + 1e-6));
+        assert!(v.iter().all(|&x| x <= 0.01 + 1e-6));
+        // On the path: axis 1 is axis 0's function.
+        for s in &eased {
+            assert!(
+                (s.q[1] - (2.0 * s.q[0]).sin()).abs() < 1e-3,
+                "{:?}",
+                &s.q[..2]
+            );
+        }
+        assert!(eased.iter().all(|s| !s.mark));
+        assert_eq!(ease_in(&samples[..1], 100).len(), 1);
+        assert_eq!(ease_in(&samples, 0).len(), 300);
     }
 }

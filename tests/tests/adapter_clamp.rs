@@ -41,7 +41,15 @@ proptest! {
         let mut home: Vec<f32> = s.arm.home[..dof].to_vec();
         home.push(s.file.robot.max_opening);
         let bus = MemoryBus::new();
-        let _rack = Rack::start(Box::new(bus.port()), &specs_for(&s, &home), 0.004);
+        // Drives that follow whatever the clamp lets through (no acceleration bound to speak
+        // of): the test is of the targets on the bus, and a drive lagging a reversal at full
+        // speed into a following error would halt the stream early.
+        let mut specs = specs_for(&s, &home);
+        for d in &mut specs {
+            d.max_acceleration = 1000.0 * d.max_velocity;
+            d.quick_stop_deceleration = 1000.0 * d.max_velocity;
+        }
+        let _rack = Rack::start(Box::new(bus.port()), &specs, 0.004);
         // The listener: every frame on the bus.
         let seen = Arc::new(Mutex::new(Vec::new()));
         let (stop, mut listen) = (Arc::new(std::sync::atomic::AtomicBool::new(false)), bus.port());
