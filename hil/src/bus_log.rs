@@ -171,6 +171,9 @@ impl BusReport {
         if self.dropped > 0 {
             v.push(format!("the recorder dropped {} frames", self.dropped));
         }
+        if self.sync.count == 0 {
+            v.push("no SYNC on the bus: the master never ran, or nothing was recorded".into());
+        }
         for d in &self.drives {
             let n = d.node;
             match (d.started_at, d.enabled_at, d.first_target_at) {
@@ -533,6 +536,13 @@ mod tests {
         assert_eq!(log.dropped, 3);
         let r = check(&log, &[], 4.0, 100.0);
         assert!(r.violations()[0].contains("dropped 3"));
+        // An empty log is no clean bus.
+        let r = check(&parse("").unwrap(), &[], 4.0, 100.0);
+        assert!(
+            r.violations().iter().any(|v| v.contains("no SYNC")),
+            "{:?}",
+            r.violations()
+        );
         for bad in [
             "garbage",
             "(x) vcan0 123#00",

@@ -295,6 +295,12 @@ fn start_adapter(
 /// Runs the cell; the summary is also written to `out/summary.json`.
 pub fn run(o: &CellOptions) -> Result<CellSummary> {
     let t0 = Instant::now();
+    if !Path::new("/sys/class/net").join(&o.can).exists() {
+        bail!(
+            "no network interface {}: bring a CAN interface up (ip link add dev vcan0 type vcan && ip link set up vcan0), or run hil/run-cell.sh, which does, in a VM where the kernel has no vcan",
+            o.can
+        );
+    }
     std::fs::create_dir_all(&o.out)?;
     let _ = std::fs::remove_dir_all(o.out.join("state"));
     let config = write_config(o)?;
