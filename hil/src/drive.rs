@@ -71,6 +71,8 @@ pub struct SimDrive {
     target: i32,
     /// The target of the cycle before.
     last_target: i32,
+    /// Cycles it has not changed.
+    still_cycles: u32,
     /// Targets taken (for reports).
     pub targets_taken: u64,
 }
@@ -90,6 +92,7 @@ impl SimDrive {
             control: 0,
             target: spec.start,
             last_target: spec.start,
+            still_cycles: 0,
             targets_taken: 0,
         }
     }
@@ -100,8 +103,16 @@ impl SimDrive {
     /// object (`stop_below`) stop there, unless already past it.
     fn follow(&mut self, target: f32, cycle: f32, stop_below: Option<i32>) {
         let (vmax, a) = (self.spec.max_velocity, self.spec.max_acceleration);
-        let still = self.target == self.last_target;
+        // A target held for a cycle or two is a late or busy master (the adapter's cycle holds
+        // its targets when it finds its queue busy), not a stop: braking for it made the drive
+        // lag into a following error once the targets moved on. Three cycles: a stop.
+        if self.target == self.last_target {
+            self.still_cycles = self.still_cycles.saturating_add(1);
+        } else {
+            self.still_cycles = 0;
+        }
         self.last_target = self.target;
+        let still = self.still_cycles >= 3;
         let e = target - self.position;
         let mut wanted = (e / cycle).clamp(-vmax, vmax);
         if still {
