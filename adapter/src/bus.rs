@@ -217,7 +217,6 @@ fn run_cycle(
     let mut counts = vec![0i32; n];
     let mut clamped = vec![0.0f32; n];
     let (mut foreign, mut overruns, mut streamed, mut n_clamped) = (0, 0, 0, 0);
-    let mut motion_started: Option<Instant> = None;
     let mut io_errors = 0u64;
     let mut lock_misses = 0;
     // Every buffer is made here: a cycle allocates nothing (the status snapshot of the
@@ -318,7 +317,7 @@ fn run_cycle(
                         if wanted.is_some() {
                             streamed += 1;
                             if !was_streaming {
-                                motion_started = Some(Instant::now());
+                                s.status.motion_started = Some(Instant::now());
                             }
                         }
                         was_streaming = wanted.is_some();
@@ -361,9 +360,6 @@ fn run_cycle(
         st.io_errors = io_errors;
         st.clamped = n_clamped;
         st.streamed = streamed;
-        if motion_started.is_some() {
-            st.motion_started = motion_started.take();
-        }
         st.overruns = overruns;
         st.lock_misses = lock_misses;
         if master.counters().cycles % 250 == 0 || s.lateness_us.is_empty() {

@@ -279,6 +279,16 @@ pub struct Axis {
     pub counts_per_unit: f32,
 }
 
+impl Axis {
+    /// The limits in drive counts, rounded outwards (what a target on the bus may be).
+    pub fn count_limits(&self) -> (i32, i32) {
+        (
+            (self.limit.lower * self.counts_per_unit).floor() as i32,
+            (self.limit.upper * self.counts_per_unit).ceil() as i32,
+        )
+    }
+}
+
 /// A checked configuration, ready to run.
 #[derive(Clone, Debug)]
 pub struct Setup {

@@ -217,7 +217,11 @@ impl Pipeline {
     /// rectangle of some capsule's box is not empty (conservative: the whole image when the
     /// box reaches behind the camera).
     pub fn arm_in_view(&self, q: &[f32]) -> bool {
-        self.arm_capsules(q)
+        self.in_view(&self.arm_capsules(q))
+    }
+
+    fn in_view(&self, capsules: &[Capsule]) -> bool {
+        capsules
             .iter()
             .any(|c| !self.camera.rect_of(&c.aabb(0.0)).is_empty())
     }
@@ -225,7 +229,8 @@ impl Pipeline {
     /// A received frame made ready to look at: read in place, or, when the arm at `q` may be
     /// in view, copied with the arm's pixels cleared.
     pub fn prepare(&self, frame: Frame, q: &[f32]) -> Result<Depth> {
-        if !self.arm_in_view(q) {
+        let capsules = self.arm_capsules(q);
+        if !self.in_view(&capsules) {
             return Ok(Depth::Shared(frame));
         }
         let scale = frame.header().depth_scale;
@@ -235,7 +240,7 @@ impl Pipeline {
             &self.camera,
             &mut depth,
             scale,
-            &self.arm_capsules(q),
+            &capsules,
             SELF_FILTER_MARGIN,
             &mut free_to,
         )

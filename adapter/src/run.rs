@@ -700,7 +700,7 @@ impl Runner<'_> {
         if sent.is_empty() {
             return Ok(true);
         }
-        let path: Vec<Vec<f32>> = sent.iter().map(|s| s.q[..q.len()].to_vec()).collect();
+        let path: Vec<&[f32]> = sent.iter().map(|s| &s.q[..q.len()]).collect();
         let Some(back) = retrace_from(&path, &q, &self.max_step()) else {
             bail!(
                 "after the fault the arm stands off the path it was on (more than {HOME_TOLERANCE} from every sample): bring it home first"
@@ -720,7 +720,11 @@ enum Motion {
 /// `q` to the sample nearest it (each axis moving at most its `max_step` per sample), then the
 /// samples before that one, reversed — if that sample is within [`HOME_TOLERANCE`] of `q` —
 /// played from rest ([`ease_in`]).
-pub fn retrace_from(path: &[Vec<f32>], q: &[f32], max_step: &[f32]) -> Option<Vec<Sample>> {
+pub fn retrace_from<P: AsRef<[f32]>>(
+    path: &[P],
+    q: &[f32],
+    max_step: &[f32],
+) -> Option<Vec<Sample>> {
     let dist = |p: &[f32]| {
         p.iter()
             .zip(q)
@@ -730,8 +734,9 @@ pub fn retrace_from(path: &[Vec<f32>], q: &[f32], max_step: &[f32]) -> Option<Ve
     let (i, d) = path
         .iter()
         .enumerate()
-        .map(|(i, p)| (i, dist(p)))
+        .map(|(i, p)| (i, dist(p.as_ref())))
         .min_by(|a, b| a.1.total_cmp(&b.1))?;
+    let nearest = path[i].as_ref();
     if d > HOME_TOLERANCE
         || max_step.len() < q.len()
         || !max_step.iter().all(|m| m.is_finite() && *m > 0.0)
@@ -751,7 +756,7 @@ pub fn retrace_from(path: &[Vec<f32>], q: &[f32], max_step: &[f32]) -> Option<Ve
     // the path, without a jump the clamp would have to cut.
     let steps = q
         .iter()
-        .zip(&path[i])
+        .zip(nearest)
         .zip(max_step)
         .map(|((a, b), m)| ((b - a).abs() / m).ceil() as usize)
         .max()
@@ -760,13 +765,13 @@ pub fn retrace_from(path: &[Vec<f32>], q: &[f32], max_step: &[f32]) -> Option<Ve
         let f = k as f32 / steps as f32;
         let p: Vec<f32> = q
             .iter()
-            .zip(&path[i])
+            .zip(nearest)
             .map(|(a, b)| a + (b - a) * f)
             .collect();
         sample(&p)
     });
     let back: Vec<Sample> = lead
-        .chain(path[..=i].iter().rev().map(|p| sample(p)))
+        .chain(path[..=i].iter().rev().map(|p| sample(p.as_ref())))
         .collect();
     Some(ease_in(&back, RETRACE_RAMP))
 }
@@ -852,7 +857,7 @@ mod tests {
         assert!(retrace_from(&path, &[0.63, 0.2], &max).is_none());
         assert!(retrace_from(&path, &q, &[0.0, 0.001]).is_none());
         assert!(retrace_from(&path, &q, &[0.001]).is_none());
-        assert!(retrace_from(&[], &q, &max).is_none());
+        assert!(retrace_from::<Vec<f32>>(&[], &q, &max).is_none());
     }
 
     #[test]

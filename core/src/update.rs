@@ -569,16 +569,18 @@ pub fn update_state<const N: usize>(
     for v in 0..cam.intrinsics.height {
         for u in 0..cam.intrinsics.width {
             let i = v as usize * w + u as usize;
-            let z = cur.z(i);
-            let free = cur.free_z(i);
-            if free > 0.0 && (cfg.trace_all || moved[i] != 0) {
-                // The arm (self-filtered): free up to it, nothing known behind it.
-                let ray = cam.ray(u, v);
-                belief.reveal_along(&ray, free / ray.dir.dot(&axis));
-            } else if z > 0.0 && (cfg.trace_all || moved[i] != 0) {
-                let ray = cam.ray(u, v);
-                let t = z / ray.dir.dot(&axis);
-                belief.reveal_along(&ray, t);
+            if !(cfg.trace_all || moved[i] != 0) {
+                continue;
+            }
+            // A return, or the self-filtered arm: free up to it, nothing known behind it.
+            let (z, free) = (cur.z(i), cur.free_z(i));
+            if z <= 0.0 && free <= 0.0 {
+                continue;
+            }
+            let ray = cam.ray(u, v);
+            let t = z.max(free) / ray.dir.dot(&axis);
+            belief.reveal_along(&ray, t);
+            if z > 0.0 {
                 let p = ray.at(t);
                 if let Some(c) = grid.cell_of(&p) {
                     if belief.label(c) == crate::belief::FREE

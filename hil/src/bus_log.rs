@@ -8,6 +8,8 @@ use gpmp_core::canopen::cia402::{Command, State};
 use gpmp_core::canopen::wire::{CanFrame, Message};
 use serde::Serialize;
 
+use crate::stats::percentile;
+
 /// A frame of the log and when it was seen (s, the log's clock).
 #[derive(Clone, Debug, PartialEq)]
 pub struct Logged {
@@ -206,14 +208,6 @@ impl BusReport {
     }
 }
 
-fn percentile(v: &mut [f64], p: f64) -> f64 {
-    if v.is_empty() {
-        return 0.0;
-    }
-    v.sort_by(|a, b| a.total_cmp(b));
-    v[((p / 100.0) * (v.len() - 1) as f64).round() as usize]
-}
-
 /// A target this many counts from where the drive stood is a motion target.
 const HOLD_COUNTS: i32 = 2;
 
@@ -339,13 +333,17 @@ pub fn check(
     }
     let mut dt: Vec<f64> = syncs.windows(2).map(|w| (w[1] - w[0]) * 1e3).collect();
     let mut dev: Vec<f64> = dt.iter().map(|d| (d - cycle_ms).abs()).collect();
+    dt.sort_by(f64::total_cmp);
+    dev.sort_by(f64::total_cmp);
+    // An empty log reads 0, not NaN (it is reported as a violation).
+    let at = |v: &[f64], p: f64| if v.is_empty() { 0.0 } else { percentile(v, p) };
     r.sync = SyncTiming {
         count: syncs.len(),
         nominal_ms: cycle_ms,
-        longest_ms: dt.iter().copied().fold(0.0, f64::max),
-        jitter_max_ms: dev.iter().copied().fold(0.0, f64::max),
-        median_ms: percentile(&mut dt, 50.0),
-        jitter_p99_ms: percentile(&mut dev, 99.0),
+        longest_ms: dt.last().copied().unwrap_or(0.0),
+        jitter_max_ms: dev.last().copied().unwrap_or(0.0),
+        median_ms: at(&dt, 0.5),
+        jitter_p99_ms: at(&dev, 0.99),
     };
     r
 }

@@ -120,9 +120,9 @@ fn world_check(path: &Path, setup: &Setup) -> Result<WorldCheck> {
     })
 }
 
-/// The config of a run: `base` with absolute paths, the interface, the frame age, the cap and
-/// a checkpoint folder in `out`.
-fn write_config(o: &CellOptions) -> Result<PathBuf> {
+/// The config of a run, written to `out` and checked: `base` with absolute paths, the
+/// interface, the frame age, the cap and a checkpoint folder in `out`.
+fn write_config(o: &CellOptions) -> Result<(PathBuf, Setup)> {
     let text = std::fs::read_to_string(&o.config)
         .with_context(|| format!("reading {}", o.config.display()))?;
     let mut doc: toml::Table =
@@ -179,8 +179,8 @@ fn write_config(o: &CellOptions) -> Result<PathBuf> {
             toml::to_string(&doc)?
         ),
     )?;
-    Setup::read(&path).context("the run's config")?;
-    Ok(path)
+    let setup = Setup::read(&path).context("the run's config")?;
+    Ok((path, setup))
 }
 
 fn log_file(out: &Path, name: &str) -> Result<std::fs::File> {
@@ -303,8 +303,7 @@ pub fn run(o: &CellOptions) -> Result<CellSummary> {
     }
     std::fs::create_dir_all(&o.out)?;
     let _ = std::fs::remove_dir_all(o.out.join("state"));
-    let config = write_config(o)?;
-    let setup = Setup::read(&config)?;
+    let (config, setup) = write_config(o)?;
     let bin = std::env::current_exe()?
         .parent()
         .map(Path::to_path_buf)
@@ -382,7 +381,8 @@ pub fn run(o: &CellOptions) -> Result<CellSummary> {
     let mut frame_to_target = Vec::new();
     let mut ended: Option<String> = None;
     let mut timed_out = false;
-    loop {
+    // Until the (last) adapter run ends by itself or is stopped at the time limit.
+    let exit = loop {
         while let Ok(line) = rx.try_recv() {
             if line.contains("moving: the pick-and-place") && !killed_once && kill_at.is_none() {
                 kill_at = o
@@ -392,18 +392,7 @@ pub fn run(o: &CellOptions) -> Result<CellSummary> {
             read_line(&line, &mut ended, &mut frame_to_target);
         }
         if let Ok(Some(st)) = adapter.try_wait() {
-            // Let the reader threads hand over the last lines.
-            std::thread::sleep(Duration::from_millis(300));
-            while let Ok(line) = rx.try_recv() {
-                read_line(&line, &mut ended, &mut frame_to_target);
-            }
-            runs.push(AdapterRun {
-                exit: st.code(),
-                killed: false,
-                ended: ended.take(),
-                seconds: started.elapsed().as_secs_f64(),
-            });
-            break;
+            break st.code();
         }
         if kill_at.is_some_and(|k| Instant::now() >= k) {
             println!("cell: killing gpmp run (SIGKILL) mid-task; starting it again");
@@ -429,21 +418,21 @@ pub fn run(o: &CellOptions) -> Result<CellSummary> {
             );
             timed_out = true;
             terminate(&adapter);
-            let code = reap(&mut adapter, Duration::from_secs(30));
-            std::thread::sleep(Duration::from_millis(300));
-            while let Ok(line) = rx.try_recv() {
-                read_line(&line, &mut ended, &mut frame_to_target);
-            }
-            runs.push(AdapterRun {
-                exit: code,
-                killed: false,
-                ended: ended.take(),
-                seconds: started.elapsed().as_secs_f64(),
-            });
-            break;
+            break reap(&mut adapter, Duration::from_secs(30));
         }
         std::thread::sleep(Duration::from_millis(50));
+    };
+    // Let the reader threads hand over the last lines.
+    std::thread::sleep(Duration::from_millis(300));
+    while let Ok(line) = rx.try_recv() {
+        read_line(&line, &mut ended, &mut frame_to_target);
     }
+    runs.push(AdapterRun {
+        exit,
+        killed: false,
+        ended: ended.take(),
+        seconds: started.elapsed().as_secs_f64(),
+    });
     for c in [&camera, &drives] {
         terminate(c);
     }
@@ -452,18 +441,21 @@ pub fn run(o: &CellOptions) -> Result<CellSummary> {
     std::thread::sleep(Duration::from_millis(200));
     terminate(&dump);
     reap(&mut dump, Duration::from_secs(10));
-    std::fs::copy(&dump_tmp, o.out.join("candump.log")).context("keeping the candump log")?;
+    let text = std::fs::read_to_string(&dump_tmp).context("reading the candump log")?;
+    std::fs::write(o.out.join("candump.log"), &text).context("keeping the candump log")?;
     let _ = std::fs::remove_file(&dump_tmp);
-    let text = std::fs::read_to_string(o.out.join("candump.log"))?;
     let log = bus_log::parse(&text)?;
     let axes: Vec<AxisCheck> = setup
         .drives
         .iter()
         .zip(&setup.axes)
-        .map(|(d, a)| AxisCheck {
-            node: d.node.get(),
-            lo: (a.limit.lower * a.counts_per_unit).floor() as i32,
-            hi: (a.limit.upper * a.counts_per_unit).ceil() as i32,
+        .map(|(d, a)| {
+            let (lo, hi) = a.count_limits();
+            AxisCheck {
+                node: d.node.get(),
+                lo,
+                hi,
+            }
         })
         .collect();
     let bus = bus_log::check(
@@ -509,8 +501,8 @@ pub fn timing_report(s: &CellSummary) -> String {
         .copied()
         .filter(|v| v.is_finite())
         .collect();
-    f.sort_by(|a, b| a.total_cmp(b));
-    let med = f.get(f.len() / 2).copied().unwrap_or(f64::NAN);
+    f.sort_by(f64::total_cmp);
+    let med = crate::stats::percentile(&f, 0.5);
     let where_ = if s.emulated {
         "**emulated**: measured inside the qemu TCG VM (no KVM), which runs code about 20× slower than this machine and wakes timers late — these are not the robot's figures"
     } else {

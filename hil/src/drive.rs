@@ -409,20 +409,23 @@ pub fn specs_for(setup: &gpmp_adapter::config::Setup, start: &[f32]) -> Vec<Driv
         .iter()
         .zip(&setup.drives)
         .zip(start)
-        .map(|((a, d), &s)| DriveSpec {
-            node: d.node,
-            lower: (a.limit.lower * a.counts_per_unit).floor() as i32,
-            upper: (a.limit.upper * a.counts_per_unit).ceil() as i32,
-            // A little above the limit the adapter clamps to, so a clamped target is followed.
-            max_velocity: 1.05 * a.limit.velocity * a.counts_per_unit,
-            // The planner's trajectories accelerate at twice the speed limit per second, the
-            // gripper's moves start at full speed: reaching full speed in 0.1 s, the drives
-            // follow the first exactly and lag the second by a twentieth of its speed.
-            max_acceleration: 10.0 * a.limit.velocity * a.counts_per_unit,
-            // From full speed to rest in 25 ms (0.039 rad at the UR5e's 3.14 rad/s): the arm stays
-            // within the adapter's 0.05 rad of the path it was on.
-            quick_stop_deceleration: 40.0 * a.limit.velocity * a.counts_per_unit,
-            start: (s * a.counts_per_unit).round() as i32,
+        .map(|((a, d), &s)| {
+            let (lower, upper) = a.count_limits();
+            DriveSpec {
+                node: d.node,
+                lower,
+                upper,
+                // A little above the limit the adapter clamps to, so a clamped target is followed.
+                max_velocity: 1.05 * a.limit.velocity * a.counts_per_unit,
+                // The planner's trajectories accelerate at twice the speed limit per second, the
+                // gripper's moves start at full speed: reaching full speed in 0.1 s, the drives
+                // follow the first exactly and lag the second by a twentieth of its speed.
+                max_acceleration: 10.0 * a.limit.velocity * a.counts_per_unit,
+                // From full speed to rest in 25 ms (0.039 rad at the UR5e's 3.14 rad/s): the arm stays
+                // within the adapter's 0.05 rad of the path it was on.
+                quick_stop_deceleration: 40.0 * a.limit.velocity * a.counts_per_unit,
+                start: (s * a.counts_per_unit).round() as i32,
+            }
         })
         .collect()
 }

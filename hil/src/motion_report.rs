@@ -174,14 +174,6 @@ pub fn run(cfg: &ReportConfig, progress: &indicatif::ProgressBar) -> Result<Vec<
     Ok(rows)
 }
 
-fn percentile(sorted: &[f64], p: f64) -> f64 {
-    if sorted.is_empty() {
-        return f64::NAN;
-    }
-    let i = ((sorted.len() - 1) as f64 * p).round() as usize;
-    sorted[i.min(sorted.len() - 1)]
-}
-
 /// The report as Markdown.
 pub fn summary(rows: &[Row], cfg: &ReportConfig) -> String {
     let long_ok = rows.iter().filter(|r| r.long.0).count();
@@ -226,11 +218,11 @@ pub fn summary(rows: &[Row], cfg: &ReportConfig) -> String {
     s += &format!(
         "Default-budget planning time over all problems: median {:.1} ms, p90 {:.1} ms, max {:.1} ms; \
          over the solved ones: median {:.1} ms, p90 {:.1} ms.\n",
-        percentile(&ms, 0.5),
-        percentile(&ms, 0.9),
+        crate::stats::percentile(&ms, 0.5),
+        crate::stats::percentile(&ms, 0.9),
         ms.last().copied().unwrap_or(f64::NAN),
-        percentile(&ok_ms, 0.5),
-        percentile(&ok_ms, 0.9),
+        crate::stats::percentile(&ok_ms, 0.5),
+        crate::stats::percentile(&ok_ms, 0.9),
     );
     let missed: Vec<String> = rows
         .iter()

@@ -3,6 +3,15 @@
 
 use statrs::distribution::{ContinuousCDF, FisherSnedecor, StudentsT};
 
+/// The value at fraction `p` (0–1) of `sorted` (ascending; nearest rank), NaN when empty.
+pub fn percentile(sorted: &[f64], p: f64) -> f64 {
+    if sorted.is_empty() {
+        return f64::NAN;
+    }
+    let i = ((sorted.len() - 1) as f64 * p).round() as usize;
+    sorted[i.min(sorted.len() - 1)]
+}
+
 /// Mean and half-width of its 95 % confidence interval (one-sample t); the half-width is 0 for
 /// fewer than two values or no spread.
 pub fn mean_ci(v: &[f64]) -> (f64, f64) {
