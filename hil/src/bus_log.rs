@@ -141,7 +141,9 @@ pub struct Halt {
     /// Time from the cause to the halt (ms): from the EMCY, or from the silent node's last
     /// frame.
     pub after_ms: f64,
-    /// SYNC frames between the cause and the halting cycle (0: the very next cycle).
+    /// SYNC frames between the cause and the halting cycle — after the EMCY, or after the
+    /// silent node's heartbeat timeout ran out (0: the very next cycle; 0 too when no cause
+    /// was seen).
     pub cycles_after: usize,
 }
 
@@ -242,7 +244,7 @@ pub fn check(
     let mut cycle_stops: Vec<bool> = vec![false; axes.len()];
     let mut cycle_first: Option<f64> = None;
     let mut halted = false;
-    let mut last_emcy: Option<(f64, u8, u16, usize)> = None;
+    let mut last_emcy: Option<(f64, u8, u16)> = None;
     for l in &log.frames {
         let Ok(m) = Message::parse(&l.frame) else {
             r.unknown += 1;
@@ -256,7 +258,7 @@ pub fn check(
                     let at = cycle_first.unwrap_or(l.t);
                     r.halts.push(halt_cause(
                         at,
-                        syncs.len() - 1,
+                        &syncs,
                         last_emcy,
                         &heard,
                         axes,
@@ -301,7 +303,7 @@ pub fn check(
                 }
                 if code != 0 {
                     r.emcy.push((l.t, node.get(), code));
-                    last_emcy = Some((l.t, node.get(), code, syncs.len()));
+                    last_emcy = Some((l.t, node.get(), code));
                 }
             }
             Message::Target {
@@ -350,18 +352,20 @@ pub fn check(
 
 fn halt_cause(
     at: f64,
-    sync_index: usize,
-    last_emcy: Option<(f64, u8, u16, usize)>,
+    syncs: &[f64],
+    last_emcy: Option<(f64, u8, u16)>,
     heard: &[Option<f64>],
     axes: &[AxisCheck],
     timeout_ms: f64,
 ) -> Halt {
-    if let Some((t, node, code, syncs_then)) = last_emcy.filter(|e| at - e.0 < 1.0) {
+    // SYNCs after `t` before the halting cycle's first quick stop.
+    let cycles_after = |t: f64| syncs.iter().filter(|&&s| s > t && s < at).count();
+    if let Some((t, node, code)) = last_emcy.filter(|e| at - e.0 < 1.0) {
         return Halt {
             at,
             cause: format!("EMCY node {node} code {code:#06x}"),
             after_ms: (at - t) * 1e3,
-            cycles_after: sync_index.saturating_sub(syncs_then),
+            cycles_after: cycles_after(t),
         };
     }
     let silent = heard
@@ -375,7 +379,7 @@ fn halt_cause(
             at,
             cause: format!("node {} silent", axes[i].node),
             after_ms: (at - h) * 1e3,
-            cycles_after: 0,
+            cycles_after: cycles_after(h + timeout_ms * 1e-3),
         },
         None => Halt {
             at,
@@ -525,6 +529,52 @@ mod tests {
             "{:?}",
             r.violations()
         );
+    }
+
+    /// Node 1 falls silent after 0.1 s; the master sends quick stop `late` cycles after its
+    /// 100 ms heartbeat timeout ran out.
+    fn silence(late: usize) -> String {
+        let sync = Message::Sync { counter: None };
+        let mut s = line(
+            0.0,
+            &Message::Nmt {
+                command: NmtCommand::Start,
+                node: None,
+            },
+        );
+        let hb = Message::Heartbeat {
+            node: node(1),
+            state: gpmp_core::canopen::wire::NmtState::Operational,
+        };
+        s += &line(0.1, &hb);
+        // Cycles at 4 ms; the timeout runs out at 0.2 s, in the cycle that ends at 0.204 s.
+        let halt_cycle = 51 + late;
+        for k in 1..=halt_cycle + 1 {
+            let t = 0.004 * k as f64;
+            if k == halt_cycle {
+                let qs = Message::Target {
+                    node: node(1),
+                    control: Command::QuickStop.controlword(),
+                    position: 0,
+                };
+                s += &line(t - 1e-4, &qs);
+            }
+            s += &line(t, &sync);
+        }
+        s
+    }
+
+    #[test]
+    fn a_silent_node_is_the_cause_and_the_cycles_after_its_timeout_are_counted() {
+        for late in [0, 2] {
+            let r = check_node_1(&parse(&silence(late)).unwrap(), 1000);
+            assert_eq!(r.halts.len(), 1, "{:?}", r.halts);
+            let h = &r.halts[0];
+            assert_eq!(h.cause, "node 1 silent");
+            assert_eq!(h.cycles_after, late, "{h:?}");
+            let after = 1e3 * (0.004 * (51 + late) as f64 - 1e-4 - 0.1);
+            assert!((h.after_ms - after).abs() < 1e-6, "{h:?}");
+        }
     }
 
     #[test]
