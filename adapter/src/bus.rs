@@ -55,6 +55,11 @@ pub struct BusStatus {
     pub lock_misses: u64,
     /// Whether the cycle's thread was made real-time (`None`: not asked).
     pub realtime: Option<Result<(), String>>,
+    /// Whether the process's memory was locked for it (`None`: not asked).
+    pub memory_locked: Option<Result<(), String>>,
+    /// Major page faults the cycle's thread took since its first cycle (each a wait on
+    /// disk), refreshed every 250 cycles.
+    pub major_faults: u64,
 }
 
 #[derive(Default)]
@@ -108,7 +113,10 @@ impl Bus {
             .spawn(move || {
                 if priority > 0 {
                     let r = crate::realtime::make_current_thread_realtime(priority);
-                    lock(&s).status.realtime = Some(r);
+                    let m = crate::realtime::lock_memory();
+                    let mut st = lock(&s);
+                    st.status.realtime = Some(r);
+                    st.status.memory_locked = Some(m);
                 }
                 run_cycle(&mut *port, &mut master, &axes, &s, period)
             })
@@ -224,6 +232,7 @@ fn run_cycle(
     let mut lateness: VecDeque<u32> = VecDeque::with_capacity(LATENESS_KEPT);
     let mut actual = [0.0f32; MAX_DRIVES];
     let mut want = [0.0f32; MAX_DRIVES];
+    let faults_at_start = crate::realtime::thread_major_faults();
     loop {
         let now = Instant::now();
         if deadline > now {
@@ -364,6 +373,9 @@ fn run_cycle(
         st.lock_misses = lock_misses;
         if master.counters().cycles % 250 == 0 || s.lateness_us.is_empty() {
             s.lateness_us.clone_from(&lateness);
+            if let (Some(a), Some(b)) = (faults_at_start, crate::realtime::thread_major_faults()) {
+                s.status.major_faults = b.saturating_sub(a);
+            }
         }
         drop(s);
         send_all(port, &out, &mut io_errors);

@@ -126,6 +126,8 @@ pub struct Counters {
     pub clamped: u64,
     /// Cycles that started more than a period late.
     pub overruns: u64,
+    /// Major page faults (waits on disk) the CAN cycle's thread took.
+    pub cycle_major_faults: u64,
     /// Wake-up lateness of the CAN cycle over its recent cycles (µs): median, 99th
     /// percentile, largest.
     pub cycle_late_us: [u32; 3],
@@ -241,12 +243,18 @@ impl Runner<'_> {
 
     fn run(&mut self) -> Result<Ended> {
         std::thread::sleep(self.bus.period * 2);
-        match self.bus.status().realtime {
+        let status = self.bus.status();
+        match status.realtime {
             Some(Ok(())) => info!(
                 priority = self.setup.file.can.realtime_priority,
                 "CAN cycle runs SCHED_FIFO"
             ),
             Some(Err(why)) => warn!(reason = %why, "CAN cycle runs at normal priority"),
+            None => {}
+        }
+        match status.memory_locked {
+            Some(Ok(())) => info!("memory locked: the CAN cycle takes no page fault"),
+            Some(Err(why)) => warn!(reason = %why, "memory not locked"),
             None => {}
         }
         let Some(q) = self.drives_ready()? else {
@@ -508,6 +516,7 @@ impl Runner<'_> {
             can_io_errors: b.io_errors,
             clamped: b.clamped,
             overruns: b.overruns,
+            cycle_major_faults: b.major_faults,
             cycle_late_us: self.bus.lateness_us(),
         }
     }
