@@ -106,11 +106,11 @@ pub struct Planned {
 }
 
 /// Every action of the belief with its predicted reward (the planner's enumeration).
-pub fn scored_actions(
+pub fn scored_actions<T: gpmp_core::task::Task>(
     belief: &Belief<CELLS>,
     known: &ObjectSet,
     camera: &Camera,
-    task: &Singulation,
+    task: &T,
     planner: &PlannerConfig,
     scratch: &mut Scratch<CELLS, RAYS>,
 ) -> Result<Vec<Scored>> {

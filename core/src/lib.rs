@@ -9,8 +9,10 @@
 //!   objects as rigid sets of primitives (Eq. 3.1);
 //! - [`ray`], [`distance`]: exact ray casts and surface-to-surface distances (GJK);
 //! - [`grid`], [`camera`], [`belief`]: the voxel belief x̃ of 3.2, traced from a pinhole camera;
-//! - [`placement`]: placement locations by footprint convolution (3.5.2);
-//! - [`task`], [`singulation`]: the task abstraction and the singulation task (3.7);
+//! - [`placement`], [`support`]: placement locations by footprint convolution (3.5.2) on
+//!   each supporting surface (the table, 3.8's shelves);
+//! - [`task`], [`singulation`], [`groceries`]: the task abstraction, the singulation task
+//!   (3.7) and the put-away-groceries task (3.8);
 //! - [`planner`], [`reference`]: greedy action selection (3.4, Algorithm 1) with a fast
 //!   incremental path and a straightforward reference it is tested against;
 //! - [`study`]: the simulation study of 4.2 as data (task spaces, objects, camera, scenes).
@@ -26,6 +28,8 @@ pub mod collision;
 pub mod distance;
 pub mod grasp;
 pub mod grid;
+pub mod groceries;
+pub mod grocery_scene;
 pub mod joint_guard;
 pub mod kinematics;
 pub mod math;
@@ -41,6 +45,7 @@ pub mod rrt;
 pub mod sensor;
 pub mod singulation;
 pub mod study;
+pub mod support;
 pub mod task;
 pub mod trajectory;
 pub mod update;

@@ -18,12 +18,18 @@ pub struct Part {
 }
 
 /// A rigid object: a pose and primitives fixed in its frame.
+///
+/// A *fixture* (a shelf rack, 3.8's cabinet) is known structure the robot never moves: it
+/// blocks rays, placements and the arm like any object, but no action picks it and tasks do
+/// not count it among the objects to handle.
 #[derive(Clone, Debug, PartialEq)]
 #[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub struct Object {
     /// `world_from_object`.
     pub pose: Pose,
     parts: heapless::Vec<Part, MAX_PARTS>,
+    #[cfg_attr(feature = "serde", serde(default))]
+    fixed: bool,
 }
 
 /// The object would have more than [`MAX_PARTS`] primitives.
@@ -40,6 +46,7 @@ impl Object {
         Self {
             pose: p.pose,
             parts,
+            fixed: false,
         }
     }
 
@@ -49,7 +56,23 @@ impl Object {
         for p in local {
             parts.push(Part { local: *p }).map_err(|_| TooManyParts)?;
         }
-        Ok(Self { pose, parts })
+        Ok(Self {
+            pose,
+            parts,
+            fixed: false,
+        })
+    }
+
+    /// A fixture at `pose` made of primitives given in its own frame: structure never moved.
+    pub fn fixture(pose: Pose, local: &[Primitive]) -> Result<Self, TooManyParts> {
+        let mut o = Self::from_parts(pose, local)?;
+        o.fixed = true;
+        Ok(o)
+    }
+
+    /// Whether it is a fixture (never picked).
+    pub fn is_fixed(&self) -> bool {
+        self.fixed
     }
 
     /// Adds primitive `p` (given in the world frame) as a part that moves with the object.

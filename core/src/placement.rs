@@ -14,6 +14,7 @@ use crate::grid::GridSpec;
 use crate::math::{Point3, Pose, Vec3};
 use crate::object::{Object, ObjectId};
 use crate::primitive::{Primitive, Shape};
+use crate::support::Support;
 
 /// Most columns (x × y cells) a grid may have for placement.
 pub const MAX_COLUMNS: usize = 8192;
@@ -102,6 +103,32 @@ pub fn free_columns<const N: usize>(
                 let l = belief.label(g.index(i, j, k));
                 l == FREE || (moving.is_some() && label_object(l) == moving)
             });
+            out.set(i, j, free);
+        }
+    }
+}
+
+/// Step 1 on one supporting surface: a column is free when it is part of `support` and every
+/// cell of `layers` (from [`Support::layers_for`]) in it is free or `moving`'s. With the
+/// grid's floor and all its layers this is [`free_columns`].
+pub fn free_columns_on<const N: usize>(
+    belief: &Belief<N>,
+    moving: Option<ObjectId>,
+    support: &Support,
+    layers: (usize, usize),
+    out: &mut ColumnMap,
+) {
+    let g = belief.grid();
+    let [nx, ny, _] = g.dims();
+    out.nx = nx;
+    out.ny = ny;
+    for j in 0..ny {
+        for i in 0..nx {
+            let free = support.covers(i, j)
+                && (layers.0..layers.1).all(|k| {
+                    let l = belief.label(g.index(i, j, k));
+                    l == FREE || (moving.is_some() && label_object(l) == moving)
+                });
             out.set(i, j, free);
         }
     }

@@ -19,9 +19,10 @@ use crate::camera::{Camera, PixelRect};
 use crate::math::Vec3;
 use crate::object::{object_distance_capped, Object, ObjectId, ObjectSet, MAX_OBJECTS};
 use crate::placement::{
-    convolve, dilate, free_columns, guard_own_columns, is_safe, ColumnMap, Footprint,
+    convolve, dilate, free_columns_on, guard_own_columns, is_safe, ColumnMap, Footprint,
     PlacementError, MAX_COLUMNS,
 };
+use crate::support::Supports;
 use crate::task::{DistanceTable, Prediction, Task};
 
 /// Parameters of action generation.
@@ -36,6 +37,9 @@ pub struct PlannerConfig {
     /// perceived fits, which may be larger than their object and hold part of one hidden
     /// behind it.
     pub own_cells_clearance: Option<u8>,
+    /// The surfaces objects may be put down on; none given: the grid's floor.
+    #[cfg_attr(feature = "serde", serde(default))]
+    pub supports: Supports,
 }
 
 impl Default for PlannerConfig {
@@ -43,16 +47,19 @@ impl Default for PlannerConfig {
         Self {
             margin_cells: 1,
             own_cells_clearance: None,
+            supports: Supports::floor_only(),
         }
     }
 }
 
 /// One pick-and-place a(O, x′): the object and the translation to its new pose (orientation
-/// and height kept, 3.5.2).
+/// kept, 3.5.2; set down on the surface chosen, so the height changes only between surfaces).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Action {
     /// Object to pick.
     pub object: ObjectId,
+    /// The supporting surface it is put down on (index in [`PlannerConfig::supports`]).
+    pub support: u8,
     /// Column of the footprint's corner at the placement.
     pub column: (u16, u16),
     /// World translation from the current pose to the placement.
@@ -174,27 +181,34 @@ impl<const N: usize, const R: usize, const E: usize> Default for Scratch<N, R, E
     }
 }
 
-/// The safe placements of one object: fills the scratch's convolution and returns the
-/// footprint and the number of safe positions.
+/// The safe placements of object `k` on surface `support`: fills the scratch's convolution
+/// and returns the footprint, the number of safe positions and the vertical move onto the
+/// surface. A fixture, or an object taller than the room above the surface, has none.
 fn placements_of<const N: usize, const R: usize, const E: usize>(
     belief: &Belief<N>,
     objects: &ObjectSet,
     k: ObjectId,
+    support: usize,
     cfg: &PlannerConfig,
     s: &mut Scratch<N, R, E>,
-) -> Result<(Footprint, usize), PlanError> {
+) -> Result<Option<(Footprint, usize, f32)>, PlanError> {
     let g = belief.grid();
     if g.columns() > MAX_COLUMNS {
         return Err(PlacementError::TooManyColumns.into());
     }
-    free_columns(belief, Some(k), &mut s.free);
+    let obj = objects.get(k);
+    let surface = cfg.supports.get(g, support);
+    let Some(layers) = surface.layers_for(g, obj).filter(|_| !obj.is_fixed()) else {
+        return Ok(None);
+    };
+    free_columns_on(belief, Some(k), &surface, layers, &mut s.free);
     if let Some(r) = cfg.own_cells_clearance {
         guard_own_columns(belief, k, r as usize, &mut s.free);
     }
     dilate(&s.free, cfg.margin_cells as usize, &mut s.dilated);
-    let fp = Footprint::of(objects.get(k), g)?;
+    let fp = Footprint::of(obj, g)?;
     let n = convolve(&s.dilated, &fp, &mut s.conv);
-    Ok((fp, n))
+    Ok(Some((fp, n, surface.lift(g, obj))))
 }
 
 /// Calls `f(i, j)` for each safe position of the last [`placements_of`], x fastest.
@@ -238,8 +252,12 @@ pub fn evaluate_actions<T: Task, const N: usize, const R: usize, const E: usize>
         s.table.fill(objects, horizon);
     }
     let mut total = 0;
-    for k in 0..objects.len() {
-        let (fp, n_safe) = placements_of(belief, objects, k, cfg, s)?;
+    for (k, support) in
+        (0..objects.len()).flat_map(|k| (0..cfg.supports.count()).map(move |sup| (k, sup)))
+    {
+        let Some((fp, n_safe, lift)) = placements_of(belief, objects, k, support, cfg, s)? else {
+            continue;
+        };
         if n_safe == 0 {
             continue;
         }
@@ -253,7 +271,7 @@ pub fn evaluate_actions<T: Task, const N: usize, const R: usize, const E: usize>
                 if !is_safe(&s.conv, &s.dilated, &fp, i, j) {
                     continue;
                 }
-                let d = fp.translation_to(&g, i, j);
+                let d = fp.translation_to(&g, i, j) + Vec3::new(0.0, 0.0, lift);
                 let moved_to = obj.translated(&d);
                 let overlap = if base > 0 {
                     camera.rect_of(&moved_to.aabb()).intersect(&rk)
@@ -291,6 +309,7 @@ pub fn evaluate_actions<T: Task, const N: usize, const R: usize, const E: usize>
                 visit(&Scored {
                     action: Action {
                         object: k,
+                        support: support as u8,
                         column: (i as u16, j as u16),
                         translation: d,
                     },
@@ -522,7 +541,8 @@ pub fn select_greedy<
     Ok(best.map(|b| (b, equals)))
 }
 
-/// Number of actions available for each object (its safe placements); returns the total.
+/// Number of actions available for each object (its safe placements on every surface);
+/// returns the total.
 pub fn count_actions<const N: usize, const R: usize, const E: usize>(
     belief: &Belief<N>,
     objects: &ObjectSet,
@@ -532,9 +552,13 @@ pub fn count_actions<const N: usize, const R: usize, const E: usize>(
 ) -> Result<usize, PlanError> {
     let mut total = 0;
     for k in 0..objects.len() {
-        let (_, n) = placements_of(belief, objects, k, cfg, s)?;
-        per_object[k] = n;
-        total += n;
+        per_object[k] = 0;
+        for sup in 0..cfg.supports.count() {
+            if let Some((_, n, _)) = placements_of(belief, objects, k, sup, cfg, s)? {
+                per_object[k] += n;
+            }
+        }
+        total += per_object[k];
     }
     Ok(total)
 }
@@ -558,20 +582,30 @@ pub fn select_random<const N: usize, const R: usize, const E: usize>(
             pick -= per[k];
             continue;
         }
-        let (fp, _) = placements_of(belief, objects, k, cfg, s)?;
-        let mut chosen = None;
-        let mut idx = 0;
-        for_each_safe(s, &fp, |i, j| {
-            if idx == pick {
-                chosen = Some((i, j));
+        for sup in 0..cfg.supports.count() {
+            let Some((fp, n, lift)) = placements_of(belief, objects, k, sup, cfg, s)? else {
+                continue;
+            };
+            if pick >= n {
+                pick -= n;
+                continue;
             }
-            idx += 1;
-        });
-        return Ok(chosen.map(|(i, j)| Action {
-            object: k,
-            column: (i as u16, j as u16),
-            translation: fp.translation_to(belief.grid(), i, j),
-        }));
+            let mut chosen = None;
+            let mut idx = 0;
+            for_each_safe(s, &fp, |i, j| {
+                if idx == pick {
+                    chosen = Some((i, j));
+                }
+                idx += 1;
+            });
+            return Ok(chosen.map(|(i, j)| Action {
+                object: k,
+                support: sup as u8,
+                column: (i as u16, j as u16),
+                translation: fp.translation_to(belief.grid(), i, j) + Vec3::new(0.0, 0.0, lift),
+            }));
+        }
+        return Ok(None);
     }
     Ok(None)
 }

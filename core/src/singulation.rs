@@ -30,16 +30,21 @@ impl Default for Singulation {
 impl Singulation {
     /// d_eff of Eq. 3.15 in x̃′: Σ_i min(min_{j≠i} d(O_i, O_j), e_s).
     pub fn effective_distance<const N: usize>(&self, p: &Prediction<'_, N>) -> f32 {
-        (0..p.objects.len()).map(|i| p.nearest_distance(i)).sum()
+        (0..p.objects.len())
+            .filter(|&i| !p.objects.get(i).is_fixed())
+            .map(|i| p.nearest_distance(i))
+            .sum()
     }
 
     /// d_eff of Eq. 3.15 for a set of objects as they are.
     pub fn effective_distance_of(&self, objects: &ObjectSet) -> f32 {
         let n = objects.len();
+        let movable = |i: &usize| !objects.get(*i).is_fixed();
         (0..n)
+            .filter(movable)
             .map(|i| {
                 (0..n)
-                    .filter(|&j| j != i)
+                    .filter(|&j| j != i && movable(&j))
                     .map(|j| {
                         let (a, b) = if i < j { (i, j) } else { (j, i) };
                         object_distance(objects.get(a), objects.get(b))
@@ -49,11 +54,15 @@ impl Singulation {
             .sum()
     }
 
-    /// Whether every object is at least e_s from every other (d_eff = e_s·|O|).
+    /// Whether every object is at least e_s from every other (d_eff = e_s·|O|); fixtures are
+    /// not objects to singulate.
     pub fn singulated(&self, objects: &ObjectSet) -> bool {
         let n = objects.len();
-        (0..n).all(|i| {
-            ((i + 1)..n).all(|j| object_distance(objects.get(i), objects.get(j)) >= self.e_s)
+        let movable = |i: usize| !objects.get(i).is_fixed();
+        (0..n).filter(|&i| movable(i)).all(|i| {
+            ((i + 1)..n)
+                .filter(|&j| movable(j))
+                .all(|j| object_distance(objects.get(i), objects.get(j)) >= self.e_s)
         })
     }
 }

@@ -124,14 +124,15 @@ impl<'a, const N: usize> Prediction<'a, N> {
     }
 
     /// min(min_{j ≠ i} d(O_i′, O_j′), horizon): the distance from object `i` to its nearest
-    /// neighbour in x̃′, capped at the task's horizon (the horizon itself when `i` is alone).
+    /// neighbour in x̃′ (fixtures are no neighbours), capped at the task's horizon (the horizon
+    /// itself when `i` is alone).
     pub fn nearest_distance(&self, i: ObjectId) -> f32 {
         let n = self.objects.len();
         let mut m = self.horizon;
         match (self.table, self.moved_distances) {
             (Some(t), Some(md)) => {
                 for j in 0..n {
-                    if j == i {
+                    if j == i || self.objects.get(j).is_fixed() {
                         continue;
                     }
                     let d = if i == self.moved {
@@ -146,7 +147,7 @@ impl<'a, const N: usize> Prediction<'a, N> {
             }
             _ => {
                 for j in 0..n {
-                    if j != i {
+                    if j != i && !self.objects.get(j).is_fixed() {
                         let (a, b) = if i < j { (i, j) } else { (j, i) };
                         m = m.min(object_distance(self.object_after(a), self.object_after(b)));
                     }

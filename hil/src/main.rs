@@ -867,7 +867,7 @@ fn singulate(
             v(&st.planned),
             st.reward,
             st.revealed,
-            st.d_eff,
+            st.progress,
             st.select_ms,
             st.occluded_after
         );

@@ -32,15 +32,22 @@ pub struct Scene {
     pub camera: Camera,
     /// Ground-truth objects.
     pub objects: Vec<SceneObject>,
+    /// Structure never moved (3.8's cabinet): after the objects in the object set.
+    pub fixtures: Vec<Object>,
+    /// The surfaces objects may be put down on (the planner's); the floor unless given.
+    pub supports: gpmp_core::support::Supports,
 }
 
 impl Scene {
-    /// The objects as a core object set (ids in file order).
+    /// The objects as a core object set (ids in file order), then the fixtures.
     pub fn object_set(&self) -> ObjectSet {
         let mut s = ObjectSet::new();
         for o in &self.objects {
             // Capacity is checked by `validate`.
             let _ = s.push(Object::single(o.primitive));
+        }
+        for f in &self.fixtures {
+            let _ = s.push(f.clone());
         }
         s
     }
@@ -283,6 +290,8 @@ impl SceneFile {
             grid,
             camera,
             objects,
+            fixtures: Vec::new(),
+            supports: Default::default(),
         })
     }
 }

@@ -10,6 +10,7 @@ use std::time::Instant;
 use anyhow::{bail, Result};
 use gpmp_core::belief::Belief;
 use gpmp_core::distance::gjk_distance;
+use gpmp_core::groceries::Groceries;
 use gpmp_core::math::Vec3;
 use gpmp_core::object::{Object, ObjectId, ObjectSet};
 use gpmp_core::planner::{select_greedy, select_random, Action, PlannerConfig, Scratch, TieBreak};
@@ -37,6 +38,33 @@ impl Method {
             Method::Gpmp => "gpmp",
             Method::Random => "random",
         }
+    }
+}
+
+/// A task an episode can run: the planner's [`Task`], and the measure of progress each step
+/// reports.
+pub trait EpisodeTask: Task {
+    /// Name of the progress measure in reports.
+    const PROGRESS: &'static str;
+    /// The progress measure in x̃′ of a predicted action.
+    fn progress<const N: usize>(&self, p: &Prediction<'_, N>) -> f32;
+}
+
+impl EpisodeTask for Singulation {
+    const PROGRESS: &'static str = "d_eff";
+    /// d_eff (Eq. 3.15, m).
+    fn progress<const N: usize>(&self, p: &Prediction<'_, N>) -> f32 {
+        self.effective_distance(p)
+    }
+}
+
+impl EpisodeTask for Groceries {
+    const PROGRESS: &'static str = "R_shelf";
+    /// R_shelf (Eq. 3.17).
+    fn progress<const N: usize>(&self, p: &Prediction<'_, N>) -> f32 {
+        (0..p.objects.len())
+            .map(|i| self.on_correct_shelf(p.object_after(i)))
+            .sum()
     }
 }
 
@@ -107,8 +135,9 @@ pub struct Step {
     pub reward: f32,
     /// Predicted revealed volume (voxels).
     pub revealed: u32,
-    /// Predicted d_eff after the action (m).
-    pub d_eff: f32,
+    /// The task's progress measure after the action, as predicted ([`EpisodeTask::progress`]:
+    /// d_eff in m for singulation, R_shelf for groceries).
+    pub progress: f32,
     /// Time to select the action (ms).
     pub select_ms: f64,
     /// Occluded voxels after the action was executed and observed.
@@ -209,7 +238,7 @@ impl<'s> World<'s> {
         let k: ObjectId = a.object;
         let s = self.known_to_scene[k];
         let planned = a.target(&self.known);
-        let landed = self.landing(&planned, s, sigma, rng)?;
+        let landed = self.landing(&planned, s, a, sigma, rng)?;
         self.belief.clear(k, self.known.get(k));
         *self.truth.get_mut(s) = landed.clone();
         *self.known.get_mut(k) = landed.clone();
@@ -220,13 +249,21 @@ impl<'s> World<'s> {
 }
 
 impl World<'_> {
-    /// Where true object `s`, put down at `target`, lands: the target plus N(0, σ²) in x and
-    /// y, redrawn (at most 20 times) while that would make it meet another true object or
-    /// leave the table; the target itself if no draw fits.
-    fn landing(&self, target: &Object, s: usize, sigma: f32, rng: &mut impl Rng) -> Result<Object> {
+    /// Where true object `s`, put down at `target` by action `a`, lands: the target plus
+    /// N(0, σ²) in x and y, redrawn (at most 20 times) while that would make it meet another
+    /// true object or leave the surface it was put on; the target itself if no draw fits.
+    fn landing(
+        &self,
+        target: &Object,
+        s: usize,
+        a: &Action,
+        sigma: f32,
+        rng: &mut impl Rng,
+    ) -> Result<Object> {
         let normal = Normal::new(0.0f32, sigma.max(0.0))
             .map_err(|e| anyhow::anyhow!("placement noise: {e}"))?;
-        let bounds = self.scene.grid.aabb();
+        let g = &self.scene.grid;
+        let bounds = self.scene.supports.get(g, a.support as usize).area(g);
         for _ in 0..20 {
             let noisy = target.translated(&Vec3::new(normal.sample(rng), normal.sample(rng), 0.0));
             let bb = noisy.aabb();
@@ -287,7 +324,13 @@ impl World<'_> {
         if s == crate::perceived::NO_TRUTH {
             safety.phantom_picks += 1;
         } else {
-            let to = self.landing(&self.truth.get(s).translated(&a.translation), s, sigma, rng)?;
+            let to = self.landing(
+                &self.truth.get(s).translated(&a.translation),
+                s,
+                a,
+                sigma,
+                rng,
+            )?;
             *self.truth.get_mut(s) = to.clone();
             landed = to;
         }
@@ -322,16 +365,34 @@ fn origin_of(o: &Object) -> Vec3 {
     o.pose.translation.vector
 }
 
-/// Runs Algorithm 1 on a scene until the task completes or the cap is hit; `on_step` sees the
-/// world after each action.
+/// Runs Algorithm 1 on a scene for the singulation task of `cfg` until it completes or the
+/// cap is hit; `on_step` sees the world after each action.
 pub fn run_episode(
     scene: &Scene,
     method: Method,
     cfg: &EpisodeConfig,
     rng: &mut impl Rng,
     scratch: &mut Scratch<CELLS, RAYS>,
+    on_step: impl FnMut(&World, &Step),
+) -> Result<Outcome> {
+    run_task(scene, method, &cfg.task, cfg, rng, scratch, on_step)
+}
+
+/// Runs Algorithm 1 on a scene for `task` (`cfg.task` is not used) until the task completes or
+/// the cap is hit; `on_step` sees the world after each action. Objects are put down on the
+/// scene's surfaces.
+pub fn run_task<T: EpisodeTask>(
+    scene: &Scene,
+    method: Method,
+    task: &T,
+    cfg: &EpisodeConfig,
+    rng: &mut impl Rng,
+    scratch: &mut Scratch<CELLS, RAYS>,
     mut on_step: impl FnMut(&World, &Step),
 ) -> Result<Outcome> {
+    let mut planner = cfg.planner;
+    planner.supports = scene.supports;
+    let planner = &planner;
     let mut world = if cfg.perception {
         World::new_perceived(scene, rng.next_u64())?
     } else {
@@ -356,7 +417,7 @@ pub fn run_episode(
     };
     loop {
         out.safety = world.perception.as_ref().map(|p| p.safety);
-        if cfg.task.is_complete(&world.belief, &world.known) {
+        if task.is_complete(&world.belief, &world.known) {
             out.solved = true;
             return Ok(out);
         }
@@ -375,8 +436,8 @@ pub fn run_episode(
                 &world.belief,
                 &world.known,
                 &scene.camera,
-                &cfg.task,
-                &cfg.planner,
+                task,
+                planner,
                 scratch,
             )?;
             scored.shuffle(rng);
@@ -411,19 +472,17 @@ pub fn run_episode(
                         &world.belief,
                         &world.known,
                         &scene.camera,
-                        &cfg.task,
-                        &cfg.planner,
+                        task,
+                        planner,
                         scratch,
                         tie,
                     )
                     .map_err(|e| anyhow::anyhow!("{e}"))?
                     .map(|(s, _)| (s.action, s.reward, s.revealed))
                 }
-                Method::Random => {
-                    select_random(&world.belief, &world.known, &cfg.planner, scratch, rng)
-                        .map_err(|e| anyhow::anyhow!("{e}"))?
-                        .map(|a| (a, f32::NAN, 0))
-                }
+                Method::Random => select_random(&world.belief, &world.known, planner, scratch, rng)
+                    .map_err(|e| anyhow::anyhow!("{e}"))?
+                    .map(|a| (a, f32::NAN, 0)),
             }
         };
         let ms = t0.elapsed().as_secs_f64() * 1e3;
@@ -459,16 +518,16 @@ pub fn run_episode(
         let k = action.object;
         let from = origin_of(world.known.get(k));
         let target = action.target(&world.known);
-        let d_eff = {
+        let progress = {
             let p = Prediction::direct(
                 &world.belief,
                 &world.known,
                 k,
                 &target,
                 revealed,
-                cfg.task.e_s,
+                task.distance_horizon(),
             );
-            cfg.task.effective_distance(&p)
+            task.progress(&p)
         };
         // Which true object the action handles, before the world (and the ids) change; with
         // perception a known object may stand for none.
@@ -491,7 +550,7 @@ pub fn run_episode(
             to: origin_of(&landed),
             reward,
             revealed,
-            d_eff,
+            progress,
             select_ms: ms,
             occluded_after: world.belief.occluded_count(),
             motion,

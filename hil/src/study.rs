@@ -31,5 +31,7 @@ pub fn random_scene(size: Size, n: usize, index: usize, seed: u64) -> Result<Sce
                 primitive: *p,
             })
             .collect(),
+        fixtures: Vec::new(),
+        supports: Default::default(),
     })
 }

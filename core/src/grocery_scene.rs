@@ -1,0 +1,305 @@
+//! The put-away-groceries scene (3.8, Fig. 3.7) as data: a counter table holding groceries and,
+//! beside it, a cabinet of three shelves — one per food type, each at its own height — all in
+//! one voxel grid; the groceries, the camera, and the random scenes of the experiment. Shared
+//! by the experiment (in `gpmp-hil`) and core's benchmark, so both measure the same scenes.
+//!
+//! The grid is 0.9 × 0.4 × 0.56 m of 2 cm cells (45 × 20 × 28), its floor the table top
+//! (z = 0). The table is x ∈ [0, 0.5); the cabinet x ∈ [0.54, 0.9), y ∈ [0.04, 0.32), open
+//! towards the camera (−y): the can shelf on its floor at z = 0, boards of 2 cm whose tops are
+//! the box shelf (z = 0.18) and the fruit shelf (z = 0.36). The boards are one fixture; the
+//! cabinet has no walls, so the camera sees into every shelf from the front. The camera is the
+//! study's ([`crate::study::camera_for`]): 0.9 m in front of the grid and 0.8 m above it.
+
+use crate::camera::Camera;
+use crate::distance::gjk_distance;
+use crate::grid::GridSpec;
+use crate::groceries::{food_of, Food, Groceries};
+use crate::math::{Aabb, Point3, Pose};
+use crate::object::{Object, MAX_PARTS};
+use crate::primitive::{Primitive, Shape};
+use crate::study::{SceneError, MIN_GAP, VOXEL};
+use crate::support::{Support, Supports};
+
+/// Most groceries a scene holds (the experiment's scenes hold 6–9).
+pub const MAX_GROCERIES: usize = 9;
+/// The experiment's grocery counts.
+pub const GROCERY_COUNTS: [usize; 4] = [6, 7, 8, 9];
+
+/// The table's extent in x (m).
+pub const TABLE_X: f32 = 0.5;
+/// The cabinet's extent: x from, x to, y from, y to (m).
+pub const CABINET: [f32; 4] = [0.54, 0.9, 0.04, 0.32];
+/// Heights of the shelves' surfaces (m), fruit, box and can shelf (the order of [`Food::ALL`]).
+pub const SHELF_Z: [f32; 3] = [0.36, 0.18, 0.0];
+/// Board thickness (m).
+pub const BOARD: f32 = 0.02;
+
+/// The groceries, YCB-like, upright, sized for their shelves: (name, shape).
+pub const CATALOGUE: [(&str, Shape); 13] = [
+    ("apple", Shape::Sphere { radius: 0.036 }),
+    ("orange", Shape::Sphere { radius: 0.038 }),
+    ("lemon", Shape::Sphere { radius: 0.028 }),
+    ("peach", Shape::Sphere { radius: 0.031 }),
+    ("plum", Shape::Sphere { radius: 0.025 }),
+    (
+        "gelatin box",
+        Shape::Box {
+            size: [0.085, 0.028, 0.073],
+        },
+    ),
+    (
+        "pudding box",
+        Shape::Box {
+            size: [0.11, 0.035, 0.089],
+        },
+    ),
+    (
+        "tea box",
+        Shape::Box {
+            size: [0.12, 0.065, 0.07],
+        },
+    ),
+    (
+        "soup can",
+        Shape::Cylinder {
+            radius: 0.033,
+            height: 0.101,
+        },
+    ),
+    (
+        "tuna can",
+        Shape::Cylinder {
+            radius: 0.043,
+            height: 0.033,
+        },
+    ),
+    (
+        "tomato can",
+        Shape::Cylinder {
+            radius: 0.037,
+            height: 0.11,
+        },
+    ),
+    (
+        "bean can",
+        Shape::Cylinder {
+            radius: 0.038,
+            height: 0.115,
+        },
+    ),
+    (
+        "cereal bar box",
+        Shape::Box {
+            size: [0.14, 0.05, 0.06],
+        },
+    ),
+];
+
+/// The grid over table and cabinet.
+pub fn grid() -> GridSpec {
+    GridSpec::new(Point3::origin(), [45, 20, 28], VOXEL).unwrap_or_else(|_| unreachable!())
+}
+
+/// The camera of the groceries scene.
+pub fn camera() -> Camera {
+    crate::study::camera_for(&grid())
+}
+
+/// The table as a supporting surface (the grid's floor over x < [`TABLE_X`]).
+pub fn table() -> Support {
+    let g = grid();
+    let mut t = Support::floor(&g);
+    t.i1 = libm::roundf(TABLE_X / VOXEL) as u16;
+    t
+}
+
+/// Each food type's shelf, in [`Food::ALL`] order.
+pub fn shelves() -> [Support; 3] {
+    let g = grid();
+    let top = g.aabb().max.z;
+    core::array::from_fn(|s| {
+        let z = SHELF_Z[s];
+        // The room above a shelf ends at the board over it (the next higher shelf's surface
+        // less a board) or at the grid's top.
+        let over = SHELF_Z
+            .iter()
+            .filter(|&&h| h > z + 1e-4)
+            .fold(top + BOARD, |a, &h| a.min(h))
+            - BOARD;
+        let area = Aabb::new(
+            Point3::new(CABINET[0], CABINET[2], z),
+            Point3::new(CABINET[1], CABINET[3], z),
+        );
+        Support::shelf(&g, &area, over).unwrap_or_else(|_| unreachable!())
+    })
+}
+
+/// The table and the shelves, as the planner's surfaces (table first, then [`shelves`]).
+pub fn supports() -> Supports {
+    let s = shelves();
+    Supports::from_slice(&[table(), s[0], s[1], s[2]]).unwrap_or_else(|_| unreachable!())
+}
+
+/// The cabinet's boards (under the box and the fruit shelf) as one fixture.
+pub fn cabinet() -> Object {
+    let (x0, x1, y0, y1) = (CABINET[0], CABINET[1], CABINET[2], CABINET[3]);
+    let centre = Point3::new(0.5 * (x0 + x1), 0.5 * (y0 + y1), 0.0);
+    let mut boards = heapless::Vec::<Primitive, MAX_PARTS>::new();
+    for &z in SHELF_Z.iter().filter(|&&z| z > 0.0) {
+        let b = Primitive::new(
+            Shape::Box {
+                size: [x1 - x0, y1 - y0, BOARD],
+            },
+            Pose::translation(0.0, 0.0, z - 0.5 * BOARD),
+        );
+        let _ = boards.push(b);
+    }
+    Object::fixture(Pose::translation(centre.x, centre.y, centre.z), &boards)
+        .unwrap_or_else(|_| unreachable!())
+}
+
+/// The task for the scene with its default weights: α = 0.01 and β = 0.002 per voxel
+/// (revealing 100 hidden cells of the table is worth as much as a grocery put away; hiding
+/// 500 shelf cells from view as much as one), V_max_unknown = 5. `unobservable`: the cells no
+/// camera ray reaches with the cabinet alone ([`crate::belief::Belief::init`] with
+/// [`cabinet`] as the only object).
+pub fn task(unobservable: u32) -> Groceries {
+    Groceries {
+        grid: grid(),
+        shelves: shelves(),
+        alpha: 0.01,
+        beta: 0.002,
+        v_max_unknown: 5,
+        unobservable,
+    }
+}
+
+/// A generated scene's groceries: name and primitive.
+pub type Groceries9 = heapless::Vec<(&'static str, Primitive), MAX_GROCERIES>;
+
+fn unit(rng: &mut impl rand_core::RngCore) -> f32 {
+    (rng.next_u32() >> 8) as f32 / (1u32 << 24) as f32
+}
+
+/// `n` groceries (1–9) standing upright on the table at uniform random positions, boxes at a
+/// uniform random yaw, none within [`MIN_GAP`] of another: as even a mix of the three food
+/// types as `n` allows (a shelf takes at most three), each a uniform draw from its type in
+/// [`CATALOGUE`]. Bounded: 500 tries per grocery, 200 restarts.
+pub fn random_groceries(
+    n: usize,
+    rng: &mut impl rand_core::RngCore,
+) -> Result<Groceries9, SceneError> {
+    if n == 0 || n > MAX_GROCERIES {
+        return Err(SceneError::BadCount);
+    }
+    let t = table();
+    let (x1, y1) = (t.i1 as f32 * VOXEL, t.j1 as f32 * VOXEL);
+    let first = (rng.next_u32() % 3) as usize;
+    'attempt: for _ in 0..200 {
+        let mut placed = Groceries9::new();
+        for g in 0..n {
+            let food = Food::ALL[(first + g) % 3];
+            let kinds: heapless::Vec<usize, 16> = (0..CATALOGUE.len())
+                .filter(|&c| {
+                    food_of(&Object::single(Primitive::new(
+                        CATALOGUE[c].1,
+                        Pose::identity(),
+                    ))) == Some(food)
+                })
+                .collect();
+            let (name, shape) = CATALOGUE[kinds[(rng.next_u32() as usize) % kinds.len()]];
+            let mut found = None;
+            for _ in 0..500 {
+                let yaw = match shape {
+                    Shape::Box { .. } => unit(rng) * core::f32::consts::PI,
+                    _ => 0.0,
+                };
+                let z = match shape {
+                    Shape::Sphere { radius } => radius,
+                    Shape::Cylinder { .. } => 0.0,
+                    Shape::Box { size } => size[2] * 0.5,
+                };
+                let rot = nalgebra::UnitQuaternion::from_euler_angles(0.0, 0.0, yaw);
+                let probe = Primitive::new(shape, Pose::from_parts(Default::default(), rot));
+                let bb = probe.aabb();
+                let (w, d) = (bb.max.x - bb.min.x, bb.max.y - bb.min.y);
+                // Inside the table with a cell to spare at its edges.
+                let x = VOXEL + 0.5 * w + unit(rng) * (x1 - 2.0 * VOXEL - w);
+                let y = VOXEL + 0.5 * d + unit(rng) * (y1 - 2.0 * VOXEL - d);
+                let p = Primitive::new(
+                    shape,
+                    Pose::from_parts(nalgebra::Translation3::new(x, y, z), rot),
+                );
+                if placed.iter().all(|(_, q)| gjk_distance(&p, q) >= MIN_GAP) {
+                    found = Some(p);
+                    break;
+                }
+            }
+            match found {
+                Some(p) => {
+                    let _ = placed.push((name, p));
+                }
+                None => continue 'attempt,
+            }
+        }
+        return Ok(placed);
+    }
+    Err(SceneError::NoRoom)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::belief::Belief;
+    use crate::object::ObjectSet;
+
+    #[test]
+    fn the_shelves_sit_in_the_cabinet_one_per_food_at_its_own_height() {
+        let g = grid();
+        let s = shelves();
+        let zs: [f32; 3] = core::array::from_fn(|i| s[i].z(&g));
+        assert!((zs[0] - 0.36).abs() < 1e-5 && (zs[1] - 0.18).abs() < 1e-5 && zs[2].abs() < 1e-5);
+        // Room: under the board above, or up to the grid's top.
+        assert_eq!((s[2].k0, s[2].k1), (0, 8));
+        assert_eq!((s[1].k0, s[1].k1), (9, 17));
+        assert_eq!((s[0].k0, s[0].k1), (18, 28));
+        for sh in &s {
+            assert_eq!((sh.i0, sh.i1, sh.j0, sh.j1), (27, 45, 2, 16));
+        }
+        assert_eq!((table().i0, table().i1), (0, 25));
+        // Every grocery fits under the board over its shelf.
+        for (name, shape) in CATALOGUE {
+            let o = Object::single(Primitive::new(shape, Pose::identity()));
+            let f = food_of(&o).unwrap();
+            assert!(s[f.index()].layers_for(&g, &o).is_some(), "{name}");
+        }
+        // The boards are cells of the fixture: the board under the fruit shelf is layer 17.
+        let mut b = Belief::<25_200>::unseen(g).unwrap();
+        b.stamp(0, &cabinet());
+        assert!(crate::belief::label_object(b.label(g.index(30, 5, 17))) == Some(0));
+        assert!(crate::belief::label_object(b.label(g.index(30, 5, 8))) == Some(0));
+        assert!(crate::belief::label_object(b.label(g.index(30, 5, 9))).is_none());
+    }
+
+    #[test]
+    fn random_scenes_are_balanced_inside_the_table_and_apart() {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
+        use rand_core::SeedableRng;
+        for n in GROCERY_COUNTS {
+            let gs = random_groceries(n, &mut rng).unwrap();
+            assert_eq!(gs.len(), n);
+            let mut per = [0; 3];
+            let mut set = ObjectSet::new();
+            for (_, p) in &gs {
+                let o = Object::single(*p);
+                per[food_of(&o).unwrap().index()] += 1;
+                let bb = o.aabb();
+                assert!(bb.min.x > 0.0 && bb.max.x < TABLE_X && bb.min.y > 0.0 && bb.max.y < 0.4);
+                assert!(bb.min.z.abs() < 1e-4, "resting on the table");
+                set.push(o).unwrap();
+            }
+            assert!(per.iter().all(|&c| c <= 3 && c + 1 >= n / 3), "{per:?}");
+        }
+        assert_eq!(random_groceries(10, &mut rng), Err(SceneError::BadCount));
+    }
+}
