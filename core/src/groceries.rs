@@ -18,10 +18,14 @@
 //!   into it horizontally along +y, one through each row of cells of a shelf (the person
 //!   looks straight in at every shelf's height); once a ray has met an object, every later
 //!   cell it crosses that is not that object counts as occluded — a grocery behind another is
-//!   hidden. The planner scores R_visibility(x̃′) − R_visibility(x̃): the change an action
-//!   makes (the thesis defines the reward by x̃′ and x̃). The constant R_visibility(x̃) is the
-//!   same for every action of one choice, so the greedy choice is Eq. 3.20's;
-//!   [`Groceries::reward_of`] gives Eq. 3.20's value itself.
+//!   hidden.
+//!
+//! The planner scores R_shelf and R_visibility by the change an action makes to them,
+//! R(x̃′) − R(x̃) (the thesis defines this reward by x̃′ and x̃): only the moved grocery's
+//! share and the rows of shelf cells it leaves or takes are evaluated, not every grocery and
+//! row for each of thousands of actions. The constant R_shelf(x̃) + β·R_visibility(x̃) is the
+//! same for every action of one choice, so the greedy choice is Eq. 3.20's;
+//! [`Groceries::reward_of`] gives Eq. 3.20's value itself.
 //!
 //! Task complete: R_shelf = |O_scene| (every known grocery wholly on its shelf) and fewer than
 //! V_max_unknown occluded voxels — of the ones a camera can ever see: the cells no ray reaches
@@ -29,10 +33,15 @@
 
 use crate::belief::{label_object, Belief};
 use crate::grid::GridSpec;
-use crate::object::{Object, ObjectId, ObjectSet};
+use crate::math::{Point3, Vec3};
+use crate::object::{Object, ObjectId, ObjectSet, MAX_PARTS};
 use crate::primitive::Shape;
+use crate::ray::Ray;
 use crate::support::Support;
 use crate::task::{Prediction, Task};
+
+/// Most cells a shelf may be deep (its rows are read into fixed storage).
+pub const MAX_ROW: usize = 64;
 
 /// The food types of 3.8.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]
@@ -100,7 +109,63 @@ pub struct Groceries {
     pub unobservable: u32,
 }
 
+/// Why a groceries task was refused.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum GroceriesError {
+    /// A shelf lies outside the task's grid.
+    ShelfOutsideGrid {
+        /// Its index in [`Groceries::shelves`].
+        shelf: usize,
+    },
+    /// A shelf is deeper than [`MAX_ROW`] cells.
+    ShelfTooDeep {
+        /// Its index in [`Groceries::shelves`].
+        shelf: usize,
+    },
+    /// A weight is negative or not finite.
+    BadWeight,
+}
+
+impl core::fmt::Display for GroceriesError {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        match self {
+            GroceriesError::ShelfOutsideGrid { shelf } => {
+                write!(f, "shelf {shelf} lies outside the grid")
+            }
+            GroceriesError::ShelfTooDeep { shelf } => {
+                write!(f, "shelf {shelf} is deeper than {MAX_ROW} cells")
+            }
+            GroceriesError::BadWeight => f.write_str("α and β must be finite and not negative"),
+        }
+    }
+}
+
 impl Groceries {
+    /// Checks the task can be evaluated as given: shelves inside the grid and at most
+    /// [`MAX_ROW`] cells deep, weights finite and not negative.
+    pub fn check(&self) -> Result<(), GroceriesError> {
+        let [nx, ny, nz] = self.grid.dims();
+        for (i, s) in self.shelves.iter().enumerate() {
+            let inside = s.i0 < s.i1
+                && s.j0 < s.j1
+                && s.k0 < s.k1
+                && s.i1 as usize <= nx
+                && s.j1 as usize <= ny
+                && s.k1 as usize <= nz;
+            if !inside {
+                return Err(GroceriesError::ShelfOutsideGrid { shelf: i });
+            }
+            if (s.j1 - s.j0) as usize > MAX_ROW {
+                return Err(GroceriesError::ShelfTooDeep { shelf: i });
+            }
+        }
+        let ok = |w: f32| w.is_finite() && w >= 0.0;
+        if !(ok(self.alpha) && ok(self.beta)) {
+            return Err(GroceriesError::BadWeight);
+        }
+        Ok(())
+    }
+
     /// The shelf of food type `f`.
     pub fn shelf_of(&self, f: Food) -> &Support {
         &self.shelves[f.index()]
@@ -164,60 +229,83 @@ impl Groceries {
     }
 
     /// R_visibility(x̃′) − R_visibility(x̃) for the prediction: only the rows of cells that
-    /// held the moved object or will hold it change, and only those are traced.
+    /// held the moved object or will hold it change, and only those are traced. Where the
+    /// moved object will be in a row is found by casting the row's line through it (a cell is
+    /// its when the cell's centre lies inside, as [`Belief::stamp`] has it).
     pub fn visibility_change<const N: usize>(&self, p: &Prediction<'_, N>) -> f32 {
         let g = &self.grid;
+        let (o, v) = (g.origin(), g.voxel());
         let from = g.cell_range(&p.objects.get(p.moved).aabb());
         let to = g.cell_range(&p.moved_to.aabb());
         let moved = p.moved;
-        let before = |i: usize, j: usize, k: usize| label_object(p.belief.label(g.index(i, j, k)));
-        let after = |i: usize, j: usize, k: usize| {
-            let in_new = (to[0].0..to[0].1).contains(&i)
-                && (to[1].0..to[1].1).contains(&j)
-                && (to[2].0..to[2].1).contains(&k)
-                && p.moved_to.contains(&g.center(i, j, k));
-            if in_new {
-                return Some(moved);
-            }
-            before(i, j, k).filter(|&o| o != moved)
-        };
+        let parts: heapless::Vec<crate::primitive::Primitive, MAX_PARTS> =
+            p.moved_to.primitives().collect();
         let mut change = 0i64;
         for s in &self.shelves {
-            let rows = |r: &[(usize, usize); 3]| {
-                (
-                    (r[0].0.max(s.i0 as usize), r[0].1.min(s.i1 as usize)),
-                    (r[2].0.max(s.k0 as usize), r[2].1.min(s.k1 as usize)),
-                    r[1].0 < s.j1 as usize && r[1].1 > s.j0 as usize,
-                )
+            let (j0, j1) = (s.j0 as usize, s.j1 as usize);
+            // The rows (i, k) of the shelf a cell range meets.
+            let clip = |r: &[(usize, usize); 3]| {
+                let i = (r[0].0.max(s.i0 as usize), r[0].1.min(s.i1 as usize));
+                let k = (r[2].0.max(s.k0 as usize), r[2].1.min(s.k1 as usize));
+                (r[1].0 < j1 && r[1].1 > j0 && i.0 < i.1 && k.0 < k.1).then_some((i, k))
             };
-            let (fi, fk, f_in) = rows(&from);
-            let (ti, tk, t_in) = rows(&to);
-            for k in s.k0 as usize..s.k1 as usize {
-                for i in s.i0 as usize..s.i1 as usize {
-                    let hit_from = f_in && (fi.0..fi.1).contains(&i) && (fk.0..fk.1).contains(&k);
-                    let hit_to = t_in && (ti.0..ti.1).contains(&i) && (tk.0..tk.1).contains(&k);
-                    if !(hit_from || hit_to) {
+            let (f, t) = (clip(&from), clip(&to));
+            let inside = |r: Option<((usize, usize), (usize, usize))>, i: usize, k: usize| {
+                r.is_some_and(|(ri, rk)| (ri.0..ri.1).contains(&i) && (rk.0..rk.1).contains(&k))
+            };
+            let rows = [f, t];
+            let (i_lo, i_hi) = rows
+                .iter()
+                .flatten()
+                .fold((usize::MAX, 0), |(a, b), r| (a.min(r.0 .0), b.max(r.0 .1)));
+            let (k_lo, k_hi) = rows
+                .iter()
+                .flatten()
+                .fold((usize::MAX, 0), |(a, b), r| (a.min(r.1 .0), b.max(r.1 .1)));
+            for k in k_lo..k_hi {
+                for i in i_lo..i_hi {
+                    let (in_f, in_t) = (inside(f, i, k), inside(t, i, k));
+                    if !(in_f || in_t) {
                         continue;
                     }
-                    let b = row_hidden(s, |j| before(i, j, k)) as i64;
-                    let a = row_hidden(s, |j| after(i, j, k)) as i64;
-                    change -= a - b;
+                    let mut row: [Option<ObjectId>; MAX_ROW] = [None; MAX_ROW];
+                    let depth = (j1 - j0).min(MAX_ROW);
+                    for (d, cell) in row.iter_mut().enumerate().take(depth) {
+                        *cell = label_object(p.belief.label(g.index(i, j0 + d, k)));
+                    }
+                    // The moved object's cells in this row after the action: where the row's
+                    // line is inside it (one interval per part).
+                    let mut spans = [(0.0f32, -1.0f32); MAX_PARTS];
+                    if in_t {
+                        let line = Ray {
+                            origin: Point3::new(
+                                o.x + (i as f32 + 0.5) * v,
+                                o.y,
+                                o.z + (k as f32 + 0.5) * v,
+                            ),
+                            dir: Vec3::y(),
+                        };
+                        for (span, part) in spans.iter_mut().zip(&parts) {
+                            if let Some(sp) = part.ray_interval(&line) {
+                                *span = sp;
+                            }
+                        }
+                    }
+                    let new_here = |d: usize| {
+                        let y = ((j0 + d) as f32 + 0.5) * v;
+                        spans.iter().any(|&(a, b)| a <= y && y <= b)
+                    };
+                    change -= row_change(&row[..depth], moved, in_f, new_here);
                 }
             }
         }
         change as f32
     }
 
-    /// Eq. 3.20's value itself for a prediction, R_visibility(x̃′) traced whole (see the
-    /// module notes: the planner's [`Task::reward`] differs from it by β·R_visibility(x̃)).
+    /// Eq. 3.20's value itself for a prediction (see the module notes: the planner's
+    /// [`Task::reward`] differs from it by R_shelf(x̃) + β·R_visibility(x̃)).
     pub fn reward_of<const N: usize>(&self, p: &Prediction<'_, N>) -> f32 {
-        self.reward(p) + self.beta * self.visibility(p.belief)
-    }
-
-    fn shelf_reward_after<const N: usize>(&self, p: &Prediction<'_, N>) -> f32 {
-        (0..p.objects.len())
-            .map(|i| self.on_correct_shelf(p.object_after(i)))
-            .sum()
+        self.reward(p) + self.shelf_reward(p.objects) + self.beta * self.visibility(p.belief)
     }
 }
 
@@ -227,7 +315,8 @@ impl Groceries {
 fn row_hidden(s: &Support, owner: impl Fn(usize) -> Option<ObjectId>) -> u32 {
     let mut first: Option<ObjectId> = None;
     let mut hidden = 0;
-    for j in s.j0 as usize..s.j1 as usize {
+    // A deeper shelf is refused by `Groceries::check`; here it is only never read past.
+    for j in s.j0 as usize..(s.j1 as usize).min(s.j0 as usize + MAX_ROW) {
         let o = owner(j);
         match first {
             None => first = o,
@@ -241,11 +330,70 @@ fn row_hidden(s: &Support, owner: impl Fn(usize) -> Option<ObjectId>) -> u32 {
     hidden
 }
 
+/// How many more cells of one shelf row (`row[d]`: the object in its cell d, front to back)
+/// the fresh view cannot see once object `moved` leaves the cells it held (`held`: whether it
+/// held any here) and takes those where `new_here` holds.
+fn row_change(
+    row: &[Option<ObjectId>],
+    moved: ObjectId,
+    held: bool,
+    new_here: impl Fn(usize) -> bool,
+) -> i64 {
+    let n = row.len();
+    if !held {
+        // The usual case, a grocery put down where it was not: its new cells are free ones (a
+        // place is free), one run. In front of the row's first object they make it the row's
+        // first and hide all behind them; behind it they were hidden and stay so.
+        let Some(ja) = (0..n).find(|&d| new_here(d)) else {
+            return 0;
+        };
+        if row[..ja].iter().any(|c| c.is_some()) {
+            return 0;
+        }
+        let jb = (ja..n).find(|&d| !new_here(d)).unwrap_or(n);
+        // (An object of parts may make more than one run, or a perceived one meet a cell of
+        // another: then the row is traced in full below.)
+        if row[ja..jb].iter().all(|c| c.is_none()) && !(jb..n).any(&new_here) {
+            let before = match (jb..n).find(|&d| row[d].is_some()) {
+                Some(f) => {
+                    let first = row[f];
+                    let run = row[f..].iter().take_while(|&&c| c == first).count();
+                    (n - f - run) as i64
+                }
+                None => 0,
+            };
+            return (n - jb) as i64 - before;
+        }
+    }
+    let hidden = |owner: &dyn Fn(usize) -> Option<ObjectId>| {
+        let mut first: Option<ObjectId> = None;
+        let mut hidden = 0i64;
+        for d in 0..n {
+            let c = owner(d);
+            match first {
+                None => first = c,
+                Some(f) => hidden += i64::from(c != Some(f)),
+            }
+        }
+        hidden
+    };
+    let after = |d: usize| {
+        if new_here(d) {
+            Some(moved)
+        } else {
+            row[d].filter(|&x| x != moved)
+        }
+    };
+    hidden(&after) - hidden(&|d| row[d])
+}
+
 impl Task for Groceries {
-    /// R_shelf + α·C_table + β·(R_visibility(x̃′) − R_visibility(x̃)): Eq. 3.20 less the
-    /// constant β·R_visibility(x̃) (module notes).
+    /// (R_shelf(x̃′) − R_shelf(x̃)) + α·C_table + β·(R_visibility(x̃′) − R_visibility(x̃)):
+    /// Eq. 3.20 less the constant R_shelf(x̃) + β·R_visibility(x̃) (module notes).
     fn reward<const N: usize>(&self, p: &Prediction<'_, N>) -> f32 {
-        let mut r = self.shelf_reward_after(p) - self.alpha * p.occluded_after() as f32;
+        let shelf =
+            self.on_correct_shelf(p.moved_to) - self.on_correct_shelf(p.objects.get(p.moved));
+        let mut r = shelf - self.alpha * p.occluded_after() as f32;
         if self.beta != 0.0 {
             r += self.beta * self.visibility_change(p);
         }

@@ -3,12 +3,15 @@
 //! one voxel grid; the groceries, the camera, and the random scenes of the experiment. Shared
 //! by the experiment (in `gpmp-hil`) and core's benchmark, so both measure the same scenes.
 //!
-//! The grid is 0.9 × 0.4 × 0.56 m of 2 cm cells (45 × 20 × 28), its floor the table top
-//! (z = 0). The table is x ∈ [0, 0.5); the cabinet x ∈ [0.54, 0.9), y ∈ [0.04, 0.32), open
+//! The grid is 1.0 × 0.4 × 0.6 m of 2 cm cells (50 × 20 × 30), its floor the table top
+//! (z = 0). The table is x ∈ [0, 0.5); the cabinet x ∈ [0.54, 1.0), y ∈ [0.04, 0.32), open
 //! towards the camera (−y): the can shelf on its floor at z = 0, boards of 2 cm whose tops are
-//! the box shelf (z = 0.18) and the fruit shelf (z = 0.36). The boards are one fixture; the
-//! cabinet has no walls, so the camera sees into every shelf from the front. The camera is the
-//! study's ([`crate::study::camera_for`]): 0.9 m in front of the grid and 0.8 m above it.
+//! the box shelf (z = 0.2) and the fruit shelf (z = 0.4). The boards are one fixture; the
+//! cabinet has no walls. The camera stands 1 m in front of the grid at 0.42 m, about the
+//! fruit shelf's height, as a robot's head camera faces a cabinet: from higher up the boards
+//! hide the upper back of each shelf below them (from the study's camera, 0.8 m up, a soup can
+//! found no room on the can shelf); from here it looks into every shelf, and the groceries on
+//! the table hide much of it behind them.
 
 use crate::camera::Camera;
 use crate::distance::gjk_distance;
@@ -28,9 +31,9 @@ pub const GROCERY_COUNTS: [usize; 4] = [6, 7, 8, 9];
 /// The table's extent in x (m).
 pub const TABLE_X: f32 = 0.5;
 /// The cabinet's extent: x from, x to, y from, y to (m).
-pub const CABINET: [f32; 4] = [0.54, 0.9, 0.04, 0.32];
+pub const CABINET: [f32; 4] = [0.54, 1.0, 0.04, 0.32];
 /// Heights of the shelves' surfaces (m), fruit, box and can shelf (the order of [`Food::ALL`]).
-pub const SHELF_Z: [f32; 3] = [0.36, 0.18, 0.0];
+pub const SHELF_Z: [f32; 3] = [0.4, 0.2, 0.0];
 /// Board thickness (m).
 pub const BOARD: f32 = 0.02;
 
@@ -97,12 +100,18 @@ pub const CATALOGUE: [(&str, Shape); 13] = [
 
 /// The grid over table and cabinet.
 pub fn grid() -> GridSpec {
-    GridSpec::new(Point3::origin(), [45, 20, 28], VOXEL).unwrap_or_else(|_| unreachable!())
+    GridSpec::new(Point3::origin(), [50, 20, 30], VOXEL).unwrap_or_else(|_| unreachable!())
 }
 
-/// The camera of the groceries scene.
+/// The camera of the groceries scene (module notes): at (0.5, −1, 0.42) m, looking at
+/// (0.5, 0.2, 0.2) m — 10° down; every cell of the empty table is crossed by its rays.
 pub fn camera() -> Camera {
-    crate::study::camera_for(&grid())
+    let eye = Point3::new(0.5, -1.0, 0.42);
+    let target = Point3::new(0.5, 0.2, 0.2);
+    Camera {
+        intrinsics: crate::study::intrinsics(),
+        pose: Camera::look_at(eye, target, crate::math::Vec3::z()).unwrap_or_else(Pose::identity),
+    }
 }
 
 /// The table as a supporting surface (the grid's floor over x < [`TABLE_X`]).
@@ -172,6 +181,18 @@ pub fn task(unobservable: u32) -> Groceries {
         v_max_unknown: 5,
         unobservable,
     }
+}
+
+/// Scenes in the experiment (5 of each count in [`GROCERY_COUNTS`]).
+pub const STUDY_SCENES: usize = 20;
+
+/// The experiment's scene `index` for `seed`: how many groceries it holds
+/// (`GROCERY_COUNTS[index mod 4]`) and the seed of the generator its [`random_groceries`] draw
+/// from — a function of (seed, index) alone, like [`crate::study::scene_seed`].
+pub fn study_scene(index: usize, seed: u64) -> (usize, u64) {
+    let n = GROCERY_COUNTS[index % GROCERY_COUNTS.len()];
+    let s = seed ^ 0x6772_6f63_6572_7900 ^ (index as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15);
+    (n, s)
 }
 
 /// A generated scene's groceries: name and primitive.
@@ -258,13 +279,13 @@ mod tests {
         let g = grid();
         let s = shelves();
         let zs: [f32; 3] = core::array::from_fn(|i| s[i].z(&g));
-        assert!((zs[0] - 0.36).abs() < 1e-5 && (zs[1] - 0.18).abs() < 1e-5 && zs[2].abs() < 1e-5);
+        assert!((zs[0] - 0.4).abs() < 1e-5 && (zs[1] - 0.2).abs() < 1e-5 && zs[2].abs() < 1e-5);
         // Room: under the board above, or up to the grid's top.
-        assert_eq!((s[2].k0, s[2].k1), (0, 8));
-        assert_eq!((s[1].k0, s[1].k1), (9, 17));
-        assert_eq!((s[0].k0, s[0].k1), (18, 28));
+        assert_eq!((s[2].k0, s[2].k1), (0, 9));
+        assert_eq!((s[1].k0, s[1].k1), (10, 19));
+        assert_eq!((s[0].k0, s[0].k1), (20, 30));
         for sh in &s {
-            assert_eq!((sh.i0, sh.i1, sh.j0, sh.j1), (27, 45, 2, 16));
+            assert_eq!((sh.i0, sh.i1, sh.j0, sh.j1), (27, 50, 2, 16));
         }
         assert_eq!((table().i0, table().i1), (0, 25));
         // Every grocery fits under the board over its shelf.
@@ -273,12 +294,23 @@ mod tests {
             let f = food_of(&o).unwrap();
             assert!(s[f.index()].layers_for(&g, &o).is_some(), "{name}");
         }
-        // The boards are cells of the fixture: the board under the fruit shelf is layer 17.
-        let mut b = Belief::<25_200>::unseen(g).unwrap();
+        // The boards are cells of the fixture: the board under the fruit shelf is layer 19.
+        let mut b = Belief::<30_000>::unseen(g).unwrap();
         b.stamp(0, &cabinet());
-        assert!(crate::belief::label_object(b.label(g.index(30, 5, 17))) == Some(0));
-        assert!(crate::belief::label_object(b.label(g.index(30, 5, 8))) == Some(0));
-        assert!(crate::belief::label_object(b.label(g.index(30, 5, 9))).is_none());
+        assert!(crate::belief::label_object(b.label(g.index(30, 5, 19))) == Some(0));
+        assert!(crate::belief::label_object(b.label(g.index(30, 5, 9))) == Some(0));
+        assert!(crate::belief::label_object(b.label(g.index(30, 5, 10))).is_none());
+        // The camera crosses every cell of the empty table.
+        let mut e = Belief::<30_000>::unseen(g).unwrap();
+        e.observe(&camera(), &ObjectSet::new());
+        let t = table();
+        let hidden = (0..g.cells())
+            .filter(|&c| {
+                let [i, j, _] = g.coords(c);
+                t.covers(i, j) && e.label(c) == crate::belief::OCCLUDED
+            })
+            .count();
+        assert_eq!(hidden, 0);
     }
 
     #[test]

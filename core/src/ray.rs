@@ -113,6 +113,14 @@ fn shape_interval(shape: &Shape, o: &Point3, d: &Vec3) -> Option<(f32, f32)> {
 }
 
 impl Primitive {
+    /// The interval of distances along `ray` (negative ones too: the whole line) over which
+    /// it is inside the solid primitive, `None` when the line misses it.
+    pub fn ray_interval(&self, ray: &Ray) -> Option<(f32, f32)> {
+        let o = self.pose.inverse_transform_point(&ray.origin);
+        let d = self.pose.rotation.inverse_transform_vector(&ray.dir);
+        shape_interval(&self.shape, &o, &d)
+    }
+
     /// Distance along `ray` at which it enters the solid primitive: `0` when the ray starts
     /// inside, `None` when it misses.
     pub fn ray_entry(&self, ray: &Ray) -> Option<f32> {

@@ -13,7 +13,7 @@ use gpmp_core::primitive::{Primitive, Shape};
 use gpmp_core::reference;
 use rand_core::SeedableRng;
 
-const CELLS: usize = 25_200;
+const CELLS: usize = 30_000;
 const RAYS: usize = 160 * 120;
 
 fn scene(seed: u64, n: usize) -> ObjectSet {
@@ -55,7 +55,7 @@ fn reference_reward(
 }
 
 #[test]
-fn fast_rewards_equal_eq_3_20_less_a_constant_on_random_scenes() {
+fn fast_rewards_equal_eq_3_20_less_the_same_constant_on_random_scenes() {
     let cam = gs::camera();
     let mut scratch: Box<Scratch<CELLS, RAYS>> = Box::new(Scratch::new());
     let mut compared = 0;
@@ -90,7 +90,7 @@ fn fast_rewards_equal_eq_3_20_less_a_constant_on_random_scenes() {
                 }
                 let (r, v) = reference_reward(&belief, &objects, &t, s);
                 assert_eq!(s.revealed, v, "seed {seed} step {step}: revealed");
-                let fast = s.reward + t.beta * base;
+                let fast = s.reward + t.shelf_reward(&objects) + t.beta * base;
                 assert!(
                     (fast - r).abs() <= 1e-3 * r.abs().max(1.0),
                     "seed {seed} step {step} {:?}: {fast} vs {r}",
@@ -241,6 +241,29 @@ fn a_fixture_alone_gives_no_action_and_a_too_tall_object_no_shelf_place() {
     })
     .unwrap();
     assert!(!supports.is_empty());
-    // Taller than the room of the box and can shelves (0.16 m); the fruit shelf has 0.2 m.
+    // Taller than the room of every shelf (0.18 m under the boards, 0.2 m on top).
     assert!(supports.iter().all(|&s| s == 0), "{supports:?}");
+}
+
+#[test]
+fn a_task_with_a_bad_shelf_or_weight_is_refused() {
+    use gpmp_core::groceries::GroceriesError;
+    assert_eq!(gs::task(0).check(), Ok(()));
+    let mut t = gs::task(0);
+    t.alpha = f32::NAN;
+    assert_eq!(t.check(), Err(GroceriesError::BadWeight));
+    let mut t = gs::task(0);
+    t.beta = -1.0;
+    assert_eq!(t.check(), Err(GroceriesError::BadWeight));
+    let mut t = gs::task(0);
+    t.shelves[1].i1 = 60;
+    assert_eq!(
+        t.check(),
+        Err(GroceriesError::ShelfOutsideGrid { shelf: 1 })
+    );
+    let mut t = gs::task(0);
+    t.grid = gpmp_core::grid::GridSpec::new(gpmp_core::math::Point3::origin(), [50, 200, 30], 0.02)
+        .unwrap();
+    t.shelves[2].j1 = 150;
+    assert_eq!(t.check(), Err(GroceriesError::ShelfTooDeep { shelf: 2 }));
 }

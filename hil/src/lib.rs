@@ -9,6 +9,7 @@ pub mod cell_run;
 pub mod drive;
 pub mod drives_process;
 pub mod experiment;
+pub mod groceries;
 pub mod motion;
 pub mod motion_report;
 pub mod perceived;

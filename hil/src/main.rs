@@ -47,9 +47,13 @@ struct TaskArgs {
     /// Singulation distance e_s (m).
     #[arg(long, default_value_t = 0.05)]
     e_s: f32,
-    /// Weight β of the revealed volume (per voxel).
-    #[arg(long, default_value_t = 1.0)]
-    beta: f32,
+    /// Weight β (per voxel): of the revealed volume for singulation (default 1), of
+    /// R_visibility for groceries (default 0.002).
+    #[arg(long)]
+    beta: Option<f32>,
+    /// Groceries only: weight α of C_table, the occluded voxels (default 0.01).
+    #[arg(long)]
+    alpha: Option<f32>,
     /// Occluded voxels below which the scene counts as known.
     #[arg(long, default_value_t = 5)]
     v_max_unknown: u32,
@@ -76,24 +80,58 @@ struct TaskArgs {
 }
 
 #[derive(Clone, Copy, PartialEq, Eq, ValueEnum)]
+enum TaskKind {
+    /// Singulation (3.7).
+    Singulation,
+    /// Put away groceries (3.8).
+    Groceries,
+}
+
+#[derive(Clone, Copy, PartialEq, Eq, ValueEnum)]
 enum OnOff {
     On,
     Off,
 }
 
 impl TaskArgs {
+    /// The episode of the singulation task (`--alpha` belongs to groceries).
     fn episode(&self) -> Result<EpisodeConfig> {
+        if self.alpha.is_some() {
+            bail!("--alpha: a weight of the groceries task (use --task groceries)");
+        }
+        self.any_episode()
+    }
+
+    /// The episode settings and (α, β) of the groceries task.
+    fn groceries(&self) -> Result<(EpisodeConfig, f32, f32)> {
+        let e = Self {
+            beta: None,
+            alpha: None,
+            ..self.clone()
+        }
+        .any_episode()?;
+        let (alpha, beta) = (self.alpha.unwrap_or(0.01), self.beta.unwrap_or(0.002));
+        for (name, w) in [("--alpha", alpha), ("--beta", beta)] {
+            if !(w.is_finite() && w >= 0.0) {
+                bail!("{name}: must be finite and not negative (got {w})");
+            }
+        }
+        if e.kinematics || e.perception {
+            bail!("groceries: runs as the idealised study (no --kinematics on, no --perception)");
+        }
+        Ok((e, alpha, beta))
+    }
+
+    fn any_episode(&self) -> Result<EpisodeConfig> {
         if !(self.e_s.is_finite() && self.e_s > 0.0) {
             bail!(
                 "--e-s: must be a finite positive distance (got {})",
                 self.e_s
             );
         }
-        if !(self.beta.is_finite() && self.beta >= 0.0) {
-            bail!(
-                "--beta: must be finite and not negative (got {})",
-                self.beta
-            );
+        let beta = self.beta.unwrap_or(1.0);
+        if !(beta.is_finite() && beta >= 0.0) {
+            bail!("--beta: must be finite and not negative (got {beta})");
         }
         if !(self.place_sigma.is_finite() && self.place_sigma >= 0.0) {
             bail!(
@@ -106,7 +144,7 @@ impl TaskArgs {
         }
         let mut e = EpisodeConfig::default();
         e.task.e_s = self.e_s;
-        e.task.beta = self.beta;
+        e.task.beta = beta;
         e.task.v_max_unknown = self.v_max_unknown;
         e.place_sigma = self.place_sigma;
         e.planner.margin_cells = self.margin;
@@ -276,9 +314,14 @@ enum Cmd {
         #[arg(long, default_value_t = 900.0)]
         timeout: f32,
     },
-    /// The full-factorial study of 4.2: 2 sizes × 3 object counts × 5 scenes × reps × 2 methods.
+    /// The full-factorial study of 4.2: 2 sizes × 3 object counts × 5 scenes × reps × 2 methods;
+    /// with `--task groceries`, 3.8's task on 20 scenes of 6–9 groceries, GPMP (with α and β,
+    /// and with both 0) against random.
     Experiment {
-        /// Repetitions of each (scene, method).
+        /// Which task.
+        #[arg(long = "task", value_enum, default_value = "singulation")]
+        which: TaskKind,
+        /// Repetitions of each (scene, method) (singulation).
         #[arg(long, default_value_t = 5)]
         reps: usize,
         /// Seed of the scenes and runs.
@@ -290,6 +333,21 @@ enum Cmd {
         /// Worker threads (default: all cores).
         #[arg(long)]
         jobs: Option<usize>,
+        #[command(flatten)]
+        task: TaskArgs,
+    },
+    /// Solve one groceries scene (3.8) with GPMP, printing every action and writing a picture
+    /// like Fig. 3.7 per step (counter and cabinet).
+    Groceries {
+        /// Which scene (its index in the study: 6 + index mod 4 groceries).
+        #[arg(long, default_value_t = 0)]
+        scene: usize,
+        /// Seed of the scene (as in the experiment) and of the run.
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        /// Output folder for the step pictures.
+        #[arg(long)]
+        out: Option<PathBuf>,
         #[command(flatten)]
         task: TaskArgs,
     },
@@ -565,11 +623,64 @@ fn run(cli: Cli) -> Result<()> {
             Ok(())
         }
         Cmd::Experiment {
+            which: TaskKind::Groceries,
+            seed,
+            out,
+            jobs,
+            task,
+            ..
+        } => {
+            let (cfg, alpha, beta) = task.groceries()?;
+            let t0 = Instant::now();
+            let done = std::sync::atomic::AtomicUsize::new(0);
+            let total = gpmp_hil::groceries::STUDY_SCENES * 3;
+            let rows = gpmp_hil::groceries::run_study(
+                seed,
+                alpha,
+                beta,
+                &cfg,
+                jobs_or_cores(jobs),
+                |r| {
+                    let n = done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1;
+                    eprintln!(
+                        "[{n}/{total}] scene {:2} {:<11} {:3} actions, {}",
+                        r.scene,
+                        r.agent,
+                        r.ending.outcome.actions,
+                        if r.ending.outcome.solved {
+                            "solved"
+                        } else {
+                            "NOT solved"
+                        }
+                    );
+                },
+            )?;
+            let wall = t0.elapsed().as_secs_f64();
+            let md = gpmp_hil::groceries::write_study(&rows, alpha, beta, &cfg, &out, wall)?;
+            println!("{md}");
+            println!("results in {}", out.display());
+            Ok(())
+        }
+        Cmd::Groceries {
+            scene,
+            seed,
+            out,
+            task,
+        } => {
+            let (cfg, alpha, beta) = task.groceries()?;
+            let e = gpmp_hil::groceries::solve_one(scene, seed, alpha, beta, &cfg, out.as_deref())?;
+            if !e.outcome.solved {
+                bail!("the task was not completed");
+            }
+            Ok(())
+        }
+        Cmd::Experiment {
             reps,
             seed,
             out,
             jobs,
             task,
+            ..
         } => {
             if reps == 0 {
                 bail!("--reps: must be at least 1");
