@@ -153,7 +153,7 @@ pub fn groceries_image<const N: usize>(belief: &Belief<N>) -> RgbImage {
     let tx = 0.5 * gs::TABLE_X;
     let counter = front_camera(Point3::new(tx, -0.45, 0.55), Point3::new(tx, 0.2, 0.02), k);
     let cx = 0.5 * (gs::CABINET[0] + gs::CABINET[1]);
-    let cabinet = front_camera(Point3::new(cx, -0.55, 0.42), Point3::new(cx, 0.18, 0.22), k);
+    let cabinet = front_camera(Point3::new(cx, -0.55, 0.6), Point3::new(cx, 0.18, 0.24), k);
     let mut out = RgbImage::from_pixel(960, 360, Rgb([255, 255, 255]));
     image::imageops::overlay(&mut out, &render_view(belief, &counter), 0, 0);
     image::imageops::overlay(&mut out, &render_view(belief, &cabinet), 480, 0);
@@ -186,9 +186,10 @@ pub fn agents(alpha: f32, beta: f32) -> [(&'static str, Method, f32, f32); 3] {
     ]
 }
 
-/// Runs the study: every scene with every agent, on `threads` threads; `progress` is called
-/// after each episode.
+/// Runs the study: the first `scenes` scenes (all [`STUDY_SCENES`] in the experiment) with
+/// every agent, on `threads` threads; `progress` is called after each episode.
 pub fn run_study(
+    scenes: usize,
     seed: u64,
     alpha: f32,
     beta: f32,
@@ -196,10 +197,11 @@ pub fn run_study(
     threads: usize,
     progress: impl Fn(&StudyRow) + Sync,
 ) -> Result<Vec<StudyRow>> {
-    let scenes: Vec<Scene> = (0..STUDY_SCENES)
+    let count = scenes;
+    let scenes: Vec<Scene> = (0..count)
         .map(|i| grocery_scene(i, seed))
         .collect::<Result<_>>()?;
-    let jobs: Vec<(usize, usize)> = (0..STUDY_SCENES)
+    let jobs: Vec<(usize, usize)> = (0..count)
         .flat_map(|s| (0..3).map(move |a| (s, a)))
         .collect();
     let next = std::sync::atomic::AtomicUsize::new(0);
@@ -296,8 +298,10 @@ pub fn write_study(
     std::fs::write(dir.join("results.csv"), &csv)
         .with_context(|| format!("writing {}", dir.join("results.csv").display()))?;
     let mut md = format!(
-        "# Put away groceries (3.8): GPMP vs random\n\n{} scenes of 6–9 groceries (5 of each count), α = {alpha}, β = {beta} per voxel, V_max_unknown = 5 (of the cells a camera can see), action cap {}, placement error σ = {} m; exact primitives once seen, as in 4.2. Wall time {wall_s:.0} s.\n\n",
-        STUDY_SCENES, cfg.max_actions, cfg.place_sigma
+        "# Put away groceries (3.8): GPMP vs random\n\n{} scenes of 6–9 groceries (6 + index mod 4), α = {alpha}, β = {beta} per voxel, V_max_unknown = 5 (of the cells a camera can see), action cap {}, placement error σ = {} m; exact primitives once seen, as in 4.2. Wall time {wall_s:.0} s.\n\n",
+        rows.iter().map(|r| r.scene + 1).max().unwrap_or(0),
+        cfg.max_actions,
+        cfg.place_sigma
     );
     md.push_str("| agent | solved | actions (mean ± 95 % CI) | actions, solved runs | put away at the end | R_visibility at the end (voxels, mean ± 95 % CI) | selection per action: median / mean (ms) |\n|---|---|---|---|---|---|---|\n");
     for (agent, _, _, _) in agents(alpha, beta) {

@@ -635,6 +635,7 @@ fn run(cli: Cli) -> Result<()> {
             let done = std::sync::atomic::AtomicUsize::new(0);
             let total = gpmp_hil::groceries::STUDY_SCENES * 3;
             let rows = gpmp_hil::groceries::run_study(
+                gpmp_hil::groceries::STUDY_SCENES,
                 seed,
                 alpha,
                 beta,
