@@ -49,30 +49,30 @@ fn case(index: usize) -> Case {
     }
 }
 
-fn bench(c: &mut Criterion) {
-    let cfg = PlannerConfig {
-        supports: gs::supports(),
-        ..PlannerConfig::default()
-    };
-    let mut scratch: Box<Scratch<CELLS, RAYS>> = Box::new(Scratch::new());
-    let cases: Vec<(usize, Case)> = [3, 7, 11, 15, 19]
-        .into_iter()
-        .map(|i| (i, case(i)))
-        .collect();
-    let mut g = c.benchmark_group("select_groceries9");
-    for (i, cs) in &cases {
+/// One benchmark group: GPMP's choice on every case with the task `task_of` makes of its own.
+fn group(
+    c: &mut Criterion,
+    name: &str,
+    cases: &[(usize, Case)],
+    cfg: &PlannerConfig,
+    scratch: &mut Scratch<CELLS, RAYS>,
+    task_of: impl Fn(&Groceries) -> Groceries,
+) {
+    let mut g = c.benchmark_group(name);
+    for (i, cs) in cases {
+        let task = task_of(&cs.task);
         let n = evaluate_actions(
             &cs.belief,
             &cs.known,
             &cs.camera,
-            &cs.task,
-            &cfg,
-            &mut scratch,
+            &task,
+            cfg,
+            scratch,
             |_| {},
         )
         .unwrap();
         eprintln!(
-            "scene {i}: {} known objects (the cabinet one), {n} actions, {} occluded voxels",
+            "{name} scene {i}: {} known objects (the cabinet one), {n} actions, {} occluded voxels",
             cs.known.len(),
             cs.belief.occluded_count()
         );
@@ -83,35 +83,9 @@ fn bench(c: &mut Criterion) {
                         &cs.belief,
                         &cs.known,
                         &cs.camera,
-                        &cs.task,
-                        &cfg,
-                        &mut scratch,
-                        TieBreak::<rand_chacha::ChaCha8Rng>::First,
-                    )
-                    .unwrap(),
-                )
-            })
-        });
-    }
-    g.finish();
-
-    // What the fresh view of the shelves (β's term) costs: the same with β = 0.
-    let mut g = c.benchmark_group("select_groceries9_beta0");
-    for (i, cs) in &cases {
-        let task = Groceries {
-            beta: 0.0,
-            ..cs.task
-        };
-        g.bench_with_input(BenchmarkId::new("gpmp", i), cs, |b, cs| {
-            b.iter(|| {
-                black_box(
-                    select_greedy(
-                        &cs.belief,
-                        &cs.known,
-                        &cs.camera,
                         &task,
-                        &cfg,
-                        &mut scratch,
+                        cfg,
+                        scratch,
                         TieBreak::<rand_chacha::ChaCha8Rng>::First,
                     )
                     .unwrap(),
@@ -120,6 +94,28 @@ fn bench(c: &mut Criterion) {
         });
     }
     g.finish();
+}
+
+fn bench(c: &mut Criterion) {
+    let cfg = PlannerConfig {
+        supports: gs::supports(),
+        ..PlannerConfig::default()
+    };
+    let mut scratch: Box<Scratch<CELLS, RAYS>> = Box::new(Scratch::new());
+    let cases: Vec<(usize, Case)> = [3, 7, 11, 15, 19]
+        .into_iter()
+        .map(|i| (i, case(i)))
+        .collect();
+    group(c, "select_groceries9", &cases, &cfg, &mut scratch, |t| *t);
+    // What the fresh view of the shelves (β's term) costs: the same with β = 0.
+    group(
+        c,
+        "select_groceries9_beta0",
+        &cases,
+        &cfg,
+        &mut scratch,
+        |t| Groceries { beta: 0.0, ..*t },
+    );
 }
 
 criterion_group!(benches, bench);

@@ -14,13 +14,12 @@
 //! the table hide much of it behind them.
 
 use crate::camera::Camera;
-use crate::distance::gjk_distance;
 use crate::grid::GridSpec;
 use crate::groceries::{food_of, Food, Groceries};
 use crate::math::{Aabb, Point3, Pose};
 use crate::object::{Object, MAX_PARTS};
 use crate::primitive::{Primitive, Shape};
-use crate::study::{SceneError, MIN_GAP, VOXEL};
+use crate::study::{scatter_upright, SceneError, VOXEL};
 use crate::support::{Support, Supports};
 
 /// Most groceries a scene holds (the experiment's scenes hold 6–9).
@@ -198,74 +197,41 @@ pub fn study_scene(index: usize, seed: u64) -> (usize, u64) {
 /// A generated scene's groceries: name and primitive.
 pub type Groceries9 = heapless::Vec<(&'static str, Primitive), MAX_GROCERIES>;
 
-fn unit(rng: &mut impl rand_core::RngCore) -> f32 {
-    (rng.next_u32() >> 8) as f32 / (1u32 << 24) as f32
-}
-
 /// `n` groceries (1–9) standing upright on the table at uniform random positions, boxes at a
-/// uniform random yaw, none within [`MIN_GAP`] of another: as even a mix of the three food
+/// uniform random yaw, none within [`crate::study::MIN_GAP`] of another: as even a mix of the three food
 /// types as `n` allows (a shelf takes at most three), each a uniform draw from its type in
 /// [`CATALOGUE`]. Bounded: 500 tries per grocery, 200 restarts.
-pub fn random_groceries(
+pub fn random_groceries<R: rand_core::RngCore>(
     n: usize,
-    rng: &mut impl rand_core::RngCore,
+    rng: &mut R,
 ) -> Result<Groceries9, SceneError> {
     if n == 0 || n > MAX_GROCERIES {
         return Err(SceneError::BadCount);
     }
     let t = table();
-    let (x1, y1) = (t.i1 as f32 * VOXEL, t.j1 as f32 * VOXEL);
+    // Inside the table with a cell to spare at its edges.
+    let area = Aabb::new(
+        Point3::new(VOXEL, VOXEL, 0.0),
+        Point3::new(
+            t.i1 as f32 * VOXEL - VOXEL,
+            t.j1 as f32 * VOXEL - VOXEL,
+            0.0,
+        ),
+    );
     let first = (rng.next_u32() % 3) as usize;
-    'attempt: for _ in 0..200 {
-        let mut placed = Groceries9::new();
-        for g in 0..n {
-            let food = Food::ALL[(first + g) % 3];
-            let kinds: heapless::Vec<usize, 16> = (0..CATALOGUE.len())
-                .filter(|&c| {
-                    food_of(&Object::single(Primitive::new(
-                        CATALOGUE[c].1,
-                        Pose::identity(),
-                    ))) == Some(food)
-                })
-                .collect();
-            let (name, shape) = CATALOGUE[kinds[(rng.next_u32() as usize) % kinds.len()]];
-            let mut found = None;
-            for _ in 0..500 {
-                let yaw = match shape {
-                    Shape::Box { .. } => unit(rng) * core::f32::consts::PI,
-                    _ => 0.0,
-                };
-                let z = match shape {
-                    Shape::Sphere { radius } => radius,
-                    Shape::Cylinder { .. } => 0.0,
-                    Shape::Box { size } => size[2] * 0.5,
-                };
-                let rot = nalgebra::UnitQuaternion::from_euler_angles(0.0, 0.0, yaw);
-                let probe = Primitive::new(shape, Pose::from_parts(Default::default(), rot));
-                let bb = probe.aabb();
-                let (w, d) = (bb.max.x - bb.min.x, bb.max.y - bb.min.y);
-                // Inside the table with a cell to spare at its edges.
-                let x = VOXEL + 0.5 * w + unit(rng) * (x1 - 2.0 * VOXEL - w);
-                let y = VOXEL + 0.5 * d + unit(rng) * (y1 - 2.0 * VOXEL - d);
-                let p = Primitive::new(
-                    shape,
-                    Pose::from_parts(nalgebra::Translation3::new(x, y, z), rot),
-                );
-                if placed.iter().all(|(_, q)| gjk_distance(&p, q) >= MIN_GAP) {
-                    found = Some(p);
-                    break;
-                }
-            }
-            match found {
-                Some(p) => {
-                    let _ = placed.push((name, p));
-                }
-                None => continue 'attempt,
-            }
-        }
-        return Ok(placed);
-    }
-    Err(SceneError::NoRoom)
+    let item = |g: usize, rng: &mut R| {
+        let food = Food::ALL[(first + g) % 3];
+        let kinds: heapless::Vec<usize, 16> = (0..CATALOGUE.len())
+            .filter(|&c| {
+                food_of(&Object::single(Primitive::new(
+                    CATALOGUE[c].1,
+                    Pose::identity(),
+                ))) == Some(food)
+            })
+            .collect();
+        CATALOGUE[kinds[(rng.next_u32() as usize) % kinds.len()]]
+    };
+    scatter_upright(n, item, &area, rng)
 }
 
 #[cfg(test)]

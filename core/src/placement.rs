@@ -94,18 +94,7 @@ pub fn free_columns<const N: usize>(
     out: &mut ColumnMap,
 ) {
     let g = belief.grid();
-    let [nx, ny, nz] = g.dims();
-    out.nx = nx;
-    out.ny = ny;
-    for j in 0..ny {
-        for i in 0..nx {
-            let free = (0..nz).all(|k| {
-                let l = belief.label(g.index(i, j, k));
-                l == FREE || (moving.is_some() && label_object(l) == moving)
-            });
-            out.set(i, j, free);
-        }
-    }
+    free_columns_on(belief, moving, &Support::floor(g), (0, g.dims()[2]), out);
 }
 
 /// Step 1 on one supporting surface: a column is free when it is part of `support` and every

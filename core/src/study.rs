@@ -162,36 +162,52 @@ pub fn random_objects(
     if n == 0 || n > CATALOGUE.len() {
         return Err(SceneError::BadCount);
     }
-    let bounds = grid_for(size).aabb();
+    scatter_upright(n, |i, _| CATALOGUE[i], &grid_for(size).aabb(), rng)
+}
+
+/// Stands `n` objects (`item(i, rng)` names and shapes the i-th) upright on the table, one
+/// after another, at uniform random places wholly inside `area` (its x and y) and, for boxes,
+/// at a uniform random yaw; none within [`MIN_GAP`] of another. Bounded: 500 tries per object,
+/// 200 restarts. Shared by the study's and the groceries' scenes.
+pub fn scatter_upright<'a, R: rand_core::RngCore, const M: usize>(
+    n: usize,
+    mut item: impl FnMut(usize, &mut R) -> (&'a str, Shape),
+    area: &crate::math::Aabb,
+    rng: &mut R,
+) -> Result<heapless::Vec<(&'a str, Primitive), M>, SceneError> {
+    if n > M {
+        return Err(SceneError::BadCount);
+    }
     'attempt: for _ in 0..200 {
-        let mut placed = StudyObjects::new();
-        for (name, shape) in CATALOGUE.iter().take(n) {
+        let mut placed = heapless::Vec::<(&'a str, Primitive), M>::new();
+        for i in 0..n {
+            let (name, shape) = item(i, rng);
             let mut found = None;
             for _ in 0..500 {
                 let yaw = match shape {
                     Shape::Box { .. } => unit(rng) * core::f32::consts::PI,
                     _ => 0.0,
                 };
-                let z = match *shape {
+                let z = match shape {
                     Shape::Sphere { radius } => radius,
                     Shape::Cylinder { .. } => 0.0,
                     Shape::Box { size } => size[2] * 0.5,
                 };
                 let rot = nalgebra::UnitQuaternion::from_euler_angles(0.0, 0.0, yaw);
                 let bb = Primitive::new(
-                    *shape,
+                    shape,
                     Pose::from_parts(nalgebra::Translation3::new(0.0, 0.0, z), rot),
                 )
                 .aabb();
-                let (lx, hx) = (bounds.min.x - bb.min.x, bounds.max.x - bb.max.x);
-                let (ly, hy) = (bounds.min.y - bb.min.y, bounds.max.y - bb.max.y);
+                let (lx, hx) = (area.min.x - bb.min.x, area.max.x - bb.max.x);
+                let (ly, hy) = (area.min.y - bb.min.y, area.max.y - bb.max.y);
                 if lx >= hx || ly >= hy {
                     return Err(SceneError::NoRoom);
                 }
                 let x = lx + (hx - lx) * unit(rng);
                 let y = ly + (hy - ly) * unit(rng);
                 let p = Primitive::new(
-                    *shape,
+                    shape,
                     Pose::from_parts(nalgebra::Translation3::new(x, y, z), rot),
                 );
                 if placed.iter().all(|(_, q)| gjk_distance(q, &p) >= MIN_GAP) {
