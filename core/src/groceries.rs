@@ -347,28 +347,33 @@ fn row_change(
         let Some(ja) = (0..n).find(|&d| new_here(d)) else {
             return 0;
         };
-        if row[..ja].iter().any(|c| c.is_some()) {
-            return 0;
-        }
         let jb = (ja..n).find(|&d| !new_here(d)).unwrap_or(n);
         // (An object of parts may make more than one run, or a perceived one meet a cell of
         // another: then the row is traced in full below.)
         if row[ja..jb].iter().all(|c| c.is_none()) && !(jb..n).any(&new_here) {
+            if row[..ja].iter().any(|c| c.is_some()) {
+                return 0;
+            }
             let before = match (jb..n).find(|&d| row[d].is_some()) {
-                Some(f) => {
-                    let first = row[f];
-                    let run = row[f..].iter().take_while(|&&c| c == first).count();
-                    (n - f - run) as i64
-                }
+                Some(f) => row[f..].iter().filter(|&&c| c != row[f]).count() as i64,
                 None => 0,
             };
             return (n - jb) as i64 - before;
         }
     }
+    row_change_traced(row, moved, new_here)
+}
+
+/// [`row_change`] the straightforward way: the row traced whole before and after.
+fn row_change_traced(
+    row: &[Option<ObjectId>],
+    moved: ObjectId,
+    new_here: impl Fn(usize) -> bool,
+) -> i64 {
     let hidden = |owner: &dyn Fn(usize) -> Option<ObjectId>| {
         let mut first: Option<ObjectId> = None;
         let mut hidden = 0i64;
-        for d in 0..n {
+        for d in 0..row.len() {
             let c = owner(d);
             match first {
                 None => first = c,
@@ -403,5 +408,53 @@ impl Task for Groceries {
     fn is_complete<const N: usize>(&self, belief: &Belief<N>, objects: &ObjectSet) -> bool {
         self.all_put_away(objects)
             && belief.occluded_count() < self.v_max_unknown.saturating_add(self.unobservable)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand_core::{RngCore, SeedableRng};
+
+    /// The shortcut of [`row_change`] gives what tracing the row whole gives, on random rows:
+    /// runs of objects, gaps, the moved object in the row or not, its new cells anywhere
+    /// (free or not, one run or two).
+    #[test]
+    fn the_row_shortcut_equals_tracing_the_row() {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
+        let mut shortcut = 0;
+        for _ in 0..20_000 {
+            let n = 1 + (rng.next_u32() % 20) as usize;
+            let mut row: heapless::Vec<Option<ObjectId>, 32> = heapless::Vec::new();
+            while row.len() < n {
+                let run = 1 + (rng.next_u32() % 4) as usize;
+                let c = match rng.next_u32() % 4 {
+                    0 | 1 => None,
+                    k => Some(k as usize),
+                };
+                for _ in 0..run.min(n - row.len()) {
+                    let _ = row.push(c);
+                }
+            }
+            let moved = 2 + (rng.next_u32() % 2) as usize;
+            let held = row.contains(&Some(moved));
+            let (a, b) = (
+                (rng.next_u32() as usize) % (n + 1),
+                (rng.next_u32() as usize) % (n + 1),
+            );
+            let (ja, jb) = (a.min(b), a.max(b));
+            let second = (rng.next_u32() % 5 == 0).then(|| (rng.next_u32() as usize) % n);
+            let new_here = |d: usize| (ja..jb).contains(&d) || second == Some(d);
+            let fast = row_change(&row, moved, held, new_here);
+            let slow = row_change_traced(&row, moved, new_here);
+            assert_eq!(
+                fast, slow,
+                "row {row:?} moved {moved} new {ja}..{jb} + {second:?}"
+            );
+            if !held && row[..ja.min(n)].iter().all(|c| c.is_none()) && ja < jb {
+                shortcut += 1;
+            }
+        }
+        assert!(shortcut > 1000, "the shortcut was taken {shortcut} times");
     }
 }
