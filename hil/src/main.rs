@@ -1070,3 +1070,55 @@ fn singulate(
     }
     Ok(())
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn task_args(args: &[&str]) -> TaskArgs {
+        let mut v = vec!["gpmp-hil", "groceries"];
+        v.extend_from_slice(args);
+        match Cli::try_parse_from(v).expect("arguments parse").cmd {
+            Cmd::Groceries { task, .. } => task,
+            _ => unreachable!(),
+        }
+    }
+
+    /// Each task's weights have their own defaults under the same flags, and a weight of the
+    /// other task, a bad weight or an unsupported mode is refused with the reason.
+    #[test]
+    fn task_weights_default_per_task_and_bad_ones_are_refused() {
+        let (_, alpha, beta) = task_args(&[]).groceries().unwrap();
+        assert_eq!((alpha, beta), (0.01, 0.002));
+        assert_eq!(task_args(&[]).episode().unwrap().task.beta, 1.0);
+        let (_, alpha, beta) = task_args(&["--alpha", "0", "--beta", "0"])
+            .groceries()
+            .unwrap();
+        assert_eq!((alpha, beta), (0.0, 0.0));
+        let e = task_args(&["--alpha=-1"])
+            .groceries()
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("--alpha"), "{e}");
+        let e = task_args(&["--beta", "NaN"])
+            .groceries()
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("--beta"), "{e}");
+        let e = task_args(&["--alpha", "0.1"])
+            .episode()
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("groceries"), "{e}");
+        let e = task_args(&["--kinematics", "on"])
+            .groceries()
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("idealised"), "{e}");
+        let e = task_args(&["--max-actions", "0"])
+            .groceries()
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("--max-actions"), "{e}");
+    }
+}
