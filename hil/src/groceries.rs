@@ -186,6 +186,11 @@ pub fn agents(alpha: f32, beta: f32) -> [(&'static str, Method, f32, f32); 3] {
     ]
 }
 
+/// The seed of the study's run of scene `scene` by agent `agent` (its index in [`agents`]).
+pub fn run_seed(seed: u64, scene: usize, agent: usize) -> u64 {
+    seed.wrapping_add(scene as u64 * 3 + agent as u64)
+}
+
 /// Runs the study: the first `scenes` scenes (all [`STUDY_SCENES`] in the experiment) with
 /// every agent, on `threads` threads; `progress` is called after each episode.
 pub fn run_study(
@@ -221,7 +226,7 @@ pub fn run_study(
                             method,
                             &task,
                             cfg,
-                            seed.wrapping_add(s as u64 * 3 + a as u64),
+                            run_seed(seed, s, a),
                             &mut scratch,
                             |_, _| {},
                         )
@@ -352,10 +357,13 @@ pub fn write_study(
     Ok(md)
 }
 
-/// `gpmp-hil groceries`: solves one scene with GPMP and writes a picture per action.
+/// `gpmp-hil groceries`: solves scene `index` of the study seeded `seed` with GPMP (its
+/// placement errors and tie-breaks from `run`) and writes a picture per action.
+#[allow(clippy::too_many_arguments)]
 pub fn solve_one(
     index: usize,
     seed: u64,
+    run: u64,
     alpha: f32,
     beta: f32,
     cfg: &EpisodeConfig,
@@ -387,7 +395,7 @@ pub fn solve_one(
         Method::Gpmp,
         &task,
         cfg,
-        seed,
+        run,
         &mut scratch,
         |w, st| {
             n += 1;

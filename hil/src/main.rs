@@ -342,9 +342,13 @@ enum Cmd {
         /// Which scene (its index in the study: 6 + index mod 4 groceries).
         #[arg(long, default_value_t = 0)]
         scene: usize,
-        /// Seed of the scene (as in the experiment) and of the run.
+        /// Seed of the scenes (as in the experiment).
         #[arg(long, default_value_t = 1)]
         seed: u64,
+        /// Seed of the run's placement errors and tie-breaks (default: the experiment's GPMP
+        /// run of this scene, so the run replays it).
+        #[arg(long)]
+        run_seed: Option<u64>,
         /// Output folder for the step pictures.
         #[arg(long)]
         out: Option<PathBuf>,
@@ -665,11 +669,21 @@ fn run(cli: Cli) -> Result<()> {
         Cmd::Groceries {
             scene,
             seed,
+            run_seed,
             out,
             task,
         } => {
             let (cfg, alpha, beta) = task.groceries()?;
-            let e = gpmp_hil::groceries::solve_one(scene, seed, alpha, beta, &cfg, out.as_deref())?;
+            let run = run_seed.unwrap_or_else(|| gpmp_hil::groceries::run_seed(seed, scene, 0));
+            let e = gpmp_hil::groceries::solve_one(
+                scene,
+                seed,
+                run,
+                alpha,
+                beta,
+                &cfg,
+                out.as_deref(),
+            )?;
             if !e.outcome.solved {
                 bail!("the task was not completed");
             }
