@@ -182,23 +182,28 @@ impl<const N: usize, const R: usize, const E: usize> Default for Scratch<N, R, E
 }
 
 /// The safe placements of object `k` on surface `support`: fills the scratch's convolution
-/// and returns the footprint, the number of safe positions and the vertical move onto the
-/// surface. A fixture, or an object taller than the room above the surface, has none.
+/// and returns the number of safe positions and the vertical move onto the surface. `fp`
+/// holds the object's footprint, made on first need and kept for its other surfaces. A
+/// fixture, or an object taller than the room above the surface, has none.
 fn placements_of<const N: usize, const R: usize, const E: usize>(
     belief: &Belief<N>,
     objects: &ObjectSet,
     k: ObjectId,
     support: usize,
+    fp: &mut Option<Footprint>,
     cfg: &PlannerConfig,
     s: &mut Scratch<N, R, E>,
-) -> Result<Option<(Footprint, usize, f32)>, PlanError> {
+) -> Result<Option<(usize, f32)>, PlanError> {
     let g = belief.grid();
     if g.columns() > MAX_COLUMNS {
         return Err(PlacementError::TooManyColumns.into());
     }
     let obj = objects.get(k);
+    if obj.is_fixed() {
+        return Ok(None);
+    }
     let surface = cfg.supports.get(g, support);
-    let Some(layers) = surface.layers_for(g, obj).filter(|_| !obj.is_fixed()) else {
+    let Some(layers) = surface.layers_for(g, obj) else {
         return Ok(None);
     };
     free_columns_on(belief, Some(k), &surface, layers, &mut s.free);
@@ -206,9 +211,12 @@ fn placements_of<const N: usize, const R: usize, const E: usize>(
         guard_own_columns(belief, k, r as usize, &mut s.free);
     }
     dilate(&s.free, cfg.margin_cells as usize, &mut s.dilated);
-    let fp = Footprint::of(obj, g)?;
-    let n = convolve(&s.dilated, &fp, &mut s.conv);
-    Ok(Some((fp, n, surface.lift(g, obj))))
+    let fp = match fp {
+        Some(f) => f,
+        None => fp.insert(Footprint::of(obj, g)?),
+    };
+    let n = convolve(&s.dilated, fp, &mut s.conv);
+    Ok(Some((n, surface.lift(g, obj))))
 }
 
 /// Calls `f(i, j)` for each safe position of the last [`placements_of`], x fastest.
@@ -252,71 +260,77 @@ pub fn evaluate_actions<T: Task, const N: usize, const R: usize, const E: usize>
         s.table.fill(objects, horizon);
     }
     let mut total = 0;
-    for (k, support) in
-        (0..objects.len()).flat_map(|k| (0..cfg.supports.count()).map(move |sup| (k, sup)))
-    {
-        let Some((fp, n_safe, lift)) = placements_of(belief, objects, k, support, cfg, s)? else {
-            continue;
-        };
-        if n_safe == 0 {
-            continue;
-        }
-        // Cells k's rays would reveal with k gone, and how many rays reach each.
-        let rk = rects[k];
-        let base = reveal_set(belief, objects, camera, &rects, k, &rk, s);
-        let obj = objects.get(k);
-        let (nx, ny) = (s.dilated.nx(), s.dilated.ny());
-        for j in 0..ny {
-            for i in 0..nx {
-                if !is_safe(&s.conv, &s.dilated, &fp, i, j) {
-                    continue;
-                }
-                let d = fp.translation_to(&g, i, j) + Vec3::new(0.0, 0.0, lift);
-                let moved_to = obj.translated(&d);
-                let overlap = if base > 0 {
-                    camera.rect_of(&moved_to.aabb()).intersect(&rk)
-                } else {
-                    PixelRect::default()
-                };
-                let lost = if overlap.is_empty() {
-                    0
-                } else {
-                    lost_cells(belief, objects, camera, &rects, k, &moved_to, &overlap, s)
-                };
-                if horizon > 0.0 {
-                    for jj in 0..objects.len() {
-                        s.moved[jj] = if jj == k {
-                            f32::INFINITY
-                        } else if k < jj {
-                            object_distance_capped(&moved_to, objects.get(jj), horizon)
-                        } else {
-                            object_distance_capped(objects.get(jj), &moved_to, horizon)
-                        };
+    for k in 0..objects.len() {
+        let mut footprint = None;
+        // Cells k's rays would reveal with k gone, and how many rays reach each: the same on
+        // every surface, made once, when k has a place at all.
+        let mut reveal = None;
+        for support in 0..cfg.supports.count() {
+            let Some((n_safe, lift)) =
+                placements_of(belief, objects, k, support, &mut footprint, cfg, s)?
+            else {
+                continue;
+            };
+            let Some(fp) = footprint.as_ref().filter(|_| n_safe > 0) else {
+                continue;
+            };
+            let rk = rects[k];
+            let base = *reveal
+                .get_or_insert_with(|| reveal_set(belief, objects, camera, &rects, k, &rk, s));
+            let obj = objects.get(k);
+            let (nx, ny) = (s.dilated.nx(), s.dilated.ny());
+            for j in 0..ny {
+                for i in 0..nx {
+                    if !is_safe(&s.conv, &s.dilated, fp, i, j) {
+                        continue;
                     }
+                    let d = fp.translation_to(&g, i, j) + Vec3::new(0.0, 0.0, lift);
+                    let moved_to = obj.translated(&d);
+                    let overlap = if base > 0 {
+                        camera.rect_of(&moved_to.aabb()).intersect(&rk)
+                    } else {
+                        PixelRect::default()
+                    };
+                    let lost = if overlap.is_empty() {
+                        0
+                    } else {
+                        lost_cells(belief, objects, camera, &rects, k, &moved_to, &overlap, s)
+                    };
+                    if horizon > 0.0 {
+                        for jj in 0..objects.len() {
+                            s.moved[jj] = if jj == k {
+                                f32::INFINITY
+                            } else if k < jj {
+                                object_distance_capped(&moved_to, objects.get(jj), horizon)
+                            } else {
+                                object_distance_capped(objects.get(jj), &moved_to, horizon)
+                            };
+                        }
+                    }
+                    let revealed = base - lost;
+                    let pred = Prediction {
+                        belief,
+                        objects,
+                        moved: k,
+                        moved_to: &moved_to,
+                        revealed,
+                        moved_distances: (horizon > 0.0).then_some(&s.moved),
+                        table: (horizon > 0.0).then_some(&s.table),
+                        horizon,
+                    };
+                    let reward = task.reward(&pred);
+                    visit(&Scored {
+                        action: Action {
+                            object: k,
+                            support: support as u8,
+                            column: (i as u16, j as u16),
+                            translation: d,
+                        },
+                        reward,
+                        revealed,
+                    });
+                    total += 1;
                 }
-                let revealed = base - lost;
-                let pred = Prediction {
-                    belief,
-                    objects,
-                    moved: k,
-                    moved_to: &moved_to,
-                    revealed,
-                    moved_distances: (horizon > 0.0).then_some(&s.moved),
-                    table: (horizon > 0.0).then_some(&s.table),
-                    horizon,
-                };
-                let reward = task.reward(&pred);
-                visit(&Scored {
-                    action: Action {
-                        object: k,
-                        support: support as u8,
-                        column: (i as u16, j as u16),
-                        translation: d,
-                    },
-                    reward,
-                    revealed,
-                });
-                total += 1;
             }
         }
     }
@@ -553,8 +567,9 @@ pub fn count_actions<const N: usize, const R: usize, const E: usize>(
     let mut total = 0;
     for k in 0..objects.len() {
         per_object[k] = 0;
+        let mut fp = None;
         for sup in 0..cfg.supports.count() {
-            if let Some((_, n, _)) = placements_of(belief, objects, k, sup, cfg, s)? {
+            if let Some((n, _)) = placements_of(belief, objects, k, sup, &mut fp, cfg, s)? {
                 per_object[k] += n;
             }
         }
@@ -582,8 +597,13 @@ pub fn select_random<const N: usize, const R: usize, const E: usize>(
             pick -= per[k];
             continue;
         }
+        let mut footprint = None;
         for sup in 0..cfg.supports.count() {
-            let Some((fp, n, lift)) = placements_of(belief, objects, k, sup, cfg, s)? else {
+            let Some((n, lift)) = placements_of(belief, objects, k, sup, &mut footprint, cfg, s)?
+            else {
+                continue;
+            };
+            let Some(fp) = footprint.as_ref() else {
                 continue;
             };
             if pick >= n {
@@ -592,7 +612,7 @@ pub fn select_random<const N: usize, const R: usize, const E: usize>(
             }
             let mut chosen = None;
             let mut idx = 0;
-            for_each_safe(s, &fp, |i, j| {
+            for_each_safe(s, fp, |i, j| {
                 if idx == pick {
                     chosen = Some((i, j));
                 }
