@@ -38,14 +38,15 @@ fn case(index: usize) -> Case {
     let camera = gs::camera();
     let mut cabinet = ObjectSet::new();
     cabinet.push(gs::cabinet()).unwrap();
-    let (alone, _) = Belief::<CELLS>::init(gs::grid(), &camera, &cabinet).unwrap();
+    let unobservable =
+        gpmp_core::groceries::unobservable_cells::<CELLS>(gs::grid(), &camera, &cabinet).unwrap();
     let (belief, known) =
         gpmp_core::study::first_view::<CELLS>(gs::grid(), &camera, &truth).unwrap();
     Case {
         belief: Box::new(belief),
         known,
         camera,
-        task: gs::task(alone.occluded_count()),
+        task: gs::task(unobservable),
     }
 }
 

@@ -59,15 +59,6 @@ impl Food {
     /// All three, in shelf order of [`Groceries::shelves`].
     pub const ALL: [Food; 3] = [Food::Fruit, Food::Box, Food::Can];
 
-    /// Lower-case name.
-    pub fn name(self) -> &'static str {
-        match self {
-            Food::Fruit => "fruit",
-            Food::Box => "food box",
-            Food::Can => "food can",
-        }
-    }
-
     /// Index in [`Food::ALL`].
     pub fn index(self) -> usize {
         match self {
@@ -78,16 +69,33 @@ impl Food {
     }
 }
 
+/// The food type a primitive's shape stands for.
+pub fn food_of_shape(shape: &Shape) -> Food {
+    match shape {
+        Shape::Sphere { .. } => Food::Fruit,
+        Shape::Box { .. } => Food::Box,
+        Shape::Cylinder { .. } => Food::Can,
+    }
+}
+
 /// The food type of an object: that of its first primitive; `None` for a fixture.
 pub fn food_of(o: &Object) -> Option<Food> {
     if o.is_fixed() || o.part_count() == 0 {
         return None;
     }
-    Some(match o.primitive(0).shape {
-        Shape::Sphere { .. } => Food::Fruit,
-        Shape::Box { .. } => Food::Box,
-        Shape::Cylinder { .. } => Food::Can,
-    })
+    Some(food_of_shape(&o.primitive(0).shape))
+}
+
+/// The cells no camera ray reaches with the `fixtures` alone: they stay unseen whatever the
+/// robot does, and the task-complete test leaves them out ([`Groceries::unobservable`]).
+pub fn unobservable_cells<const N: usize>(
+    grid: GridSpec,
+    camera: &crate::camera::Camera,
+    fixtures: &ObjectSet,
+) -> Result<u32, crate::grid::GridError> {
+    Ok(Belief::<N>::init(grid, camera, fixtures)?
+        .0
+        .occluded_count())
 }
 
 /// The groceries task of 3.8.
@@ -200,12 +208,17 @@ impl Groceries {
         objects.iter().filter(|o| food_of(o).is_some()).count()
     }
 
+    /// Whether `o` is a grocery wholly on its shelf.
+    pub fn is_put_away(&self, o: &Object) -> bool {
+        food_of(o).is_some() && self.on_correct_shelf(o) >= 1.0 - 1e-4
+    }
+
     /// Whether every known grocery is wholly on its shelf (R_shelf = |O_scene|).
     pub fn all_put_away(&self, objects: &ObjectSet) -> bool {
         objects
             .iter()
             .filter(|o| food_of(o).is_some())
-            .all(|o| self.on_correct_shelf(o) >= 1.0 - 1e-4)
+            .all(|o| self.is_put_away(o))
     }
 
     /// R_visibility (Eq. 3.19) of x̃ with its objects as they are: minus the shelf cells the
@@ -217,15 +230,16 @@ impl Groceries {
             .shelves
             .iter()
             .map(|s| {
+                let (j0, depth) = (s.j0 as usize, ((s.j1 - s.j0) as usize).min(MAX_ROW));
                 let mut n = 0;
                 for k in s.k0 as usize..s.k1 as usize {
                     for i in s.i0 as usize..s.i1 as usize {
-                        n += row_hidden(s, |j| view(i, j, k));
+                        n += hidden_in_row(depth, |d| view(i, j0 + d, k));
                     }
                 }
                 n
             })
-            .sum::<u32>() as f32)
+            .sum::<i64>() as f32)
     }
 
     /// R_visibility(x̃′) − R_visibility(x̃) for the prediction: only the rows of cells that
@@ -309,22 +323,18 @@ impl Groceries {
     }
 }
 
-/// The cells of one row of shelf `s` (`owner(j)`: the object in its cell j) the fresh view
-/// cannot see: after the first cell holding an object (front to back, +y), every cell not of
-/// that object.
-fn row_hidden(s: &Support, owner: impl Fn(usize) -> Option<ObjectId>) -> u32 {
+/// The cells of a row of `n` (`owner(d)`: the object in its cell d, front to back) the fresh
+/// view cannot see: after the first cell holding an object, every cell not of that object. (A
+/// shelf deeper than [`MAX_ROW`] is refused by [`Groceries::check`]; its rows are read only
+/// that far.)
+fn hidden_in_row(n: usize, owner: impl Fn(usize) -> Option<ObjectId>) -> i64 {
     let mut first: Option<ObjectId> = None;
-    let mut hidden = 0;
-    // A deeper shelf is refused by `Groceries::check`; here it is only never read past.
-    for j in s.j0 as usize..(s.j1 as usize).min(s.j0 as usize + MAX_ROW) {
-        let o = owner(j);
+    let mut hidden = 0i64;
+    for d in 0..n {
+        let c = owner(d);
         match first {
-            None => first = o,
-            Some(f) => {
-                if o != Some(f) {
-                    hidden += 1;
-                }
-            }
+            None => first = c,
+            Some(f) => hidden += i64::from(c != Some(f)),
         }
     }
     hidden
@@ -370,18 +380,6 @@ fn row_change_traced(
     moved: ObjectId,
     new_here: impl Fn(usize) -> bool,
 ) -> i64 {
-    let hidden = |owner: &dyn Fn(usize) -> Option<ObjectId>| {
-        let mut first: Option<ObjectId> = None;
-        let mut hidden = 0i64;
-        for d in 0..row.len() {
-            let c = owner(d);
-            match first {
-                None => first = c,
-                Some(f) => hidden += i64::from(c != Some(f)),
-            }
-        }
-        hidden
-    };
     let after = |d: usize| {
         if new_here(d) {
             Some(moved)
@@ -389,7 +387,7 @@ fn row_change_traced(
             row[d].filter(|&x| x != moved)
         }
     };
-    hidden(&after) - hidden(&|d| row[d])
+    hidden_in_row(row.len(), after) - hidden_in_row(row.len(), |d| row[d])
 }
 
 impl Task for Groceries {

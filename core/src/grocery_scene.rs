@@ -15,7 +15,7 @@
 
 use crate::camera::Camera;
 use crate::grid::GridSpec;
-use crate::groceries::{food_of, Food, Groceries};
+use crate::groceries::{food_of_shape, Food, Groceries};
 use crate::math::{Aabb, Point3, Pose};
 use crate::object::{Object, MAX_PARTS};
 use crate::primitive::{Primitive, Shape};
@@ -222,12 +222,7 @@ pub fn random_groceries<R: rand_core::RngCore>(
     let item = |g: usize, rng: &mut R| {
         let food = Food::ALL[(first + g) % 3];
         let kinds: heapless::Vec<usize, 16> = (0..CATALOGUE.len())
-            .filter(|&c| {
-                food_of(&Object::single(Primitive::new(
-                    CATALOGUE[c].1,
-                    Pose::identity(),
-                ))) == Some(food)
-            })
+            .filter(|&c| food_of_shape(&CATALOGUE[c].1) == food)
             .collect();
         CATALOGUE[kinds[(rng.next_u32() as usize) % kinds.len()]]
     };
@@ -238,6 +233,7 @@ pub fn random_groceries<R: rand_core::RngCore>(
 mod tests {
     use super::*;
     use crate::belief::Belief;
+    use crate::groceries::food_of;
     use crate::object::ObjectSet;
 
     #[test]

@@ -104,6 +104,12 @@ fn fast_rewards_equal_eq_3_20_less_the_same_constant_on_random_scenes() {
                     s.revealed,
                     0.0,
                 );
+                // reward_of gives Eq. 3.20's value itself: the planner's reward plus that constant.
+                assert!(
+                    (t.reward_of(&p) - fast).abs() <= 1e-4 * fast.abs().max(1.0),
+                    "reward_of {} vs {fast}",
+                    t.reward_of(&p)
+                );
                 if t.visibility_change(&p) < 0.0 {
                     shadowing += 1;
                 }

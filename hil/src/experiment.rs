@@ -5,8 +5,6 @@
 use std::collections::BTreeMap;
 use std::fmt::Write as _;
 use std::path::Path;
-use std::sync::atomic::{AtomicUsize, Ordering};
-use std::sync::Mutex;
 
 use anyhow::{Context, Result};
 use gpmp_core::planner::Scratch;
@@ -135,78 +133,60 @@ pub fn run_study(cfg: &StudyConfig) -> Result<Vec<Run>> {
             .unwrap_or_else(|_| ProgressStyle::default_bar())
             .progress_chars("=> "),
     );
-    let next = AtomicUsize::new(0);
-    let results: Mutex<Vec<Option<Result<Run>>>> =
-        Mutex::new((0..work.len()).map(|_| None).collect());
-    std::thread::scope(|sc| {
-        for _ in 0..cfg.jobs.max(1) {
-            sc.spawn(|| {
-                let mut scratch: Box<Scratch<CELLS, RAYS>> = Box::new(Scratch::new());
-                loop {
-                    let w = next.fetch_add(1, Ordering::Relaxed);
-                    let Some(&(size, n, i, rep, method, seen)) = work.get(w) else {
-                        break;
-                    };
-                    let scene = &scenes[&(size, n, i)];
-                    let mut rng =
-                        ChaCha8Rng::seed_from_u64(run_seed(cfg.seed, size, n, i, rep, method));
-                    let episode = cfg.episode.with_perception(seen);
-                    let r = run_episode(scene, method, &episode, &mut rng, &mut scratch, |_, _| {})
-                        .map(|o| Run {
-                            size,
-                            objects: n,
-                            scene: i,
-                            rep,
-                            method,
-                            actions: o.actions,
-                            solved: o.solved,
-                            select_ms_mean: if o.select_ms.is_empty() {
-                                f64::NAN
-                            } else {
-                                o.select_ms.iter().sum::<f64>() / o.select_ms.len() as f64
-                            },
-                            plan_ms_mean: {
-                                let ms: Vec<f64> = o
-                                    .steps
-                                    .iter()
-                                    .filter_map(|s| s.motion.as_ref().map(|m| m.plan_ms))
-                                    .collect();
-                                if ms.is_empty() {
-                                    f64::NAN
-                                } else {
-                                    ms.iter().sum::<f64>() / ms.len() as f64
-                                }
-                            },
-                            collisions: o.collisions,
-                            perception: seen,
-                            safety: o.safety,
-                            stopped: o.stopped,
-                        });
-                    if let Ok(mut g) = results.lock() {
-                        g[w] = Some(r);
-                    }
-                    bar.set_message(format!(
-                        "{}{} {} N={} scene {} rep {}",
-                        method.name(),
-                        if seen { " (depth)" } else { "" },
-                        size.name(),
-                        n,
-                        i,
-                        rep
-                    ));
-                    bar.inc(1);
-                }
-            });
-        }
-    });
+    let results = crate::pool::par_map(
+        &work,
+        cfg.jobs,
+        || Box::new(Scratch::<CELLS, RAYS>::new()),
+        |scratch, &(size, n, i, rep, method, seen)| {
+            let scene = &scenes[&(size, n, i)];
+            let mut rng = ChaCha8Rng::seed_from_u64(run_seed(cfg.seed, size, n, i, rep, method));
+            let episode = cfg.episode.with_perception(seen);
+            let r =
+                run_episode(scene, method, &episode, &mut rng, scratch, |_, _| {}).map(|o| Run {
+                    size,
+                    objects: n,
+                    scene: i,
+                    rep,
+                    method,
+                    actions: o.actions,
+                    solved: o.solved,
+                    select_ms_mean: if o.select_ms.is_empty() {
+                        f64::NAN
+                    } else {
+                        o.select_ms.iter().sum::<f64>() / o.select_ms.len() as f64
+                    },
+                    plan_ms_mean: {
+                        let ms: Vec<f64> = o
+                            .steps
+                            .iter()
+                            .filter_map(|s| s.motion.as_ref().map(|m| m.plan_ms))
+                            .collect();
+                        if ms.is_empty() {
+                            f64::NAN
+                        } else {
+                            ms.iter().sum::<f64>() / ms.len() as f64
+                        }
+                    },
+                    collisions: o.collisions,
+                    perception: seen,
+                    safety: o.safety,
+                    stopped: o.stopped,
+                });
+            bar.set_message(format!(
+                "{}{} {} N={} scene {} rep {}",
+                method.name(),
+                if seen { " (depth)" } else { "" },
+                size.name(),
+                n,
+                i,
+                rep
+            ));
+            bar.inc(1);
+            r
+        },
+    );
     bar.finish_and_clear();
-    let results = results
-        .into_inner()
-        .map_err(|_| anyhow::anyhow!("a worker thread panicked"))?;
-    results
-        .into_iter()
-        .map(|r| r.unwrap_or_else(|| Err(anyhow::anyhow!("a run was not executed"))))
-        .collect()
+    results.into_iter().collect()
 }
 
 fn write_csv(runs: &[Run], kinematics: bool, path: &Path) -> Result<()> {

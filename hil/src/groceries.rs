@@ -7,12 +7,11 @@
 //! core's [`Groceries`], the surfaces the table and the shelves.
 
 use std::path::Path;
-use std::time::Instant;
 
 use anyhow::{anyhow, Context, Result};
 use gpmp_core::belief::Belief;
 use gpmp_core::camera::{Camera, Intrinsics};
-use gpmp_core::groceries::{food_of, Groceries};
+use gpmp_core::groceries::Groceries;
 use gpmp_core::grocery_scene as gs;
 use gpmp_core::math::{Point3, Vec3};
 use gpmp_core::object::ObjectSet;
@@ -36,19 +35,18 @@ pub fn grocery_scene(index: usize, seed: u64) -> Result<Scene> {
     let mut rng = ChaCha8Rng::seed_from_u64(scene_seed);
     let items =
         gs::random_groceries(n, &mut rng).map_err(|e| anyhow!("groceries scene {index}: {e:?}"))?;
-    let mut names: Vec<String> = Vec::new();
+    // A second soup can is "soup can 2".
     let objects = items
         .iter()
-        .map(|(name, p)| {
-            let same = names.iter().filter(|m| m.starts_with(name)).count();
-            let name = if same == 0 {
-                name.to_string()
-            } else {
-                format!("{name} {}", same + 1)
-            };
-            names.push(name.clone());
+        .enumerate()
+        .map(|(i, (name, p))| {
+            let same = items[..i].iter().filter(|(m, _)| m == name).count();
             SceneObject {
-                name,
+                name: if same == 0 {
+                    name.to_string()
+                } else {
+                    format!("{name} {}", same + 1)
+                },
                 primitive: *p,
             }
         })
@@ -71,9 +69,10 @@ pub fn grocery_task(scene: &Scene, alpha: f32, beta: f32) -> Result<Groceries> {
             .push(f.clone())
             .map_err(|_| anyhow!("too many fixtures"))?;
     }
-    let (b, _) = Belief::<CELLS>::init(scene.grid, &scene.camera, &fixtures)
-        .map_err(|e| anyhow!("groceries grid: {e}"))?;
-    let mut t = gs::task(b.occluded_count());
+    let unobservable =
+        gpmp_core::groceries::unobservable_cells::<CELLS>(scene.grid, &scene.camera, &fixtures)
+            .map_err(|e| anyhow!("groceries grid: {e}"))?;
+    let mut t = gs::task(unobservable);
     t.alpha = alpha;
     t.beta = beta;
     t.check()
@@ -92,8 +91,6 @@ pub struct Ending {
     pub put_away: usize,
     /// R_visibility (Eq. 3.19) of the true objects at the end (voxels, ≤ 0).
     pub visibility: f32,
-    /// Wall time (s).
-    pub seconds: f64,
 }
 
 /// R_visibility of a set of true objects: the fresh front view traced over a belief of them.
@@ -117,23 +114,18 @@ pub fn run_groceries(
     mut on_step: impl FnMut(&World, &crate::sim::Step),
 ) -> Result<Ending> {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
-    let t0 = Instant::now();
     let mut last: Option<ObjectSet> = None;
     let outcome = run_task(scene, method, task, cfg, &mut rng, scratch, |w, st| {
         last = Some(w.truth.clone());
         on_step(w, st)
     })?;
     let truth = last.unwrap_or_else(|| scene.object_set());
-    let put_away = truth
-        .iter()
-        .filter(|o| food_of(o).is_some() && task.on_correct_shelf(o) >= 1.0 - 1e-4)
-        .count();
+    let put_away = truth.iter().filter(|o| task.is_put_away(o)).count();
     Ok(Ending {
         visibility: true_visibility(task, scene, &truth)?,
         outcome,
         groceries: scene.objects.len(),
         put_away,
-        seconds: t0.elapsed().as_secs_f64(),
     })
 }
 
@@ -207,61 +199,39 @@ pub fn run_study(
         .map(|i| grocery_scene(i, seed))
         .collect::<Result<_>>()?;
     let jobs: Vec<(usize, usize)> = (0..count)
-        .flat_map(|s| (0..3).map(move |a| (s, a)))
+        .flat_map(|s| (0..agents(alpha, beta).len()).map(move |a| (s, a)))
         .collect();
-    let next = std::sync::atomic::AtomicUsize::new(0);
-    let rows = std::sync::Mutex::new(Vec::new());
-    let failed = std::sync::Mutex::new(None);
-    std::thread::scope(|sc| {
-        for _ in 0..threads.max(1) {
-            sc.spawn(|| {
-                let mut scratch: Box<Scratch<CELLS, RAYS>> = Box::new(Scratch::new());
-                loop {
-                    let j = next.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
-                    let Some(&(s, a)) = jobs.get(j) else { break };
-                    let (agent, method, al, be) = agents(alpha, beta)[a];
-                    let run = grocery_task(&scenes[s], al, be).and_then(|task| {
-                        run_groceries(
-                            &scenes[s],
-                            method,
-                            &task,
-                            cfg,
-                            run_seed(seed, s, a),
-                            &mut scratch,
-                            |_, _| {},
-                        )
-                    });
-                    match run {
-                        Ok(ending) => {
-                            let row = StudyRow {
-                                scene: s,
-                                agent,
-                                ending,
-                            };
-                            progress(&row);
-                            rows.lock().unwrap_or_else(|p| p.into_inner()).push(row);
-                        }
-                        Err(e) => {
-                            *failed.lock().unwrap_or_else(|p| p.into_inner()) =
-                                Some(e.context(format!("scene {s}, {agent}")));
-                            break;
-                        }
-                    }
-                }
-            });
-        }
-    });
-    if let Some(e) = failed.into_inner().unwrap_or_else(|p| p.into_inner()) {
-        return Err(e);
-    }
-    let mut rows = rows.into_inner().unwrap_or_else(|p| p.into_inner());
-    rows.sort_by_key(|r| {
-        (
-            r.scene,
-            agents(0.0, 0.0).iter().position(|a| a.0 == r.agent),
-        )
-    });
-    Ok(rows)
+    // In job order: by scene, then agent.
+    crate::pool::par_map(
+        &jobs,
+        threads,
+        || Box::new(Scratch::<CELLS, RAYS>::new()),
+        |scratch, &(s, a)| {
+            let (agent, method, al, be) = agents(alpha, beta)[a];
+            let ending = grocery_task(&scenes[s], al, be)
+                .and_then(|task| {
+                    run_groceries(
+                        &scenes[s],
+                        method,
+                        &task,
+                        cfg,
+                        run_seed(seed, s, a),
+                        scratch,
+                        |_, _| {},
+                    )
+                })
+                .with_context(|| format!("scene {s}, {agent}"))?;
+            let row = StudyRow {
+                scene: s,
+                agent,
+                ending,
+            };
+            progress(&row);
+            Ok(row)
+        },
+    )
+    .into_iter()
+    .collect()
 }
 
 /// Writes `results.csv` and `summary.md` of the study; returns the summary.

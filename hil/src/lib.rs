@@ -17,6 +17,7 @@ pub mod perception;
 pub mod physics;
 pub mod picture;
 pub mod plot;
+pub mod pool;
 pub mod render;
 pub mod scene;
 pub mod sim;

@@ -110,7 +110,11 @@ impl TaskArgs {
             ..self.clone()
         }
         .any_episode()?;
-        let (alpha, beta) = (self.alpha.unwrap_or(0.01), self.beta.unwrap_or(0.002));
+        let defaults = gpmp_core::grocery_scene::task(0);
+        let (alpha, beta) = (
+            self.alpha.unwrap_or(defaults.alpha),
+            self.beta.unwrap_or(defaults.beta),
+        );
         for (name, w) in [("--alpha", alpha), ("--beta", beta)] {
             if !(w.is_finite() && w >= 0.0) {
                 bail!("{name}: must be finite and not negative (got {w})");
@@ -637,7 +641,8 @@ fn run(cli: Cli) -> Result<()> {
             let (cfg, alpha, beta) = task.groceries()?;
             let t0 = Instant::now();
             let done = std::sync::atomic::AtomicUsize::new(0);
-            let total = gpmp_hil::groceries::STUDY_SCENES * 3;
+            let total =
+                gpmp_hil::groceries::STUDY_SCENES * gpmp_hil::groceries::agents(alpha, beta).len();
             let rows = gpmp_hil::groceries::run_study(
                 gpmp_hil::groceries::STUDY_SCENES,
                 seed,

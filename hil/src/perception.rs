@@ -243,56 +243,44 @@ pub fn run_report(
     progress: &indicatif::ProgressBar,
 ) -> Vec<Figures> {
     use rand::SeedableRng;
-    use std::sync::atomic::{AtomicUsize, Ordering};
-    use std::sync::Mutex;
     let work: Vec<(usize, usize)> = (0..scenes.len())
         .flat_map(|s| (0..draws).map(move |d| (s, d)))
         .collect();
-    let next = AtomicUsize::new(0);
-    type Row = (usize, Vec<(Vec<Match>, f64)>);
-    let rows: Mutex<Vec<Row>> = Mutex::new(Vec::new());
     let model = gpmp_core::sensor::SensorModel::default();
-    std::thread::scope(|sc| {
-        for _ in 0..jobs.max(1) {
-            sc.spawn(|| {
-                let mut bufs = Buffers::new(640, 480);
-                loop {
-                    let w = next.fetch_add(1, Ordering::Relaxed);
-                    let Some(&(s, d)) = work.get(w) else { break };
-                    let (_, scene) = &scenes[s];
-                    let truth = scene.object_set();
-                    let cam = crate::render::full_camera(scene);
-                    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(
-                        seed ^ ((s as u64) << 20) ^ d as u64,
-                    );
-                    let frame = crate::render::render(scene, &truth, &cam, Some(&mut rng), &model);
-                    let df = DepthFrame {
-                        depth: &frame.depth,
-                        camera: frame.camera,
-                        scale: 0.001,
-                        free_to: &[],
-                    };
-                    let mut per = Vec::new();
-                    for (_, cfg) in configs {
-                        let t0 = std::time::Instant::now();
-                        // Every configuration samples from the same stream.
-                        let mut srng = rand_chacha::ChaCha8Rng::seed_from_u64(
-                            seed ^ 0x5eed ^ ((s as u64) << 20) ^ d as u64,
-                        );
-                        let got = bufs.segment(&df, cfg, &mut srng);
-                        let ms = t0.elapsed().as_secs_f64() * 1e3;
-                        let fits = got.map(|g| g.0).unwrap_or_default();
-                        per.push((match_fits(&frame, &truth, &fits, &bufs.segment_of), ms));
-                    }
-                    if let Ok(mut r) = rows.lock() {
-                        r.push((s, per));
-                    }
-                    progress.inc(1);
-                }
-            });
-        }
-    });
-    let rows = rows.into_inner().unwrap_or_default();
+    // In job order, so the figures do not depend on which thread ran what.
+    let rows: Vec<(usize, Vec<(Vec<Match>, f64)>)> = crate::pool::par_map(
+        &work,
+        jobs,
+        || Buffers::new(640, 480),
+        |bufs, &(s, d)| {
+            let (_, scene) = &scenes[s];
+            let truth = scene.object_set();
+            let cam = crate::render::full_camera(scene);
+            let mut rng =
+                rand_chacha::ChaCha8Rng::seed_from_u64(seed ^ ((s as u64) << 20) ^ d as u64);
+            let frame = crate::render::render(scene, &truth, &cam, Some(&mut rng), &model);
+            let df = DepthFrame {
+                depth: &frame.depth,
+                camera: frame.camera,
+                scale: 0.001,
+                free_to: &[],
+            };
+            let mut per = Vec::new();
+            for (_, cfg) in configs {
+                let t0 = std::time::Instant::now();
+                // Every configuration samples from the same stream.
+                let mut srng = rand_chacha::ChaCha8Rng::seed_from_u64(
+                    seed ^ 0x5eed ^ ((s as u64) << 20) ^ d as u64,
+                );
+                let got = bufs.segment(&df, cfg, &mut srng);
+                let ms = t0.elapsed().as_secs_f64() * 1e3;
+                let fits = got.map(|g| g.0).unwrap_or_default();
+                per.push((match_fits(&frame, &truth, &fits, &bufs.segment_of), ms));
+            }
+            progress.inc(1);
+            (s, per)
+        },
+    );
     let kind_of_truth = |s: usize, o: usize| kind_of(&scenes[s].1.objects[o].primitive.shape);
     (0..configs.len())
         .map(|c| {

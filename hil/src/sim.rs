@@ -44,14 +44,11 @@ impl Method {
 /// A task an episode can run: the planner's [`Task`], and the measure of progress each step
 /// reports.
 pub trait EpisodeTask: Task {
-    /// Name of the progress measure in reports.
-    const PROGRESS: &'static str;
     /// The progress measure in x̃′ of a predicted action.
     fn progress<const N: usize>(&self, p: &Prediction<'_, N>) -> f32;
 }
 
 impl EpisodeTask for Singulation {
-    const PROGRESS: &'static str = "d_eff";
     /// d_eff (Eq. 3.15, m).
     fn progress<const N: usize>(&self, p: &Prediction<'_, N>) -> f32 {
         self.effective_distance(p)
@@ -59,7 +56,6 @@ impl EpisodeTask for Singulation {
 }
 
 impl EpisodeTask for Groceries {
-    const PROGRESS: &'static str = "R_shelf";
     /// R_shelf (Eq. 3.17).
     fn progress<const N: usize>(&self, p: &Prediction<'_, N>) -> f32 {
         (0..p.objects.len())
