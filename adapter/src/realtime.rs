@@ -6,8 +6,9 @@
 //! A real-time thread must also never wait on a page fault: [`lock_memory`] locks what the
 //! process has mapped (its code above all) into RAM, the first step of every PREEMPT_RT
 //! application. Without it a code path the cycle takes for the first time (the first foreign
-//! frame, the first halt) is read from disk on demand; from the VM's 9p root that stalled the
-//! cycle 40–100 ms in the HIL runs, while the drives went on sending heartbeats.
+//! frame, the first halt) is read from disk on demand — most likely what stalled the cycle
+//! 40–100 ms in the HIL runs reading the VM's 9p root, while the drives went on sending
+//! heartbeats (gone with the lock; not confirmed by a fault count taken without it).
 #![allow(unsafe_code)] // libc calls: sched_setscheduler, prctl, mlockall, getrusage.
 
 /// Makes the calling thread real-time at `priority` (1–99); `Err` says why it could not.

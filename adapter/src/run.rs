@@ -212,7 +212,16 @@ pub fn run(setup: &Setup, port: Box<dyn CanPort>, opts: &RunOptions) -> Result<E
         traj_buf: Vec::new(),
     };
     let out = r.run();
-    emit(opts, Event::Counters(r.counters()));
+    let c = r.counters();
+    info!(
+        major_faults = c.cycle_major_faults,
+        overruns = c.overruns,
+        late_us_median = c.cycle_late_us[0],
+        late_us_p99 = c.cycle_late_us[1],
+        late_us_max = c.cycle_late_us[2],
+        "CAN cycle at the end of the run"
+    );
+    emit(opts, Event::Counters(c));
     if !matches!(out, Ok(Ended::Complete { .. })) {
         // Whatever ended it, the drives hold.
         r.bus.halt(Fault::Requested);
