@@ -1,21 +1,17 @@
-//! `gpmp-adapter`: the std side of gpmp on the robot — the file and wire formats it reads and
-//! writes, and (in `main.rs`) the `gpmp` command.
+//! `gpmp-adapter`: gpmp on the robot's onboard computer — the process `gpmp` (in `main.rs`)
+//! and everything it is built from. It owns every socket, file and clock; the planning itself
+//! is `gpmp-core`'s.
+//!
+//! ```text
+//!  cmd       the commands: `gpmp run` (the task on the robot), `gpmp segment` / `belief`
+//!   │
+//!  engine    Algorithm 1 step by step on core, and ranked actions → drive samples (no I/O)
+//!   │
+//!  io        iceoryx2 depth frames in, CAN ports, the real-time CAN cycle
+//!  formats   robot.toml, checkpoints, camera_info YAML, depth PNG, primitives JSON, URDF, poses
+//! ```
 
-pub mod arm_plan;
-pub mod bus;
-pub mod camera_info;
-pub mod can_port;
-pub mod checkpoint;
-pub mod config;
-pub mod depth_png;
-pub mod frame_ipc;
-pub mod pipeline;
-pub mod pose_arg;
-pub mod primitives_json;
-pub mod realtime;
-pub mod run;
-pub mod segment_tool;
-pub mod urdf_chain;
-
-/// Rays of the planner's camera: at most 160 × 120.
-pub const RAYS: usize = 160 * 120;
+pub mod cmd;
+pub mod engine;
+pub mod formats;
+pub mod io;

@@ -5,18 +5,18 @@ use std::process::ExitCode;
 
 use anyhow::{anyhow, Result};
 use clap::{Parser, Subcommand};
-use gpmp_adapter::segment_tool::{
-    belief_json, frame_belief, load_frame, overlay, parse_grid, write_or_print, Buffers, CELLS,
+use gpmp_adapter::cmd::segment::{
+    belief_json, frame_belief, load_frame, overlay, parse_grid, write_or_print, Buffers,
 };
 use gpmp_core::belief::Belief;
-use gpmp_core::object::ObjectSet;
+use gpmp_core::geometry::object::ObjectSet;
+use gpmp_core::motion::pickplace::PlanScratch;
 use gpmp_core::perception::cloud::DepthFrame;
 use gpmp_core::perception::segment::SegmentConfig;
-use gpmp_core::pickplace::PlanScratch;
-use gpmp_core::planner::Scratch;
+use gpmp_core::plan::select::Scratch;
 use rand::SeedableRng;
 
-use gpmp_adapter::RAYS;
+use gpmp_core::capacity::{CELLS, RAYS};
 
 #[derive(Parser)]
 #[command(
@@ -112,15 +112,15 @@ fn run_task(config: &std::path::Path, fresh: bool, log_json: bool) -> Result<()>
     } else {
         tracing_subscriber::fmt().with_env_filter(filter).init();
     }
-    let setup = gpmp_adapter::config::Setup::read(config)?;
+    let setup = gpmp_adapter::formats::config::Setup::read(config)?;
     let stop = Arc::new(AtomicBool::new(false));
     for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
         signal_hook::flag::register(sig, stop.clone())?;
     }
-    let port = gpmp_adapter::can_port::SocketCanPort::open(&setup.file.can.interface)?;
-    let mut opts = gpmp_adapter::run::RunOptions::new(stop);
+    let port = gpmp_adapter::io::can_port::SocketCanPort::open(&setup.file.can.interface)?;
+    let mut opts = gpmp_adapter::cmd::run::RunOptions::new(stop);
     opts.resume = !fresh;
-    let ended = gpmp_adapter::run::run(&setup, Box::new(port), &opts)?;
+    let ended = gpmp_adapter::cmd::run::run(&setup, Box::new(port), &opts)?;
     println!("{ended:?}");
     Ok(())
 }
@@ -145,7 +145,7 @@ fn run(cli: Cli) -> Result<()> {
             fresh,
             log_json,
         } => run_task(&config, fresh, log_json),
-        Cmd::CheckConfig { config } => match gpmp_adapter::config::Setup::load(&config) {
+        Cmd::CheckConfig { config } => match gpmp_adapter::formats::config::Setup::load(&config) {
             Ok(s) => {
                 println!(
                     "{}: ok — {} drives on {} ({} µs cycle), {} voxels, camera {} × {}",
@@ -176,7 +176,7 @@ fn run(cli: Cli) -> Result<()> {
             let objects = core::mem::size_of::<ObjectSet>();
             println!(
                 "capacity: {CELLS} cells, {RAYS} rays, {} objects",
-                gpmp_core::object::MAX_OBJECTS
+                gpmp_core::geometry::object::MAX_OBJECTS
             );
             println!("belief x̃        {belief:>8} B");
             println!("planner scratch {scratch:>8} B");
@@ -226,7 +226,7 @@ fn run(cli: Cli) -> Result<()> {
             let prims: Vec<_> = fits.iter().map(|f| (f.primitive, f.inliers)).collect();
             write_or_print(
                 out.as_deref(),
-                &gpmp_adapter::primitives_json::to_json(&prims),
+                &gpmp_adapter::formats::primitives_json::to_json(&prims),
             )?;
             if let Some(p) = ov {
                 let k = cam.intrinsics;

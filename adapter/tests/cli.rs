@@ -17,14 +17,14 @@ fn gpmp(args: &[&str]) -> (Option<i32>, String) {
 fn bad_inputs_are_reported() {
     let dir = std::env::temp_dir().join(format!("gpmp-cli-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
-    let k = gpmp_core::camera::Intrinsics {
+    let k = gpmp_core::belief::camera::Intrinsics {
         fx: 570.5,
         fy: 570.5,
-        ..gpmp_core::study::depth_intrinsics()
+        ..gpmp_core::scenes::tabletop::depth_intrinsics()
     };
     std::fs::write(
         dir.join("ci.yaml"),
-        gpmp_adapter::camera_info::to_yaml(&k, "t"),
+        gpmp_adapter::formats::camera_info::to_yaml(&k, "t"),
     )
     .unwrap();
     image::RgbImage::new(640, 480)
@@ -33,11 +33,16 @@ fn bad_inputs_are_reported() {
     image::GrayImage::new(640, 480)
         .save(dir.join("gray8.png"))
         .unwrap();
-    gpmp_adapter::depth_png::write(&dir.join("zero.png"), 640, 480, &vec![0u16; 640 * 480])
-        .unwrap();
+    gpmp_adapter::formats::depth_png::write(
+        &dir.join("zero.png"),
+        640,
+        480,
+        &vec![0u16; 640 * 480],
+    )
+    .unwrap();
     std::fs::write(
         dir.join("nan.yaml"),
-        gpmp_adapter::camera_info::to_yaml(&k, "t").replacen("570.5", ".nan", 1),
+        gpmp_adapter::formats::camera_info::to_yaml(&k, "t").replacen("570.5", ".nan", 1),
     )
     .unwrap();
     let d = |f: &str| dir.join(f).to_string_lossy().into_owned();

@@ -4,13 +4,13 @@
 
 use std::time::Duration;
 
-use gpmp_adapter::frame_ipc::{
+use gpmp_adapter::io::frame_ipc::{
     now_ns, CameraLink, DepthFrameHeader, FramePublisher, Polled, Reject,
 };
-use gpmp_core::camera::Intrinsics;
+use gpmp_core::belief::camera::Intrinsics;
 
 fn k() -> Intrinsics {
-    gpmp_core::study::depth_intrinsics()
+    gpmp_core::scenes::tabletop::depth_intrinsics()
 }
 
 fn service(name: &str) -> String {

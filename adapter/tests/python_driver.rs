@@ -6,7 +6,7 @@
 use std::process::Command;
 use std::time::{Duration, Instant};
 
-use gpmp_adapter::frame_ipc::{CameraLink, Polled};
+use gpmp_adapter::io::frame_ipc::{CameraLink, Polled};
 
 #[test]
 fn frames_from_the_python_driver_are_accepted() {
@@ -24,7 +24,7 @@ fn frames_from_the_python_driver_are_accepted() {
         return;
     }
     let svc = format!("gpmp/test/python/{}", std::process::id());
-    let k = gpmp_core::study::depth_intrinsics();
+    let k = gpmp_core::scenes::tabletop::depth_intrinsics();
     let mut link = CameraLink::new(&svc, k, Duration::from_millis(500)).unwrap();
     let script = concat!(env!("CARGO_MANIFEST_DIR"), "/examples/publish_depth.py");
     let mut child = Command::new(&python)

@@ -6,17 +6,16 @@
 //! `cargo bench -p gpmp-core --bench groceries`
 
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion};
+use gpmp_core::belief::camera::Camera;
 use gpmp_core::belief::Belief;
-use gpmp_core::camera::Camera;
-use gpmp_core::groceries::Groceries;
-use gpmp_core::grocery_scene as gs;
-use gpmp_core::object::{Object, ObjectSet};
-use gpmp_core::planner::{evaluate_actions, select_greedy, PlannerConfig, Scratch, TieBreak};
+use gpmp_core::geometry::object::{Object, ObjectSet};
+use gpmp_core::plan::select::{evaluate_actions, select_greedy, PlannerConfig, Scratch, TieBreak};
+use gpmp_core::scenes::cabinet as gs;
+use gpmp_core::task::groceries::Groceries;
 use rand_chacha::rand_core::SeedableRng;
 use std::hint::black_box;
 
-const CELLS: usize = 32_768;
-const RAYS: usize = 160 * 120;
+use gpmp_core::capacity::{CELLS, RAYS};
 /// The experiment's default seed.
 const SEED: u64 = 1;
 
@@ -39,9 +38,10 @@ fn case(index: usize) -> Case {
     let mut cabinet = ObjectSet::new();
     cabinet.push(gs::cabinet()).unwrap();
     let unobservable =
-        gpmp_core::groceries::unobservable_cells::<CELLS>(gs::grid(), &camera, &cabinet).unwrap();
+        gpmp_core::task::groceries::unobservable_cells::<CELLS>(gs::grid(), &camera, &cabinet)
+            .unwrap();
     let (belief, known) =
-        gpmp_core::study::first_view::<CELLS>(gs::grid(), &camera, &truth).unwrap();
+        gpmp_core::scenes::tabletop::first_view::<CELLS>(gs::grid(), &camera, &truth).unwrap();
     Case {
         belief: Box::new(belief),
         known,

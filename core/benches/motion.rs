@@ -4,17 +4,18 @@
 //! `cargo bench -p gpmp-core --bench motion`
 
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion};
-use gpmp_core::object::{Object, ObjectSet};
-use gpmp_core::pickplace::{plan_pick_place, PlanScratch};
-use gpmp_core::planner::{select_greedy, PlannerConfig, Scratch, TieBreak};
-use gpmp_core::singulation::Singulation;
-use gpmp_core::study::{arm_for, camera_for, grid_for, random_objects, scene_seed, Size};
+use gpmp_core::geometry::object::{Object, ObjectSet};
+use gpmp_core::motion::pickplace::{plan_pick_place, PlanScratch};
+use gpmp_core::plan::select::{select_greedy, PlannerConfig, Scratch, TieBreak};
+use gpmp_core::scenes::tabletop::{
+    arm_for, camera_for, grid_for, random_objects, scene_seed, Size,
+};
+use gpmp_core::task::singulation::Singulation;
 use rand_chacha::rand_core::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use std::hint::black_box;
 
-const CELLS: usize = 32_768;
-const RAYS: usize = 160 * 120;
+use gpmp_core::capacity::{CELLS, RAYS};
 
 fn bench(c: &mut Criterion) {
     let grid = grid_for(Size::Large);
@@ -35,7 +36,8 @@ fn bench(c: &mut Criterion) {
         for (_, p) in &objs {
             truth.push(Object::single(*p)).unwrap();
         }
-        let (belief, known) = gpmp_core::study::first_view::<CELLS>(grid, &camera, &truth).unwrap();
+        let (belief, known) =
+            gpmp_core::scenes::tabletop::first_view::<CELLS>(grid, &camera, &truth).unwrap();
         let belief = Box::new(belief);
         let (best, _) = select_greedy(
             &belief,

@@ -9,11 +9,11 @@ mod common;
 
 use common::{load, Bufs};
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion};
-use gpmp_core::camera::Camera;
+use gpmp_core::belief::camera::Camera;
 use gpmp_core::perception::cloud::DepthFrame;
 use gpmp_core::perception::free_space::{belief_from_depth, belief_from_depth_reference};
 use gpmp_core::perception::segment::{segment, SegmentConfig};
-use gpmp_core::study::{grid_for, Size};
+use gpmp_core::scenes::tabletop::{grid_for, Size};
 use rand_chacha::rand_core::SeedableRng;
 use std::hint::black_box;
 

@@ -5,20 +5,19 @@
 //! `cargo bench -p gpmp-core --bench select`
 
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Throughput};
+use gpmp_core::belief::camera::Camera;
 use gpmp_core::belief::Belief;
-use gpmp_core::camera::Camera;
-use gpmp_core::object::{Object, ObjectSet};
-use gpmp_core::planner::{
+use gpmp_core::geometry::object::{Object, ObjectSet};
+use gpmp_core::plan::reference;
+use gpmp_core::plan::select::{
     evaluate_actions, select_greedy, PlannerConfig, Scored, Scratch, TieBreak,
 };
-use gpmp_core::reference;
-use gpmp_core::singulation::Singulation;
-use gpmp_core::study::{camera_for, grid_for, random_objects, scene_seed, Size};
+use gpmp_core::scenes::tabletop::{camera_for, grid_for, random_objects, scene_seed, Size};
+use gpmp_core::task::singulation::Singulation;
 use rand_chacha::rand_core::SeedableRng;
 use std::hint::black_box;
 
-const CELLS: usize = 32_768;
-const RAYS: usize = 160 * 120;
+use gpmp_core::capacity::{CELLS, RAYS};
 /// The experiment's default seed.
 const SEED: u64 = 1;
 
@@ -39,7 +38,8 @@ fn case(index: usize) -> Case {
     for (_, p) in &objects {
         truth.push(Object::single(*p)).unwrap();
     }
-    let (belief, known) = gpmp_core::study::first_view::<CELLS>(grid, &camera, &truth).unwrap();
+    let (belief, known) =
+        gpmp_core::scenes::tabletop::first_view::<CELLS>(grid, &camera, &truth).unwrap();
     let belief = Box::new(belief);
     Case {
         belief,

@@ -9,16 +9,16 @@ mod common;
 
 use common::{load, Bufs};
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion};
-use gpmp_core::object::{Object, ObjectSet};
+use gpmp_core::geometry::object::{Object, ObjectSet};
 use gpmp_core::perception::cloud::DepthFrame;
 use gpmp_core::perception::free_space::belief_from_depth;
 use gpmp_core::perception::segment::{segment, SegmentConfig};
-use gpmp_core::study::{grid_for, Size};
-use gpmp_core::update::{update_state, UpdateConfig};
+use gpmp_core::perception::update::{update_state, UpdateConfig};
+use gpmp_core::scenes::tabletop::{grid_for, Size};
 use rand_chacha::rand_core::SeedableRng;
 use std::hint::black_box;
 
-const CELLS: usize = 32_768;
+use gpmp_core::capacity::CELLS;
 
 fn bench(c: &mut Criterion) {
     let grid = grid_for(Size::Large);

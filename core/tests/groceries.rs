@@ -4,17 +4,17 @@
 //! view of the shelves whole).
 
 use gpmp_core::belief::Belief;
-use gpmp_core::groceries::{food_of, Food, Groceries};
-use gpmp_core::grocery_scene::{self as gs, random_groceries};
-use gpmp_core::math::Pose;
-use gpmp_core::object::{Object, ObjectSet};
-use gpmp_core::planner::{evaluate_actions, PlannerConfig, Scored, Scratch};
-use gpmp_core::primitive::{Primitive, Shape};
-use gpmp_core::reference;
+use gpmp_core::geometry::math::Pose;
+use gpmp_core::geometry::object::{Object, ObjectSet};
+use gpmp_core::geometry::primitive::{Primitive, Shape};
+use gpmp_core::plan::reference;
+use gpmp_core::plan::select::{evaluate_actions, PlannerConfig, Scored, Scratch};
+use gpmp_core::scenes::cabinet::{self as gs, random_groceries};
+use gpmp_core::task::groceries::{food_of, Food, Groceries};
 use rand_core::SeedableRng;
 
 const CELLS: usize = 30_000;
-const RAYS: usize = 160 * 120;
+use gpmp_core::capacity::RAYS;
 
 fn scene(seed: u64, n: usize) -> ObjectSet {
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
@@ -253,7 +253,7 @@ fn a_fixture_alone_gives_no_action_and_a_too_tall_object_no_shelf_place() {
 
 #[test]
 fn a_task_with_a_bad_shelf_or_weight_is_refused() {
-    use gpmp_core::groceries::GroceriesError;
+    use gpmp_core::task::groceries::GroceriesError;
     assert_eq!(gs::task(0).check(), Ok(()));
     let mut t = gs::task(0);
     t.alpha = f32::NAN;
@@ -268,8 +268,12 @@ fn a_task_with_a_bad_shelf_or_weight_is_refused() {
         Err(GroceriesError::ShelfOutsideGrid { shelf: 1 })
     );
     let mut t = gs::task(0);
-    t.grid = gpmp_core::grid::GridSpec::new(gpmp_core::math::Point3::origin(), [50, 200, 30], 0.02)
-        .unwrap();
+    t.grid = gpmp_core::belief::grid::GridSpec::new(
+        gpmp_core::geometry::math::Point3::origin(),
+        [50, 200, 30],
+        0.02,
+    )
+    .unwrap();
     t.shelves[2].j1 = 150;
     assert_eq!(t.check(), Err(GroceriesError::ShelfTooDeep { shelf: 2 }));
 }

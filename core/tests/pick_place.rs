@@ -1,16 +1,14 @@
 //! Pick-and-place planning with the reference arm beside a table.
 
+use gpmp_core::belief::camera::{Camera, Intrinsics};
+use gpmp_core::belief::grid::GridSpec;
 use gpmp_core::belief::Belief;
-use gpmp_core::camera::{Camera, Intrinsics};
-use gpmp_core::collision::ArmShape;
-use gpmp_core::grasp::GraspParams;
-use gpmp_core::grid::GridSpec;
-use gpmp_core::kinematics::{ik, ur5e, IkParams, MAX_JOINTS};
-use gpmp_core::math::{Point3, Pose, Vec3};
-use gpmp_core::object::{Object, ObjectSet};
-use gpmp_core::pickplace::{plan_pick_place, ArmSetup, PickPlaceError, PlanScratch};
-use gpmp_core::primitive::{Primitive, Shape};
-use gpmp_core::rrt::{motion_valid, RrtParams, Validity, Q};
+use gpmp_core::geometry::math::{Point3, Pose, Vec3};
+use gpmp_core::geometry::object::{Object, ObjectSet};
+use gpmp_core::geometry::primitive::{Primitive, Shape};
+use gpmp_core::motion::kinematics::{ik, ur5e, IkParams, MAX_JOINTS};
+use gpmp_core::motion::pickplace::{plan_pick_place, ArmSetup, PickPlaceError, PlanScratch};
+use gpmp_core::motion::rrt::{motion_valid, Validity, Q};
 use nalgebra::{Translation3, UnitQuaternion};
 use rand_chacha::rand_core::SeedableRng;
 use rand_chacha::ChaCha8Rng;
@@ -53,19 +51,7 @@ fn setup() -> (ArmSetup, GridSpec, Camera) {
     .expect("home reachable");
     let mut home = [0.0; MAX_JOINTS];
     home[..6].copy_from_slice(&q);
-    let arm = ArmSetup {
-        chain,
-        shape: ArmShape::ur5e(),
-        home,
-        grasp: GraspParams::default(),
-        ik: IkParams::default(),
-        rrt: RrtParams::default(),
-        approach: 0.08,
-        lift: 0.12,
-        margin: 0.01,
-        table_z: 0.0,
-        max_candidates: 40,
-    };
+    let arm = ArmSetup::new(chain, home, 0.0);
     (arm, grid, cam)
 }
 
@@ -101,7 +87,7 @@ fn a_box_is_picked_and_placed_along_a_collision_free_path() {
     let mut grip = objects.get(0).aabb();
     grip.min -= Vec3::repeat(0.02);
     grip.max += Vec3::repeat(0.02);
-    let world = gpmp_core::collision::Obstacles {
+    let world = gpmp_core::motion::collision::Obstacles {
         belief: &belief,
         ignore: Some(0),
         margin: 0.45 * arm.margin,
@@ -119,7 +105,7 @@ fn a_box_is_picked_and_placed_along_a_collision_free_path() {
             arm: &arm,
             obstacles: world,
             held,
-            levers: gpmp_core::collision::levers(&arm.chain, 0.3),
+            levers: gpmp_core::motion::collision::levers(&arm.chain, 0.3),
             states: 0,
         };
         assert!(motion_valid(&w[0], &w[1], &mut fine), "edge {i} collides");
@@ -180,7 +166,7 @@ fn too_wide_or_out_of_reach_is_refused() {
 /// The exact state test, looked at every `margin / 20` of the arm's motion.
 struct Fine<'a, const N: usize> {
     arm: &'a ArmSetup,
-    obstacles: gpmp_core::collision::Obstacles<'a, N>,
+    obstacles: gpmp_core::motion::collision::Obstacles<'a, N>,
     held: Option<(&'a Object, &'a Pose)>,
     levers: [f32; MAX_JOINTS],
     states: usize,
@@ -189,7 +175,7 @@ struct Fine<'a, const N: usize> {
 impl<const N: usize> Validity for Fine<'_, N> {
     fn free_fraction(&mut self, q: &Q, delta: &Q) -> Option<f32> {
         self.states += 1;
-        let hit = gpmp_core::collision::config_collides(
+        let hit = gpmp_core::motion::collision::config_collides(
             &self.arm.chain,
             &self.arm.shape,
             &q[..6],
@@ -208,9 +194,11 @@ impl<const N: usize> Validity for Fine<'_, N> {
 /// apart. (Measured: a checker that steps 30 times as far fails it; the bounds hold with room.)
 #[test]
 fn moves_judged_free_are_free_in_between() {
-    use gpmp_core::clearance::DistanceField;
-    use gpmp_core::collision::{ArmValidity, Obstacles};
-    use gpmp_core::study::{arm_for, camera_for, grid_for, random_objects, scene_seed, Size};
+    use gpmp_core::belief::distance_field::DistanceField;
+    use gpmp_core::motion::collision::{ArmValidity, Obstacles};
+    use gpmp_core::scenes::tabletop::{
+        arm_for, camera_for, grid_for, random_objects, scene_seed, Size,
+    };
     use rand_chacha::rand_core::RngCore;
     let grid = grid_for(Size::Large);
     let camera = camera_for(&grid);
@@ -221,7 +209,8 @@ fn moves_judged_free_are_free_in_between() {
     for (_, p) in &objs {
         truth.push(Object::single(*p)).unwrap();
     }
-    let (belief, _) = gpmp_core::study::first_view::<32768>(grid, &camera, &truth).unwrap();
+    let (belief, _) =
+        gpmp_core::scenes::tabletop::first_view::<32768>(grid, &camera, &truth).unwrap();
     let belief = Box::new(belief);
     let exact = Obstacles {
         belief: &belief,
@@ -278,7 +267,7 @@ fn moves_judged_free_are_free_in_between() {
             arm: &arm,
             obstacles: recheck,
             held: None,
-            levers: gpmp_core::collision::levers(&arm.chain, 0.1),
+            levers: gpmp_core::motion::collision::levers(&arm.chain, 0.1),
             states: 0,
         };
         assert!(motion_valid(&a, &b, &mut fine), "{a:?} → {b:?}");

@@ -5,11 +5,11 @@ mod common;
 
 use common::*;
 use gpmp_core::belief::Belief;
-use gpmp_core::planner::{
+use gpmp_core::plan::reference;
+use gpmp_core::plan::select::{
     evaluate_actions, select_greedy, PlannerConfig, Scored, Scratch, TieBreak,
 };
-use gpmp_core::reference;
-use gpmp_core::singulation::Singulation;
+use gpmp_core::task::singulation::Singulation;
 
 #[test]
 fn fast_rewards_equal_reference_rewards_on_random_scenes() {

@@ -3,14 +3,14 @@
 mod common;
 
 use common::*;
+use gpmp_core::belief::camera::{Camera, Intrinsics};
 use gpmp_core::belief::Belief;
-use gpmp_core::camera::{Camera, Intrinsics};
-use gpmp_core::math::{Point3, Vec3};
-use gpmp_core::object::ObjectSet;
-use gpmp_core::planner::{
+use gpmp_core::geometry::math::{Point3, Vec3};
+use gpmp_core::geometry::object::ObjectSet;
+use gpmp_core::plan::select::{
     evaluate_actions, select_greedy, select_random, PlanError, PlannerConfig, Scratch, TieBreak,
 };
-use gpmp_core::singulation::Singulation;
+use gpmp_core::task::singulation::Singulation;
 use gpmp_core::task::{Prediction, Task};
 use rand_chacha::ChaCha8Rng;
 
@@ -161,8 +161,11 @@ fn capacities_are_errors_not_panics() {
         })
     );
     // A grid larger than the belief's storage.
-    let huge =
-        gpmp_core::grid::GridSpec::covering(Point3::origin(), Vec3::new(2.0, 2.0, 1.0), 0.02)
-            .unwrap();
+    let huge = gpmp_core::belief::grid::GridSpec::covering(
+        Point3::origin(),
+        Vec3::new(2.0, 2.0, 1.0),
+        0.02,
+    )
+    .unwrap();
     assert!(Belief::<CELLS>::unseen(huge).is_err());
 }

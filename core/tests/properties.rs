@@ -1,8 +1,8 @@
 //! Property tests of the geometry the rewards rest on.
 
-use gpmp_core::distance::gjk_distance;
-use gpmp_core::math::{Pose, Vec3};
-use gpmp_core::primitive::{Primitive, Shape};
+use gpmp_core::geometry::distance::gjk_distance;
+use gpmp_core::geometry::math::{Pose, Vec3};
+use gpmp_core::geometry::primitive::{Primitive, Shape};
 use nalgebra::{Translation3, UnitQuaternion};
 use proptest::prelude::*;
 

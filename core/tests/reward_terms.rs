@@ -4,15 +4,15 @@
 mod common;
 
 use common::*;
+use gpmp_core::belief::camera::{Camera, Intrinsics};
+use gpmp_core::belief::grid::GridSpec;
 use gpmp_core::belief::{Belief, Cell};
-use gpmp_core::camera::{Camera, Intrinsics};
-use gpmp_core::grid::GridSpec;
-use gpmp_core::math::{Point3, Pose, Vec3};
-use gpmp_core::object::{Object, ObjectSet};
-use gpmp_core::planner::{evaluate_actions, PlannerConfig, Scored, Scratch};
-use gpmp_core::primitive::{Primitive, Shape};
-use gpmp_core::ray::Ray;
-use gpmp_core::singulation::Singulation;
+use gpmp_core::geometry::math::{Point3, Pose, Vec3};
+use gpmp_core::geometry::object::{Object, ObjectSet};
+use gpmp_core::geometry::primitive::{Primitive, Shape};
+use gpmp_core::geometry::ray::Ray;
+use gpmp_core::plan::select::{evaluate_actions, PlannerConfig, Scored, Scratch};
+use gpmp_core::task::singulation::Singulation;
 use gpmp_core::task::Prediction;
 
 const BIG: usize = 8192;
@@ -241,7 +241,7 @@ fn free_cells_never_turn_occluded() {
         let mut objects = random_objects(&mut rng, 3, &grid);
         let (mut belief, _) = Belief::<CELLS>::init(grid, &cam, &objects).unwrap();
         for _ in 0..5 {
-            let Some(a) = gpmp_core::planner::select_random(
+            let Some(a) = gpmp_core::plan::select::select_random(
                 &belief,
                 &objects,
                 &PlannerConfig::default(),
@@ -251,7 +251,7 @@ fn free_cells_never_turn_occluded() {
             .unwrap() else {
                 break;
             };
-            let (next, after) = gpmp_core::reference::predict(&belief, &objects, &cam, &a);
+            let (next, after) = gpmp_core::plan::reference::predict(&belief, &objects, &cam, &a);
             for idx in 0..grid.cells() {
                 if belief.cell(idx) == Cell::Free {
                     assert_ne!(next.cell(idx), Cell::Occluded);

@@ -2,9 +2,9 @@
 //! which lie within the limits), speed and acceleration limits; bad limits and small buffers
 //! are errors.
 
-use gpmp_core::kinematics::MAX_JOINTS;
-use gpmp_core::rrt::Q;
-use gpmp_core::trajectory::{parameterise, TimingError, TimingLimits};
+use gpmp_core::motion::kinematics::MAX_JOINTS;
+use gpmp_core::motion::rrt::Q;
+use gpmp_core::motion::trajectory::{parameterise, TimingError, TimingLimits};
 use proptest::prelude::*;
 
 fn limits() -> TimingLimits {

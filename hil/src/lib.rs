@@ -1,31 +1,18 @@
-//! `gpmp-hil`: stand-ins for gpmp's hardware and world — the scene simulator of the thesis's
-//! study (4.2), its experiments, reports and pictures.
+//! `gpmp-hil`: stand-ins for gpmp's world and hardware, and the studies run on them.
+//!
+//! ```text
+//!  studies   the 4.2 singulation study, groceries (3.8), the perception and motion reports
+//!    │
+//!  rig       simulated CiA 402 drives, the drives and camera processes, the cell as processes,
+//!    │       the bus log checked against CiA 402
+//!  world     scenes, the simulated world and Algorithm 1 in it, the depth renderer, physics,
+//!            the world seen through the camera, the arm in the world
+//!  report    statistics, plots, pictures of beliefs and of the arm
+//! ```
+//!
+//! The binary's subcommands live in `src/cmd/`, one file each.
 
-pub mod arm_picture;
-pub mod bus_log;
-pub mod camera_process;
-pub mod cell;
-pub mod cell_run;
-pub mod drive;
-pub mod drives_process;
-pub mod experiment;
-pub mod groceries;
-pub mod motion;
-pub mod motion_report;
-pub mod perceived;
-pub mod perception;
-pub mod physics;
-pub mod picture;
-pub mod plot;
-pub mod pool;
-pub mod render;
-pub mod scene;
-pub mod sim;
-pub mod stats;
-pub mod study;
-pub mod world_link;
-
-/// Cells the study's beliefs hold: the large task space at 2 cm is 50 × 25 × 25 = 31 250.
-pub const CELLS: usize = 32_768;
-/// Rays the planner's scratch holds: the study camera has 160 × 120.
-pub const RAYS: usize = 160 * 120;
+pub mod report;
+pub mod rig;
+pub mod studies;
+pub mod world;

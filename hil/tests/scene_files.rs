@@ -1,8 +1,8 @@
 //! Scene files: the documented format round-trips, and bad input gets an error naming the
 //! field, from the library and from the command line, never a panic.
 
-use gpmp_hil::scene::Scene;
-use gpmp_hil::study::{random_scene, Size};
+use gpmp_hil::world::scene::Scene;
+use gpmp_hil::world::tabletop::{random_scene, Size};
 use std::process::Command;
 
 const GOOD: &str = r#"

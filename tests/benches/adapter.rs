@@ -14,14 +14,14 @@ use std::path::PathBuf;
 use std::time::Duration;
 
 use criterion::{criterion_group, criterion_main, BatchSize, BenchmarkId, Criterion};
-use gpmp_adapter::arm_plan::{samples_for, Jaws};
-use gpmp_adapter::config::Setup;
-use gpmp_adapter::frame_ipc::{now_ns, CameraLink, DepthFrameHeader, FramePublisher, Polled};
-use gpmp_adapter::pipeline::{Depth, Pipeline};
-use gpmp_core::joint_guard::{clamp_targets, to_counts, JointLimit};
-use gpmp_core::sensor::SensorModel;
-use gpmp_hil::render::{full_camera, render};
-use gpmp_hil::study::{random_scene, Size};
+use gpmp_adapter::engine::arm_plan::{samples_for, Jaws};
+use gpmp_adapter::engine::pipeline::{Depth, Pipeline};
+use gpmp_adapter::formats::config::Setup;
+use gpmp_adapter::io::frame_ipc::{now_ns, CameraLink, DepthFrameHeader, FramePublisher, Polled};
+use gpmp_core::belief::sensor::SensorModel;
+use gpmp_core::canopen::joint_guard::{clamp_targets, to_counts, JointLimit};
+use gpmp_hil::world::render::{full_camera, render};
+use gpmp_hil::world::tabletop::{random_scene, Size};
 use rand::SeedableRng;
 
 fn setup() -> Setup {
@@ -94,7 +94,7 @@ fn frame_to_first_target(c: &mut Criterion) {
 }
 
 fn iceoryx2_path(c: &mut Criterion) {
-    let k = gpmp_core::study::depth_intrinsics();
+    let k = gpmp_core::scenes::tabletop::depth_intrinsics();
     let svc = format!("gpmp/bench/{}", std::process::id());
     let mut link = CameraLink::new(&svc, k, Duration::from_millis(500)).unwrap();
     let mut publisher = FramePublisher::new(&svc, 640 * 480).unwrap();

@@ -7,12 +7,12 @@ use std::path::PathBuf;
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
-use gpmp_adapter::bus::{Bus, Sample};
-use gpmp_adapter::can_port::{CanPort, MemoryBus, Received};
-use gpmp_adapter::config::Setup;
+use gpmp_adapter::formats::config::Setup;
+use gpmp_adapter::io::bus_cycle::{Bus, Sample};
+use gpmp_adapter::io::can_port::{CanPort, MemoryBus, Received};
 use gpmp_core::canopen::master::{Master, Phase, MAX_DRIVES};
 use gpmp_core::canopen::wire::Message;
-use gpmp_hil::drive::{specs_for, Rack};
+use gpmp_hil::rig::drive::{specs_for, Rack};
 use proptest::prelude::*;
 
 fn setup() -> Setup {

@@ -9,13 +9,13 @@ use std::sync::mpsc::Sender;
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
-use gpmp_adapter::can_port::MemoryBus;
-use gpmp_adapter::config::Setup;
-use gpmp_adapter::run::{run, Ended, Event, RunOptions};
+use gpmp_adapter::cmd::run::{run, Ended, Event, RunOptions};
+use gpmp_adapter::formats::config::Setup;
+use gpmp_adapter::io::can_port::MemoryBus;
 use gpmp_core::canopen::cia402::State;
 use gpmp_core::canopen::master::Fault;
-use gpmp_hil::cell::SimCell;
-use gpmp_hil::study::{random_scene, Size};
+use gpmp_hil::rig::sim_cell::SimCell;
+use gpmp_hil::world::tabletop::{random_scene, Size};
 
 fn setup(name: &str) -> Setup {
     let path = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../adapter/robot.toml");
@@ -95,7 +95,7 @@ fn wait_n(l: &Loop, n: usize, f: fn(&Event) -> bool) -> bool {
 }
 
 /// The run's last counters.
-fn last_counters(events: &[Event]) -> gpmp_adapter::run::Counters {
+fn last_counters(events: &[Event]) -> gpmp_adapter::cmd::run::Counters {
     events
         .iter()
         .rev()
@@ -135,7 +135,7 @@ fn the_task_runs_from_frames_to_drive_targets_and_the_world_follows() {
     let noise = {
         let (stop, mut port) = (stop_noise.clone(), l.bus.port());
         std::thread::spawn(move || {
-            use gpmp_adapter::can_port::CanPort;
+            use gpmp_adapter::io::can_port::CanPort;
             use gpmp_core::canopen::wire::CanFrame;
             let mut n = 0u64;
             while !stop.load(Ordering::SeqCst) {
@@ -147,7 +147,7 @@ fn the_task_runs_from_frames_to_drive_targets_and_the_world_follows() {
                 }
                 .unwrap();
                 let _ = port.send(&f);
-                if n % 16 == 0 {
+                if n.is_multiple_of(16) {
                     let _ = port.send_foreign("extended id");
                 }
                 n += 1;
@@ -279,7 +279,7 @@ fn a_stopped_adapter_checkpoints_and_a_restarted_one_resumes_the_task() {
     let ended = h.join().unwrap().unwrap();
     assert_eq!(ended, Ended::Stopped { actions: 1 });
     assert!(all_quick_stopped(&l, None).is_some());
-    let ck = gpmp_adapter::checkpoint::Checkpoint::new(&s.checkpoint)
+    let ck = gpmp_adapter::formats::checkpoint::Checkpoint::new(&s.checkpoint)
         .load()
         .unwrap();
     assert_eq!(ck.state.actions, 1);
@@ -307,7 +307,7 @@ fn a_stopped_adapter_checkpoints_and_a_restarted_one_resumes_the_task() {
 
 #[test]
 fn a_camera_that_stalls_or_vanishes_is_waited_out_and_the_task_goes_on() {
-    use gpmp_hil::cell::CameraMode;
+    use gpmp_hil::rig::sim_cell::CameraMode;
     let s = setup("camera");
     let l = start(&s);
     let h = spawn_run(&l, &s);

@@ -1,12 +1,12 @@
 //! Across crates: core's groceries task (3.8) on the planner driving hil's simulated world —
 //! the "must reach" on the experiment's scenes, checked in the true world.
 
-use gpmp_core::groceries::food_of;
-use gpmp_hil::groceries::{
+use gpmp_core::capacity::{CELLS, RAYS};
+use gpmp_core::task::groceries::food_of;
+use gpmp_hil::studies::groceries::{
     grocery_scene, grocery_task, run_groceries, run_study, write_study, STUDY_SCENES,
 };
-use gpmp_hil::sim::{EpisodeConfig, Method};
-use gpmp_hil::{CELLS, RAYS};
+use gpmp_hil::world::sim::{EpisodeConfig, Method};
 
 /// The experiment's 20 scenes: GPMP (with α, β and with both 0) puts every grocery on its own
 /// shelf within the cap, in fewer actions than the random agent, and with β > 0 leaves the
@@ -30,12 +30,12 @@ fn gpmp_puts_every_grocery_away_and_beta_keeps_the_shelves_visible() {
             "one action per grocery at least"
         );
     }
-    let mean = |agent: &'static str, f: &dyn Fn(&gpmp_hil::groceries::Ending) -> f64| {
+    let mean = |agent: &'static str, f: &dyn Fn(&gpmp_hil::studies::groceries::Ending) -> f64| {
         of(agent).map(|r| f(&r.ending)).sum::<f64>() / of(agent).count() as f64
     };
-    let actions = |e: &gpmp_hil::groceries::Ending| e.outcome.actions as f64;
+    let actions = |e: &gpmp_hil::studies::groceries::Ending| e.outcome.actions as f64;
     assert!(mean("gpmp", &actions) < mean("random", &actions));
-    let vis = |e: &gpmp_hil::groceries::Ending| e.visibility as f64;
+    let vis = |e: &gpmp_hil::studies::groceries::Ending| e.visibility as f64;
     let (with_beta, without) = (mean("gpmp", &vis), mean("gpmp α=β=0", &vis));
     assert!(with_beta > without, "R_visibility {with_beta} vs {without}");
     let dir = std::env::temp_dir().join(format!("gpmp-groceries-{}", std::process::id()));
@@ -53,8 +53,8 @@ fn gpmp_puts_every_grocery_away_and_beta_keeps_the_shelves_visible() {
 fn a_solved_scene_is_solved_in_the_true_world() {
     let scene = grocery_scene(3, 1).unwrap();
     let task = grocery_task(&scene, 0.01, 0.002).unwrap();
-    let mut scratch: Box<gpmp_core::planner::Scratch<CELLS, RAYS>> =
-        Box::new(gpmp_core::planner::Scratch::new());
+    let mut scratch: Box<gpmp_core::plan::select::Scratch<CELLS, RAYS>> =
+        Box::new(gpmp_core::plan::select::Scratch::new());
     let mut truth = None;
     let e = run_groceries(
         &scene,
@@ -92,7 +92,7 @@ fn a_solved_scene_is_solved_in_the_true_world() {
             .filter(|(_, p)| !p.is_fixed())
         {
             assert!(
-                gpmp_core::object::object_distance(o, p) > 0.0,
+                gpmp_core::geometry::object::object_distance(o, p) > 0.0,
                 "{i} and {j} meet"
             );
         }

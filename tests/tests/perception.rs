@@ -1,18 +1,19 @@
 //! Perception across crates: hil's simulated camera, core's segmentation and belief, the
 //! adapter's tools.
 
-use gpmp_adapter::segment_tool::{Buffers, CELLS};
+use gpmp_adapter::cmd::segment::Buffers;
+use gpmp_core::belief::camera::{Camera, Intrinsics};
+use gpmp_core::belief::sensor::SensorModel;
 use gpmp_core::belief::Cell;
-use gpmp_core::camera::{Camera, Intrinsics};
-use gpmp_core::math::{Point3, Vec3};
+use gpmp_core::capacity::CELLS;
+use gpmp_core::geometry::math::{Point3, Vec3};
 use gpmp_core::perception::cloud::DepthFrame;
 use gpmp_core::perception::free_space::{belief_from_depth, belief_from_depth_reference};
 use gpmp_core::perception::segment::SegmentConfig;
 use gpmp_core::perception::PerceptionError;
-use gpmp_core::sensor::SensorModel;
-use gpmp_hil::perception::{kind_of, match_fits};
-use gpmp_hil::render::{full_camera, render};
-use gpmp_hil::study::{random_scene, Size};
+use gpmp_hil::studies::perception_report::{kind_of, match_fits};
+use gpmp_hil::world::render::{full_camera, render};
+use gpmp_hil::world::tabletop::{random_scene, Size};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
@@ -282,14 +283,15 @@ fn the_tools_chain_and_refuse_bad_files() {
         &SensorModel::default(),
     );
     std::fs::create_dir_all(&dir).unwrap();
-    gpmp_adapter::depth_png::write(&dir.join("depth.png"), 640, 480, &frame.depth).unwrap();
+    gpmp_adapter::formats::depth_png::write(&dir.join("depth.png"), 640, 480, &frame.depth)
+        .unwrap();
     std::fs::write(
         dir.join("camera_info.yaml"),
-        gpmp_adapter::camera_info::to_yaml(&cam.intrinsics, "t"),
+        gpmp_adapter::formats::camera_info::to_yaml(&cam.intrinsics, "t"),
     )
     .unwrap();
-    let pose = gpmp_adapter::pose_arg::format(&cam.pose);
-    let (depth, cam2) = gpmp_adapter::segment_tool::load_frame(
+    let pose = gpmp_adapter::formats::pose::format(&cam.pose);
+    let (depth, cam2) = gpmp_adapter::cmd::segment::load_frame(
         &dir.join("depth.png"),
         &dir.join("camera_info.yaml"),
         &pose,
@@ -303,20 +305,20 @@ fn the_tools_chain_and_refuse_bad_files() {
     small.height = 240;
     std::fs::write(
         dir.join("small.yaml"),
-        gpmp_adapter::camera_info::to_yaml(&small, "t"),
+        gpmp_adapter::formats::camera_info::to_yaml(&small, "t"),
     )
     .unwrap();
-    let e = gpmp_adapter::segment_tool::load_frame(
+    let e = gpmp_adapter::cmd::segment::load_frame(
         &dir.join("depth.png"),
         &dir.join("small.yaml"),
         &pose,
     )
     .unwrap_err();
     assert!(format!("{e:#}").contains("640 × 480"));
-    assert!(gpmp_adapter::pose_arg::parse("1,2,3").is_err());
-    assert!(gpmp_adapter::pose_arg::parse("0,0,0,0,0,0,2").is_err());
-    assert!(gpmp_adapter::segment_tool::parse_grid("0,0,0,1,0.5,0.5,0").is_err());
-    assert!(gpmp_adapter::segment_tool::parse_grid("0,0,0,10,10,10,0.01").is_err());
+    assert!(gpmp_adapter::formats::pose::parse("1,2,3").is_err());
+    assert!(gpmp_adapter::formats::pose::parse("0,0,0,0,0,0,2").is_err());
+    assert!(gpmp_adapter::cmd::segment::parse_grid("0,0,0,1,0.5,0.5,0").is_err());
+    assert!(gpmp_adapter::cmd::segment::parse_grid("0,0,0,10,10,10,0.01").is_err());
     let _ = std::fs::remove_dir_all(&dir);
 }
 

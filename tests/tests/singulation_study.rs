@@ -1,12 +1,12 @@
 //! Across crates: core's planner driving hil's simulated world.
 
-use gpmp_core::object::object_distance;
-use gpmp_core::planner::{select_greedy, PlannerConfig, Scratch, TieBreak};
+use gpmp_core::capacity::{CELLS, RAYS};
+use gpmp_core::geometry::object::object_distance;
+use gpmp_core::plan::select::{select_greedy, PlannerConfig, Scratch, TieBreak};
 use gpmp_core::task::Task;
-use gpmp_hil::experiment::{run_study, write_outputs, StudyConfig};
-use gpmp_hil::sim::{run_episode, EpisodeConfig, Method, World};
-use gpmp_hil::study::{random_scene, Size};
-use gpmp_hil::{CELLS, RAYS};
+use gpmp_hil::studies::singulation::{run_study, write_outputs, StudyConfig};
+use gpmp_hil::world::sim::{run_episode, EpisodeConfig, Method, World};
+use gpmp_hil::world::tabletop::{random_scene, Size};
 use rand_chacha::rand_core::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
@@ -72,7 +72,7 @@ fn placement_error_is_gaussian_around_the_target() {
             assert!(d.norm() > 0.0 && d.norm() < 5.0 * sigma, "{d:?}");
         }
         // The belief after executing is closed again: the planner's fast path may run on it.
-        assert!(gpmp_core::reference::is_closed(
+        assert!(gpmp_core::plan::reference::is_closed(
             &world.belief,
             &world.known,
             &scene.camera
@@ -136,7 +136,7 @@ fn a_one_repetition_study_writes_its_outputs() {
         ..cfg.clone()
     })
     .unwrap();
-    let key = |r: &gpmp_hil::experiment::Run| {
+    let key = |r: &gpmp_hil::studies::singulation::Run| {
         (
             r.size, r.objects, r.scene, r.rep, r.method, r.actions, r.solved,
         )

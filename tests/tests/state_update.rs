@@ -1,23 +1,24 @@
 //! Algorithm 3 across crates: hil's simulated camera before and after a change of the world,
 //! core's update, the adapter's buffers.
 
-use gpmp_adapter::segment_tool::{Buffers, CELLS};
+use gpmp_adapter::cmd::segment::Buffers;
+use gpmp_core::belief::sensor::SensorModel;
 use gpmp_core::belief::{label_object, Belief};
-use gpmp_core::collision::Capsule;
-use gpmp_core::distance::gjk_distance;
-use gpmp_core::math::Vec3;
-use gpmp_core::math::{Point3, Pose};
-use gpmp_core::object::{Object, ObjectSet};
+use gpmp_core::capacity::CELLS;
+use gpmp_core::geometry::distance::gjk_distance;
+use gpmp_core::geometry::math::Vec3;
+use gpmp_core::geometry::math::{Point3, Pose};
+use gpmp_core::geometry::object::{Object, ObjectSet};
+use gpmp_core::geometry::primitive::{Primitive, Shape};
+use gpmp_core::motion::collision::Capsule;
 use gpmp_core::perception::cloud::DepthFrame;
 use gpmp_core::perception::free_space::belief_from_depth;
 use gpmp_core::perception::segment::SegmentConfig;
 use gpmp_core::perception::self_filter::clear_robot_pixels;
-use gpmp_core::primitive::{Primitive, Shape};
-use gpmp_core::sensor::SensorModel;
-use gpmp_core::update::{Acted, UpdateConfig};
-use gpmp_hil::render::{full_camera, render, Frame};
-use gpmp_hil::scene::Scene;
-use gpmp_hil::study::{random_scene, Size};
+use gpmp_core::perception::update::{Acted, UpdateConfig};
+use gpmp_hil::world::render::{full_camera, render, Frame};
+use gpmp_hil::world::scene::Scene;
+use gpmp_hil::world::tabletop::{random_scene, Size};
 use nalgebra::{Translation3, UnitQuaternion};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
@@ -78,7 +79,7 @@ fn update(
     after: &Frame,
     known: &mut ObjectSet,
     belief: &mut Belief<CELLS>,
-) -> gpmp_core::update::UpdateReport {
+) -> gpmp_core::perception::update::UpdateReport {
     bufs.update_state(
         &depth_frame(before),
         &depth_frame(after),
@@ -356,7 +357,7 @@ fn update_after(
     known: &mut ObjectSet,
     belief: &mut Belief<CELLS>,
     acted: &Acted,
-) -> gpmp_core::update::UpdateReport {
+) -> gpmp_core::perception::update::UpdateReport {
     bufs.update_state(
         &depth_frame(before),
         &depth_frame(after),

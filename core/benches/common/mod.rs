@@ -1,11 +1,11 @@
 //! What the perception benches share: the fixture frames and segmentation's buffers.
 #![allow(dead_code)]
 
-use gpmp_core::camera::Camera;
-use gpmp_core::math::{Point3, Pose, Vec3};
+use gpmp_core::belief::camera::Camera;
+use gpmp_core::geometry::math::{Point3, Pose, Vec3};
 use gpmp_core::perception::cloud::NO_POINT;
 use gpmp_core::perception::segment::{Work, NO_SEGMENT};
-use gpmp_core::study::depth_intrinsics;
+use gpmp_core::scenes::tabletop::depth_intrinsics;
 
 /// A bench frame of `benches/frames/NAME`: the depth and the camera.
 pub fn load(name: &str) -> (Vec<u16>, Camera) {

@@ -7,7 +7,7 @@
 
 use super::cloud::DepthFrame;
 use super::{need, PerceptionError};
-use crate::sensor::SensorModel;
+use crate::belief::sensor::SensorModel;
 
 /// How pixel changes are decided.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -157,8 +157,8 @@ fn window(img: &mut [u8], tmp: &mut [u8], w: usize, h: usize, r: usize, dilate: 
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::camera::{Camera, Intrinsics};
-    use crate::math::Pose;
+    use crate::belief::camera::{Camera, Intrinsics};
+    use crate::geometry::math::Pose;
     use rand_chacha::rand_core::{RngCore, SeedableRng};
 
     /// The closing by its definition: every pixel looks at its whole (2r+1)² window.

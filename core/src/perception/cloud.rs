@@ -1,8 +1,8 @@
 //! Depth image → organised point cloud in the world frame, and per-point surface normals.
 
 use super::{need, PerceptionError};
-use crate::camera::Camera;
-use crate::math::{Point3, Vec3};
+use crate::belief::camera::Camera;
+use crate::geometry::math::{Point3, Vec3};
 
 /// A depth frame: u16 depth along the optical axis (0 = no return), row-major, and the
 /// camera that took it.

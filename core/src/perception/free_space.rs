@@ -14,11 +14,11 @@ use super::cloud::DepthFrame;
 use super::plane::TABLE;
 use super::segment::Fit;
 use super::PerceptionError;
+use crate::belief::grid::{GridError, GridSpec};
 use crate::belief::Belief;
-use crate::grid::{GridError, GridSpec};
-use crate::math::{Point3, Vec3};
-use crate::object::Object;
-use crate::ray::Ray;
+use crate::geometry::math::{Point3, Vec3};
+use crate::geometry::object::Object;
+use crate::geometry::ray::Ray;
 
 /// Why a belief could not be built.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -126,7 +126,7 @@ pub fn belief_from_depth<const N: usize>(
                     if end < zmin {
                         return false;
                     }
-                    match crate::ray::ray_aabb(
+                    match crate::geometry::ray::ray_aabb(
                         &Ray {
                             origin: eye,
                             dir: d,

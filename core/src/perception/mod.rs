@@ -16,8 +16,9 @@ pub mod models;
 pub mod plane;
 pub mod segment;
 pub mod self_filter;
+pub mod update;
 
-use crate::camera::CameraError;
+use crate::belief::camera::CameraError;
 
 /// Why a frame could not be processed.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]

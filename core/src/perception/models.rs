@@ -8,10 +8,10 @@
 //! from one oriented point and a cylinder from two. Unconstrained models are the thesis's:
 //! any axis, any orientation, two oriented points each.
 
-use crate::math::{Point3, Pose, Vec3};
+use crate::belief::sensor::SensorModel;
+use crate::geometry::math::{Point3, Pose, Vec3};
+use crate::geometry::primitive::{Primitive, Shape};
 use crate::perception::plane::Plane;
-use crate::primitive::{Primitive, Shape};
-use crate::sensor::SensorModel;
 use nalgebra::{Matrix3, Matrix4, Rotation3, UnitQuaternion, Vector3, Vector4};
 
 /// Primitive type.

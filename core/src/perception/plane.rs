@@ -1,8 +1,8 @@
 //! filter_cloud (3.3): a RANSAC plane fit of the table, then only points above it and within
 //! range are kept.
 
-use crate::math::{Point3, Vec3};
-use crate::planner::uniform_below;
+use crate::geometry::math::{Point3, Vec3};
+use crate::plan::select::uniform_below;
 
 /// A plane `n·x + d = 0` with unit normal `n` pointing up, away from the table.
 #[derive(Clone, Copy, Debug, PartialEq)]

@@ -9,10 +9,10 @@ use super::models::{
 };
 use super::plane::{filter_cloud, fit_table, Plane, TableConfig, CANDIDATE, TABLE};
 use super::{need, PerceptionError};
-use crate::math::{Point3, Vec3};
-use crate::planner::uniform_below;
-use crate::primitive::Primitive;
-use crate::sensor::SensorModel;
+use crate::belief::sensor::SensorModel;
+use crate::geometry::math::{Point3, Vec3};
+use crate::geometry::primitive::Primitive;
+use crate::plan::select::uniform_below;
 
 /// A cylinder's side inliers must spread over at least this arc (rad; 50°).
 const MIN_ARC: f32 = 0.8727;
@@ -420,7 +420,7 @@ fn keep_top(top: &mut heapless::Vec<(Model, usize), TOP_HYPOTHESES>, h: Model, s
             *last = (h, score);
         }
     }
-    top.sort_unstable_by(|a, b| b.1.cmp(&a.1));
+    top.sort_unstable_by_key(|t| core::cmp::Reverse(t.1));
 }
 
 fn second_sample(

@@ -5,9 +5,9 @@
 //! pixel still says is kept apart: its ray crossed free space up to the arm, and the belief
 //! frees those cells; what lies behind the arm is kept as it was.
 
-use crate::camera::Camera;
-use crate::collision::Capsule;
-use crate::math::Vec3;
+use crate::belief::camera::Camera;
+use crate::geometry::math::Vec3;
+use crate::motion::collision::Capsule;
 use crate::perception::PerceptionError;
 
 /// Clears (sets to 0, "no return") every pixel of `depth` whose ray meets one of `capsules`
@@ -99,9 +99,9 @@ pub fn clear_robot_pixels(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::camera::Intrinsics;
-    use crate::math::Point3;
-    use crate::ray::Ray;
+    use crate::belief::camera::Intrinsics;
+    use crate::geometry::math::Point3;
+    use crate::geometry::ray::Ray;
     use rand_chacha::rand_core::{RngCore, SeedableRng};
 
     fn unit(rng: &mut impl RngCore) -> f32 {

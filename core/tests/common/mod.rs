@@ -1,12 +1,12 @@
 //! Small random scenes for core's integration tests.
 #![allow(dead_code)]
 
-use gpmp_core::camera::{Camera, Intrinsics};
-use gpmp_core::distance::gjk_distance;
-use gpmp_core::grid::GridSpec;
-use gpmp_core::math::{Point3, Pose, Vec3};
-use gpmp_core::object::{Object, ObjectSet};
-use gpmp_core::primitive::{Primitive, Shape};
+use gpmp_core::belief::camera::{Camera, Intrinsics};
+use gpmp_core::belief::grid::GridSpec;
+use gpmp_core::geometry::distance::gjk_distance;
+use gpmp_core::geometry::math::{Point3, Pose, Vec3};
+use gpmp_core::geometry::object::{Object, ObjectSet};
+use gpmp_core::geometry::primitive::{Primitive, Shape};
 use nalgebra::{Translation3, UnitQuaternion};
 use rand_chacha::rand_core::{RngCore, SeedableRng};
 use rand_chacha::ChaCha8Rng;

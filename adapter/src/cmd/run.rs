@@ -1,0 +1,912 @@
+//! `gpmp run`: the task on the robot. Frames in from the camera link, Algorithm 1 on the
+//! pipeline, trajectories out through the CAN cycle, the state checkpointed after every step.
+//! A drive fault pauses the task (the drives are already in quick stop); once the fault
+//! clears the arm goes back to home along the path it came and the task goes on from a new
+//! look. A stop request (SIGINT, SIGTERM) halts the drives, checkpoints and returns; a later
+//! run resumes from the checkpoint.
+
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::mpsc::Sender;
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+use anyhow::{anyhow, bail, Result};
+use gpmp_core::canopen::master::{Fault, Master, Phase, MAX_DRIVES};
+use gpmp_core::geometry::object::Object;
+use gpmp_core::perception::update::{Acted, UpdateReport};
+use gpmp_core::plan::select::Action;
+use tracing::{info, warn};
+
+use crate::engine::arm_plan::{samples_for, Jaws};
+use crate::engine::pipeline::{Depth, Pipeline};
+use crate::formats::checkpoint::{Checkpoint, InFlight};
+use crate::formats::config::Setup;
+use crate::io::bus_cycle::{Bus, Sample};
+use crate::io::can_port::CanPort;
+use crate::io::frame_ipc::{CameraLink, Frame, Polled};
+
+/// How long the drives stay in quick stop after a fault before the run asks them back.
+pub const RESUME_AFTER: Duration = Duration::from_millis(500);
+
+/// How far from home (rad) the arm may stand when a run starts.
+pub const HOME_TOLERANCE: f32 = 0.05;
+
+/// How a run is steered from outside.
+#[derive(Clone)]
+pub struct RunOptions {
+    /// Set by a signal: halt, checkpoint, return.
+    pub stop: Arc<AtomicBool>,
+    /// Resume from the checkpoint if there is one (else start afresh and overwrite it).
+    pub resume: bool,
+    /// How often a wait for the drives or the camera is logged again, and how much longer
+    /// than planned a motion may take before the run stops with an error.
+    pub timeout: Duration,
+    /// Told of every step (hil's world, tests).
+    pub events: Option<Sender<Event>>,
+}
+
+impl RunOptions {
+    /// Defaults: resume, 60 s timeouts, no events.
+    pub fn new(stop: Arc<AtomicBool>) -> Self {
+        Self {
+            stop,
+            resume: true,
+            timeout: Duration::from_secs(60),
+            events: None,
+        }
+    }
+}
+
+/// What happened, for whoever listens.
+#[derive(Clone, Debug)]
+pub enum Event {
+    /// The drives are enabled and the first look is taken.
+    Started {
+        /// Objects known.
+        objects: usize,
+        /// Resumed from a checkpoint.
+        resumed: bool,
+    },
+    /// A pick-and-place was sent to the drives.
+    Streaming {
+        /// The action.
+        action: Action,
+        /// The object as known when it was picked.
+        object: Box<Object>,
+        /// Samples in its trajectory.
+        samples: usize,
+        /// The grasp's width across the jaws (m).
+        grasp_width: f32,
+        /// Time from the start of planning (the frame already looked at) to the trajectory
+        /// queued: selection, motion planning, the trajectory, the checkpoint (ms).
+        plan_to_queue_ms: f64,
+    },
+    /// The motion finished and the drives stand still.
+    Executed {
+        /// The action.
+        action: Action,
+        /// The gripper closed on something.
+        held: bool,
+    },
+    /// The drives were halted.
+    Halted(Fault),
+    /// The state was updated from a new frame.
+    Updated(Box<UpdateReport>),
+    /// The arm goes back to home along the path it came (after a fault or a restart).
+    Returning {
+        /// Samples of the way back.
+        samples: usize,
+    },
+    /// The counters after a step, and at the end.
+    Counters(Counters),
+    /// The run ended.
+    Ended(Ended),
+}
+
+/// What the run has counted.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct Counters {
+    /// Frames taken.
+    pub frames_accepted: u64,
+    /// Frames rejected (size, camera, scale, id, age).
+    pub frames_rejected: u64,
+    /// Publisher restarts seen.
+    pub publisher_restarts: u64,
+    /// CAN frames of ids this profile does not use.
+    pub can_unknown: u64,
+    /// CAN frames of known ids that did not parse.
+    pub can_malformed: u64,
+    /// Well-formed CAN frames not for the adapter.
+    pub can_ignored: u64,
+    /// Bus traffic that is not classic 11-bit data frames (extended, remote, error frames).
+    pub can_foreign: u64,
+    /// Send or receive errors of the interface.
+    pub can_io_errors: u64,
+    /// Samples the last-line clamp changed.
+    pub clamped: u64,
+    /// Cycles that started more than a period late.
+    pub overruns: u64,
+    /// Major page faults (waits on disk) the CAN cycle's thread took.
+    pub cycle_major_faults: u64,
+    /// Wake-up lateness of the CAN cycle over its recent cycles (µs): median, 99th
+    /// percentile, largest.
+    pub cycle_late_us: [u32; 3],
+}
+
+/// How a run ended.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Ended {
+    /// Task complete.
+    Complete {
+        /// Actions done in all (across restarts).
+        actions: u32,
+    },
+    /// Stopped on request, state checkpointed.
+    Stopped {
+        /// Actions done.
+        actions: u32,
+    },
+    /// The action cap was reached.
+    Cap {
+        /// Actions done.
+        actions: u32,
+    },
+    /// No action the arm can carry out.
+    Stuck {
+        /// Actions done.
+        actions: u32,
+    },
+}
+
+struct Runner<'a> {
+    setup: &'a Setup,
+    opts: &'a RunOptions,
+    cam: CameraLink,
+    bus: Bus,
+    pipe: Pipeline,
+    ckpt: Checkpoint,
+    jaws: Jaws,
+    last_wait: Option<String>,
+    /// When the last frame taken arrived.
+    frame_in: Instant,
+    /// The trajectory sampler's buffer, kept from step to step.
+    traj_buf: Vec<gpmp_core::motion::rrt::Q>,
+}
+
+fn emit(opts: &RunOptions, e: Event) {
+    if let Some(tx) = &opts.events {
+        let _ = tx.send(e);
+    }
+}
+
+/// Runs the configured task on `port` until it ends, a stop is requested or an error that
+/// leaves nothing to do (the drives are halted before it returns).
+pub fn run(setup: &Setup, port: Box<dyn CanPort>, opts: &RunOptions) -> Result<Ended> {
+    let master = Master::new(setup.master, &setup.drives).map_err(|e| anyhow!("CAN: {e}"))?;
+    let cam = CameraLink::new(
+        &setup.file.camera.service,
+        setup.camera.intrinsics,
+        Duration::from_millis(setup.file.camera.max_age_ms as u64),
+    )
+    .map_err(|e| anyhow!("camera: {e}"))?;
+    let g = &setup.file.can.gripper;
+    let mut r = Runner {
+        setup,
+        opts,
+        cam,
+        bus: Bus::start_with_priority(
+            port,
+            master,
+            setup.axes.clone(),
+            setup.file.can.realtime_priority,
+        ),
+        pipe: Pipeline::new(setup)?,
+        ckpt: Checkpoint::new(&setup.checkpoint),
+        jaws: Jaws {
+            speed: g.speed,
+            squeeze: g.squeeze,
+            settle: 0.25,
+        },
+        last_wait: None,
+        frame_in: Instant::now(),
+        traj_buf: Vec::new(),
+    };
+    let out = r.run();
+    let c = r.counters();
+    info!(
+        major_faults = c.cycle_major_faults,
+        overruns = c.overruns,
+        late_us_median = c.cycle_late_us[0],
+        late_us_p99 = c.cycle_late_us[1],
+        late_us_max = c.cycle_late_us[2],
+        "CAN cycle at the end of the run"
+    );
+    emit(opts, Event::Counters(c));
+    if !matches!(out, Ok(Ended::Complete { .. })) {
+        // Whatever ended it, the drives hold.
+        r.bus.halt(Fault::Requested);
+        r.bus.wait_for(Duration::from_millis(100), |s| {
+            s.phase == Some(Phase::Halted)
+        });
+    }
+    if let Ok(e) = &out {
+        emit(opts, Event::Ended(*e));
+    }
+    out
+}
+
+impl Runner<'_> {
+    fn stopping(&self) -> bool {
+        self.opts.stop.load(Ordering::SeqCst)
+    }
+
+    fn stopped(&mut self) -> Result<Ended> {
+        info!(
+            actions = self.pipe.actions,
+            "stop requested: drives halted, state checkpointed"
+        );
+        Ok(Ended::Stopped {
+            actions: self.pipe.actions,
+        })
+    }
+
+    fn run(&mut self) -> Result<Ended> {
+        std::thread::sleep(self.bus.period * 2);
+        let status = self.bus.status();
+        match status.realtime {
+            Some(Ok(())) => info!(
+                priority = self.setup.file.can.realtime_priority,
+                "CAN cycle runs SCHED_FIFO"
+            ),
+            Some(Err(why)) => warn!(reason = %why, "CAN cycle runs at normal priority"),
+            None => {}
+        }
+        match status.memory_locked {
+            Some(Ok(())) => info!("memory locked: the CAN cycle takes no page fault"),
+            Some(Err(why)) => warn!(reason = %why, "memory not locked"),
+            None => {}
+        }
+        let Some(q) = self.drives_ready()? else {
+            return self.stopped();
+        };
+        let home = self.pipe.arm().home;
+        let dof = self.pipe.arm().chain.dof();
+        let far = (0..dof).map(|i| (q[i] - home[i]).abs()).fold(0.0, f32::max);
+        let mut resumed = false;
+        let loaded = if self.opts.resume && self.ckpt.exists() {
+            Some(self.ckpt.load()?)
+        } else {
+            None
+        };
+        if far > HOME_TOLERANCE {
+            // Killed mid-motion: back to home along the path it came, if it is on it.
+            let path = loaded
+                .as_ref()
+                .and_then(|l| l.state.in_flight.as_ref())
+                .map(|f| &f.path);
+            match path.and_then(|p| retrace_from(p, &q, &self.max_step())) {
+                Some(back) => {
+                    info!(samples = back.len(), "the arm is on the interrupted path: back to home along it");
+                    if !self.move_and_wait(back)? {
+                        return self.stopped();
+                    }
+                }
+                None => bail!(
+                    "the arm stands {far:.3} rad from home (more than {HOME_TOLERANCE}) and not on a path the checkpoint knows: bring it home first"
+                ),
+            }
+        }
+        let Some(frame) = self.next_frame()? else {
+            return self.stopped();
+        };
+        let depth = self.pipe.prepare(frame, &home)?;
+        if let Some(l) = loaded {
+            let (w, h) = (l.state.width, l.state.height);
+            let k = self.setup.camera.intrinsics;
+            if (w, h) != (k.width as u32, k.height as u32) {
+                bail!(
+                    "the checkpoint's frame is {w} × {h}, the camera's {} × {}",
+                    k.width,
+                    k.height
+                );
+            }
+            // An action whose motion ended counts as done; one cut short was undone on the
+            // way back (or never started) and the new look finds things as they are.
+            let acted = l.state.in_flight.as_ref().and_then(|f| {
+                f.executed.map(|held| Acted {
+                    object: f.object,
+                    placed: f.placed.clone(),
+                    held,
+                })
+            });
+            let actions = l.state.actions + u32::from(acted.is_some());
+            self.pipe.restore(
+                l.belief,
+                l.state.known,
+                actions,
+                Depth::Owned {
+                    depth: l.depth,
+                    scale: l.state.depth_scale,
+                    free_to: Vec::new(),
+                },
+            )?;
+            let rep = self.pipe.update(depth, acted.as_ref())?;
+            info!(
+                actions,
+                objects = self.pipe.known.len(),
+                "resumed from the checkpoint"
+            );
+            emit(self.opts, Event::Updated(Box::new(rep)));
+            resumed = true;
+        } else {
+            let n = self.pipe.first_view(depth)?;
+            info!(
+                objects = n,
+                occluded = self.pipe.belief.occluded_count(),
+                "first view"
+            );
+        }
+        emit(
+            self.opts,
+            Event::Started {
+                objects: self.pipe.known.len(),
+                resumed,
+            },
+        );
+        loop {
+            self.save(None)?;
+            if self.stopping() {
+                return self.stopped();
+            }
+            if self.pipe.complete() {
+                info!(actions = self.pipe.actions, "task complete");
+                self.ckpt.clear()?;
+                return Ok(Ended::Complete {
+                    actions: self.pipe.actions,
+                });
+            }
+            if self.pipe.actions >= self.setup.file.task.max_actions {
+                warn!(
+                    actions = self.pipe.actions,
+                    "action cap reached, task not complete"
+                );
+                return Ok(Ended::Cap {
+                    actions: self.pipe.actions,
+                });
+            }
+            let since_plan = Instant::now();
+            let frame_in = self.frame_in;
+            let Some(planned) = self.pipe.plan_next()? else {
+                warn!("no action the arm can carry out");
+                return Ok(Ended::Stuck {
+                    actions: self.pipe.actions,
+                });
+            };
+            let dt = self.bus.period.as_secs_f32();
+            let opening = self.jaw_now()?;
+            let samples = samples_for(
+                &planned.plan,
+                self.pipe.arm(),
+                &self.jaws,
+                self.setup.axes.len(),
+                opening,
+                dt,
+                &mut self.traj_buf,
+            )
+            .map_err(|e| anyhow!("trajectory: {e}"))?;
+            let a = planned.action;
+            let object = self.pipe.known.get(a.object).clone();
+            let placed = a.target(&self.pipe.known);
+            let path: Vec<Vec<f32>> = samples
+                .iter()
+                .map(|s| s.q[..self.setup.axes.len()].to_vec())
+                .collect();
+            let mut in_flight = InFlight {
+                object: a.object,
+                placed: placed.clone(),
+                path,
+                executed: None,
+            };
+            self.save(Some(in_flight.clone()))?;
+            let total = samples.len();
+            let streamed_before = self.bus.status().streamed;
+            self.bus.stream(samples.iter().copied());
+            let plan_to_queue_ms = since_plan.elapsed().as_secs_f64() * 1e3;
+            info!(
+                action = self.pipe.actions + 1,
+                object = a.object,
+                seconds = format_args!("{:.1}", total as f32 * dt),
+                "moving: the pick-and-place of object {}",
+                a.object
+            );
+            emit(
+                self.opts,
+                Event::Streaming {
+                    action: a,
+                    object: Box::new(object.clone()),
+                    samples: total,
+                    grasp_width: planned.plan.grasp.width,
+                    plan_to_queue_ms,
+                },
+            );
+            let done = self.follow(total)?;
+            let st = self.bus.status();
+            // Frame in (the one this plan was made on) → the motion's first target out.
+            let frame_to_target_ms = st
+                .motion_started
+                .filter(|t| *t >= since_plan)
+                .map_or(f64::NAN, |t| (t - frame_in).as_secs_f64() * 1e3);
+            let acted = match done {
+                Motion::Done => {
+                    let closed = planned.plan.grasp.width - self.jaws.squeeze;
+                    let held = st
+                        .grasp_width
+                        .is_some_and(|w| w > closed + 0.5 * self.jaws.squeeze);
+                    emit(self.opts, Event::Executed { action: a, held });
+                    in_flight.executed = Some(held);
+                    self.save(Some(in_flight))?;
+                    Some(Acted {
+                        object: a.object,
+                        placed,
+                        held,
+                    })
+                }
+                Motion::Stopped => return self.stopped(),
+                Motion::Halted(f) => {
+                    let sent = (st.streamed - streamed_before) as usize;
+                    if !self.recover(f, &samples[..sent.min(total)])? {
+                        return self.stopped();
+                    }
+                    // The action did not finish: look again, with nothing known done.
+                    None
+                }
+            };
+            self.pipe.actions += u32::from(acted.is_some());
+            let Some(frame) = self.next_frame()? else {
+                return self.stopped();
+            };
+            let depth = self.pipe.prepare(frame, &home)?;
+            let rep = self.pipe.update(depth, acted.as_ref())?;
+            let bus = self.bus.status();
+            let what = if acted.is_some() {
+                format!("action {}: object {} moved by", self.pipe.actions, a.object)
+            } else {
+                format!(
+                    "interrupted, looked again (action {} to do again): object {} was to move by",
+                    self.pipe.actions + 1,
+                    a.object
+                )
+            };
+            info!(
+                frame_to_target_ms = format_args!("{frame_to_target_ms:.1}"),
+                "{what} ({:.3}, {:.3}) m; reward {:.1}; select {:.1} ms, motion {:.1} ms ({} tried); {} objects, {} occluded voxels; frames {} taken {} rejected; CAN {} unknown {} malformed {} foreign, {} clamped",
+                a.translation.x,
+                a.translation.y,
+                planned.reward,
+                planned.select_ms,
+                planned.plan_ms,
+                planned.tried,
+                self.pipe.known.len(),
+                self.pipe.belief.occluded_count(),
+                self.cam.counters.accepted,
+                self.cam.counters.rejected,
+                bus.counters.unknown,
+                bus.counters.malformed,
+                bus.foreign,
+                bus.clamped,
+            );
+            emit(self.opts, Event::Updated(Box::new(rep)));
+            emit(self.opts, Event::Counters(self.counters()));
+        }
+    }
+
+    /// The largest step per sample of each axis on a lead-in onto a path: half its speed
+    /// limit over one cycle.
+    fn max_step(&self) -> Vec<f32> {
+        let dt = self.bus.period.as_secs_f32();
+        self.setup
+            .axes
+            .iter()
+            .map(|a| 0.5 * a.limit.velocity * dt)
+            .collect()
+    }
+
+    fn counters(&self) -> Counters {
+        let b = self.bus.status();
+        let c = self.cam.counters;
+        Counters {
+            frames_accepted: c.accepted,
+            frames_rejected: c.rejected,
+            publisher_restarts: c.restarts,
+            can_unknown: b.counters.unknown,
+            can_malformed: b.counters.malformed,
+            can_ignored: b.counters.ignored,
+            can_foreign: b.foreign,
+            can_io_errors: b.io_errors,
+            clamped: b.clamped,
+            overruns: b.overruns,
+            cycle_major_faults: b.major_faults,
+            cycle_late_us: self.bus.lateness_us(),
+        }
+    }
+
+    fn save(&self, in_flight: Option<InFlight>) -> Result<()> {
+        let (frame, d) = self
+            .pipe
+            .last_depth()
+            .ok_or_else(|| anyhow!("no frame to checkpoint"))?;
+        let k = self.setup.camera.intrinsics;
+        self.ckpt.save(
+            self.pipe.actions,
+            &self.pipe.belief,
+            &self.pipe.known,
+            in_flight,
+            frame,
+            d.values(),
+            k.width as u32,
+            k.height as u32,
+            d.scale(),
+        )
+    }
+
+    /// The gripper's opening now.
+    fn jaw_now(&self) -> Result<f32> {
+        self.bus
+            .status()
+            .actual
+            .and_then(|a| a.last().copied())
+            .ok_or_else(|| anyhow!("the gripper has not reported its position"))
+    }
+
+    /// Waits until every drive is enabled; returns the axes' positions, or `None` on a stop
+    /// request.
+    fn drives_ready(&mut self) -> Result<Option<Vec<f32>>> {
+        let q = self.until_enabled(None)?;
+        if q.is_some() {
+            info!("drives enabled");
+        }
+        Ok(q)
+    }
+
+    /// Waits until every drive is enabled, retrying the resume while they are halted and
+    /// reporting each fault other than `reported` (logged and sent as an event). Never an
+    /// error: the drives may be powered later; the wait is logged again every timeout.
+    fn until_enabled(&mut self, mut reported: Option<Fault>) -> Result<Option<Vec<f32>>> {
+        let mut t0 = Instant::now();
+        loop {
+            if self.stopping() {
+                return Ok(None);
+            }
+            let st = self.bus.status();
+            match (st.phase, st.actual) {
+                (Some(Phase::Ready), Some(a)) => return Ok(Some(a)),
+                (Some(Phase::Halted), _) => {
+                    if reported != st.halted_by {
+                        warn!(fault = %st.halted_by.map(|f| f.to_string()).unwrap_or_default(), "drives halted; waiting for the fault to clear");
+                        reported = st.halted_by;
+                        if let Some(f) = st.halted_by {
+                            emit(self.opts, Event::Halted(f));
+                        }
+                    }
+                    self.bus.resume();
+                }
+                _ => {}
+            }
+            if t0.elapsed() > self.opts.timeout {
+                warn!(
+                    "the drives are not up after {:?} (phase {:?}, {}); still waiting",
+                    t0.elapsed(),
+                    st.phase,
+                    st.halted_by
+                        .map(|f| f.to_string())
+                        .unwrap_or_else(|| "no fault".into())
+                );
+                t0 = Instant::now();
+            }
+            std::thread::sleep(Duration::from_millis(20));
+        }
+    }
+
+    /// The first accepted frame captured from now on, however long it takes (the camera may
+    /// stall, vanish or restart; the drives hold meanwhile); every rejected one logged with its
+    /// reason. `None` on a stop request.
+    fn next_frame(&mut self) -> Result<Option<Frame>> {
+        let after_ns = crate::io::frame_ipc::now_ns();
+        let mut t0 = Instant::now();
+        let mut rejects = Vec::new();
+        loop {
+            if self.stopping() {
+                return Ok(None);
+            }
+            let polled = self.cam.poll(&mut rejects);
+            for r in rejects.drain(..) {
+                warn!(reason = %r, "frame rejected");
+            }
+            match polled {
+                Polled::Frame(f) if f.header().stamp_ns >= after_ns => {
+                    self.last_wait = None;
+                    self.frame_in = Instant::now();
+                    return Ok(Some(f));
+                }
+                Polled::Frame(_) | Polled::Nothing => {}
+                Polled::Waiting(why) => {
+                    if self.last_wait.as_deref() != Some(why.as_str()) {
+                        warn!(reason = %why, "waiting for the camera");
+                        self.last_wait = Some(why);
+                    }
+                }
+            }
+            if t0.elapsed() > self.opts.timeout {
+                warn!(
+                    "no usable frame for {:?}; still waiting ({})",
+                    t0.elapsed(),
+                    self.last_wait
+                        .as_deref()
+                        .unwrap_or("frames arrive but none is usable")
+                );
+                t0 = Instant::now();
+            }
+            std::thread::sleep(Duration::from_millis(2));
+        }
+    }
+
+    /// Follows the queued motion of `total` samples to its end and the drives' settling.
+    fn follow(&mut self, total: usize) -> Result<Motion> {
+        let period = self.bus.period;
+        let limit = self.opts.timeout + period * total as u32;
+        let t0 = Instant::now();
+        let mut rejects = Vec::new();
+        loop {
+            if self.stopping() {
+                self.bus.halt(Fault::Requested);
+                return Ok(Motion::Stopped);
+            }
+            // Frames taken while the arm moves are of no use; taking them keeps the link's
+            // view of its publisher current and the queue short.
+            let _ = self.cam.poll(&mut rejects);
+            for r in rejects.drain(..) {
+                warn!(reason = %r, "frame rejected");
+            }
+            let st = self.bus.status();
+            if st.phase == Some(Phase::Halted) {
+                let f = st.halted_by.unwrap_or(Fault::Requested);
+                warn!(
+                    fault = %f,
+                    objects = self.pipe.known.len(),
+                    occluded = self.pipe.belief.occluded_count(),
+                    "drives halted mid-motion: task paused"
+                );
+                emit(self.opts, Event::Halted(f));
+                return Ok(Motion::Halted(f));
+            }
+            if st.queued == 0 {
+                // A few cycles for the last targets to be reached.
+                std::thread::sleep(period * 10);
+                return Ok(Motion::Done);
+            }
+            if t0.elapsed() > limit {
+                bail!("the motion did not end within {limit:?}");
+            }
+            std::thread::sleep(period * 5);
+        }
+    }
+
+    /// Streams `samples` back to home and waits for them to be done; `false` on a stop
+    /// request or a halt.
+    fn move_and_wait(&mut self, samples: Vec<Sample>) -> Result<bool> {
+        let n = samples.len();
+        emit(self.opts, Event::Returning { samples: n });
+        self.bus.stream(samples);
+        Ok(matches!(self.follow(n)?, Motion::Done))
+    }
+
+    /// After a halt mid-motion: waits for the fault to clear (retrying the resume), then goes
+    /// back to home along the `sent` part of the path. `false` on a stop request.
+    fn recover(&mut self, fault: Fault, sent: &[Sample]) -> Result<bool> {
+        // Let the drives come to rest in quick stop, and the frames of before the halt
+        // drain, before asking them back.
+        std::thread::sleep(RESUME_AFTER);
+        let Some(q) = self.until_enabled(Some(fault))? else {
+            return Ok(false);
+        };
+        info!(
+            objects = self.pipe.known.len(),
+            occluded = self.pipe.belief.occluded_count(),
+            actions = self.pipe.actions,
+            "fault cleared: back to home along the path, the belief kept"
+        );
+        if sent.is_empty() {
+            return Ok(true);
+        }
+        let path: Vec<&[f32]> = sent.iter().map(|s| &s.q[..q.len()]).collect();
+        let Some(back) = retrace_from(&path, &q, &self.max_step()) else {
+            bail!(
+                "after the fault the arm stands off the path it was on (more than {HOME_TOLERANCE} from every sample): bring it home first"
+            );
+        };
+        self.move_and_wait(back)
+    }
+}
+
+enum Motion {
+    Done,
+    Stopped,
+    Halted(Fault),
+}
+
+/// The path back from where the arm stands (`q`) to the path's start: a straight lead-in from
+/// `q` to the sample nearest it (each axis moving at most its `max_step` per sample), then the
+/// samples before that one, reversed — if that sample is within [`HOME_TOLERANCE`] of `q` —
+/// played from rest ([`ease_in`]).
+pub fn retrace_from<P: AsRef<[f32]>>(
+    path: &[P],
+    q: &[f32],
+    max_step: &[f32],
+) -> Option<Vec<Sample>> {
+    let dist = |p: &[f32]| {
+        p.iter()
+            .zip(q)
+            .map(|(a, b)| (a - b).abs())
+            .fold(0.0f32, f32::max)
+    };
+    let (i, d) = path
+        .iter()
+        .enumerate()
+        .map(|(i, p)| (i, dist(p.as_ref())))
+        .min_by(|a, b| a.1.total_cmp(&b.1))?;
+    let nearest = path[i].as_ref();
+    if d > HOME_TOLERANCE
+        || max_step.len() < q.len()
+        || !max_step.iter().all(|m| m.is_finite() && *m > 0.0)
+    {
+        return None;
+    }
+    let sample = |p: &[f32]| {
+        let mut s = Sample {
+            q: [0.0; MAX_DRIVES],
+            mark: false,
+        };
+        let n = p.len().min(MAX_DRIVES);
+        s.q[..n].copy_from_slice(&p[..n]);
+        s
+    };
+    // From where the arm stopped (a quick stop brakes past the last target it followed) onto
+    // the path, without a jump the clamp would have to cut.
+    let steps = q
+        .iter()
+        .zip(nearest)
+        .zip(max_step)
+        .map(|((a, b), m)| ((b - a).abs() / m).ceil() as usize)
+        .max()
+        .unwrap_or(0);
+    let lead = (0..steps).map(|k| {
+        let f = k as f32 / steps as f32;
+        let p: Vec<f32> = q
+            .iter()
+            .zip(nearest)
+            .map(|(a, b)| a + (b - a) * f)
+            .collect();
+        sample(&p)
+    });
+    let back: Vec<Sample> = lead
+        .chain(path[..=i].iter().rev().map(|p| sample(p.as_ref())))
+        .collect();
+    Some(ease_in(&back, RETRACE_RAMP))
+}
+
+/// Cycles over which the way back gathers speed.
+const RETRACE_RAMP: usize = 125;
+
+/// `samples` played from rest: the first `ramp` cycles advance along them at a speed growing
+/// from 0 to theirs (the time warp s(τ) = τ²/2r, then s = τ − r/2), so a drive that stopped —
+/// in quick stop, or at the end of the lead-in — is not asked to jump to the path's speed
+/// there (the arm's drives bound their acceleration). The added acceleration is at most the
+/// samples' speed over the ramp.
+pub fn ease_in(samples: &[Sample], ramp: usize) -> Vec<Sample> {
+    let n = samples.len();
+    if n < 2 || ramp == 0 {
+        return samples.to_vec();
+    }
+    let r = ramp as f32;
+    let mut out = Vec::with_capacity(n + ramp / 2 + 1);
+    for k in 0.. {
+        let tau = k as f32;
+        let s = if tau < r {
+            tau * tau / (2.0 * r)
+        } else {
+            r / 2.0 + (tau - r)
+        };
+        if s >= (n - 1) as f32 {
+            out.push(samples[n - 1]);
+            break;
+        }
+        let (j, f) = (s.floor() as usize, s - s.floor());
+        let mut q = samples[j];
+        for (x, y) in q.q.iter_mut().zip(&samples[j + 1].q) {
+            *x += (*y - *x) * f;
+        }
+        q.mark = false;
+        out.push(q);
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_way_back_leads_onto_the_path_without_a_jump_and_follows_it_home() {
+        let path: Vec<Vec<f32>> = (0..100)
+            .map(|k| vec![0.01 * k as f32, -0.005 * k as f32])
+            .collect();
+        // Braked 0.03 rad past sample 60 on both axes (the nearest sample).
+        let q = [0.63, -0.27];
+        let max = [0.001, 0.002];
+        let back = retrace_from(&path, &q, &max).unwrap();
+        let first = &back[0].q;
+        assert!((first[0] - q[0]).abs() <= max[0] + 1e-6, "{first:?}");
+        let mut prev = q.to_vec();
+        for s in &back {
+            let step: Vec<f32> = (0..2).map(|i| (s.q[i] - prev[i]).abs()).collect();
+            // On the lead-in within the axes' steps; along the path its own spacing.
+            assert!(
+                (step[0] <= max[0] + 1e-6 && step[1] <= max[1] + 1e-6)
+                    || (step[0] <= 0.0100 + 1e-6 && step[1] <= 0.0050 + 1e-6),
+                "{step:?}"
+            );
+            prev = s.q[..2].to_vec();
+        }
+        let lead = back
+            .iter()
+            .position(|s| s.q[0] <= path[60][0] + 1e-6)
+            .expect("onto the path");
+        // 0.03 rad at 0.001 per sample: 29 between, more while it gathers speed.
+        assert!(lead >= 29, "{lead}");
+        // From rest: the first steps are a small fraction of the lead-in's.
+        assert!(
+            (back[0].q[0] - q[0]).abs() < 0.1 * max[0],
+            "{:?}",
+            back[0].q
+        );
+        let last = &back.last().unwrap().q;
+        assert_eq!(&last[..2], &path[0][..]);
+        // Off the path, or no speed to lead in with: no way back.
+        assert!(retrace_from(&path, &[0.63, 0.2], &max).is_none());
+        assert!(retrace_from(&path, &q, &[0.0, 0.001]).is_none());
+        assert!(retrace_from(&path, &q, &[0.001]).is_none());
+        assert!(retrace_from::<Vec<f32>>(&[], &q, &max).is_none());
+    }
+
+    #[test]
+    fn easing_in_starts_from_rest_keeps_the_path_and_ends_where_it_did() {
+        let samples: Vec<Sample> = (0..300)
+            .map(|k| {
+                let mut q = [0.0; MAX_DRIVES];
+                q[0] = 0.01 * k as f32;
+                q[1] = (0.02 * k as f32).sin();
+                Sample { q, mark: k == 7 }
+            })
+            .collect();
+        let eased = ease_in(&samples, 100);
+        // Ends at the same place, 50 cycles later (the ramp's r/2).
+        assert_eq!(eased.last().unwrap().q, samples[299].q);
+        assert!((eased.len() as i64 - 350).abs() <= 1, "{}", eased.len());
+        // Speed grows from 0 by at most 0.01/100 per cycle, never above the original's.
+        let v: Vec<f32> = eased.windows(2).map(|w| w[1].q[0] - w[0].q[0]).collect();
+        assert!(v[0] < 0.001, "{}", v[0]);
+        assert!(v.windows(2).all(|w| w[1] - w[0] <= 0.01 / 100.0 + 1e-6));
+        assert!(v.iter().all(|&x| x <= 0.01 + 1e-6));
+        // On the path: axis 1 is axis 0's function.
+        for s in &eased {
+            assert!(
+                (s.q[1] - (2.0 * s.q[0]).sin()).abs() < 1e-3,
+                "{:?}",
+                &s.q[..2]
+            );
+        }
+        assert!(eased.iter().all(|s| !s.mark));
+        assert_eq!(ease_in(&samples[..1], 100).len(), 1);
+        assert_eq!(ease_in(&samples, 0).len(), 300);
+    }
+}

@@ -1,0 +1,6 @@
+//! The planner on the robot without I/O: [`pipeline`] runs Algorithm 1 one step at a time on
+//! core (first view, next action, update after it); [`arm_plan`] turns ranked actions into the
+//! first the arm can carry out and samples its trajectory at the drive cycle.
+
+pub mod arm_plan;
+pub mod pipeline;

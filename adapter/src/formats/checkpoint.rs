@@ -1,0 +1,327 @@
+//! The task's state on disk, so a stopped or killed adapter resumes without forgetting what it
+//! has seen: the belief, the known objects, the actions done, the action in flight, and the
+//! frame the belief was last updated with. Written atomically: the frame and the state go to
+//! temporary files that are synced and renamed into place, the state last, so a crash at any
+//! point leaves the previous checkpoint or the new one, never a mix.
+
+use std::cell::Cell;
+use std::fs::{self, File};
+use std::io::Write;
+use std::path::{Path, PathBuf};
+
+use anyhow::{anyhow, bail, Context, Result};
+use gpmp_core::belief::grid::GridSpec;
+use gpmp_core::belief::Belief;
+use gpmp_core::geometry::object::{Object, ObjectSet};
+use serde::{Deserialize, Serialize};
+
+use gpmp_core::capacity::CELLS;
+
+/// Format version of `state.json`.
+pub const VERSION: u32 = 1;
+
+/// The action being carried out when the checkpoint was written.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct InFlight {
+    /// The object picked.
+    pub object: usize,
+    /// Where it was to be put down.
+    pub placed: Object,
+    /// Its trajectory, one position per axis and cycle: after a kill, the way back home.
+    pub path: Vec<Vec<f32>>,
+    /// Once the motion has ended: whether the gripper held the object. `None`: the motion
+    /// had not ended (a restart goes back along the path, undoing it).
+    pub executed: Option<bool>,
+}
+
+/// `state.json`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct State {
+    /// [`VERSION`].
+    pub version: u32,
+    /// Actions done.
+    pub actions: u32,
+    /// The belief's grid.
+    pub grid: GridSpec,
+    /// The belief's labels, run-length coded: (label, count) pairs, x fastest.
+    pub labels: Vec<(u8, u32)>,
+    /// The known objects.
+    pub known: ObjectSet,
+    /// The action in flight, if one was.
+    pub in_flight: Option<InFlight>,
+    /// The frame file (in the same directory), its size and scale.
+    pub frame_file: String,
+    /// Frame width (px).
+    pub width: u32,
+    /// Frame height (px).
+    pub height: u32,
+    /// Metres per depth unit.
+    pub depth_scale: f32,
+}
+
+/// Run-length codes labels.
+pub fn encode_labels(labels: &[u8]) -> Vec<(u8, u32)> {
+    let mut out: Vec<(u8, u32)> = Vec::new();
+    for &l in labels {
+        match out.last_mut() {
+            Some((m, n)) if *m == l => *n += 1,
+            _ => out.push((l, 1)),
+        }
+    }
+    out
+}
+
+/// Decodes run-length coded labels, refusing more than `max` of them.
+pub fn decode_labels(runs: &[(u8, u32)], max: usize) -> Result<Vec<u8>> {
+    let total: u64 = runs.iter().map(|r| r.1 as u64).sum();
+    if total > max as u64 {
+        bail!("{total} labels, more than the belief's {max} cells");
+    }
+    let mut out = Vec::with_capacity(total as usize);
+    for &(l, n) in runs {
+        out.extend(std::iter::repeat_n(l, n as usize));
+    }
+    Ok(out)
+}
+
+fn write_synced(path: &Path, bytes: &[u8]) -> Result<()> {
+    let mut f = File::create(path).with_context(|| format!("creating {}", path.display()))?;
+    f.write_all(bytes)
+        .and_then(|_| f.sync_all())
+        .with_context(|| format!("writing {}", path.display()))
+}
+
+/// The checkpoint directory.
+pub struct Checkpoint {
+    dir: PathBuf,
+    /// The frame this process last wrote, by its sequence number: a step saves its state
+    /// several times with the same frame, which is written once.
+    written: Cell<Option<u64>>,
+    /// Tells this process's frame files from an earlier one's (a file the state on disk names
+    /// is never overwritten).
+    session: u64,
+}
+
+/// A loaded checkpoint.
+pub struct Loaded {
+    /// The state.
+    pub state: State,
+    /// The belief it holds.
+    pub belief: Belief<CELLS>,
+    /// The frame it was last updated with.
+    pub depth: Vec<u16>,
+}
+
+impl Checkpoint {
+    /// The checkpoint in `dir` (created on first save).
+    pub fn new(dir: &Path) -> Self {
+        Self {
+            dir: dir.to_path_buf(),
+            written: Cell::new(None),
+            session: crate::io::frame_ipc::now_ns(),
+        }
+    }
+
+    fn state_path(&self) -> PathBuf {
+        self.dir.join("state.json")
+    }
+
+    /// Whether there is a checkpoint to resume.
+    pub fn exists(&self) -> bool {
+        self.state_path().exists()
+    }
+
+    /// Saves the state, with `depth` as its frame; `frame` numbers the frames the state was
+    /// updated with, so a frame already saved by this process is not written again.
+    #[allow(clippy::too_many_arguments)]
+    pub fn save(
+        &self,
+        actions: u32,
+        belief: &Belief<CELLS>,
+        known: &ObjectSet,
+        in_flight: Option<InFlight>,
+        frame: u64,
+        depth: &[u16],
+        width: u32,
+        height: u32,
+        depth_scale: f32,
+    ) -> Result<()> {
+        fs::create_dir_all(&self.dir)
+            .with_context(|| format!("creating {}", self.dir.display()))?;
+        if depth.len() != (width * height) as usize {
+            bail!(
+                "checkpoint frame: {} values for {width} × {height}",
+                depth.len()
+            );
+        }
+        // The frame under a name of its own, so the state now on disk keeps its frame until
+        // the new state replaces it.
+        let frame_file = format!("frame-{}-{frame}.png", self.session);
+        if self.written.get() != Some(frame) {
+            let tmp = self.dir.join(format!(".tmp-{frame_file}"));
+            crate::formats::depth_png::write(&tmp, width, height, depth)?;
+            File::open(&tmp)
+                .and_then(|f| f.sync_all())
+                .with_context(|| format!("syncing {}", tmp.display()))?;
+            fs::rename(&tmp, self.dir.join(&frame_file)).context("checkpoint frame")?;
+            self.written.set(Some(frame));
+        }
+        let state = State {
+            version: VERSION,
+            actions,
+            grid: *belief.grid(),
+            labels: encode_labels(belief.labels()),
+            known: known.clone(),
+            in_flight,
+            frame_file: frame_file.clone(),
+            width,
+            height,
+            depth_scale,
+        };
+        let json = serde_json::to_vec(&state).context("checkpoint state")?;
+        let tmp = self.dir.join("state.json.tmp");
+        write_synced(&tmp, &json)?;
+        fs::rename(&tmp, self.state_path()).context("checkpoint state")?;
+        // The directory entry itself.
+        if let Ok(d) = File::open(&self.dir) {
+            let _ = d.sync_all();
+        }
+        // Frames no state names any more.
+        if let Ok(entries) = fs::read_dir(&self.dir) {
+            for e in entries.flatten() {
+                let name = e.file_name().to_string_lossy().to_string();
+                if name.starts_with("frame-") && name != frame_file {
+                    let _ = fs::remove_file(e.path());
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// Loads the checkpoint, checking it whole.
+    pub fn load(&self) -> Result<Loaded> {
+        let path = self.state_path();
+        let text = fs::read(&path).with_context(|| format!("reading {}", path.display()))?;
+        let state: State = serde_json::from_slice(&text)
+            .with_context(|| format!("{}: not a gpmp checkpoint", path.display()))?;
+        if state.version != VERSION {
+            bail!(
+                "{}: checkpoint version {}, this adapter reads {VERSION}",
+                path.display(),
+                state.version
+            );
+        }
+        let labels = decode_labels(&state.labels, CELLS)?;
+        let belief = Belief::<CELLS>::from_labels(state.grid, &labels, state.known.len())
+            .map_err(|e| anyhow!("{}: belief: {e}", path.display()))?;
+        if state.frame_file.contains('/') || state.frame_file.contains("..") {
+            bail!(
+                "{}: frame file '{}' is not in the checkpoint directory",
+                path.display(),
+                state.frame_file
+            );
+        }
+        let fpath = self.dir.join(&state.frame_file);
+        let img = crate::formats::depth_png::read(&fpath)?;
+        if img.width != state.width || img.height != state.height {
+            bail!(
+                "{}: {} × {}, the state says {} × {}",
+                fpath.display(),
+                img.width,
+                img.height,
+                state.width,
+                state.height
+            );
+        }
+        Ok(Loaded {
+            state,
+            belief,
+            depth: img.data,
+        })
+    }
+
+    /// Removes the checkpoint (the task is complete).
+    pub fn clear(&self) -> Result<()> {
+        if self.dir.exists() {
+            for e in fs::read_dir(&self.dir)?.flatten() {
+                let name = e.file_name().to_string_lossy().to_string();
+                if name == "state.json" || name.starts_with("frame-") {
+                    fs::remove_file(e.path())?;
+                }
+            }
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use gpmp_core::geometry::math::{Point3, Pose};
+    use gpmp_core::geometry::primitive::{Primitive, Shape};
+
+    #[test]
+    fn a_saved_checkpoint_loads_back_the_same_state() {
+        let dir = std::env::temp_dir().join(format!("gpmp-ckpt-{}", std::process::id()));
+        let _ = fs::remove_dir_all(&dir);
+        let grid = GridSpec::new(Point3::origin(), [10, 10, 5], 0.02).unwrap();
+        let mut belief = Belief::<CELLS>::unseen(grid).unwrap();
+        for i in 0..200 {
+            belief.mark_seen(i);
+        }
+        let mut known = ObjectSet::new();
+        let o = Object::single(Primitive::new(
+            Shape::Box { size: [0.05; 3] },
+            Pose::translation(0.1, 0.1, 0.025),
+        ));
+        known.push(o.clone()).unwrap();
+        belief.stamp(0, &o);
+        let depth: Vec<u16> = (0..12).map(|i| i * 100).collect();
+        let c = Checkpoint::new(&dir);
+        assert!(!c.exists());
+        let flight = Some(InFlight {
+            object: 0,
+            placed: o.translated(&gpmp_core::geometry::math::Vec3::new(0.05, 0.0, 0.0)),
+            path: vec![vec![0.0, 0.1], vec![0.01, 0.1]],
+            executed: None,
+        });
+        c.save(3, &belief, &known, flight.clone(), 1, &depth, 4, 3, 0.001)
+            .unwrap();
+        // A second save replaces the first whole and leaves one frame.
+        c.save(4, &belief, &known, flight.clone(), 2, &depth, 4, 3, 0.001)
+            .unwrap();
+        let l = c.load().unwrap();
+        assert_eq!(l.state.actions, 4);
+        assert_eq!(l.belief, belief);
+        assert_eq!(l.state.known, known);
+        assert_eq!(l.state.in_flight, flight);
+        assert_eq!(l.depth, depth);
+        let frames = fs::read_dir(&dir)
+            .unwrap()
+            .filter(|e| {
+                e.as_ref()
+                    .unwrap()
+                    .file_name()
+                    .to_string_lossy()
+                    .starts_with("frame-")
+            })
+            .count();
+        assert_eq!(frames, 1);
+        // A damaged state is refused with a reason, not half-loaded.
+        fs::write(dir.join("state.json"), b"{\"version\": 1, \"actions\": ").unwrap();
+        let e = c.load().err().unwrap().to_string();
+        assert!(e.contains("not a gpmp checkpoint"), "{e}");
+        c.clear().unwrap();
+        assert!(!c.exists());
+        let _ = fs::remove_dir_all(&dir);
+    }
+
+    #[test]
+    fn labels_round_trip_through_their_run_length_code() {
+        let labels = [0u8, 0, 1, 1, 1, 5, 0, 0];
+        let runs = encode_labels(&labels);
+        assert_eq!(runs, vec![(0, 2), (1, 3), (5, 1), (0, 2)]);
+        assert_eq!(decode_labels(&runs, 8).unwrap(), labels);
+        assert!(decode_labels(&[(0, u32::MAX)], 8).is_err());
+    }
+}

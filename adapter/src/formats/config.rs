@@ -1,0 +1,724 @@
+//! `robot.toml`: the one file that describes a robot cell to the adapter — camera, workspace,
+//! task, arm (URDF), CAN bus and drives, checkpoint — and its validation. [`Setup::load`]
+//! reads and checks it whole and names every bad field (`can.joint[2].node: …`), so
+//! `gpmp check-config` reports them all at once rather than the first.
+
+use std::path::{Path, PathBuf};
+
+use gpmp_core::belief::camera::{Camera, Intrinsics};
+use gpmp_core::belief::grid::GridSpec;
+use gpmp_core::canopen::joint_guard::JointLimit;
+use gpmp_core::canopen::master::{DriveConfig, MasterConfig, MAX_DRIVES};
+use gpmp_core::canopen::wire::NodeId;
+use gpmp_core::geometry::math::{Point3, Pose, Vec3};
+use gpmp_core::motion::kinematics::MAX_JOINTS;
+use gpmp_core::motion::pickplace::ArmSetup;
+use gpmp_core::task::singulation::Singulation;
+use nalgebra::{Quaternion, Translation3, UnitQuaternion};
+use serde::{Deserialize, Serialize};
+
+use gpmp_core::capacity::CELLS;
+
+/// The file as written.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RobotConfig {
+    /// The depth camera.
+    pub camera: CameraSection,
+    /// The task space.
+    pub workspace: WorkspaceSection,
+    /// The task.
+    pub task: TaskSection,
+    /// The arm.
+    pub robot: RobotSection,
+    /// The CAN bus and its drives.
+    pub can: CanSection,
+    /// Checkpoints and logs.
+    #[serde(default)]
+    pub run: RunSection,
+}
+
+/// `[camera]`.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CameraSection {
+    /// The iceoryx2 service the driver publishes on.
+    #[serde(default = "default_service")]
+    pub service: String,
+    /// Intrinsics, ROS camera_info YAML (relative to the config file).
+    pub camera_info: PathBuf,
+    /// The optical frame in the world: x, y, z, qx, qy, qz, qw.
+    pub pose: [f32; 7],
+    /// Frames older than this are stale (ms).
+    #[serde(default = "default_max_age_ms")]
+    pub max_age_ms: u32,
+    /// The planner traces one ray per this many pixels each way.
+    #[serde(default = "default_decimation")]
+    pub planner_decimation: u16,
+}
+
+/// `[workspace]`: the task space above the table; its bottom face is the table top.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct WorkspaceSection {
+    /// Lower corner (m).
+    pub origin: [f32; 3],
+    /// Extent (m).
+    pub size: [f32; 3],
+    /// Voxel edge (m).
+    pub voxel: f32,
+}
+
+/// `[task]`.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TaskSection {
+    /// `singulation` (3.7).
+    pub kind: String,
+    /// e_s: the distance every object must keep from every other (m).
+    #[serde(default = "default_separation")]
+    pub separation: f32,
+    /// What perception may be off by (m): the planner keeps the objects it sees
+    /// `separation + fit_margin` apart, so that the true objects end `separation` apart.
+    #[serde(default = "default_fit_margin")]
+    pub fit_margin: f32,
+    /// β of Eq. 3.16.
+    #[serde(default = "default_beta")]
+    pub beta: f32,
+    /// V_max_unknown (voxels).
+    #[serde(default = "default_max_unknown")]
+    pub max_unknown: u32,
+    /// Actions after which the task stops unsolved.
+    #[serde(default = "default_max_actions")]
+    pub max_actions: u32,
+    /// Seed of every random choice (RANSAC, ties, RRT): a run replays from it.
+    #[serde(default = "default_seed")]
+    pub seed: u64,
+}
+
+/// `[robot]`.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RobotSection {
+    /// The arm's URDF (relative to the config file).
+    pub urdf: PathBuf,
+    /// The chain's root link (the URDF's root if absent).
+    #[serde(default)]
+    pub base_link: Option<String>,
+    /// The tool centre point's link.
+    pub tool_link: String,
+    /// The base link in the world: x, y, z, qx, qy, qz, qw.
+    pub base_pose: [f32; 7],
+    /// Where each pick-and-place starts and ends (rad, one per joint).
+    pub home: Vec<f32>,
+    /// The gripper's largest opening (m).
+    pub max_opening: f32,
+}
+
+/// `[can]`.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CanSection {
+    /// The SocketCAN interface.
+    pub interface: String,
+    /// The bus bitrate the interface was brought up with (bit/s); the adapter checks the
+    /// cycle's frames fit in it (it does not set it: `ip link set can0 type can bitrate …`).
+    #[serde(default = "default_bitrate")]
+    pub bitrate: u32,
+    /// SYNC period (ms).
+    #[serde(default = "default_cycle_ms")]
+    pub cycle_ms: f32,
+    /// Heartbeat each drive produces (ms).
+    #[serde(default = "default_heartbeat_ms")]
+    pub heartbeat_ms: u16,
+    /// A drive silent this long is lost (ms).
+    #[serde(default = "default_heartbeat_timeout_ms")]
+    pub heartbeat_timeout_ms: u32,
+    /// Following error that faults a joint (rad).
+    #[serde(default = "default_following_error")]
+    pub following_error_rad: f32,
+    /// SCHED_FIFO priority of the cycle's thread (1–99; 0: normal scheduling).
+    #[serde(default = "default_realtime_priority")]
+    pub realtime_priority: i32,
+    /// One per arm joint, base to tool, named as in the URDF.
+    pub joint: Vec<JointDrive>,
+    /// The gripper's drive.
+    pub gripper: GripperDrive,
+}
+
+/// `[[can.joint]]`.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct JointDrive {
+    /// The URDF joint.
+    pub name: String,
+    /// CANopen node id (1–127).
+    pub node: u8,
+    /// Position units: counts per radian at the joint.
+    pub counts_per_rad: f32,
+}
+
+/// `[can.gripper]`.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct GripperDrive {
+    /// CANopen node id (1–127).
+    pub node: u8,
+    /// Position units: counts per metre of jaw opening.
+    pub counts_per_m: f32,
+    /// Jaw speed (m/s).
+    #[serde(default = "default_jaw_speed")]
+    pub speed: f32,
+    /// The jaws are told to close this far past the object's width (m), and find nothing
+    /// between them when they end up more than half of it past the width.
+    #[serde(default = "default_squeeze")]
+    pub squeeze: f32,
+    /// Following error that faults the gripper (m); more than `squeeze`.
+    #[serde(default = "default_gripper_following")]
+    pub following_error_m: f32,
+}
+
+/// `[run]`.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RunSection {
+    /// Directory of the checkpoint (relative to the config file).
+    #[serde(default = "default_checkpoint")]
+    pub checkpoint: PathBuf,
+}
+
+impl Default for RunSection {
+    fn default() -> Self {
+        Self {
+            checkpoint: default_checkpoint(),
+        }
+    }
+}
+
+fn default_service() -> String {
+    crate::io::frame_ipc::SERVICE_NAME.into()
+}
+fn default_max_age_ms() -> u32 {
+    500
+}
+fn default_decimation() -> u16 {
+    4
+}
+fn default_separation() -> f32 {
+    Singulation::default().e_s
+}
+/// The fits of the perception report are off by a few millimetres (its centre and size
+/// errors); 1 cm covers them.
+fn default_fit_margin() -> f32 {
+    0.01
+}
+fn default_beta() -> f32 {
+    Singulation::default().beta
+}
+fn default_max_unknown() -> u32 {
+    Singulation::default().v_max_unknown
+}
+fn default_max_actions() -> u32 {
+    100
+}
+fn default_seed() -> u64 {
+    1
+}
+fn default_bitrate() -> u32 {
+    1_000_000
+}
+fn default_cycle_ms() -> f32 {
+    4.0
+}
+fn default_heartbeat_ms() -> u16 {
+    20
+}
+fn default_heartbeat_timeout_ms() -> u32 {
+    100
+}
+fn default_following_error() -> f32 {
+    0.05
+}
+fn default_realtime_priority() -> i32 {
+    80
+}
+fn default_jaw_speed() -> f32 {
+    0.1
+}
+fn default_squeeze() -> f32 {
+    0.01
+}
+fn default_gripper_following() -> f32 {
+    0.02
+}
+fn default_checkpoint() -> PathBuf {
+    PathBuf::from("gpmp-state")
+}
+
+/// One bad field.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct Problem {
+    /// Dotted path of the field (`can.joint[2].node`).
+    pub field: String,
+    /// What is wrong with it.
+    pub message: String,
+}
+
+impl std::fmt::Display for Problem {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "{}: {}", self.field, self.message)
+    }
+}
+
+/// One axis the adapter streams: an arm joint or the gripper.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Axis {
+    /// Limits (rad or m; rad/s or m/s).
+    pub limit: JointLimit,
+    /// Drive counts per unit.
+    pub counts_per_unit: f32,
+}
+
+impl Axis {
+    /// The limits in drive counts, rounded outwards (what a target on the bus may be).
+    pub fn count_limits(&self) -> (i32, i32) {
+        (
+            (self.limit.lower * self.counts_per_unit).floor() as i32,
+            (self.limit.upper * self.counts_per_unit).ceil() as i32,
+        )
+    }
+}
+
+/// A checked configuration, ready to run.
+#[derive(Clone, Debug)]
+pub struct Setup {
+    /// The file as read.
+    pub file: RobotConfig,
+    /// The depth camera (full resolution).
+    pub camera: Camera,
+    /// The camera the planner traces (decimated).
+    pub planner_camera: Camera,
+    /// The task space.
+    pub grid: GridSpec,
+    /// The task, as the planner runs it on the objects it sees: its e_s is `task.separation`
+    /// plus `task.fit_margin`.
+    pub task: Singulation,
+    /// The arm.
+    pub arm: ArmSetup,
+    /// Axes in drive order: the arm's joints, then the gripper.
+    pub axes: Vec<Axis>,
+    /// The bus.
+    pub master: MasterConfig,
+    /// Drives in axis order.
+    pub drives: Vec<DriveConfig>,
+    /// Checkpoint directory, resolved.
+    pub checkpoint: PathBuf,
+}
+
+/// Bits a classic CAN frame with `bytes` data bytes takes on the wire at worst (11-bit id,
+/// bit stuffing at its bound, interframe space).
+fn frame_bits(bytes: u32) -> u32 {
+    let unstuffed = 34 + 8 * bytes;
+    unstuffed + (unstuffed - 1) / 4 + 13
+}
+
+fn pose_of(field: &str, v: &[f32; 7], problems: &mut Vec<Problem>) -> Pose {
+    let q = Quaternion::new(v[6], v[3], v[4], v[5]);
+    if v.iter().any(|x| !x.is_finite()) {
+        problems.push(problem(field, "every number must be finite"));
+        return Pose::identity();
+    }
+    if (q.norm() - 1.0).abs() > 1e-3 {
+        problems.push(problem(
+            field,
+            &format!(
+                "the quaternion (qx, qy, qz, qw) must have unit length (norm {:.4})",
+                q.norm()
+            ),
+        ));
+        return Pose::identity();
+    }
+    Pose::from_parts(
+        Translation3::new(v[0], v[1], v[2]),
+        UnitQuaternion::from_quaternion(q),
+    )
+}
+
+fn problem(field: &str, message: &str) -> Problem {
+    Problem {
+        field: field.into(),
+        message: message.into(),
+    }
+}
+
+impl Setup {
+    /// Reads and checks `path`; on failure every problem found, each naming its field.
+    pub fn load(path: &Path) -> Result<Setup, Vec<Problem>> {
+        let text = std::fs::read_to_string(path)
+            .map_err(|e| vec![problem(&path.display().to_string(), &format!("{e}"))])?;
+        let file: RobotConfig = toml::from_str(&text).map_err(|e| {
+            // toml names the key and the line; keep its message whole.
+            vec![problem(
+                &path.display().to_string(),
+                e.to_string().trim_end(),
+            )]
+        })?;
+        let dir = path.parent().unwrap_or(Path::new("."));
+        Setup::check(file, dir)
+    }
+
+    /// [`Setup::load`] with the problems as one error, each on a line of its own.
+    pub fn read(path: &Path) -> anyhow::Result<Setup> {
+        Setup::load(path).map_err(|problems| {
+            let list: Vec<String> = problems.iter().map(|p| p.to_string()).collect();
+            anyhow::anyhow!("{}:\n  {}", path.display(), list.join("\n  "))
+        })
+    }
+
+    /// Checks a parsed file; relative paths are taken from `dir`.
+    pub fn check(file: RobotConfig, dir: &Path) -> Result<Setup, Vec<Problem>> {
+        let mut p = Vec::new();
+        let resolve = |f: &Path| {
+            if f.is_absolute() {
+                f.to_path_buf()
+            } else {
+                dir.join(f)
+            }
+        };
+        // Camera.
+        let cam = &file.camera;
+        if cam.service.is_empty() {
+            p.push(problem("camera.service", "must not be empty"));
+        }
+        let cam_pose = pose_of("camera.pose", &cam.pose, &mut p);
+        let intrinsics = match crate::formats::camera_info::read(&resolve(&cam.camera_info)) {
+            Ok(k) => Some(k),
+            Err(e) => {
+                p.push(problem("camera.camera_info", &format!("{e:#}")));
+                None
+            }
+        };
+        if cam.max_age_ms == 0 {
+            p.push(problem("camera.max_age_ms", "must be > 0"));
+        }
+        let camera = intrinsics.and_then(|k| match Camera::new(k, cam_pose) {
+            Ok(c) => Some(c),
+            Err(e) => {
+                p.push(problem("camera.camera_info", &format!("{e}")));
+                None
+            }
+        });
+        let planner_camera = camera.and_then(|c| {
+            let d = cam.planner_decimation;
+            let k: Intrinsics = c.intrinsics.decimated(d.max(1));
+            let rays = k.width as usize * k.height as usize;
+            if d == 0 || rays > gpmp_core::capacity::RAYS {
+                p.push(problem(
+                    "camera.planner_decimation",
+                    &format!(
+                        "{d} leaves {rays} planner rays; at most {} fit (decimate more)",
+                        gpmp_core::capacity::RAYS
+                    ),
+                ));
+                None
+            } else {
+                Some(Camera {
+                    intrinsics: k,
+                    pose: c.pose,
+                })
+            }
+        });
+        // Workspace.
+        let ws = &file.workspace;
+        let grid = if ws.origin.iter().chain(&ws.size).any(|x| !x.is_finite()) {
+            p.push(problem("workspace", "origin and size must be finite"));
+            None
+        } else if ws.size.iter().any(|&s| s <= 0.0) {
+            p.push(problem("workspace.size", "every extent must be > 0"));
+            None
+        } else if !(ws.voxel.is_finite() && ws.voxel > 0.0) {
+            p.push(problem("workspace.voxel", "must be a positive length"));
+            None
+        } else {
+            match GridSpec::covering(
+                Point3::new(ws.origin[0], ws.origin[1], ws.origin[2]),
+                Vec3::new(ws.size[0], ws.size[1], ws.size[2]),
+                ws.voxel,
+            ) {
+                Ok(g) if g.cells() > CELLS => {
+                    p.push(problem(
+                        "workspace.voxel",
+                        &format!(
+                            "{} voxels, more than the belief's {CELLS}: use larger voxels or a smaller space",
+                            g.cells()
+                        ),
+                    ));
+                    None
+                }
+                Ok(g) => Some(g),
+                Err(e) => {
+                    p.push(problem("workspace", &format!("{e}")));
+                    None
+                }
+            }
+        };
+        if let (Some(g), Some(c)) = (grid, planner_camera) {
+            let mut b = gpmp_core::belief::Belief::<CELLS>::unseen(g).ok();
+            if let Some(b) = b.as_mut() {
+                b.observe(&c, &gpmp_core::geometry::object::ObjectSet::new());
+                if b.occluded_count() > 0 {
+                    p.push(problem(
+                        "camera.pose",
+                        &format!(
+                            "{} voxels of the empty workspace are never crossed by a camera ray: the camera does not see all of it",
+                            b.occluded_count()
+                        ),
+                    ));
+                }
+            }
+        }
+        // Task.
+        let t = &file.task;
+        if t.kind != "singulation" {
+            p.push(problem(
+                "task.kind",
+                &format!("'{}' is not a task this adapter runs (singulation)", t.kind),
+            ));
+        }
+        if !(t.separation.is_finite() && t.separation > 0.0) {
+            p.push(problem(
+                "task.separation",
+                "must be a positive distance (m)",
+            ));
+        }
+        if !(t.fit_margin.is_finite() && t.fit_margin >= 0.0) {
+            p.push(problem("task.fit_margin", "must be a distance ≥ 0 (m)"));
+        }
+        if !(t.beta.is_finite() && t.beta >= 0.0) {
+            p.push(problem("task.beta", "must be finite and ≥ 0"));
+        }
+        if t.max_actions == 0 {
+            p.push(problem("task.max_actions", "must be > 0"));
+        }
+        let task = Singulation {
+            e_s: t.separation + t.fit_margin.max(0.0),
+            beta: t.beta,
+            v_max_unknown: t.max_unknown,
+        };
+        // Robot.
+        let r = &file.robot;
+        let base_pose = pose_of("robot.base_pose", &r.base_pose, &mut p);
+        let (chain, names) = match crate::formats::urdf::read(
+            &resolve(&r.urdf),
+            r.base_link.as_deref(),
+            &r.tool_link,
+            base_pose,
+        ) {
+            Ok((c, n)) => (Some(c), n),
+            Err(e) => {
+                p.push(problem("robot.urdf", &format!("{e:#}")));
+                (None, Vec::new())
+            }
+        };
+        if !(r.max_opening.is_finite() && r.max_opening > 0.0) {
+            p.push(problem("robot.max_opening", "must be a positive width (m)"));
+        }
+        let mut home = [0.0; MAX_JOINTS];
+        if let Some(c) = &chain {
+            if r.home.len() != c.dof() {
+                p.push(problem(
+                    "robot.home",
+                    &format!("{} values for a chain of {} joints", r.home.len(), c.dof()),
+                ));
+            } else {
+                for (i, (q, j)) in r.home.iter().zip(c.joints()).enumerate() {
+                    if !(q.is_finite() && *q >= j.lower && *q <= j.upper) {
+                        p.push(problem(
+                            &format!("robot.home[{i}]"),
+                            &format!(
+                                "{q} is outside the joint's limits [{}, {}]",
+                                j.lower, j.upper
+                            ),
+                        ));
+                    }
+                    home[i] = *q;
+                }
+            }
+        }
+        // CAN.
+        let can = &file.can;
+        if can.interface.is_empty() || can.interface.len() > 15 {
+            p.push(problem(
+                "can.interface",
+                "must name a network interface (1–15 characters)",
+            ));
+        }
+        if !(can.cycle_ms.is_finite() && can.cycle_ms >= 0.5 && can.cycle_ms <= 100.0) {
+            p.push(problem("can.cycle_ms", "must be between 0.5 and 100 ms"));
+        }
+        if can.heartbeat_ms == 0 {
+            p.push(problem("can.heartbeat_ms", "must be > 0"));
+        }
+        if (can.heartbeat_timeout_ms as f32) < 2.0 * can.heartbeat_ms as f32 {
+            p.push(problem(
+                "can.heartbeat_timeout_ms",
+                &format!(
+                    "must be at least twice the heartbeat ({} ms), or one late heartbeat faults the bus",
+                    can.heartbeat_ms
+                ),
+            ));
+        }
+        if !(0..=99).contains(&can.realtime_priority) {
+            p.push(problem(
+                "can.realtime_priority",
+                "must be 0 (normal scheduling) or a SCHED_FIFO priority 1–99",
+            ));
+        }
+        if !(can.following_error_rad.is_finite() && can.following_error_rad > 0.0) {
+            p.push(problem("can.following_error_rad", "must be > 0"));
+        }
+        if let Some(c) = &chain {
+            if can.joint.len() != c.dof() {
+                p.push(problem(
+                    "can.joint",
+                    &format!(
+                        "{} drives for the URDF chain's {} joints ({})",
+                        can.joint.len(),
+                        c.dof(),
+                        names.join(", ")
+                    ),
+                ));
+            }
+        }
+        let mut nodes: Vec<(String, u8)> = Vec::new();
+        let mut node_ok = |field: String, n: u8, p: &mut Vec<Problem>| {
+            if NodeId::new(n).is_err() {
+                p.push(problem(&field, &format!("{n} is not a node id (1–127)")));
+            } else if let Some((other, _)) = nodes.iter().find(|(_, m)| *m == n) {
+                p.push(problem(&field, &format!("node {n} is already {other}'s")));
+            } else {
+                nodes.push((field, n));
+            }
+        };
+        for (i, j) in can.joint.iter().enumerate() {
+            node_ok(format!("can.joint[{i}].node"), j.node, &mut p);
+            if !(j.counts_per_rad.is_finite() && j.counts_per_rad > 0.0) {
+                p.push(problem(
+                    &format!("can.joint[{i}].counts_per_rad"),
+                    "must be > 0",
+                ));
+            }
+            if let Some(want) = names.get(i) {
+                if &j.name != want {
+                    p.push(problem(
+                        &format!("can.joint[{i}].name"),
+                        &format!("'{}' is not the URDF chain's joint {i} ('{want}')", j.name),
+                    ));
+                }
+            }
+        }
+        let g = &can.gripper;
+        node_ok("can.gripper.node".into(), g.node, &mut p);
+        if !(g.counts_per_m.is_finite() && g.counts_per_m > 0.0) {
+            p.push(problem("can.gripper.counts_per_m", "must be > 0"));
+        }
+        if !(g.speed.is_finite() && g.speed > 0.0) {
+            p.push(problem("can.gripper.speed", "must be > 0"));
+        }
+        if !(g.squeeze.is_finite() && g.squeeze > 0.0) {
+            p.push(problem("can.gripper.squeeze", "must be > 0"));
+        }
+        if !(g.following_error_m.is_finite() && g.following_error_m > g.squeeze) {
+            p.push(problem(
+                "can.gripper.following_error_m",
+                "must be more than can.gripper.squeeze (the jaws stop on the object that far short of their target)",
+            ));
+        }
+        let drives_n = can.joint.len() + 1;
+        if drives_n > MAX_DRIVES {
+            p.push(problem(
+                "can.joint",
+                &format!("{drives_n} drives with the gripper; at most {MAX_DRIVES}"),
+            ));
+        }
+        // Bus load of one cycle: an RPDO and a TPDO per drive, SYNC; heartbeats.
+        if can.cycle_ms > 0.0 && can.heartbeat_ms > 0 && can.bitrate > 0 {
+            let per_cycle = drives_n as f32 * 2.0 * frame_bits(6) as f32 + frame_bits(0) as f32;
+            let heartbeats = drives_n as f32 * frame_bits(1) as f32 / can.heartbeat_ms as f32;
+            let load = (per_cycle / can.cycle_ms + heartbeats) * 1000.0 / can.bitrate as f32;
+            if load > 0.7 {
+                p.push(problem(
+                    "can.cycle_ms",
+                    &format!(
+                        "the cycle's frames take {:.0} % of a {} bit/s bus (at most 70 %): lengthen the cycle or raise the bitrate",
+                        load * 100.0,
+                        can.bitrate
+                    ),
+                ));
+            }
+        } else if can.bitrate == 0 {
+            p.push(problem("can.bitrate", "must be > 0"));
+        }
+        let (Some(chain), Some(grid), Some(camera), Some(planner_camera), true) =
+            (chain, grid, camera, planner_camera, p.is_empty())
+        else {
+            return Err(p);
+        };
+        let node = |n: u8| NodeId::new(n).map_err(|_| vec![problem("can", "node id")]);
+        let mut axes: Vec<Axis> = chain
+            .joints()
+            .iter()
+            .zip(&can.joint)
+            .map(|(j, d)| Axis {
+                limit: JointLimit {
+                    lower: j.lower,
+                    upper: j.upper,
+                    velocity: j.max_velocity,
+                },
+                counts_per_unit: d.counts_per_rad,
+            })
+            .collect();
+        axes.push(Axis {
+            limit: JointLimit {
+                lower: 0.0,
+                upper: r.max_opening,
+                velocity: g.speed,
+            },
+            counts_per_unit: g.counts_per_m,
+        });
+        let mut drives: Vec<DriveConfig> = can
+            .joint
+            .iter()
+            .map(|j| {
+                Ok(DriveConfig {
+                    node: node(j.node)?,
+                    following_error: (can.following_error_rad * j.counts_per_rad).max(1.0) as u32,
+                })
+            })
+            .collect::<Result<_, Vec<Problem>>>()?;
+        drives.push(DriveConfig {
+            node: node(g.node)?,
+            following_error: (g.following_error_m * g.counts_per_m).max(1.0) as u32,
+        });
+        let mut arm = ArmSetup::new(chain, home, grid.aabb().min.z);
+        arm.grasp.max_opening = r.max_opening;
+        let master = MasterConfig {
+            cycle_us: (can.cycle_ms * 1000.0).round() as u32,
+            heartbeat_ms: can.heartbeat_ms,
+            heartbeat_timeout_us: can.heartbeat_timeout_ms * 1000,
+            sdo_timeout_us: 200_000,
+        };
+        Ok(Setup {
+            checkpoint: resolve(&file.run.checkpoint),
+            camera,
+            planner_camera,
+            grid,
+            task,
+            arm,
+            axes,
+            master,
+            drives,
+            file,
+        })
+    }
+}

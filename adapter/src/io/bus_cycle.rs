@@ -1,0 +1,396 @@
+//! The CAN cycle: a thread that, every period, takes in what the drives sent, runs core's
+//! [`Master`], passes the next trajectory sample through the last-line clamp and sends the
+//! cycle's frames. The pipeline hands it whole trajectories and reads its status; a fault the
+//! master sees halts the drives in that same cycle and drops the rest of the trajectory.
+
+use std::collections::VecDeque;
+use std::sync::{Arc, Mutex};
+use std::thread::JoinHandle;
+use std::time::{Duration, Instant};
+
+use gpmp_core::canopen::joint_guard::{clamp_targets, to_counts, JointLimit};
+use gpmp_core::canopen::master::{Counters, Fault, Master, Outbox, Phase, MAX_DRIVES};
+
+use crate::formats::config::Axis;
+use crate::io::can_port::{CanPort, Received};
+
+/// One trajectory sample: a position per axis (rad, m), and whether the gripper's width is
+/// to be read when it is sent (the grasp has settled).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Sample {
+    /// Positions, axis order.
+    pub q: [f32; MAX_DRIVES],
+    /// Read the gripper's width at this sample.
+    pub mark: bool,
+}
+
+/// What the bus thread reports.
+#[derive(Clone, Debug, Default)]
+pub struct BusStatus {
+    /// The master's phase.
+    pub phase: Option<Phase>,
+    /// Why the drives are halted.
+    pub halted_by: Option<Fault>,
+    /// Last reported positions (rad, m), axis order; `None` until every drive has reported.
+    pub actual: Option<Vec<f32>>,
+    /// Samples still to send.
+    pub queued: usize,
+    /// The gripper's width at the last marked sample (m).
+    pub grasp_width: Option<f32>,
+    /// The master's frame counters.
+    pub counters: Counters,
+    /// Things on the bus that are not frames of this profile (extended ids, error frames).
+    pub foreign: u64,
+    /// Send or receive errors of the interface.
+    pub io_errors: u64,
+    /// Samples the clamp changed (limit, velocity or not-a-number).
+    pub clamped: u64,
+    /// Samples sent.
+    pub streamed: u64,
+    /// When the first sample of the latest motion went out (the cycle that sent it).
+    pub motion_started: Option<Instant>,
+    /// Cycles that started later than one period after their deadline.
+    pub overruns: u64,
+    /// Cycles that found the shared state busy and held their targets.
+    pub lock_misses: u64,
+    /// Whether the cycle's thread was made real-time (`None`: not asked).
+    pub realtime: Option<Result<(), String>>,
+    /// Whether the process's memory was locked for it (`None`: not asked).
+    pub memory_locked: Option<Result<(), String>>,
+    /// Major page faults the cycle's thread took since its first cycle (each a wait on
+    /// disk), refreshed every 250 cycles.
+    pub major_faults: u64,
+}
+
+#[derive(Default)]
+struct Shared {
+    queue: VecDeque<Sample>,
+    halt: Option<Fault>,
+    resume: bool,
+    stop: bool,
+    status: BusStatus,
+    /// Wake-up lateness of recent cycles (µs), refreshed every second.
+    lateness_us: VecDeque<u32>,
+}
+
+/// The running cycle.
+pub struct Bus {
+    shared: Arc<Mutex<Shared>>,
+    thread: Option<JoinHandle<()>>,
+    /// The cycle period.
+    pub period: Duration,
+}
+
+/// Recent cycles kept for the lateness figures.
+const LATENESS_KEPT: usize = 20_000;
+
+fn lock(s: &Mutex<Shared>) -> std::sync::MutexGuard<'_, Shared> {
+    // A panicked holder cannot leave the queue half-written (every change is one statement);
+    // go on with what is there.
+    s.lock().unwrap_or_else(|p| p.into_inner())
+}
+
+impl Bus {
+    /// Starts the cycle on `port` for `master`'s drives, one [`Axis`] each, at normal
+    /// priority.
+    pub fn start(port: Box<dyn CanPort>, master: Master, axes: Vec<Axis>) -> Bus {
+        Self::start_with_priority(port, master, axes, 0)
+    }
+
+    /// [`Bus::start`] with the cycle's thread real-time at `priority` (1–99; 0: normal). If the
+    /// system refuses, the cycle runs at normal priority and [`BusStatus::realtime`] says why.
+    pub fn start_with_priority(
+        mut port: Box<dyn CanPort>,
+        mut master: Master,
+        axes: Vec<Axis>,
+        priority: i32,
+    ) -> Bus {
+        let shared = Arc::new(Mutex::new(Shared::default()));
+        let period = Duration::from_micros(master.cycle_us() as u64);
+        let s = shared.clone();
+        let thread = std::thread::Builder::new()
+            .name("gpmp-can".into())
+            .spawn(move || {
+                if priority > 0 {
+                    let r = crate::io::realtime::make_current_thread_realtime(priority);
+                    let m = crate::io::realtime::lock_memory();
+                    let mut st = lock(&s);
+                    st.status.realtime = Some(r);
+                    st.status.memory_locked = Some(m);
+                }
+                run_cycle(&mut *port, &mut master, &axes, &s, period)
+            })
+            .ok();
+        Bus {
+            shared,
+            thread,
+            period,
+        }
+    }
+
+    /// Queues a trajectory (after whatever is queued).
+    pub fn stream(&self, samples: impl IntoIterator<Item = Sample>) {
+        let mut s = lock(&self.shared);
+        s.status.grasp_width = None;
+        s.queue.extend(samples);
+        // Seen by the next status read, before the cycle has taken anything.
+        s.status.queued = s.queue.len();
+    }
+
+    /// Halts every drive in quick stop from the next cycle, dropping the queue.
+    pub fn halt(&self, why: Fault) {
+        lock(&self.shared).halt = Some(why);
+    }
+
+    /// Asks the master to leave quick stop (refused while the cause remains).
+    pub fn resume(&self) {
+        lock(&self.shared).resume = true;
+    }
+
+    /// The status now.
+    pub fn status(&self) -> BusStatus {
+        lock(&self.shared).status.clone()
+    }
+
+    /// The cycle's wake-up lateness over its recent cycles (µs): median, 99th percentile and
+    /// largest.
+    pub fn lateness_us(&self) -> [u32; 3] {
+        let v = lock(&self.shared).lateness_us.clone();
+        [
+            percentile(&v, 50.0),
+            percentile(&v, 99.0),
+            v.iter().copied().max().unwrap_or(0),
+        ]
+    }
+
+    /// Waits until `done` holds for the status, or `timeout`; the last status either way.
+    pub fn wait_for(
+        &self,
+        timeout: Duration,
+        mut done: impl FnMut(&BusStatus) -> bool,
+    ) -> (bool, BusStatus) {
+        let t0 = Instant::now();
+        loop {
+            let st = self.status();
+            if done(&st) {
+                return (true, st);
+            }
+            if t0.elapsed() > timeout {
+                return (false, st);
+            }
+            std::thread::sleep(self.period);
+        }
+    }
+
+    /// Stops the thread (after the cycle in progress).
+    pub fn stop(&mut self) {
+        lock(&self.shared).stop = true;
+        if let Some(t) = self.thread.take() {
+            let _ = t.join();
+        }
+    }
+}
+
+impl Drop for Bus {
+    fn drop(&mut self) {
+        self.stop();
+    }
+}
+
+/// Sends the cycle's frames; a failed send is counted.
+fn send_all(port: &mut dyn CanPort, out: &Outbox, io_errors: &mut u64) {
+    for f in out {
+        if port.send(f).is_err() {
+            *io_errors += 1;
+        }
+    }
+}
+
+fn run_cycle(
+    port: &mut dyn CanPort,
+    master: &mut Master,
+    axes: &[Axis],
+    shared: &Mutex<Shared>,
+    period: Duration,
+) {
+    let n = axes.len().min(MAX_DRIVES);
+    let limits: Vec<JointLimit> = axes.iter().map(|a| a.limit).collect();
+    let dt = period.as_secs_f32();
+    let t0 = Instant::now();
+    let mut deadline = t0;
+    let mut out = Outbox::new();
+    let mut last_sent = vec![0.0f32; n];
+    let mut have_last = false;
+    let mut was_streaming = false;
+    let mut counts = vec![0i32; n];
+    let mut clamped = vec![0.0f32; n];
+    let (mut foreign, mut overruns, mut streamed, mut n_clamped) = (0, 0, 0, 0);
+    let mut io_errors = 0u64;
+    let mut lock_misses = 0;
+    // Every buffer is made here: a cycle allocates nothing (the status snapshot of the
+    // lateness, once a second, aside).
+    let mut lateness: VecDeque<u32> = VecDeque::with_capacity(LATENESS_KEPT);
+    let mut actual = [0.0f32; MAX_DRIVES];
+    let mut want = [0.0f32; MAX_DRIVES];
+    let faults_at_start = crate::io::realtime::thread_major_faults();
+    loop {
+        let now = Instant::now();
+        if deadline > now {
+            std::thread::sleep(deadline - now);
+        }
+        let woke = Instant::now();
+        let late = woke.saturating_duration_since(deadline);
+        if late > period {
+            overruns += 1;
+            deadline = woke;
+        }
+        if lateness.len() == LATENESS_KEPT {
+            lateness.pop_front();
+        }
+        lateness.push_back(late.as_micros().min(u32::MAX as u128) as u32);
+        deadline += period;
+        let now_us = (woke - t0).as_micros() as u64;
+        // What the drives sent.
+        loop {
+            match port.recv() {
+                Ok(Some(Received::Frame(f))) => master.on_frame(now_us, &f),
+                Ok(Some(Received::Foreign(_))) => foreign += 1,
+                Ok(None) => break,
+                Err(_) => {
+                    io_errors += 1;
+                    break;
+                }
+            }
+        }
+        let mut have_actual = true;
+        for (i, a) in actual.iter_mut().enumerate().take(n) {
+            match master.actual(i) {
+                Some((c, _)) => *a = c as f32 / axes[i].counts_per_unit,
+                None => have_actual = false,
+            }
+        }
+        // The cycle never waits for the pipeline: with the shared state busy it holds the
+        // last targets (the trajectory resumes one cycle later) and tries again next cycle.
+        let mut s = match shared.try_lock() {
+            Ok(s) => s,
+            Err(std::sync::TryLockError::Poisoned(p)) => p.into_inner(),
+            Err(std::sync::TryLockError::WouldBlock) => {
+                lock_misses += 1;
+                let hold = (master.ready() && master.halted_by().is_none() && have_last)
+                    .then_some(counts.as_slice());
+                let _ = master.cycle(now_us, hold, &mut out);
+                send_all(port, &out, &mut io_errors);
+                continue;
+            }
+        };
+        if s.stop {
+            return;
+        }
+        if let Some(f) = s.halt.take() {
+            master.halt(f);
+        }
+        if std::mem::take(&mut s.resume) {
+            let _ = master.resume(now_us);
+        }
+        let mut grasp_width = None;
+        let targets = if master.ready() && master.halted_by().is_none() {
+            if !have_last && have_actual {
+                last_sent.copy_from_slice(&actual[..n]);
+                have_last = true;
+            }
+            let wanted = s.queue.pop_front();
+            match wanted {
+                Some(w) => want[..n].copy_from_slice(&w.q[..n]),
+                None => want[..n].copy_from_slice(&last_sent),
+            }
+            match clamp_targets(&limits, &last_sent, &want[..n], dt, &mut clamped) {
+                Ok(c) if have_last => {
+                    // A change below half a count is float rounding at the velocity bound, not
+                    // on the wire.
+                    let changed = (0..n)
+                        .any(|i| (clamped[i] - want[i]).abs() * axes[i].counts_per_unit > 0.5);
+                    if c.not_a_number > 0 || ((c.position + c.velocity) > 0 && changed) {
+                        n_clamped += 1;
+                    }
+                    // All axes convert or none is sent (`counts` keeps the last targets sent,
+                    // which a busy cycle holds).
+                    let mut next = [0i32; MAX_DRIVES];
+                    let ok = (0..n).all(|i| {
+                        to_counts(i, clamped[i], axes[i].counts_per_unit)
+                            .map(|v| next[i] = v)
+                            .is_ok()
+                    });
+                    if ok {
+                        counts.copy_from_slice(&next[..n]);
+                        last_sent.copy_from_slice(&clamped);
+                        if wanted.is_some() {
+                            streamed += 1;
+                            if !was_streaming {
+                                s.status.motion_started = Some(Instant::now());
+                            }
+                        }
+                        was_streaming = wanted.is_some();
+                        if wanted.is_some_and(|w| w.mark) && have_actual {
+                            // The gripper is the last axis.
+                            grasp_width = Some(actual[n - 1]);
+                        }
+                        Some(counts.as_slice())
+                    } else {
+                        None
+                    }
+                }
+                _ => None,
+            }
+        } else {
+            // Not streaming: whatever was queued is void, and the clamp starts again from
+            // where the drives stand.
+            s.queue.clear();
+            have_last = false;
+            was_streaming = false;
+            None
+        };
+        // Master errors are only wrong target counts, which cannot happen here.
+        let _ = master.cycle(now_us, targets, &mut out);
+        let queued = s.queue.len();
+        let st = &mut s.status;
+        st.phase = Some(master.phase());
+        st.halted_by = master.halted_by();
+        match (&mut st.actual, have_actual) {
+            (Some(v), true) => v.copy_from_slice(&actual[..n]),
+            (a, true) => *a = Some(actual[..n].to_vec()),
+            (a, false) => *a = None,
+        }
+        st.queued = queued;
+        if grasp_width.is_some() {
+            st.grasp_width = grasp_width;
+        }
+        st.counters = master.counters();
+        st.foreign = foreign;
+        st.io_errors = io_errors;
+        st.clamped = n_clamped;
+        st.streamed = streamed;
+        st.overruns = overruns;
+        st.lock_misses = lock_misses;
+        if master.counters().cycles % 250 == 0 || s.lateness_us.is_empty() {
+            s.lateness_us.clone_from(&lateness);
+            if let (Some(a), Some(b)) =
+                (faults_at_start, crate::io::realtime::thread_major_faults())
+            {
+                s.status.major_faults = b.saturating_sub(a);
+            }
+        }
+        drop(s);
+        send_all(port, &out, &mut io_errors);
+    }
+}
+
+/// Percentile `p` (0–100) of `v` (sorted copy), or 0 when empty.
+pub fn percentile(v: &VecDeque<u32>, p: f64) -> u32 {
+    if v.is_empty() {
+        return 0;
+    }
+    let mut s: Vec<u32> = v.iter().copied().collect();
+    s.sort_unstable();
+    let i = ((p / 100.0) * (s.len() - 1) as f64).round() as usize;
+    s[i.min(s.len() - 1)]
+}

@@ -1,0 +1,466 @@
+//! The voxel belief x̃ of 3.2: each cell free, occluded (never seen), or holding a primitive.
+//!
+//! A cell turns free only when a camera ray crosses it whole before striking a primitive, so a
+//! cell that holds part of a surface is never taken for free space. Free cells never turn back
+//! into occluded ones (3.2); only an object put there takes a free cell.
+
+pub mod camera;
+pub mod distance_field;
+pub mod grid;
+pub mod sensor;
+
+use crate::belief::camera::{Camera, PixelRect};
+use crate::belief::grid::{GridError, GridSpec};
+use crate::geometry::object::{Object, ObjectId, ObjectSet, MAX_OBJECTS, MAX_PARTS};
+use crate::geometry::ray::Ray;
+
+/// Stored label of a free cell.
+pub const FREE: u8 = 0;
+/// Stored label of an occluded cell.
+pub const OCCLUDED: u8 = 1;
+const FIRST_PRIMITIVE: u8 = 2;
+
+/// What a cell of the belief holds.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Cell {
+    /// Seen, and empty.
+    Free,
+    /// Never seen.
+    Occluded,
+    /// Holds primitive `part` of object `object`.
+    Primitive {
+        /// Object id.
+        object: ObjectId,
+        /// Index of the primitive within the object.
+        part: usize,
+    },
+}
+
+/// The stored label of primitive `part` of object `object`.
+pub fn primitive_label(object: ObjectId, part: usize) -> u8 {
+    FIRST_PRIMITIVE + (object * MAX_PARTS + part) as u8
+}
+
+/// The object a stored label belongs to, if it is a primitive's.
+pub fn label_object(label: u8) -> Option<ObjectId> {
+    (label >= FIRST_PRIMITIVE).then(|| (label - FIRST_PRIMITIVE) as usize / MAX_PARTS)
+}
+
+const _: () = assert!(MAX_OBJECTS * MAX_PARTS + FIRST_PRIMITIVE as usize <= 256);
+
+/// The belief over a grid of at most `N` cells, in fixed storage.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Belief<const N: usize> {
+    grid: GridSpec,
+    labels: [u8; N],
+    occluded: u32,
+}
+
+/// Why stored labels do not make a belief.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum LabelError {
+    /// The grid does not fit the storage.
+    Grid(GridError),
+    /// Not one label per cell.
+    Count {
+        /// Cells of the grid.
+        expected: usize,
+        /// Labels given.
+        got: usize,
+    },
+    /// A cell names an object that does not exist.
+    UnknownObject {
+        /// The cell.
+        cell: usize,
+    },
+}
+
+impl core::fmt::Display for LabelError {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        match self {
+            LabelError::Grid(e) => write!(f, "{e}"),
+            LabelError::Count { expected, got } => {
+                write!(f, "{got} labels for a grid of {expected} cells")
+            }
+            LabelError::UnknownObject { cell } => {
+                write!(f, "cell {cell} holds an object that is not known")
+            }
+        }
+    }
+}
+
+/// Which objects some ray struck first: bit `i` for object `i`.
+pub type StruckMask = u32;
+
+impl<const N: usize> Belief<N> {
+    /// A belief with every cell occluded (nothing seen yet).
+    pub fn unseen(grid: GridSpec) -> Result<Self, GridError> {
+        if grid.cells() > N {
+            return Err(GridError::TooManyCells {
+                cells: grid.cells(),
+                capacity: N,
+            });
+        }
+        let mut labels = [FREE; N];
+        labels[..grid.cells()].fill(OCCLUDED);
+        Ok(Self {
+            grid,
+            labels,
+            occluded: grid.cells() as u32,
+        })
+    }
+
+    /// The initial belief of 3.3 (`init_grid`): the primitives stamped into an unseen grid, then
+    /// every camera ray traced. Returns the belief and which objects the camera saw.
+    pub fn init(
+        grid: GridSpec,
+        camera: &Camera,
+        objects: &ObjectSet,
+    ) -> Result<(Self, StruckMask), GridError> {
+        let mut b = Self::unseen(grid)?;
+        for (id, o) in objects.iter().enumerate() {
+            b.stamp(id, o);
+        }
+        let struck = b.observe(camera, objects);
+        Ok((b, struck))
+    }
+
+    /// A belief restored from its stored labels (a checkpoint): one label per cell of `grid`,
+    /// x fastest, each free, occluded or a primitive of one of the first `objects` objects.
+    pub fn from_labels(grid: GridSpec, labels: &[u8], objects: usize) -> Result<Self, LabelError> {
+        if grid.cells() > N {
+            return Err(LabelError::Grid(GridError::TooManyCells {
+                cells: grid.cells(),
+                capacity: N,
+            }));
+        }
+        if labels.len() != grid.cells() {
+            return Err(LabelError::Count {
+                expected: grid.cells(),
+                got: labels.len(),
+            });
+        }
+        if let Some(cell) = labels
+            .iter()
+            .position(|&l| label_object(l).is_some_and(|o| o >= objects))
+        {
+            return Err(LabelError::UnknownObject { cell });
+        }
+        let mut b = Self {
+            grid,
+            labels: [FREE; N],
+            occluded: 0,
+        };
+        b.labels[..labels.len()].copy_from_slice(labels);
+        b.occluded = labels.iter().filter(|&&l| l == OCCLUDED).count() as u32;
+        Ok(b)
+    }
+
+    /// The grid.
+    pub fn grid(&self) -> &GridSpec {
+        &self.grid
+    }
+
+    /// The stored labels, one byte per cell, x fastest.
+    pub fn labels(&self) -> &[u8] {
+        &self.labels[..self.grid.cells()]
+    }
+
+    /// Cell `idx`.
+    pub fn cell(&self, idx: usize) -> Cell {
+        match self.labels[idx] {
+            FREE => Cell::Free,
+            OCCLUDED => Cell::Occluded,
+            l => {
+                let s = (l - FIRST_PRIMITIVE) as usize;
+                Cell::Primitive {
+                    object: s / MAX_PARTS,
+                    part: s % MAX_PARTS,
+                }
+            }
+        }
+    }
+
+    /// Stored label of cell `idx`.
+    pub fn label(&self, idx: usize) -> u8 {
+        self.labels[idx]
+    }
+
+    /// Number of occluded cells, Σ is_occluded(x̃, u, v, w).
+    pub fn occluded_count(&self) -> u32 {
+        self.occluded
+    }
+
+    /// Writes object `id` into every cell whose centre lies inside one of its primitives.
+    pub fn stamp(&mut self, id: ObjectId, o: &Object) {
+        for (part, p) in o.primitives().enumerate() {
+            let label = primitive_label(id, part);
+            let [(x0, x1), (y0, y1), (z0, z1)] = self.grid.cell_range(&p.aabb());
+            for k in z0..z1 {
+                for j in y0..y1 {
+                    for i in x0..x1 {
+                        if p.contains(&self.grid.center(i, j, k)) {
+                            let idx = self.grid.index(i, j, k);
+                            if self.labels[idx] == OCCLUDED {
+                                self.occluded -= 1;
+                            }
+                            self.labels[idx] = label;
+                        }
+                    }
+                }
+            }
+        }
+    }
+
+    /// Frees the cells object `id` holds around its pose `o` (it was picked up: nothing else can
+    /// be where it was).
+    pub fn clear(&mut self, id: ObjectId, o: &Object) {
+        let [(x0, x1), (y0, y1), (z0, z1)] = self.grid.cell_range(&o.aabb());
+        for k in z0..z1 {
+            for j in y0..y1 {
+                for i in x0..x1 {
+                    let idx = self.grid.index(i, j, k);
+                    if label_object(self.labels[idx]) == Some(id) {
+                        self.labels[idx] = FREE;
+                    }
+                }
+            }
+        }
+    }
+
+    /// Forgets object `id` after it left its [`ObjectSet`] ([`ObjectSet::remove`]): its cells
+    /// become occluded again (until a ray sees through them), and the cells of the objects
+    /// after it take their new, one lower, ids.
+    pub fn forget(&mut self, id: ObjectId) {
+        for l in self.labels.iter_mut().take(self.grid.cells()) {
+            match label_object(*l) {
+                Some(o) if o == id => {
+                    *l = OCCLUDED;
+                    self.occluded += 1;
+                }
+                Some(o) if o > id => *l -= MAX_PARTS as u8,
+                _ => {}
+            }
+        }
+    }
+
+    /// Makes occluded the free cells `ray` passes from its return at `t_hit` to `depth`
+    /// beyond it (the return's own cell first): a return that nothing known explains is the
+    /// surface of something unknown, and what lies just behind it is unseen — the belief had
+    /// freed those cells only on the word of a fit that was larger than its object. Returns how
+    /// many it changed.
+    pub fn unknown_behind(&mut self, ray: &Ray, t_hit: f32, depth: f32) -> u32 {
+        let mut marked = 0;
+        let labels = &mut self.labels;
+        let mut t_entry = 0.0f32;
+        self.grid.traverse(ray, |c, t_exit| {
+            if t_entry > t_hit + depth {
+                return false;
+            }
+            if t_exit > t_hit && labels[c] == FREE {
+                labels[c] = OCCLUDED;
+                marked += 1;
+            }
+            t_entry = t_exit;
+            true
+        });
+        self.occluded += marked;
+        marked
+    }
+
+    /// Frees cell `idx` if it is occluded (something saw through it); returns whether it did.
+    pub fn mark_seen(&mut self, idx: usize) -> bool {
+        if self.labels[idx] == OCCLUDED {
+            self.labels[idx] = FREE;
+            self.occluded -= 1;
+            true
+        } else {
+            false
+        }
+    }
+
+    /// Frees every occluded cell that `ray` crosses whole before distance `t_hit`; returns how
+    /// many it freed.
+    pub fn reveal_along(&mut self, ray: &Ray, t_hit: f32) -> u32 {
+        let mut freed = 0;
+        let labels = &mut self.labels;
+        self.grid.traverse(ray, |c, t_exit| {
+            if t_exit > t_hit {
+                return false;
+            }
+            if labels[c] == OCCLUDED {
+                labels[c] = FREE;
+                freed += 1;
+            }
+            true
+        });
+        self.occluded -= freed;
+        freed
+    }
+
+    /// Traces every pixel's ray against `objects` (the primitives a real camera would strike)
+    /// and frees the cells each crosses before its first hit. Returns the objects struck.
+    pub fn observe(&mut self, camera: &Camera, objects: &ObjectSet) -> StruckMask {
+        let rects = object_rects(camera, objects);
+        let mut struck = 0;
+        let k = camera.intrinsics;
+        for v in 0..k.height {
+            for u in 0..k.width {
+                let ray = camera.ray(u, v);
+                let (hit, t) = first_hit(objects, &rects, u, v, &ray, None);
+                if let Some(h) = hit {
+                    struck |= 1 << h;
+                }
+                self.reveal_along(&ray, t);
+            }
+        }
+        struck
+    }
+}
+
+/// The pixel rectangle each object can appear in.
+pub fn object_rects(camera: &Camera, objects: &ObjectSet) -> [PixelRect; MAX_OBJECTS] {
+    let mut rects = [PixelRect::default(); MAX_OBJECTS];
+    for (i, o) in objects.iter().enumerate() {
+        rects[i] = camera.rect_of(&o.aabb());
+    }
+    rects
+}
+
+/// The first object the ray through pixel `(u, v)` strikes and the distance to it
+/// (`(None, ∞)` for a miss); `exclude` is left out. `rects` come from [`object_rects`].
+pub fn first_hit(
+    objects: &ObjectSet,
+    rects: &[PixelRect; MAX_OBJECTS],
+    u: u16,
+    v: u16,
+    ray: &Ray,
+    exclude: Option<ObjectId>,
+) -> (Option<ObjectId>, f32) {
+    let mut best = (None, f32::INFINITY);
+    for (i, o) in objects.iter().enumerate() {
+        if Some(i) == exclude || !rects[i].contains(u, v) {
+            continue;
+        }
+        for p in o.primitives() {
+            if let Some(t) = p.ray_entry(ray) {
+                if t < best.1 {
+                    best = (Some(i), t);
+                }
+            }
+        }
+    }
+    best
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::geometry::math::{Point3, Pose};
+    use crate::geometry::primitive::{Primitive, Shape};
+
+    #[test]
+    fn a_belief_restored_from_its_labels_is_the_same_belief() {
+        let grid = GridSpec::new(Point3::origin(), [10, 1, 1], 0.02).unwrap();
+        let mut b = Belief::<10>::unseen(grid).unwrap();
+        for idx in 0..4 {
+            b.mark_seen(idx);
+        }
+        let cube = Object::single(Primitive::new(
+            Shape::Box { size: [0.019; 3] },
+            Pose::translation(0.13, 0.01, 0.01),
+        ));
+        b.stamp(0, &cube);
+        let back = Belief::<10>::from_labels(grid, b.labels(), 1).unwrap();
+        assert_eq!(back, b);
+        assert_eq!(back.occluded_count(), b.occluded_count());
+        // Labels that do not fit, or name an object that is not known, are refused.
+        assert_eq!(
+            Belief::<10>::from_labels(grid, &b.labels()[..9], 1),
+            Err(LabelError::Count {
+                expected: 10,
+                got: 9
+            })
+        );
+        assert_eq!(
+            Belief::<10>::from_labels(grid, b.labels(), 0),
+            Err(LabelError::UnknownObject { cell: 6 })
+        );
+        let big = GridSpec::new(Point3::origin(), [11, 1, 1], 0.02).unwrap();
+        assert!(matches!(
+            Belief::<10>::from_labels(big, &[FREE; 11], 0),
+            Err(LabelError::Grid(_))
+        ));
+    }
+
+    /// Behind an unexplained return: the free cells from the return's own to `depth` beyond
+    /// it turn occluded, none in front of it, none farther, and no object's cell.
+    #[test]
+    fn what_lies_just_behind_an_unknown_surface_is_unseen() {
+        let grid = GridSpec::new(Point3::origin(), [10, 1, 1], 0.02).unwrap();
+        let mut b = Belief::<10>::unseen(grid).unwrap();
+        for idx in 0..grid.cells() {
+            b.mark_seen(idx);
+        }
+        let cube = Object::single(Primitive::new(
+            Shape::Box { size: [0.019; 3] },
+            Pose::translation(0.13, 0.01, 0.01),
+        ));
+        b.stamp(0, &cube);
+        assert_eq!(label_object(b.label(6)), Some(0));
+        // Along x through the row's centres; the return at 0.09 m (cell 4), 0.05 m deep.
+        let ray = Ray::new(
+            Point3::new(0.0, 0.01, 0.01),
+            crate::geometry::math::Vec3::x(),
+        );
+        let marked = b.unknown_behind(&ray, 0.09, 0.05);
+        let labels: [u8; 10] = core::array::from_fn(|i| b.label(i));
+        // Cells 4 to 7 begin before 0.14 m; cell 6 is the cube's.
+        assert_eq!(marked, 3, "{labels:?}");
+        for (i, &l) in labels.iter().enumerate() {
+            let expect = match i {
+                4 | 5 | 7 => OCCLUDED,
+                6 => primitive_label(0, 0),
+                _ => FREE,
+            };
+            assert_eq!(l, expect, "cell {i}: {labels:?}");
+        }
+        assert_eq!(b.occluded_count(), 3);
+    }
+
+    /// Forgetting an object makes its cells unseen again and renumbers the ones after it.
+    #[test]
+    fn forgetting_an_object_renumbers_the_rest() {
+        let grid = GridSpec::new(Point3::origin(), [10, 10, 5], 0.02).unwrap();
+        let mut b = Belief::<500>::unseen(grid).unwrap();
+        for idx in 0..grid.cells() {
+            b.mark_seen(idx);
+        }
+        let cube = |x: f32| {
+            Object::single(Primitive::new(
+                Shape::Box { size: [0.04; 3] },
+                Pose::translation(x, 0.1, 0.03),
+            ))
+        };
+        let mut set = ObjectSet::new();
+        for x in [0.04, 0.1, 0.16] {
+            let id = set.push(cube(x)).unwrap();
+            b.stamp(id, set.get(id));
+        }
+        let count = |b: &Belief<500>, o: ObjectId| {
+            b.labels()
+                .iter()
+                .filter(|&&l| label_object(l) == Some(o))
+                .count()
+        };
+        let (c0, c2) = (count(&b, 0), count(&b, 2));
+        assert!(c0 > 0 && b.occluded_count() == 0);
+        set.remove(0);
+        b.forget(0);
+        assert_eq!(b.occluded_count() as usize, c0);
+        assert_eq!(count(&b, 1), c2);
+        assert_eq!(count(&b, 2), 0);
+        let occluded = b.labels().iter().filter(|&&l| l == OCCLUDED).count();
+        assert_eq!(occluded as u32, b.occluded_count());
+    }
+}

@@ -1,0 +1,122 @@
+//! `gpmp-hil cell`: the whole loop as processes on a CAN interface: `gpmp-hil drives`, `gpmp-hil camera`,
+//! `candump -L` and the adapter `gpmp run`, until the adapter ends (or --timeout). Shows the
+//! adapter's progress; writes the config used, every log, the candump log, the world's
+//! report, the bus checked against CiA 402 (summary.json) and timing.md into --out. Exits 0
+//! when the task completed, the bus was clean and the true objects end singulated with no
+//! collision. Needs the interface up (hil/run-cell.sh brings
+//! one up in a VM where the kernel has no vcan).
+
+use crate::cmd::args::*;
+use anyhow::{bail, Result};
+use std::path::PathBuf;
+
+#[derive(clap::Args)]
+pub struct Args {
+    /// The robot's config to start from.
+    #[arg(long, default_value = "adapter/robot.toml")]
+    config: PathBuf,
+    #[command(flatten)]
+    scene: SceneArgs,
+    /// Output folder.
+    #[arg(long, default_value = "target/hil/cell")]
+    out: PathBuf,
+    /// CAN interface.
+    #[arg(long, default_value = "vcan0")]
+    can: String,
+    /// Running under emulation (the VM): frames may be 15 s old, the camera renders at
+    /// 2 Hz. Default: set when GPMP_IN_VM is.
+    #[arg(long)]
+    emulated: bool,
+    /// Action cap.
+    #[arg(long, default_value_t = 30)]
+    max_actions: u32,
+    /// A drive fault (as `gpmp-hil drives --fault`, counted from the arm's first move).
+    #[arg(long)]
+    drive_fault: Vec<String>,
+    /// A camera fault (as `gpmp-hil camera --fault`).
+    #[arg(long)]
+    camera_fault: Vec<String>,
+    /// SIGKILL the adapter this many seconds into its first motion, then start it again
+    /// (it resumes from its checkpoint).
+    #[arg(long)]
+    kill_after: Option<f32>,
+    /// Give up after this many seconds.
+    #[arg(long, default_value_t = 900.0)]
+    timeout: f32,
+}
+
+impl Args {
+    pub fn run(self) -> Result<()> {
+        let Args {
+            config,
+            scene,
+            out,
+            can,
+            emulated,
+            max_actions,
+            drive_fault,
+            camera_fault,
+            kill_after,
+            timeout,
+        } = self;
+        {
+            if !(timeout.is_finite() && timeout > 0.0) {
+                bail!("--timeout: must be a positive number of seconds");
+            }
+            if kill_after.is_some_and(|k| !(k.is_finite() && k >= 0.0)) {
+                bail!("--kill-after: must be a number of seconds, at least 0");
+            }
+            scene.load()?;
+            for f in &drive_fault {
+                gpmp_hil::rig::drives_process::DriveFault::parse(f)?;
+            }
+            for f in &camera_fault {
+                gpmp_hil::rig::camera_process::CameraFault::parse(f)?;
+            }
+            let s = gpmp_hil::rig::process_cell::run(&gpmp_hil::rig::process_cell::CellOptions {
+                config,
+                scene_args: scene.to_args(),
+                out: out.clone(),
+                can,
+                emulated: emulated || std::env::var_os("GPMP_IN_VM").is_some(),
+                max_actions,
+                drive_faults: drive_fault,
+                camera_faults: camera_fault,
+                kill_after,
+                timeout,
+            })?;
+            print!("{}", gpmp_hil::rig::process_cell::timing_report(&s));
+            println!(
+                "cell: {} after {:.0} s; {} adapter run(s); bus: {} violations",
+                if s.complete {
+                    "task complete"
+                } else {
+                    "task NOT complete"
+                },
+                s.seconds,
+                s.runs.len(),
+                s.violations.len()
+            );
+            for v in &s.violations {
+                println!("  {v}");
+            }
+            let world_ok = match &s.world {
+                Some(w) => {
+                    println!(
+                        "cell: world: {} grasps, {} colliding steps, objects {} (least gap {:.3} m)",
+                        w.grasps,
+                        w.collisions,
+                        if w.singulated { "singulated" } else { "NOT singulated" },
+                        w.min_gap_m
+                    );
+                    w.singulated && w.collisions == 0
+                }
+                None => false,
+            };
+            if !(s.complete && s.violations.is_empty() && world_ok) {
+                bail!("see {}", out.join("summary.json").display());
+            }
+            Ok(())
+        }
+    }
+}

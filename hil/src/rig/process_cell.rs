@@ -1,0 +1,545 @@
+//! `gpmp-hil cell`: the whole loop as separate processes on a CAN interface — `gpmp-hil
+//! drives` (the simulated CiA 402 drives and the world), `gpmp-hil camera` (frames over
+//! iceoryx2), `candump -L` recording the bus, and the real adapter `gpmp run` — until the
+//! adapter ends or a time limit. It can kill the adapter mid-task and start it again (it
+//! resumes from its checkpoint). Everything lands in one folder: the config used, each
+//! process's log, the candump log, the world's report, the bus's check and a summary.
+
+use std::io::{BufRead, BufReader, Write};
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::sync::mpsc;
+use std::time::{Duration, Instant};
+
+use anyhow::{anyhow, bail, Context, Result};
+use gpmp_adapter::formats::config::Setup;
+use serde::Serialize;
+
+use crate::rig::bus_log::{self, AxisCheck, BusReport};
+
+/// Options of `gpmp-hil cell`.
+#[derive(Clone, Debug)]
+pub struct CellOptions {
+    /// The robot's config to start from (its CAN interface, frame age, action cap and
+    /// checkpoint are set for the run).
+    pub config: PathBuf,
+    /// The scene, as `gpmp-hil drives`/`camera` arguments.
+    pub scene_args: Vec<String>,
+    /// The output folder.
+    pub out: PathBuf,
+    /// CAN interface.
+    pub can: String,
+    /// Running under emulation (the VM): frames may be 15 s old, the camera renders at 2 Hz.
+    pub emulated: bool,
+    /// Action cap.
+    pub max_actions: u32,
+    /// Faults for the drives process (`--fault` of `gpmp-hil drives`).
+    pub drive_faults: Vec<String>,
+    /// Faults for the camera process.
+    pub camera_faults: Vec<String>,
+    /// SIGKILL the adapter this long after its first motion began, then start it again.
+    pub kill_after: Option<f32>,
+    /// Give up after this long (s).
+    pub timeout: f32,
+}
+
+/// One run of the adapter.
+#[derive(Clone, Debug, Serialize)]
+pub struct AdapterRun {
+    /// Its exit code (`None`: killed by a signal).
+    pub exit: Option<i32>,
+    /// Whether this harness killed it.
+    pub killed: bool,
+    /// How it said it ended (`Complete { actions: 3 }`, …), if it did.
+    pub ended: Option<String>,
+    /// Seconds it ran.
+    pub seconds: f64,
+}
+
+/// What `gpmp-hil cell` writes to `summary.json`.
+#[derive(Clone, Debug, Serialize)]
+pub struct CellSummary {
+    /// The task completed (the last run said so).
+    pub complete: bool,
+    /// Actions the last run reported.
+    pub actions: Option<u32>,
+    /// Each adapter run.
+    pub runs: Vec<AdapterRun>,
+    /// Wall time (s).
+    pub seconds: f64,
+    /// Under emulation (figures are the VM's, not the machine's).
+    pub emulated: bool,
+    /// Frame in → first target out of each action (ms), from the adapter's log.
+    pub frame_to_target_ms: Vec<f64>,
+    /// The bus, checked.
+    pub bus: BusReport,
+    /// CiA 402 and limit violations on the bus.
+    pub violations: Vec<String>,
+    /// The world at the end, as the drives process reported it.
+    pub world: Option<WorldCheck>,
+}
+
+/// The true world at the end of a run.
+#[derive(Clone, Debug, Serialize)]
+pub struct WorldCheck {
+    /// Grasps that took an object.
+    pub grasps: usize,
+    /// World steps with the arm or its load in contact with another true object.
+    pub collisions: usize,
+    /// Those contacts, run by run.
+    pub contacts: Vec<crate::world::physics::Contact>,
+    /// The least distance between two true objects (m; infinite for fewer than two).
+    pub min_gap_m: f32,
+    /// Every true object at least e_s from every other.
+    pub singulated: bool,
+}
+
+fn world_check(path: &Path, setup: &Setup) -> Result<WorldCheck> {
+    let text = std::fs::read_to_string(path)
+        .with_context(|| format!("reading the world report {}", path.display()))?;
+    let w: crate::rig::drives_process::WorldReport = serde_json::from_str(&text)
+        .with_context(|| format!("{}: not a world report", path.display()))?;
+    let o = &w.objects;
+    let mut gap = f32::INFINITY;
+    for i in 0..o.len() {
+        for j in i + 1..o.len() {
+            gap = gap.min(gpmp_core::geometry::object::object_distance(
+                o.get(i),
+                o.get(j),
+            ));
+        }
+    }
+    Ok(WorldCheck {
+        grasps: w.grasps,
+        collisions: w.collisions,
+        contacts: w.contacts,
+        min_gap_m: gap,
+        // The true objects against the task's own e_s (the planner kept its fits farther).
+        singulated: gpmp_core::task::singulation::Singulation {
+            e_s: setup.file.task.separation,
+            ..setup.task
+        }
+        .singulated(o),
+    })
+}
+
+/// The config of a run, written to `out` and checked: `base` with absolute paths, the
+/// interface, the frame age, the cap and a checkpoint folder in `out`.
+fn write_config(o: &CellOptions) -> Result<(PathBuf, Setup)> {
+    let text = std::fs::read_to_string(&o.config)
+        .with_context(|| format!("reading {}", o.config.display()))?;
+    let mut doc: toml::Table =
+        toml::from_str(&text).with_context(|| format!("{}: not TOML", o.config.display()))?;
+    let dir = o
+        .config
+        .canonicalize()?
+        .parent()
+        .map(Path::to_path_buf)
+        .unwrap_or_default();
+    let table = |doc: &mut toml::Table, k: &str| -> Result<toml::Table> {
+        match doc.get(k) {
+            Some(toml::Value::Table(t)) => Ok(t.clone()),
+            _ => bail!("{}: no [{k}] table", o.config.display()),
+        }
+    };
+    let absolute = |t: &mut toml::Table, k: &str| {
+        if let Some(toml::Value::String(p)) = t.get(k) {
+            let p = dir.join(p);
+            t.insert(k.into(), toml::Value::String(p.display().to_string()));
+        }
+    };
+    let mut camera = table(&mut doc, "camera")?;
+    absolute(&mut camera, "camera_info");
+    if o.emulated {
+        camera.insert("max_age_ms".into(), toml::Value::Integer(15_000));
+    }
+    let mut robot = table(&mut doc, "robot")?;
+    absolute(&mut robot, "urdf");
+    let mut can = table(&mut doc, "can")?;
+    can.insert("interface".into(), toml::Value::String(o.can.clone()));
+    let mut task = table(&mut doc, "task")?;
+    task.insert(
+        "max_actions".into(),
+        toml::Value::Integer(o.max_actions.into()),
+    );
+    let mut run = toml::Table::new();
+    let state = std::path::absolute(o.out.join("state"))?;
+    run.insert(
+        "checkpoint".into(),
+        toml::Value::String(state.display().to_string()),
+    );
+    doc.insert("camera".into(), toml::Value::Table(camera));
+    doc.insert("robot".into(), toml::Value::Table(robot));
+    doc.insert("can".into(), toml::Value::Table(can));
+    doc.insert("task".into(), toml::Value::Table(task));
+    doc.insert("run".into(), toml::Value::Table(run));
+    let path = o.out.join("robot.toml");
+    std::fs::write(
+        &path,
+        format!(
+            "# Written by gpmp-hil cell from {}\n{}",
+            o.config.display(),
+            toml::to_string(&doc)?
+        ),
+    )?;
+    let setup = Setup::read(&path).context("the run's config")?;
+    Ok((path, setup))
+}
+
+fn log_file(out: &Path, name: &str) -> Result<std::fs::File> {
+    std::fs::File::create(out.join(name)).with_context(|| format!("creating {name}"))
+}
+
+/// SIGTERM (the processes checkpoint, report and flush on it).
+fn terminate(child: &Child) {
+    let _ = Command::new("kill")
+        .args(["-TERM", &child.id().to_string()])
+        .status();
+}
+
+/// Waits up to `limit` for `child`, then kills it.
+fn reap(child: &mut Child, limit: Duration) -> Option<i32> {
+    let t0 = Instant::now();
+    loop {
+        if let Ok(Some(st)) = child.try_wait() {
+            return st.code();
+        }
+        if t0.elapsed() > limit {
+            let _ = child.kill();
+            return child.wait().ok().and_then(|s| s.code());
+        }
+        std::thread::sleep(Duration::from_millis(50));
+    }
+}
+
+fn strip_ansi(s: &str) -> String {
+    let mut out = String::with_capacity(s.len());
+    let mut esc = false;
+    for c in s.chars() {
+        match (esc, c) {
+            (false, '\x1b') => esc = true,
+            (true, c) if c.is_ascii_alphabetic() => esc = false,
+            (true, _) => {}
+            (false, c) => out.push(c),
+        }
+    }
+    out
+}
+
+/// The `key=value` field of a log line.
+fn field<'a>(line: &'a str, key: &str) -> Option<&'a str> {
+    line.split_whitespace()
+        .find_map(|w| w.strip_prefix(key)?.strip_prefix('='))
+}
+
+/// What a line of the adapter's log tells the harness: how the run ended (the line `gpmp run`
+/// prints last: `Complete { actions: 3 }`, …), and an action's frame-to-target time.
+fn read_line(line: &str, ended: &mut Option<String>, frame_to_target: &mut Vec<f64>) {
+    if ["Complete {", "Stopped {", "Cap {", "Stuck {"]
+        .iter()
+        .any(|k| line.starts_with(k))
+    {
+        *ended = Some(line.to_string());
+    }
+    if let Some(v) = field(line, "frame_to_target_ms").and_then(|v| v.parse().ok()) {
+        frame_to_target.push(v);
+    }
+}
+
+/// Starts the adapter; its output goes to `log` and to this process's stdout, line by line,
+/// and to `lines`.
+fn start_adapter(
+    bin: &Path,
+    config: &Path,
+    fresh: bool,
+    log: std::fs::File,
+    lines: mpsc::Sender<String>,
+) -> Result<Child> {
+    let mut cmd = Command::new(bin.join("gpmp"));
+    cmd.args(["run", "--config"]).arg(config);
+    if fresh {
+        cmd.arg("--fresh");
+    }
+    let mut child = cmd
+        .env("NO_COLOR", "1")
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .context("starting gpmp run")?;
+    let log = std::sync::Arc::new(std::sync::Mutex::new(log));
+    for pipe in [
+        child
+            .stdout
+            .take()
+            .map(|p| Box::new(p) as Box<dyn std::io::Read + Send>),
+        child
+            .stderr
+            .take()
+            .map(|p| Box::new(p) as Box<dyn std::io::Read + Send>),
+    ]
+    .into_iter()
+    .flatten()
+    {
+        let (log, lines) = (log.clone(), lines.clone());
+        std::thread::spawn(move || {
+            for line in BufReader::new(pipe).lines().map_while(|l| l.ok()) {
+                let line = strip_ansi(&line);
+                if let Ok(mut f) = log.lock() {
+                    let _ = writeln!(f, "{line}");
+                }
+                println!("  adapter | {line}");
+                let _ = lines.send(line);
+            }
+        });
+    }
+    Ok(child)
+}
+
+/// Runs the cell; the summary is also written to `out/summary.json`.
+pub fn run(o: &CellOptions) -> Result<CellSummary> {
+    let t0 = Instant::now();
+    if !Path::new("/sys/class/net").join(&o.can).exists() {
+        bail!(
+            "no network interface {}: bring a CAN interface up (ip link add dev vcan0 type vcan && ip link set up vcan0), or run hil/run-cell.sh, which does, in a VM where the kernel has no vcan",
+            o.can
+        );
+    }
+    std::fs::create_dir_all(&o.out)?;
+    let _ = std::fs::remove_dir_all(o.out.join("state"));
+    let (config, setup) = write_config(o)?;
+    let bin = std::env::current_exe()?
+        .parent()
+        .map(Path::to_path_buf)
+        .ok_or_else(|| anyhow!("no folder of this binary"))?;
+    if !bin.join("gpmp").is_file() {
+        bail!(
+            "{} not found: build it (cargo build --release -p gpmp-adapter)",
+            bin.join("gpmp").display()
+        );
+    }
+    // The recorder must see every frame: real-time priority where allowed, a large receive
+    // buffer, and drops reported (DROPCOUNT lines) so that a gap in the log is known.
+    let rt = Command::new("chrt")
+        .args(["-f", "60", "true"])
+        .status()
+        .is_ok_and(|s| s.success());
+    let mut dump = if rt {
+        let mut c = Command::new("chrt");
+        c.args(["-f", "60", "candump"]);
+        c
+    } else {
+        Command::new("candump")
+    };
+    // Written to the local temporary folder first (in the VM a tmpfs: the out folder is the
+    // host's over 9p, whose slow writes stalled candump until its socket overflowed).
+    let dump_tmp = std::env::temp_dir().join(format!("gpmp-cell-{}.candump", std::process::id()));
+    let mut dump = dump
+        .args(["-L", "-d", "-r", "8388608", &o.can])
+        .stdout(std::fs::File::create(&dump_tmp).context("creating the candump log")?)
+        .stderr(log_file(&o.out, "candump.err")?)
+        .spawn()
+        .context("starting candump (Debian's can-utils)")?;
+    std::thread::sleep(Duration::from_millis(300));
+    let hil = |sub: &str, extra: Vec<String>, log: &str| -> Result<Child> {
+        Command::new(bin.join("gpmp-hil"))
+            .arg(sub)
+            .arg("--config")
+            .arg(&config)
+            .args(&o.scene_args)
+            .args(extra)
+            .stdout(log_file(&o.out, log)?)
+            .stderr(log_file(&o.out, log)?)
+            .spawn()
+            .with_context(|| format!("starting gpmp-hil {sub}"))
+    };
+    let mut drive_args = vec![
+        "--can".to_string(),
+        o.can.clone(),
+        "--report".into(),
+        o.out.join("world.json").display().to_string(),
+    ];
+    for f in &o.drive_faults {
+        drive_args.extend(["--fault".to_string(), f.clone()]);
+    }
+    let mut drives = hil("drives", drive_args, "drives.log")?;
+    let rate = if o.emulated { "2" } else { "30" };
+    let mut camera_args = vec!["--rate".to_string(), rate.into()];
+    for f in &o.camera_faults {
+        camera_args.extend(["--fault".to_string(), f.clone()]);
+    }
+    let mut camera = hil("camera", camera_args, "camera.log")?;
+    println!(
+        "cell: drives, camera and candump on {} (outputs in {}); starting gpmp run",
+        o.can,
+        o.out.display()
+    );
+    let limit = Duration::from_secs_f32(o.timeout);
+    let log = log_file(&o.out, "adapter.log")?;
+    let (tx, rx) = mpsc::channel();
+    let mut runs = Vec::new();
+    let mut kill_at: Option<Instant> = None;
+    let mut killed_once = false;
+    let mut started = Instant::now();
+    let mut adapter = start_adapter(&bin, &config, true, log.try_clone()?, tx.clone())?;
+    let mut frame_to_target = Vec::new();
+    let mut ended: Option<String> = None;
+    let mut timed_out = false;
+    // Until the (last) adapter run ends by itself or is stopped at the time limit.
+    let exit = loop {
+        while let Ok(line) = rx.try_recv() {
+            if line.contains("moving: the pick-and-place") && !killed_once && kill_at.is_none() {
+                kill_at = o
+                    .kill_after
+                    .map(|s| Instant::now() + Duration::from_secs_f32(s));
+            }
+            read_line(&line, &mut ended, &mut frame_to_target);
+        }
+        if let Ok(Some(st)) = adapter.try_wait() {
+            break st.code();
+        }
+        if kill_at.is_some_and(|k| Instant::now() >= k) {
+            println!("cell: killing gpmp run (SIGKILL) mid-task; starting it again");
+            let _ = adapter.kill();
+            let st = adapter.wait()?;
+            runs.push(AdapterRun {
+                exit: st.code(),
+                killed: true,
+                ended: None,
+                seconds: started.elapsed().as_secs_f64(),
+            });
+            kill_at = None;
+            killed_once = true;
+            let mut l = log.try_clone()?;
+            writeln!(l, "--- cell: killed here (SIGKILL); started again")?;
+            started = Instant::now();
+            adapter = start_adapter(&bin, &config, false, log.try_clone()?, tx.clone())?;
+        }
+        if t0.elapsed() > limit {
+            println!(
+                "cell: time limit ({:.0} s) reached; stopping gpmp run",
+                o.timeout
+            );
+            timed_out = true;
+            terminate(&adapter);
+            break reap(&mut adapter, Duration::from_secs(30));
+        }
+        std::thread::sleep(Duration::from_millis(50));
+    };
+    // Let the reader threads hand over the last lines.
+    std::thread::sleep(Duration::from_millis(300));
+    while let Ok(line) = rx.try_recv() {
+        read_line(&line, &mut ended, &mut frame_to_target);
+    }
+    runs.push(AdapterRun {
+        exit,
+        killed: false,
+        ended: ended.take(),
+        seconds: started.elapsed().as_secs_f64(),
+    });
+    for c in [&camera, &drives] {
+        terminate(c);
+    }
+    reap(&mut camera, Duration::from_secs(20));
+    reap(&mut drives, Duration::from_secs(20));
+    std::thread::sleep(Duration::from_millis(200));
+    terminate(&dump);
+    reap(&mut dump, Duration::from_secs(10));
+    let text = std::fs::read_to_string(&dump_tmp).context("reading the candump log")?;
+    std::fs::write(o.out.join("candump.log"), &text).context("keeping the candump log")?;
+    let _ = std::fs::remove_file(&dump_tmp);
+    let log = bus_log::parse(&text)?;
+    let axes: Vec<AxisCheck> = setup
+        .drives
+        .iter()
+        .zip(&setup.axes)
+        .map(|(d, a)| {
+            let (lo, hi) = a.count_limits();
+            AxisCheck {
+                node: d.node.get(),
+                lo,
+                hi,
+            }
+        })
+        .collect();
+    let bus = bus_log::check(
+        &log,
+        &axes,
+        setup.master.cycle_us as f64 * 1e-3,
+        setup.master.heartbeat_timeout_us as f64 * 1e-3,
+    );
+    let last = runs.last().and_then(|r| r.ended.clone());
+    let actions = last.as_deref().and_then(|e| {
+        e.split(|c: char| !c.is_ascii_digit())
+            .find(|s| !s.is_empty())
+            .and_then(|s| s.parse().ok())
+    });
+    let world = world_check(&o.out.join("world.json"), &setup);
+    if let Err(e) = &world {
+        println!("cell: {e:#}");
+    }
+    let summary = CellSummary {
+        world: world.ok(),
+        complete: !timed_out && last.as_deref().is_some_and(|e| e.starts_with("Complete")),
+        actions,
+        runs,
+        seconds: t0.elapsed().as_secs_f64(),
+        emulated: o.emulated,
+        frame_to_target_ms: frame_to_target,
+        violations: bus.violations(),
+        bus,
+    };
+    std::fs::write(
+        o.out.join("summary.json"),
+        serde_json::to_vec_pretty(&summary)?,
+    )?;
+    std::fs::write(o.out.join("timing.md"), timing_report(&summary))?;
+    Ok(summary)
+}
+
+/// The timing figures of a run as Markdown.
+pub fn timing_report(s: &CellSummary) -> String {
+    let mut f: Vec<f64> = s
+        .frame_to_target_ms
+        .iter()
+        .copied()
+        .filter(|v| v.is_finite())
+        .collect();
+    f.sort_by(f64::total_cmp);
+    let med = crate::report::stats::percentile(&f, 0.5);
+    let where_ = if s.emulated {
+        "**emulated**: measured inside the qemu TCG VM (no KVM), which runs code about 20× slower than this machine and wakes timers late — these are not the robot's figures"
+    } else {
+        "measured on this machine's kernel (native vcan)"
+    };
+    let y = &s.bus.sync;
+    format!(
+        "# HIL timing\n\n{where_}.\n\n| what | figure |\n|---|---|\n\
+         | CAN cycle (SYNC on the bus, {} frames) | nominal {:.1} ms, median {:.3} ms |\n\
+         | SYNC jitter: |interval − nominal| | p99 {:.3} ms, max {:.3} ms (longest interval {:.3} ms) |\n\
+         | frame in → first target out, per action ({} actions) | median {:.1} ms; all: {} |\n\
+         | halts (every drive in quick stop) | {} |\n",
+        y.count,
+        y.nominal_ms,
+        y.median_ms,
+        y.jitter_p99_ms,
+        y.jitter_max_ms,
+        y.longest_ms,
+        f.len(),
+        med,
+        s.frame_to_target_ms
+            .iter()
+            .map(|v| format!("{v:.0}"))
+            .collect::<Vec<_>>()
+            .join(", "),
+        if s.bus.halts.is_empty() {
+            "none".to_string()
+        } else {
+            s.bus
+                .halts
+                .iter()
+                .map(|h| format!("{} → {:.1} ms, {} cycles", h.cause, h.after_ms, h.cycles_after))
+                .collect::<Vec<_>>()
+                .join("; ")
+        }
+    )
+}
