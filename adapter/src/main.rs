@@ -3,7 +3,7 @@
 use std::path::PathBuf;
 use std::process::ExitCode;
 
-use anyhow::{anyhow, Result};
+use anyhow::{anyhow, Context, Result};
 use clap::{Parser, Subcommand};
 use gpmp_adapter::cmd::segment::{
     belief_json, frame_belief, load_frame, overlay, parse_grid, write_or_print, Buffers,
@@ -217,9 +217,7 @@ fn run(cli: Cli) -> Result<()> {
             } else {
                 SegmentConfig::default()
             };
-            let (fits, rep) = bufs
-                .segment(&df, &cfg, &mut rng)
-                .map_err(|e| anyhow!("{e}"))?;
+            let (fits, rep) = bufs.segment(&df, &cfg, &mut rng)?;
             if rep.table.is_none() {
                 eprintln!("no table in view: no primitives");
             }
@@ -238,7 +236,7 @@ fn run(cli: Cli) -> Result<()> {
                     &fits,
                 )
                 .save(&p)
-                .map_err(|e| anyhow!("writing {}: {e}", p.display()))?;
+                .with_context(|| format!("writing {}", p.display()))?;
             }
             Ok(())
         }
@@ -261,8 +259,7 @@ fn run(cli: Cli) -> Result<()> {
                         free_to: &[],
                     },
                     &mut pts,
-                )
-                .map_err(|e| anyhow!("{e}"))?;
+                )?;
                 let e = cam.position();
                 let mut text = format!("{} {} {}\n", e.x, e.y, e.z);
                 for p in pts.iter().filter(|p| p.x.is_finite()) {

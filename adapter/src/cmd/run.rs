@@ -10,7 +10,7 @@ use std::sync::mpsc::Sender;
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
-use anyhow::{anyhow, bail, Result};
+use anyhow::{anyhow, bail, Context, Result};
 use gpmp_core::canopen::master::{Fault, Master, Phase, MAX_DRIVES};
 use gpmp_core::geometry::object::Object;
 use gpmp_core::perception::update::{Acted, UpdateReport};
@@ -182,7 +182,7 @@ fn emit(opts: &RunOptions, e: Event) {
 /// Runs the configured task on `port` until it ends, a stop is requested or an error that
 /// leaves nothing to do (the drives are halted before it returns).
 pub fn run(setup: &Setup, port: Box<dyn CanPort>, opts: &RunOptions) -> Result<Ended> {
-    let master = Master::new(setup.master, &setup.drives).map_err(|e| anyhow!("CAN: {e}"))?;
+    let master = Master::new(setup.master, &setup.drives).context("CAN")?;
     let cam = CameraLink::new(
         &setup.file.camera.service,
         setup.camera.intrinsics,

@@ -145,7 +145,7 @@ pub fn load_frame(depth: &Path, camera_info: &Path, pose: &str) -> Result<(Vec<u
         );
     }
     let pose: Pose = crate::formats::pose::parse(pose)?;
-    let cam = Camera::new(k, pose).map_err(|e| anyhow!("camera: {e}"))?;
+    let cam = Camera::new(k, pose).context("camera")?;
     Ok((img.data, cam))
 }
 
@@ -205,7 +205,7 @@ pub fn parse_grid(s: &str) -> Result<GridSpec> {
         Vec3::new(v[3] - v[0], v[4] - v[1], v[5] - v[2]),
         v[6],
     )
-    .map_err(|e| anyhow!("--grid: {e}"))?;
+    .context("--grid")?;
     if g.cells() > CELLS {
         bail!(
             "--grid: {} voxels, more than the capacity of {CELLS}",
@@ -250,11 +250,8 @@ pub fn frame_belief(
         cam.intrinsics.height as usize,
     );
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
-    let (fits, _) = bufs
-        .segment(&frame, &SegmentConfig::default(), &mut rng)
-        .map_err(|e| anyhow!("{e}"))?;
-    let b = belief_from_depth::<CELLS>(&frame, &bufs.mask, grid, &fits)
-        .map_err(|e| anyhow!("{e:?}"))?;
+    let (fits, _) = bufs.segment(&frame, &SegmentConfig::default(), &mut rng)?;
+    let b = belief_from_depth::<CELLS>(&frame, &bufs.mask, grid, &fits)?;
     Ok((b, fits.to_vec()))
 }
 

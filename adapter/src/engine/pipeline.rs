@@ -5,7 +5,7 @@
 
 use std::time::Instant;
 
-use anyhow::{anyhow, Result};
+use anyhow::{anyhow, Context, Result};
 use gpmp_core::belief::camera::Camera;
 use gpmp_core::belief::Belief;
 use gpmp_core::geometry::math::Point3;
@@ -119,7 +119,7 @@ pub fn scored_actions<T: gpmp_core::task::Task>(
     evaluate_actions(belief, known, camera, task, planner, scratch, |a| {
         scored.push(*a)
     })
-    .map_err(|e| anyhow!("action selection: {e}"))?;
+    .context("action selection")?;
     Ok(scored)
 }
 
@@ -163,7 +163,7 @@ impl Pipeline {
             },
             update_cfg: UpdateConfig::default(),
             arm: setup.arm.clone(),
-            belief: Box::new(Belief::unseen(setup.grid).map_err(|e| anyhow!("workspace: {e}"))?),
+            belief: Box::new(Belief::unseen(setup.grid).context("workspace")?),
             known: ObjectSet::new(),
             bufs: Buffers::new(k.width as usize, k.height as usize),
             scratch: Box::new(Scratch::new()),
@@ -236,7 +236,7 @@ impl Pipeline {
             SELF_FILTER_MARGIN,
             &mut free_to,
         )
-        .map_err(|e| anyhow!("self-filter: {e}"))?;
+        .context("self-filter")?;
         Ok(Depth::Owned {
             depth,
             scale,
@@ -251,9 +251,9 @@ impl Pipeline {
         let (fits, _) = self
             .bufs
             .segment(&df, &SegmentConfig::default(), &mut rng)
-            .map_err(|e| anyhow!("segmentation: {e}"))?;
+            .context("segmentation")?;
         let belief = belief_from_depth::<CELLS>(&df, &self.bufs.mask, *self.belief.grid(), &fits)
-            .map_err(|e| anyhow!("belief: {e:?}"))?;
+            .context("belief")?;
         let mut known = ObjectSet::new();
         for f in &fits {
             known
@@ -311,7 +311,7 @@ impl Pipeline {
                 acted,
                 &mut rng,
             )
-            .map_err(|e| anyhow!("state update: {e}"));
+            .context("state update");
         // On failure the last frame stays the reference.
         self.prev = Some(if report.is_ok() {
             self.frames += 1;

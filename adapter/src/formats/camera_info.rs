@@ -70,8 +70,7 @@ pub fn parse(text: &str) -> Result<Intrinsics> {
     {
         bail!("camera_info.camera_matrix: must be [fx, 0, cx, 0, fy, cy, 0, 0, 1]");
     }
-    intr.validate()
-        .map_err(|e| anyhow::anyhow!("camera_info.camera_matrix: {e}"))?;
+    intr.validate().context("camera_info.camera_matrix")?;
     Ok(intr)
 }
 

@@ -9,7 +9,7 @@ use std::fs::{self, File};
 use std::io::Write;
 use std::path::{Path, PathBuf};
 
-use anyhow::{anyhow, bail, Context, Result};
+use anyhow::{bail, Context, Result};
 use gpmp_core::belief::grid::GridSpec;
 use gpmp_core::belief::Belief;
 use gpmp_core::geometry::object::{Object, ObjectSet};
@@ -213,7 +213,7 @@ impl Checkpoint {
         }
         let labels = decode_labels(&state.labels, CELLS)?;
         let belief = Belief::<CELLS>::from_labels(state.grid, &labels, state.known.len())
-            .map_err(|e| anyhow!("{}: belief: {e}", path.display()))?;
+            .with_context(|| format!("{}: belief", path.display()))?;
         if state.frame_file.contains('/') || state.frame_file.contains("..") {
             bail!(
                 "{}: frame file '{}' is not in the checkpoint directory",

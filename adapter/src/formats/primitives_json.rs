@@ -78,9 +78,7 @@ pub fn primitive(r: &Record) -> Result<Primitive> {
         ("box", Params::Box { size }) => Shape::Box { size: *size },
         (k, _) => bail!("primitive: type '{k}' does not match its params"),
     };
-    shape
-        .validate()
-        .map_err(|e| anyhow::anyhow!("primitive params: {e}"))?;
+    shape.validate().context("primitive params")?;
     let q = Quaternion::new(
         r.orientation[3],
         r.orientation[0],

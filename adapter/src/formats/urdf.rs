@@ -4,7 +4,7 @@
 
 use std::collections::{HashMap, HashSet};
 
-use anyhow::{anyhow, bail, Context, Result};
+use anyhow::{bail, Context, Result};
 use gpmp_core::geometry::math::{Pose, Vec3};
 use gpmp_core::motion::kinematics::{Chain, Joint, JointKind, MAX_JOINTS};
 use nalgebra::{Translation3, UnitQuaternion};
@@ -35,7 +35,7 @@ pub fn named_chain_from_urdf(
     tip: &str,
     world_from_base: Pose,
 ) -> Result<(Chain, Vec<String>)> {
-    let robot = urdf_rs::read_from_string(text).map_err(|e| anyhow!("URDF: {e}"))?;
+    let robot = urdf_rs::read_from_string(text).context("URDF")?;
     let links: HashSet<&str> = robot.links.iter().map(|l| l.name.as_str()).collect();
     let mut parent_of: HashMap<&str, &urdf_rs::Joint> = HashMap::new();
     for j in &robot.joints {
@@ -120,7 +120,7 @@ pub fn named_chain_from_urdf(
     if joints.len() > MAX_JOINTS {
         bail!("URDF: {} actuated joints from base to '{tip}', more than core's capacity of {MAX_JOINTS}", joints.len());
     }
-    let chain = Chain::new(world_from_base, &joints, pending).map_err(|e| anyhow!("URDF: {e}"))?;
+    let chain = Chain::new(world_from_base, &joints, pending).context("URDF")?;
     // A UR5e gets its closed-form IK; any other chain is solved numerically.
     Ok((
         gpmp_core::motion::kinematics::with_ur5e_closed_form(chain),

@@ -46,6 +46,8 @@ impl core::fmt::Display for CameraError {
     }
 }
 
+impl core::error::Error for CameraError {}
+
 impl Intrinsics {
     /// Intrinsics of a `width × height` image with the given horizontal field of view (radians),
     /// square pixels and the principal point at the image centre.

@@ -47,6 +47,8 @@ impl core::fmt::Display for GridError {
     }
 }
 
+impl core::error::Error for GridError {}
+
 impl GridSpec {
     /// A grid with its lower corner at `origin`, `dims` cells per axis of edge `voxel`.
     pub fn new(origin: Point3, dims: [u16; 3], voxel: f32) -> Result<Self, GridError> {

@@ -89,6 +89,8 @@ impl core::fmt::Display for LabelError {
     }
 }
 
+impl core::error::Error for LabelError {}
+
 /// Which objects some ray struck first: bit `i` for object `i`.
 pub type StruckMask = u32;
 

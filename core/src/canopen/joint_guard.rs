@@ -57,6 +57,8 @@ impl core::fmt::Display for GuardError {
     }
 }
 
+impl core::error::Error for GuardError {}
+
 /// What the clamp changed.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub struct Clamped {

@@ -144,6 +144,8 @@ impl core::fmt::Display for Fault {
     }
 }
 
+impl core::error::Error for Fault {}
+
 /// Where the master is with its drives.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Phase {
@@ -260,6 +262,8 @@ impl core::fmt::Display for MasterError {
     }
 }
 
+impl core::error::Error for MasterError {}
+
 impl Master {
     /// A master of `drives`, in this order (the order of the targets).
     pub fn new(cfg: MasterConfig, drives: &[DriveConfig]) -> Result<Self, MasterError> {
@@ -279,6 +283,7 @@ impl Master {
             if drives[..i].iter().any(|e| e.node == d.node) {
                 return Err(MasterError::DuplicateNode(d.node.get()));
             }
+            // drives.len() ≤ MAX_DRIVES was checked above.
             let _ = v.push(Drive {
                 cfg: *d,
                 status: None,
@@ -707,17 +712,19 @@ mod tests {
             self.sent.clear();
             let mut replies: heapless::Vec<Message, 16> = heapless::Vec::new();
             for f in &self.out {
-                let _ = self.sent.push(*f);
+                self.sent.push(*f).unwrap();
                 match Message::parse(f).unwrap() {
                     Message::SdoWrite {
                         node, index, sub, ..
                     } => {
-                        let _ = replies.push(Message::SdoReply {
-                            node,
-                            index,
-                            sub,
-                            abort: None,
-                        });
+                        replies
+                            .push(Message::SdoReply {
+                                node,
+                                index,
+                                sub,
+                                abort: None,
+                            })
+                            .unwrap();
                     }
                     Message::Nmt {
                         command: NmtCommand::Start,
@@ -741,16 +748,20 @@ mod tests {
                     Message::Sync { .. } => {
                         for i in 0..2 {
                             if self.nmt[i] == NmtState::Operational {
-                                let _ = replies.push(Message::Actual {
-                                    node: node(i as u8 + 1),
-                                    status: self.status[i].status(),
-                                    position: self.position[i],
-                                });
+                                replies
+                                    .push(Message::Actual {
+                                        node: node(i as u8 + 1),
+                                        status: self.status[i].status(),
+                                        position: self.position[i],
+                                    })
+                                    .unwrap();
                             }
-                            let _ = replies.push(Message::Heartbeat {
-                                node: node(i as u8 + 1),
-                                state: self.nmt[i],
-                            });
+                            replies
+                                .push(Message::Heartbeat {
+                                    node: node(i as u8 + 1),
+                                    state: self.nmt[i],
+                                })
+                                .unwrap();
                         }
                     }
                     _ => {}

@@ -99,6 +99,8 @@ impl core::fmt::Display for WireError {
     }
 }
 
+impl core::error::Error for WireError {}
+
 /// NMT commands (CiA 301 7.2.8.3.1).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum NmtCommand {

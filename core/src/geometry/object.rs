@@ -40,6 +40,7 @@ impl Object {
     /// An object of one primitive, whose frame is the primitive's.
     pub fn single(p: Primitive) -> Self {
         let mut parts = heapless::Vec::new();
+        // The first part of an empty object: MAX_PARTS ≥ 1.
         let _ = parts.push(Part {
             local: Primitive::new(p.shape, Pose::identity()),
         });
@@ -190,6 +191,7 @@ impl ObjectSet {
     /// Adds an object and returns its id.
     pub fn push(&mut self, o: Object) -> Result<ObjectId, SetFull> {
         self.objects.push(o).map_err(|_| SetFull)?;
+        // `tracks` has the capacity of `objects` and one entry per object: the push above succeeded, so this one does.
         let _ = self.tracks.push(self.next_track);
         self.next_track = self.next_track.wrapping_add(1);
         Ok(self.objects.len() - 1)

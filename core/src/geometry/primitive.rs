@@ -51,6 +51,8 @@ impl core::fmt::Display for ShapeError {
     }
 }
 
+impl core::error::Error for ShapeError {}
+
 /// Length of the parameter vector φ: the type code, then up to three dimensions.
 pub const PHI_LEN: usize = 4;
 

@@ -71,6 +71,7 @@ fn frame(target: &Point3, z: &Vec3, y: &Vec3, offset: f32) -> Pose {
 
 fn push(out: &mut Grasps, g: Grasp, p: &GraspParams) {
     if g.width <= p.max_opening {
+        // A full list keeps the first MAX_GRASPS candidates; the rest are not generated (see `Grasps`).
         let _ = out.push(g);
         if p.flip_grasp {
             let turned =
@@ -117,6 +118,7 @@ pub fn candidates(prim: &Primitive, p: &GraspParams) -> Grasps {
                         // Without flips here: a sphere is symmetric, flips add nothing new.
                         if 2.0 * radius <= p.max_opening {
                             let target = c - z * (radius - p.depth.min(radius)).max(0.0);
+                            // A full list keeps the first MAX_GRASPS candidates (see `Grasps`).
                             let _ = out.push(Grasp {
                                 pose: frame(&target, &z, &y, p.offset),
                                 width: 2.0 * radius,

@@ -82,6 +82,8 @@ impl core::fmt::Display for ChainError {
     }
 }
 
+impl core::error::Error for ChainError {}
+
 /// A serial chain from the robot's base to its tool frame.
 #[derive(Clone, Debug, PartialEq)]
 #[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
@@ -279,6 +281,7 @@ pub fn ik_accepting(
                 let u = (rng.next_u32() >> 8) as f32 / (1u32 << 24) as f32;
                 j.lower + (j.upper - j.lower) * u
             };
+            // One value per joint: dof ≤ MAX_JOINTS, the capacity.
             let _ = q.push(start.clamp(j.lower, j.upper));
         }
         for _ in 0..p.iterations {
@@ -342,6 +345,7 @@ fn ik_closed_form(
                 });
             match best_k {
                 Some(x) => {
+                    // One value per joint: dof ≤ MAX_JOINTS, the capacity.
                     let _ = q.push(x);
                 }
                 None => break,
@@ -358,6 +362,7 @@ fn ik_closed_form(
             continue;
         }
         let d: f32 = (0..q.len()).map(|i| (q[i] - seed_at(i)).abs()).sum();
+        // solve_flange yields at most 8 solutions, the capacity.
         let _ = found.push((d, q));
     }
     found.sort_unstable_by(|a, b| a.0.partial_cmp(&b.0).unwrap_or(core::cmp::Ordering::Equal));

@@ -87,6 +87,33 @@ pub enum PickPlaceError {
     Capacity,
 }
 
+impl core::fmt::Display for PickPlaceError {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        match self {
+            PickPlaceError::NoGrasp => f.write_str("the jaws cannot span any grasp candidate"),
+            PickPlaceError::NotGraspable(stage) => {
+                let at = match stage {
+                    0 => "pre-grasp pose",
+                    1 => "grasp pose",
+                    2 => "approach",
+                    3 => "lift",
+                    _ => "path from home",
+                };
+                write!(
+                    f,
+                    "no grasp candidate can be reached without collision (best failed at the {at})"
+                )
+            }
+            PickPlaceError::NoPlacement => {
+                f.write_str("grasps can be reached but none carried to the placement")
+            }
+            PickPlaceError::Capacity => f.write_str("the path storage ran out"),
+        }
+    }
+}
+
+impl core::error::Error for PickPlaceError {}
+
 /// A planned pick-and-place.
 #[derive(Clone, Debug)]
 pub struct PickPlacePlan {
@@ -204,6 +231,7 @@ pub fn plan_pick_place<const N: usize, const M: usize>(
         .filter(|g| down(g))
         .chain(grasps.iter().filter(|g| !down(g)))
     {
+        // `ordered` has the capacity of `grasps`, which it reorders.
         let _ = ordered.push(*g);
     }
     let PlanScratch {
@@ -307,6 +335,7 @@ pub fn plan_pick_place<const N: usize, const M: usize>(
         let Some((q_pp, q_place, q_ret)) = put_down() else {
             // Graspable, if the arm can get there: asked only if nothing else succeeds.
             if !reached_any {
+                // At most 8 are kept: the fallback that looks for a path from home tries the first eight.
                 let _ = lifted.push((q_pre, opening));
             }
             continue;

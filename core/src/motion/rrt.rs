@@ -28,6 +28,19 @@ pub enum MotionError {
     Capacity,
 }
 
+impl core::fmt::Display for MotionError {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        f.write_str(match self {
+            MotionError::StartInCollision => "the start is in collision",
+            MotionError::GoalInCollision => "the goal is in collision",
+            MotionError::NotFound => "no path within the iteration budget",
+            MotionError::Capacity => "a search tree or the path ran out of capacity",
+        })
+    }
+}
+
+impl core::error::Error for MotionError {}
+
 /// Parameters of the search.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct RrtParams {
@@ -226,6 +239,7 @@ pub fn rrt_connect<const M: usize>(
     // The straight move first: often it is free.
     if motion_valid(start, goal, valid) {
         let mut path = Path::new();
+        // An empty path has room for two waypoints (MAX_PATH ≥ 2).
         let _ = path.push(*start);
         let _ = path.push(*goal);
         return Ok(path);
@@ -327,6 +341,7 @@ pub fn shortcut(
             let mut kept = Path::new();
             for (i, q) in path.iter().enumerate() {
                 if i <= a || i >= b {
+                    // A subset of `path`, of the same capacity.
                     let _ = kept.push(*q);
                 }
             }

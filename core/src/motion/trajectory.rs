@@ -25,6 +25,19 @@ pub enum TimingError {
     Capacity,
 }
 
+impl core::fmt::Display for TimingError {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        f.write_str(match self {
+            TimingError::BadLimits => {
+                "a velocity or acceleration limit, or the cycle, is not finite and positive"
+            }
+            TimingError::Capacity => "the trajectory's samples do not fit the buffer",
+        })
+    }
+}
+
+impl core::error::Error for TimingError {}
+
 /// Duration of the normalised trapezoid s: 0 → 1 with peak speed `v` and acceleration `a`.
 fn trapezoid_time(v: f32, a: f32) -> (f32, f32) {
     // Accelerate for v/a; if that already covers half the way, it is a triangle.

@@ -111,6 +111,7 @@ impl UrGeometry {
                     .to_rotation_matrix();
                     let t234 = libm::atan2f(m14.matrix()[(1, 0)], m14.matrix()[(0, 0)]);
                     let t4 = t234 - t2 - t3;
+                    // At most 8 solutions (2 shoulder × 2 wrist × 2 elbow), the capacity.
                     let _ = out.push([wrap(t1), wrap(t2), wrap(t3), wrap(t4), wrap(t5), wrap(t6)]);
                 }
             }

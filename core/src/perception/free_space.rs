@@ -38,6 +38,8 @@ impl core::fmt::Display for BeliefError {
     }
 }
 
+impl core::error::Error for BeliefError {}
+
 /// Where the return of pixel `i` ends its free space, as a distance along the pixel's ray
 /// scaled so the ray's camera-frame z grows by one per unit: the measured depth, or for a table
 /// point the depth at which the ray meets the grid's bottom face. `None`: no return.

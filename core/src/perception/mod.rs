@@ -70,6 +70,8 @@ impl core::fmt::Display for PerceptionError {
     }
 }
 
+impl core::error::Error for PerceptionError {}
+
 pub(crate) fn need<T>(buf: &[T], n: usize, name: &'static str) -> Result<(), PerceptionError> {
     if buf.len() < n {
         Err(PerceptionError::BufferTooSmall {

@@ -303,6 +303,7 @@ pub fn segment_region(
             w.segment_of[q as usize] = id;
             taken += 1;
         }
+        // The loop runs only while fits.len() < MAX_FITS.
         let _ = fits.push(Fit {
             kind: model.kind,
             primitive: to_primitive(&model),
@@ -414,6 +415,7 @@ fn keep_top(top: &mut heapless::Vec<(Model, usize), TOP_HYPOTHESES>, h: Model, s
             top[pos] = (h, score);
         }
     } else if top.len() < TOP_HYPOTHESES {
+        // Guarded by top.len() < TOP_HYPOTHESES.
         let _ = top.push((h, score));
     } else if let Some(last) = top.last_mut() {
         if score > last.1 {

@@ -382,6 +382,7 @@ pub fn update_state<const N: usize>(
         if side {
             report.sides_of_still_objects += 1;
         } else {
+            // `new` has the capacity of `fits`, which it is a subset of.
             let _ = new.push(f.primitive);
         }
     }
@@ -401,6 +402,7 @@ pub fn update_state<const N: usize>(
             .max_by_key(|&(_, score)| score);
         match best {
             Some((j, score)) if score >= fit(&a.placed) => {
+                // One pair per known object at most (MAX_OBJECTS).
                 let _ = pairs.push((a.object, j));
                 used |= 1 << j;
             }
@@ -414,6 +416,7 @@ pub fn update_state<const N: usize>(
     for (k, o) in objects.iter().enumerate() {
         let paired = pairs.iter().any(|&(p, _)| p == k);
         if !still(k) && o.part_count() > 0 && !paired && Some(k) != empty {
+            // One entry per known object at most (MAX_OBJECTS), here and in the next line.
             let _ = moved_ids.push(k);
             let _ = moved_prims.push(o.primitive(0));
         }
@@ -422,6 +425,7 @@ pub fn update_state<const N: usize>(
     match_relocated(&moved_prims, &new, cfg.e_phi, used, &mut matched);
     for (i, &k) in moved_ids.iter().enumerate() {
         if let Some(j) = matched[i] {
+            // One pair per known object at most (MAX_OBJECTS).
             let _ = pairs.push((k, j));
         }
     }
@@ -439,6 +443,7 @@ pub fn update_state<const N: usize>(
         let old = objects.get(k).clone();
         let moved_to = moved_with(&old, &new[j]);
         belief.clear(k, &old);
+        // One entry per pair, per known object at most (MAX_OBJECTS), here and in the next line.
         let _ = relocated.push((k, moved_to));
         let _ = report.relocated.push(objects.track(k));
     }
@@ -448,6 +453,7 @@ pub fn update_state<const N: usize>(
         let at = Presence::of_object(&a.placed, cur, cfg.hidden_tolerance);
         if known_shape_at_place || at.shows_surface() || at.may_be_hidden(cfg.hidden_fraction) {
             belief.clear(a.object, objects.get(a.object));
+            // The held object is not among the pairs: still one entry per known object at most.
             let _ = relocated.push((a.object, a.placed.clone()));
             let _ = report.relocated.push(objects.track(a.object));
         }
@@ -459,6 +465,7 @@ pub fn update_state<const N: usize>(
         // The object the robot carried away is not where it was; not found where it was put
         // nor hidden there, it is lost (fell, or slipped far): forgotten.
         if held.is_some_and(|a| a.object == k) {
+            // Each known object is pushed to `gone` once at most (MAX_OBJECTS), here and below.
             let _ = gone.push(k);
             continue;
         }
@@ -482,6 +489,7 @@ pub fn update_state<const N: usize>(
             .any(|(j, q)| !fit_used[j] && phi_distance(&first, q).is_some() && overlaps(q));
         let s = Presence::of_object(&old, cur, cfg.hidden_tolerance);
         if !taken && (refitted || s.shows_surface()) {
+            // Each known object lands in one of these lists once at most (MAX_OBJECTS).
             let _ = report.still_there.push(objects.track(k));
         } else if !taken && s.may_be_hidden(cfg.hidden_fraction) {
             let _ = report.hidden.push(objects.track(k));
@@ -520,11 +528,13 @@ pub fn update_state<const N: usize>(
             mark_pixels(&cam, &objects.get(k).aabb(), moved);
             belief.forget(k);
             if let Some(t) = objects.remove(k) {
+                // One track per removed object, per known object at most.
                 let _ = report.vanished.push(t);
             }
         } else if joined & (1 << k) != 0 {
             belief.forget(k);
             if let Some(t) = objects.remove(k) {
+                // One track per removed object, per known object at most.
                 let _ = report.joined.push(t);
             }
         }
@@ -552,6 +562,7 @@ pub fn update_state<const N: usize>(
         let o = Object::single(*p);
         if let Ok(id) = objects.push(o.clone()) {
             belief.stamp(id, &o);
+            // One track per object the set took: the set holds MAX_OBJECTS, so does the list.
             let _ = report.added.push(objects.track(id));
         }
     }
@@ -610,6 +621,7 @@ impl Explainer {
         let mut grown = heapless::Vec::new();
         for q in primitives {
             let g = Primitive::new(q.shape.offset(tol), q.pose);
+            // The known primitives: at most MAX_OBJECTS × MAX_PARTS, the capacity.
             let _ = grown.push((g.aabb(), g));
         }
         Self { grown }

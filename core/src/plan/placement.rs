@@ -41,6 +41,8 @@ impl core::fmt::Display for PlacementError {
     }
 }
 
+impl core::error::Error for PlacementError {}
+
 /// A bitmap over the grid's columns, x fastest: 1 = free.
 #[derive(Clone, Debug, PartialEq)]
 pub struct ColumnMap {

@@ -115,6 +115,8 @@ impl core::fmt::Display for PlanError {
     }
 }
 
+impl core::error::Error for PlanError {}
+
 /// Default number of occluded-cell entries (cell and exit distance) the scratch keeps for the
 /// moved object's rays; rays past it are re-traced instead, with the same result.
 pub const REVEAL_ENTRIES: usize = 16_384;

@@ -58,6 +58,8 @@ impl core::fmt::Display for SupportError {
     }
 }
 
+impl core::error::Error for SupportError {}
+
 impl Support {
     /// The grid's floor, whole.
     pub fn floor(grid: &GridSpec) -> Self {

@@ -161,6 +161,7 @@ pub fn cabinet() -> Object {
             },
             Pose::translation(0.0, 0.0, z - 0.5 * BOARD),
         );
+        // The cabinet's boards are fewer than the fixture's part capacity.
         let _ = boards.push(b);
     }
     Object::fixture(Pose::translation(centre.x, centre.y, centre.z), &boards)

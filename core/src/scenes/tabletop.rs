@@ -144,6 +144,17 @@ pub enum SceneError {
     NoRoom,
 }
 
+impl core::fmt::Display for SceneError {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        f.write_str(match self {
+            SceneError::BadCount => "a study scene has 1 to 6 objects",
+            SceneError::NoRoom => "no arrangement of the objects found within the attempt bound",
+        })
+    }
+}
+
+impl core::error::Error for SceneError {}
+
 /// A generated scene: the first `n` catalogue objects with their poses, in catalogue order.
 pub type StudyObjects = heapless::Vec<(&'static str, Primitive), 6>;
 
@@ -217,6 +228,7 @@ pub fn scatter_upright<'a, R: rand_core::RngCore, const M: usize>(
             }
             match found {
                 Some(p) => {
+                    // At most n ≤ 6 objects are placed (BadCount refuses more): the list has room for each.
                     let _ = placed.push((name, p));
                 }
                 None => continue 'attempt,

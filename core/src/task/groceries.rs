@@ -148,6 +148,8 @@ impl core::fmt::Display for GroceriesError {
     }
 }
 
+impl core::error::Error for GroceriesError {}
+
 impl Groceries {
     /// Checks the task can be evaluated as given: shelves inside the grid and at most
     /// [`MAX_ROW`] cells deep, weights finite and not negative.
@@ -431,6 +433,7 @@ mod tests {
                     k => Some(k as usize),
                 };
                 for _ in 0..run.min(n - row.len()) {
+                    // Bounded by n - row.len() just above: the row never outgrows its n cells.
                     let _ = row.push(c);
                 }
             }

@@ -2,7 +2,7 @@
 
 use std::path::Path;
 
-use anyhow::{anyhow, Result};
+use anyhow::Result;
 use plotters::prelude::*;
 use plotters::style::{register_font, FontStyle};
 
@@ -41,15 +41,14 @@ pub fn mean_ci_plot(path: &Path, title: &str, x_label: &str, series: &[Series]) 
         .max(1.0)
         * 1.15;
     let root = BitMapBackend::new(path, (720, 480)).into_drawing_area();
-    root.fill(&WHITE).map_err(|e| anyhow!("{e}"))?;
+    root.fill(&WHITE)?;
     let n = cats.len() as f64;
     let mut chart = ChartBuilder::on(&root)
         .caption(title, ("sans-serif", 22))
         .margin(16)
         .x_label_area_size(48)
         .y_label_area_size(64)
-        .build_cartesian_2d(-0.5f64..(n - 0.5), 0.0f64..top)
-        .map_err(|e| anyhow!("{e}"))?;
+        .build_cartesian_2d(-0.5f64..(n - 0.5), 0.0f64..top)?;
     let cats_for_fmt = cats.clone();
     chart
         .configure_mesh()
@@ -66,8 +65,7 @@ pub fn mean_ci_plot(path: &Path, title: &str, x_label: &str, series: &[Series]) 
         .x_desc(x_label)
         .y_desc("actions to solve (mean, 95% CI)")
         .label_style(("sans-serif", 16))
-        .draw()
-        .map_err(|e| anyhow!("{e}"))?;
+        .draw()?;
     let k = series.len() as f64;
     for (si, s) in series.iter().enumerate() {
         let colour = COLOURS[si % COLOURS.len()];
@@ -82,17 +80,13 @@ pub fn mean_ci_plot(path: &Path, title: &str, x_label: &str, series: &[Series]) 
             .enumerate()
             .map(|(i, p)| (i as f64 + off, p.1, p.2))
             .collect();
-        chart
-            .draw_series(pts.iter().map(|&(x, m, h)| {
-                ErrorBar::new_vertical(x, m - h, m, m + h, colour.stroke_width(2), 10)
-            }))
-            .map_err(|e| anyhow!("{e}"))?;
-        let drawn = chart
-            .draw_series(
-                LineSeries::new(pts.iter().map(|&(x, m, _)| (x, m)), colour.stroke_width(1))
-                    .point_size(4),
-            )
-            .map_err(|e| anyhow!("{e}"))?;
+        chart.draw_series(pts.iter().map(|&(x, m, h)| {
+            ErrorBar::new_vertical(x, m - h, m, m + h, colour.stroke_width(2), 10)
+        }))?;
+        let drawn = chart.draw_series(
+            LineSeries::new(pts.iter().map(|&(x, m, _)| (x, m)), colour.stroke_width(1))
+                .point_size(4),
+        )?;
         if !s.name.is_empty() {
             drawn.label(s.name.clone()).legend(move |(x, y)| {
                 PathElement::new(vec![(x, y), (x + 18, y)], colour.stroke_width(3))
@@ -105,9 +99,8 @@ pub fn mean_ci_plot(path: &Path, title: &str, x_label: &str, series: &[Series]) 
             .background_style(WHITE.mix(0.8))
             .border_style(BLACK)
             .label_font(("sans-serif", 16))
-            .draw()
-            .map_err(|e| anyhow!("{e}"))?;
+            .draw()?;
     }
-    root.present().map_err(|e| anyhow!("{e}"))?;
+    root.present()?;
     Ok(())
 }

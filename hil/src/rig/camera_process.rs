@@ -9,7 +9,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
-use anyhow::{anyhow, bail, Result};
+use anyhow::{anyhow, bail, Context, Result};
 use gpmp_adapter::formats::config::Setup;
 use gpmp_adapter::io::frame_ipc::{now_ns, DepthFrameHeader, FramePublisher};
 use gpmp_core::belief::sensor::SensorModel;
@@ -98,7 +98,7 @@ pub struct CameraOptions {
 
 fn replay_frames(dir: &std::path::Path, w: u32, h: u32) -> Result<Vec<Vec<u16>>> {
     let mut files: Vec<PathBuf> = std::fs::read_dir(dir)
-        .map_err(|e| anyhow!("--replay {}: {e}", dir.display()))?
+        .with_context(|| format!("--replay {}", dir.display()))?
         .flatten()
         .map(|e| e.path())
         .filter(|p| p.extension().is_some_and(|x| x.eq_ignore_ascii_case("png")))

@@ -189,6 +189,7 @@ fn world_events(
                 ..
             } => {
                 let mut one = ObjectSet::new();
+                // One object into an empty set.
                 let _ = one.push(*object);
                 *picked = match_truth(&one, &lock(truth))[0];
                 if *picked == NO_TRUTH {

@@ -34,7 +34,7 @@ pub fn grocery_scene(index: usize, seed: u64) -> Result<Scene> {
     let (n, scene_seed) = gs::study_scene(index, seed);
     let mut rng = ChaCha8Rng::seed_from_u64(scene_seed);
     let items =
-        gs::random_groceries(n, &mut rng).map_err(|e| anyhow!("groceries scene {index}: {e:?}"))?;
+        gs::random_groceries(n, &mut rng).with_context(|| format!("groceries scene {index}"))?;
     // A second soup can is "soup can 2".
     let objects = items
         .iter()
@@ -74,12 +74,12 @@ pub fn grocery_task(scene: &Scene, alpha: f32, beta: f32) -> Result<Groceries> {
         &scene.camera,
         &fixtures,
     )
-    .map_err(|e| anyhow!("groceries grid: {e}"))?;
+    .context("groceries grid")?;
     let mut t = gs::task(unobservable);
     t.alpha = alpha;
     t.beta = beta;
     t.check()
-        .map_err(|e| anyhow!("groceries task (α = {alpha}, β = {beta}): {e}"))?;
+        .with_context(|| format!("groceries task (α = {alpha}, β = {beta})"))?;
     Ok(t)
 }
 
@@ -98,8 +98,7 @@ pub struct Ending {
 
 /// R_visibility of a set of true objects: the fresh front view traced over a belief of them.
 pub fn true_visibility(task: &Groceries, scene: &Scene, truth: &ObjectSet) -> Result<f32> {
-    let mut b =
-        Box::new(Belief::<CELLS>::unseen(scene.grid).map_err(|e| anyhow!("groceries grid: {e}"))?);
+    let mut b = Box::new(Belief::<CELLS>::unseen(scene.grid).context("groceries grid")?);
     for (i, o) in truth.iter().enumerate() {
         b.stamp(i, o);
     }

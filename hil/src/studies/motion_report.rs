@@ -8,7 +8,7 @@ use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::Mutex;
 use std::time::Instant;
 
-use anyhow::{anyhow, Result};
+use anyhow::{anyhow, Context, Result};
 use gpmp_core::geometry::object::ObjectSet;
 use gpmp_core::motion::pickplace::{plan_pick_place, ArmSetup, PlanScratch};
 use gpmp_core::plan::select::{Action, PlannerConfig, Scratch};
@@ -86,7 +86,7 @@ fn problems(
     let scene = crate::world::tabletop::random_scene(Size::Large, 6, index, seed)?;
     let (grid, camera, truth) = (scene.grid, scene.camera, scene.object_set());
     let (belief, known) =
-        first_view::<CELLS>(grid, &camera, &truth).map_err(|e| anyhow!("scene {index}: {e:?}"))?;
+        first_view::<CELLS>(grid, &camera, &truth).with_context(|| format!("scene {index}"))?;
     let mut scratch: Box<Scratch<CELLS, RAYS>> = Box::new(Scratch::new());
     let mut scored = crate::world::sim::scored_actions(
         &belief,
@@ -96,7 +96,7 @@ fn problems(
         &PlannerConfig::default(),
         &mut scratch,
     )
-    .map_err(|e| anyhow!("scene {index}: {e}"))?;
+    .with_context(|| format!("scene {index}"))?;
     gpmp_core::plan::rank::best_first(&mut scored);
     Ok((
         Box::new(belief),

@@ -276,228 +276,16 @@ pub fn write_outputs(all: &[Run], cfg: &StudyConfig, dir: &Path, wall_s: f64) ->
     let depth: Vec<Run> = all.iter().filter(|r| r.perception).cloned().collect();
     let runs: &[Run] = if e.perception { &depth } else { all };
     let mut s = String::new();
-    let _ = writeln!(
-        s,
-        "# GPMP vs random on singulation: the simulation study of 4.2\n"
-    );
-    let _ = writeln!(
-        s,
-        "{} runs ({} scenes × {} repetitions × 2 methods), seed {}, in {:.1} s on {} thread(s). \
-         β = {}, V_max_unknown = {} voxels, e_s = {} m, 2 cm voxels, placement error σ = {} m, \
-         dilation {} cell(s), action cap {}, GPMP ties broken {}. A run that hits the cap counts as unsolved with the cap as its action count.\n",
-        runs.len(),
-        2 * OBJECT_COUNTS.len() * SCENES,
-        cfg.reps,
-        cfg.seed,
-        wall_s,
-        cfg.jobs,
-        e.task.beta,
-        e.task.v_max_unknown,
-        e.task.e_s,
-        e.place_sigma,
-        e.planner.margin_cells,
-        e.max_actions,
-        if e.ties_first { "by enumeration order" } else { "uniformly at random" }
-    );
-    let unsolved: Vec<&Run> = runs.iter().filter(|r| !r.solved).collect();
-    for m in METHODS {
-        let n = runs.iter().filter(|r| r.method == m).count();
-        let k = runs.iter().filter(|r| r.method == m && r.solved).count();
-        let _ = writeln!(s, "- {}: {k}/{n} solved", m.name());
-    }
-    if !unsolved.is_empty() {
-        let _ = writeln!(
-            s,
-            "\nUnsolved runs (kept in every table with their action count):\n"
-        );
-        for r in &unsolved {
-            let _ = writeln!(
-                s,
-                "- {} N={} scene {} rep {} {}: {}",
-                r.size.name(),
-                r.objects,
-                r.scene,
-                r.rep,
-                r.method.name(),
-                r.stopped.as_deref().unwrap_or("?")
-            );
-        }
-    }
-
+    overview(&mut s, runs, cfg, wall_s);
     if e.kinematics {
-        let _ = writeln!(
-            s,
-            "\n## The arm (kinematics on)\n\nEvery action planned with the reference arm (grasp, IK, RRT-connect, smoothing) and executed at the 4 ms drive cycle against the true objects.\n"
-        );
-        let total: usize = runs.iter().map(|r| r.collisions).sum();
-        let _ = writeln!(
-            s,
-            "- trajectory samples in collision with a true object, over all {} runs: **{total}**",
-            runs.len()
-        );
-        for m in METHODS {
-            let ms: Vec<f64> = runs
-                .iter()
-                .filter(|r| r.method == m && !r.plan_ms_mean.is_nan())
-                .map(|r| r.plan_ms_mean)
-                .collect();
-            let (mean, half) = mean_ci(&ms);
-            let _ = writeln!(
-                s,
-                "- {}: motion planning per action {mean:.1} ± {half:.1} ms (mean over runs ± 95 % CI)",
-                m.name()
-            );
-        }
+        arm_section(&mut s, runs);
     }
-
     if e.perception {
-        let total = runs
-            .iter()
-            .filter_map(|r| r.safety)
-            .fold(crate::world::perceived::Safety::default(), |a, b| a + b);
-        let _ = writeln!(
-            s,
-            "\n## Perception in the loop\n\nThe tables below are of the {} runs that saw the world through rendered noisy frames, segmentation and Algorithm 3, never the true objects; each was also run from the true objects with the same seed (`perception` = `truth` in results.csv). Over all {} runs through the camera: picks of nothing **{}**, places on a true object **{}**, places over occluded cells **{}**.\n",
-            runs.len(),
-            runs.len(),
-            total.phantom_picks,
-            total.placed_on_objects,
-            total.placed_in_occluded
-        );
-        s.push_str(&truth_vs_depth(all, total));
+        perception_section(&mut s, all, runs);
     }
-
-    let _ = writeln!(s, "\n## Actions to solve: mean ± 95 % CI (Figs. 4.4–4.8)\n");
-    let _ = writeln!(s, "| grouping | level | actions |\n|---|---|---:|");
-    for m in METHODS {
-        let _ = writeln!(
-            s,
-            "| method | {} | {} |",
-            m.name(),
-            fmt_ci(&actions_of(runs, move |r| r.method == m))
-        );
-    }
-    for z in SIZES {
-        let _ = writeln!(
-            s,
-            "| size | {} | {} |",
-            z.name(),
-            fmt_ci(&actions_of(runs, move |r| r.size == z))
-        );
-    }
-    for n in OBJECT_COUNTS {
-        let _ = writeln!(
-            s,
-            "| objects | {n} | {} |",
-            fmt_ci(&actions_of(runs, move |r| r.objects == n))
-        );
-    }
-    for m in METHODS {
-        for z in SIZES {
-            let _ = writeln!(
-                s,
-                "| method × size | {} {} | {} |",
-                m.name(),
-                z.name(),
-                fmt_ci(&actions_of(runs, move |r| r.method == m && r.size == z))
-            );
-        }
-    }
-    for m in METHODS {
-        for n in OBJECT_COUNTS {
-            let _ = writeln!(
-                s,
-                "| method × objects | {} {n} | {} |",
-                m.name(),
-                fmt_ci(&actions_of(runs, move |r| r.method == m && r.objects == n))
-            );
-        }
-    }
-    let _ = writeln!(s, "\nEvery cell (method × size × objects):\n\n| size | N | GPMP | random |\n|---|---:|---:|---:|");
-    for z in SIZES {
-        for n in OBJECT_COUNTS {
-            let g = actions_of(runs, move |r| {
-                r.method == Method::Gpmp && r.size == z && r.objects == n
-            });
-            let q = actions_of(runs, move |r| {
-                r.method == Method::Random && r.size == z && r.objects == n
-            });
-            let _ = writeln!(
-                s,
-                "| {} | {n} | {} | {} |",
-                z.name(),
-                fmt_ci(&g),
-                fmt_ci(&q)
-            );
-        }
-    }
-
-    // ANOVA: factors M (method), N (objects), S (size).
-    let cell = |m: Method, n: usize, z: Size| {
-        actions_of(runs, move |r| {
-            r.method == m && r.objects == n && r.size == z
-        })
-    };
-    let all: Vec<Vec<Vec<Vec<f64>>>> = METHODS
-        .iter()
-        .map(|&m| {
-            OBJECT_COUNTS
-                .iter()
-                .map(|&n| SIZES.iter().map(|&z| cell(m, n, z)).collect())
-                .collect()
-        })
-        .collect();
-    let means: Vec<Vec<Vec<Vec<f64>>>> = all
-        .iter()
-        .map(|a| {
-            a.iter()
-                .map(|b| b.iter().map(|c| vec![mean_ci(c).0]).collect())
-                .collect()
-        })
-        .collect();
-    let _ = writeln!(s, "\n## 3-way fixed-effects ANOVA (Table 4.1)\n\nOn the 12 cell means, as the thesis computed it (the three-way interaction is the error term):\n");
-    match anova3(["M", "N", "S"], &means) {
-        Some(rows) => s += &anova_table(&rows),
-        None => s += "(not computable: the design is unbalanced)\n",
-    }
-    let _ = writeln!(
-        s,
-        "\nOn all runs (the three-way interaction a term, the error within cells):\n"
-    );
-    match anova3(["M", "N", "S"], &all) {
-        Some(rows) => s += &anova_table(&rows),
-        None => s += "(not computable: the design is unbalanced)\n",
-    }
-
-    let _ = writeln!(
-        s,
-        "\n## Selection time per action (Table 4.2), ms, mean ± 95 % CI over runs\n"
-    );
-    let _ = writeln!(s, "| S | N | random | GPMP |\n|---|---:|---:|---:|");
-    for z in SIZES {
-        for n in OBJECT_COUNTS {
-            let t = |m: Method| -> Vec<f64> {
-                runs.iter()
-                    .filter(|r| {
-                        r.method == m && r.size == z && r.objects == n && !r.select_ms_mean.is_nan()
-                    })
-                    .map(|r| r.select_ms_mean)
-                    .collect()
-            };
-            let (a, b) = (mean_ci(&t(Method::Random)), mean_ci(&t(Method::Gpmp)));
-            let _ = writeln!(
-                s,
-                "| {} | {n} | {:.3} ± {:.3} | {:.3} ± {:.3} |",
-                z.name(),
-                a.0,
-                a.1,
-                b.0,
-                b.1
-            );
-        }
-    }
-    let _ = writeln!(s, "\nTimes are wall-clock per selection while {} run(s) shared the machine; the single-threaded figure is `cargo bench -p gpmp-core --bench select`.", cfg.jobs);
-
+    actions_section(&mut s, runs);
+    anova_section(&mut s, runs);
+    timing_section(&mut s, runs, cfg);
     s += &findings(runs);
 
     let _ = writeln!(s, "\n## Figures\n");
@@ -597,6 +385,243 @@ pub fn write_outputs(all: &[Run], cfg: &StudyConfig, dir: &Path, wall_s: f64) ->
     std::fs::write(dir.join("summary.md"), &s)
         .with_context(|| format!("writing {}", dir.join("summary.md").display()))?;
     Ok(s)
+}
+
+/// The summary's title, the study's settings, solved counts and the unsolved runs.
+fn overview(s: &mut String, runs: &[Run], cfg: &StudyConfig, wall_s: f64) {
+    let e = &cfg.episode;
+    let _ = writeln!(
+        s,
+        "# GPMP vs random on singulation: the simulation study of 4.2\n"
+    );
+    let _ = writeln!(
+        s,
+        "{} runs ({} scenes × {} repetitions × 2 methods), seed {}, in {:.1} s on {} thread(s). \
+         β = {}, V_max_unknown = {} voxels, e_s = {} m, 2 cm voxels, placement error σ = {} m, \
+         dilation {} cell(s), action cap {}, GPMP ties broken {}. A run that hits the cap counts as unsolved with the cap as its action count.\n",
+        runs.len(),
+        2 * OBJECT_COUNTS.len() * SCENES,
+        cfg.reps,
+        cfg.seed,
+        wall_s,
+        cfg.jobs,
+        e.task.beta,
+        e.task.v_max_unknown,
+        e.task.e_s,
+        e.place_sigma,
+        e.planner.margin_cells,
+        e.max_actions,
+        if e.ties_first { "by enumeration order" } else { "uniformly at random" }
+    );
+    let unsolved: Vec<&Run> = runs.iter().filter(|r| !r.solved).collect();
+    for m in METHODS {
+        let n = runs.iter().filter(|r| r.method == m).count();
+        let k = runs.iter().filter(|r| r.method == m && r.solved).count();
+        let _ = writeln!(s, "- {}: {k}/{n} solved", m.name());
+    }
+    if !unsolved.is_empty() {
+        let _ = writeln!(
+            s,
+            "\nUnsolved runs (kept in every table with their action count):\n"
+        );
+        for r in &unsolved {
+            let _ = writeln!(
+                s,
+                "- {} N={} scene {} rep {} {}: {}",
+                r.size.name(),
+                r.objects,
+                r.scene,
+                r.rep,
+                r.method.name(),
+                r.stopped.as_deref().unwrap_or("?")
+            );
+        }
+    }
+}
+
+/// The arm's figures: contacts with the true objects and motion-planning time.
+fn arm_section(s: &mut String, runs: &[Run]) {
+    let _ = writeln!(
+        s,
+        "\n## The arm (kinematics on)\n\nEvery action planned with the reference arm (grasp, IK, RRT-connect, smoothing) and executed at the 4 ms drive cycle against the true objects.\n"
+    );
+    let total: usize = runs.iter().map(|r| r.collisions).sum();
+    let _ = writeln!(
+        s,
+        "- trajectory samples in collision with a true object, over all {} runs: **{total}**",
+        runs.len()
+    );
+    for m in METHODS {
+        let ms: Vec<f64> = runs
+            .iter()
+            .filter(|r| r.method == m && !r.plan_ms_mean.is_nan())
+            .map(|r| r.plan_ms_mean)
+            .collect();
+        let (mean, half) = mean_ci(&ms);
+        let _ = writeln!(
+            s,
+            "- {}: motion planning per action {mean:.1} ± {half:.1} ms (mean over runs ± 95 % CI)",
+            m.name()
+        );
+    }
+}
+
+/// The closed loop's safety counts and its comparison with the runs from the true objects.
+fn perception_section(s: &mut String, all: &[Run], runs: &[Run]) {
+    let total = runs
+        .iter()
+        .filter_map(|r| r.safety)
+        .fold(crate::world::perceived::Safety::default(), |a, b| a + b);
+    let _ = writeln!(
+        s,
+        "\n## Perception in the loop\n\nThe tables below are of the {} runs that saw the world through rendered noisy frames, segmentation and Algorithm 3, never the true objects; each was also run from the true objects with the same seed (`perception` = `truth` in results.csv). Over all {} runs through the camera: picks of nothing **{}**, places on a true object **{}**, places over occluded cells **{}**.\n",
+        runs.len(),
+        runs.len(),
+        total.phantom_picks,
+        total.placed_on_objects,
+        total.placed_in_occluded
+    );
+    s.push_str(&truth_vs_depth(all, total));
+}
+
+/// Mean actions with 95 % CIs by every grouping of the factors (Figs. 4.4–4.8).
+fn actions_section(s: &mut String, runs: &[Run]) {
+    let _ = writeln!(s, "\n## Actions to solve: mean ± 95 % CI (Figs. 4.4–4.8)\n");
+    let _ = writeln!(s, "| grouping | level | actions |\n|---|---|---:|");
+    for m in METHODS {
+        let _ = writeln!(
+            s,
+            "| method | {} | {} |",
+            m.name(),
+            fmt_ci(&actions_of(runs, move |r| r.method == m))
+        );
+    }
+    for z in SIZES {
+        let _ = writeln!(
+            s,
+            "| size | {} | {} |",
+            z.name(),
+            fmt_ci(&actions_of(runs, move |r| r.size == z))
+        );
+    }
+    for n in OBJECT_COUNTS {
+        let _ = writeln!(
+            s,
+            "| objects | {n} | {} |",
+            fmt_ci(&actions_of(runs, move |r| r.objects == n))
+        );
+    }
+    for m in METHODS {
+        for z in SIZES {
+            let _ = writeln!(
+                s,
+                "| method × size | {} {} | {} |",
+                m.name(),
+                z.name(),
+                fmt_ci(&actions_of(runs, move |r| r.method == m && r.size == z))
+            );
+        }
+    }
+    for m in METHODS {
+        for n in OBJECT_COUNTS {
+            let _ = writeln!(
+                s,
+                "| method × objects | {} {n} | {} |",
+                m.name(),
+                fmt_ci(&actions_of(runs, move |r| r.method == m && r.objects == n))
+            );
+        }
+    }
+    let _ = writeln!(s, "\nEvery cell (method × size × objects):\n\n| size | N | GPMP | random |\n|---|---:|---:|---:|");
+    for z in SIZES {
+        for n in OBJECT_COUNTS {
+            let g = actions_of(runs, move |r| {
+                r.method == Method::Gpmp && r.size == z && r.objects == n
+            });
+            let q = actions_of(runs, move |r| {
+                r.method == Method::Random && r.size == z && r.objects == n
+            });
+            let _ = writeln!(
+                s,
+                "| {} | {n} | {} | {} |",
+                z.name(),
+                fmt_ci(&g),
+                fmt_ci(&q)
+            );
+        }
+    }
+}
+
+/// The three-way ANOVA of Table 4.1, on cell means and on all runs.
+fn anova_section(s: &mut String, runs: &[Run]) {
+    // ANOVA: factors M (method), N (objects), S (size).
+    let cell = |m: Method, n: usize, z: Size| {
+        actions_of(runs, move |r| {
+            r.method == m && r.objects == n && r.size == z
+        })
+    };
+    let all: Vec<Vec<Vec<Vec<f64>>>> = METHODS
+        .iter()
+        .map(|&m| {
+            OBJECT_COUNTS
+                .iter()
+                .map(|&n| SIZES.iter().map(|&z| cell(m, n, z)).collect())
+                .collect()
+        })
+        .collect();
+    let means: Vec<Vec<Vec<Vec<f64>>>> = all
+        .iter()
+        .map(|a| {
+            a.iter()
+                .map(|b| b.iter().map(|c| vec![mean_ci(c).0]).collect())
+                .collect()
+        })
+        .collect();
+    let _ = writeln!(s, "\n## 3-way fixed-effects ANOVA (Table 4.1)\n\nOn the 12 cell means, as the thesis computed it (the three-way interaction is the error term):\n");
+    match anova3(["M", "N", "S"], &means) {
+        Some(rows) => s.push_str(&anova_table(&rows)),
+        None => s.push_str("(not computable: the design is unbalanced)\n"),
+    }
+    let _ = writeln!(
+        s,
+        "\nOn all runs (the three-way interaction a term, the error within cells):\n"
+    );
+    match anova3(["M", "N", "S"], &all) {
+        Some(rows) => s.push_str(&anova_table(&rows)),
+        None => s.push_str("(not computable: the design is unbalanced)\n"),
+    }
+}
+
+/// Selection time per action by size and object count (Table 4.2).
+fn timing_section(s: &mut String, runs: &[Run], cfg: &StudyConfig) {
+    let _ = writeln!(
+        s,
+        "\n## Selection time per action (Table 4.2), ms, mean ± 95 % CI over runs\n"
+    );
+    let _ = writeln!(s, "| S | N | random | GPMP |\n|---|---:|---:|---:|");
+    for z in SIZES {
+        for n in OBJECT_COUNTS {
+            let t = |m: Method| -> Vec<f64> {
+                runs.iter()
+                    .filter(|r| {
+                        r.method == m && r.size == z && r.objects == n && !r.select_ms_mean.is_nan()
+                    })
+                    .map(|r| r.select_ms_mean)
+                    .collect()
+            };
+            let (a, b) = (mean_ci(&t(Method::Random)), mean_ci(&t(Method::Gpmp)));
+            let _ = writeln!(
+                s,
+                "| {} | {n} | {:.3} ± {:.3} | {:.3} ± {:.3} |",
+                z.name(),
+                a.0,
+                a.1,
+                b.0,
+                b.1
+            );
+        }
+    }
+    let _ = writeln!(s, "\nTimes are wall-clock per selection while {} run(s) shared the machine; the single-threaded figure is `cargo bench -p gpmp-core --bench select`.", cfg.jobs);
 }
 
 /// The comparison of the runs through the camera with the same runs from the true objects,

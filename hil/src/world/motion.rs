@@ -2,6 +2,7 @@
 //! and executes it by sampling its trajectory at the drive cycle, checking every sample against
 //! the true objects.
 
+use anyhow::Context;
 use std::time::Instant;
 
 use gpmp_core::belief::Belief;
@@ -134,7 +135,7 @@ impl ArmRig {
         for (s, w) in plan.waypoints.windows(2).enumerate() {
             let carrying = s >= plan.close_at && s < plan.open_at;
             let (n, t) = parameterise(w, dof, &limits, &mut self.samples)
-                .map_err(|e| anyhow::anyhow!("timing segment {s} of the plan: {e:?}"))?;
+                .with_context(|| format!("timing segment {s} of the plan"))?;
             ex.duration_s += t;
             for q in &self.samples[..n] {
                 let mut caps = [Capsule {

@@ -2,7 +2,7 @@
 //! known objects come from rendered noisy frames, segmentation and Algorithm 3 — never from the
 //! true objects, which only the renderer and the safety counts look at.
 
-use anyhow::{anyhow, Result};
+use anyhow::{anyhow, Context, Result};
 use gpmp_adapter::cmd::segment::Buffers;
 use gpmp_core::belief::sensor::SensorModel;
 use gpmp_core::belief::Belief;
@@ -89,10 +89,9 @@ impl Perception {
         let df = depth_frame(&frame);
         let (fits, _) = bufs
             .segment(&df, &SegmentConfig::default(), &mut rng)
-            .map_err(|e| anyhow!("segmentation: {e}"))?;
+            .context("segmentation")?;
         let belief = Box::new(
-            belief_from_depth::<CELLS>(&df, &bufs.mask, scene.grid, &fits)
-                .map_err(|e| anyhow!("belief: {e:?}"))?,
+            belief_from_depth::<CELLS>(&df, &bufs.mask, scene.grid, &fits).context("belief")?,
         );
         let mut known = ObjectSet::new();
         for f in &fits {
@@ -144,7 +143,7 @@ impl Perception {
                 acted,
                 rng,
             )
-            .map_err(|e| anyhow!("state update: {e}"))?;
+            .context("state update")?;
         self.frame = cur;
         self.last = Some(report);
         Ok(())

@@ -227,7 +227,7 @@ impl SceneFile {
             Vec3::new(size[0], size[1], size[2]),
             voxel,
         )
-        .map_err(|e| anyhow::anyhow!("workspace: {e}"))?;
+        .context("workspace")?;
         if grid.cells() > CELLS {
             bail!("workspace: {} voxels, more than the planner's capacity of {CELLS}; use a larger voxel or a smaller space", grid.cells());
         }
@@ -325,14 +325,13 @@ impl CameraFile {
             }
             _ => bail!("camera: give either fx, fy, cx and cy, or hfov_deg alone"),
         };
-        intr.validate()
-            .map_err(|e| anyhow::anyhow!("camera: {e}"))?;
+        intr.validate().context("camera")?;
         let pose = Camera::look_at(eye, target, Vec3::z()).ok_or_else(|| {
             anyhow::anyhow!(
                 "camera.look_at: must differ from camera.position and not look straight up or down"
             )
         })?;
-        Camera::new(intr, pose).map_err(|e| anyhow::anyhow!("camera: {e}"))
+        Camera::new(intr, pose).context("camera")
     }
 }
 

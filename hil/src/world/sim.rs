@@ -7,7 +7,7 @@
 
 use std::time::Instant;
 
-use anyhow::{bail, Result};
+use anyhow::{bail, Context, Result};
 use gpmp_core::belief::Belief;
 use gpmp_core::geometry::distance::gjk_distance;
 use gpmp_core::geometry::math::Vec3;
@@ -199,8 +199,7 @@ impl<'s> World<'s> {
 
     /// The world of a scene, with the camera's first view taken.
     pub fn new(scene: &'s Scene) -> Result<Self> {
-        let belief =
-            Box::new(Belief::unseen(scene.grid).map_err(|e| anyhow::anyhow!("workspace: {e}"))?);
+        let belief = Box::new(Belief::unseen(scene.grid).context("workspace")?);
         let mut w = World {
             scene,
             truth: scene.object_set(),
@@ -259,8 +258,7 @@ impl World<'_> {
         sigma: f32,
         rng: &mut impl Rng,
     ) -> Result<Object> {
-        let normal = Normal::new(0.0f32, sigma.max(0.0))
-            .map_err(|e| anyhow::anyhow!("placement noise: {e}"))?;
+        let normal = Normal::new(0.0f32, sigma.max(0.0)).context("placement noise")?;
         let g = &self.scene.grid;
         let bounds = self.scene.supports.get(g, a.support as usize).area(g);
         for _ in 0..20 {
@@ -476,13 +474,13 @@ pub fn run_task<T: EpisodeTask>(
                         planner,
                         scratch,
                         tie,
-                    )
-                    .map_err(|e| anyhow::anyhow!("{e}"))?
+                    )?
                     .map(|(s, _)| (s.action, s.reward, s.revealed))
                 }
-                Method::Random => select_random(&world.belief, &world.known, planner, scratch, rng)
-                    .map_err(|e| anyhow::anyhow!("{e}"))?
-                    .map(|a| (a, f32::NAN, 0)),
+                Method::Random => {
+                    select_random(&world.belief, &world.known, planner, scratch, rng)?
+                        .map(|a| (a, f32::NAN, 0))
+                }
             }
         };
         let ms = t0.elapsed().as_secs_f64() * 1e3;
@@ -562,7 +560,7 @@ pub fn run_task<T: EpisodeTask>(
 
 /// Checks a scene can be run: the camera sees every cell of the empty task space.
 pub fn check_coverage(scene: &Scene) -> Result<()> {
-    let mut b = Belief::<CELLS>::unseen(scene.grid).map_err(|e| anyhow::anyhow!("{e}"))?;
+    let mut b = Belief::<CELLS>::unseen(scene.grid)?;
     b.observe(&scene.camera, &ObjectSet::new());
     if b.occluded_count() > 0 {
         bail!("camera: {} voxels of the empty task space are never crossed by a camera ray; move the camera back or widen its view", b.occluded_count());
