@@ -150,4 +150,13 @@ fn retraced_rays_give_the_same_rewards() {
         .unwrap();
         assert_eq!(a, b);
     }
+    assert_eq!(
+        roomy.rays_retraced(),
+        0,
+        "the default storage keeps every ray"
+    );
+    assert!(
+        tight.rays_retraced() > 0,
+        "64 entries must leave some rays to be re-traced"
+    );
 }

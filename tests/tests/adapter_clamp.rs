@@ -11,13 +11,94 @@ use gpmp_adapter::formats::config::Setup;
 use gpmp_adapter::io::bus_cycle::{Bus, Sample};
 use gpmp_adapter::io::can_port::{CanPort, MemoryBus, Received};
 use gpmp_core::canopen::master::{Master, Phase, MAX_DRIVES};
-use gpmp_core::canopen::wire::Message;
+use gpmp_core::canopen::wire::{CanFrame, Message};
 use gpmp_hil::rig::drive::{specs_for, Rack};
 use proptest::prelude::*;
 
 fn setup() -> Setup {
     let path = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../adapter/robot.toml");
     Setup::load(&path).unwrap_or_else(|p| panic!("{p:?}"))
+}
+
+/// Checks the targets a drive follows (controlword 0x000F, operation enabled) among `frames`:
+/// each inside its axis's limits and within one cycle's velocity step of the one before.
+/// Returns how many there were, or the first that is not.
+fn targets_within_limits(s: &Setup, frames: &[CanFrame]) -> Result<usize, String> {
+    let dt = s.master.cycle_us as f32 * 1e-6;
+    let mut last: Vec<Option<i64>> = vec![None; s.axes.len()];
+    let mut targets = 0;
+    for f in frames {
+        let Ok(Message::Target {
+            node,
+            position,
+            control,
+        }) = Message::parse(f)
+        else {
+            continue;
+        };
+        let i = s.drives.iter().position(|d| d.node == node).unwrap();
+        let a = s.axes[i];
+        let c = a.counts_per_unit;
+        // Only targets the drive follows (operation enabled) move it.
+        if control != 0x000F {
+            last[i] = Some(position as i64);
+            continue;
+        }
+        targets += 1;
+        let lo = (a.limit.lower * c).floor() as i64;
+        let hi = (a.limit.upper * c).ceil() as i64;
+        if !(lo..=hi).contains(&(position as i64)) {
+            return Err(format!("axis {i}: {position} outside [{lo}, {hi}]"));
+        }
+        if let Some(p) = last[i] {
+            let step = (a.limit.velocity * dt * c).ceil() as i64 + 1;
+            if (position as i64 - p).abs() > step {
+                return Err(format!("axis {i}: {p} → {position}, more than {step}"));
+            }
+        }
+        last[i] = Some(position as i64);
+    }
+    Ok(targets)
+}
+
+/// The check above is not one that passes anything: the same kind of wanted targets put on
+/// the bus without the clamp (what a bypassed clamp would send) fail it, both out of the
+/// limits and, inside them, by a step too large for one cycle.
+#[test]
+fn targets_without_the_clamp_fail_the_bus_check() {
+    let s = setup();
+    let dof = s.arm.chain.dof();
+    let mut home: Vec<f32> = s.arm.home[..dof].to_vec();
+    home.push(s.file.robot.max_opening);
+    let frames_for = |wanted: &[f32]| -> Vec<CanFrame> {
+        s.axes
+            .iter()
+            .zip(&s.drives)
+            .enumerate()
+            .map(|(i, (a, d))| {
+                let span = a.limit.upper - a.limit.lower;
+                let q = home[i] + wanted[i] * span;
+                Message::Target {
+                    node: d.node,
+                    control: 0x000F,
+                    position: (q * a.counts_per_unit) as i32,
+                }
+                .emit()
+            })
+            .collect()
+    };
+    let at_home = frames_for(&[0.0; 7]);
+    assert_eq!(targets_within_limits(&s, &at_home), Ok(7));
+    let far = frames_for(&[2.0; 7]);
+    let e = targets_within_limits(&s, &far).unwrap_err();
+    assert!(e.contains("outside"), "{e}");
+    let jump: Vec<CanFrame> = at_home
+        .iter()
+        .chain(&frames_for(&[0.01; 7]))
+        .copied()
+        .collect();
+    let e = targets_within_limits(&s, &jump).unwrap_err();
+    assert!(e.contains("more than"), "{e}");
 }
 
 /// A wanted value for an axis: anything at all, relative to its range.
@@ -84,29 +165,10 @@ proptest! {
         listener.join().unwrap();
         prop_assert!(st.clamped > 0, "the sequence needed the clamp");
         let frames = seen.lock().unwrap().clone();
-        let dt = s.master.cycle_us as f32 * 1e-6;
-        let mut last: Vec<Option<i64>> = vec![None; s.axes.len()];
-        let mut targets = 0;
-        for f in &frames {
-            let Ok(Message::Target { node, position, control }) = Message::parse(f) else { continue };
-            let i = s.drives.iter().position(|d| d.node == node).unwrap();
-            let a = s.axes[i];
-            let c = a.counts_per_unit;
-            // Only targets the drive follows (operation enabled) move it.
-            if control != 0x000F {
-                last[i] = Some(position as i64);
-                continue;
-            }
-            targets += 1;
-            let lo = (a.limit.lower * c).floor() as i64;
-            let hi = (a.limit.upper * c).ceil() as i64;
-            prop_assert!((lo..=hi).contains(&(position as i64)), "axis {i}: {position} outside [{lo}, {hi}]");
-            if let Some(p) = last[i] {
-                let step = (a.limit.velocity * dt * c).ceil() as i64 + 1;
-                prop_assert!((position as i64 - p).abs() <= step, "axis {i}: {p} → {position}, more than {step}");
-            }
-            last[i] = Some(position as i64);
-        }
+        let targets = match targets_within_limits(&s, &frames) {
+            Ok(n) => n,
+            Err(why) => return Err(TestCaseError::fail(why)),
+        };
         prop_assert!(targets >= seq.len() * s.axes.len() / 2, "{targets} targets seen");
     }
 }

@@ -9,8 +9,9 @@ use gpmp_hil::studies::groceries::{
 use gpmp_hil::world::sim::{EpisodeConfig, Method};
 
 /// The experiment's 20 scenes: GPMP (with α, β and with both 0) puts every grocery on its own
-/// shelf within the cap, in fewer actions than the random agent, and with β > 0 leaves the
-/// shelves more visible than with β = 0; the study's files say so.
+/// shelf within the cap, in fewer actions than the random agent, which solves none and puts
+/// fewer than a quarter of the groceries away; with β > 0 the shelves end at most half as
+/// hidden as with β = 0; the study's files say so.
 #[test]
 fn gpmp_puts_every_grocery_away_and_beta_keeps_the_shelves_visible() {
     let cfg = EpisodeConfig::default();
@@ -35,9 +36,18 @@ fn gpmp_puts_every_grocery_away_and_beta_keeps_the_shelves_visible() {
     };
     let actions = |e: &gpmp_hil::studies::groceries::Ending| e.outcome.actions as f64;
     assert!(mean("gpmp", &actions) < mean("random", &actions));
+    assert_eq!(of("random").filter(|r| r.ending.outcome.solved).count(), 0);
+    let (away, all): (usize, usize) = of("random").fold((0, 0), |(a, n), r| {
+        (a + r.ending.put_away, n + r.ending.groceries)
+    });
+    assert!(4 * away < all, "random put {away} of {all} groceries away");
+    // R_visibility is minus the hidden shelf cells.
     let vis = |e: &gpmp_hil::studies::groceries::Ending| e.visibility as f64;
     let (with_beta, without) = (mean("gpmp", &vis), mean("gpmp α=β=0", &vis));
-    assert!(with_beta > without, "R_visibility {with_beta} vs {without}");
+    assert!(
+        with_beta < 0.0 && 2.0 * with_beta > without,
+        "R_visibility {with_beta} with β vs {without} without"
+    );
     let dir = std::env::temp_dir().join(format!("gpmp-groceries-{}", std::process::id()));
     let md = write_study(&rows, 0.01, 0.002, &cfg, &dir, 0.0).unwrap();
     assert!(md.contains("| gpmp | 20/20 |"), "{md}");

@@ -149,6 +149,19 @@ impl Run {
     /// The bus obeyed CiA 402 (no violations: enabled before the first target, within the
     /// limits, nothing dropped by the recorder) and held its SYNC period.
     fn assert_clean_bus(&self, name: &str) {
+        self.assert_clean_bus_across_restarts(name);
+        // Held: no gap the drives' own SYNC supervision would take for a lost master (the
+        // heartbeat timeout, 100 ms).
+        let sync = &self.summary["bus"]["sync"];
+        assert!(
+            sync["longest_ms"].as_f64().unwrap() < 100.0,
+            "{name}: {sync}"
+        );
+    }
+
+    /// As [`Run::assert_clean_bus`], but the SYNC may stop while one master is gone and the
+    /// next starts.
+    fn assert_clean_bus_across_restarts(&self, name: &str) {
         let v = self.summary["violations"].as_array().unwrap();
         assert!(v.is_empty(), "{name}: {v:?}");
         let bus = &self.summary["bus"];
@@ -185,12 +198,6 @@ impl Run {
         assert!(
             (median - nominal).abs() <= tolerance * nominal,
             "{name}: SYNC median {median} ms, nominal {nominal} ms"
-        );
-        // Held: no gap the drives' own SYNC supervision would take for a lost master (the
-        // heartbeat timeout, 100 ms).
-        assert!(
-            sync["longest_ms"].as_f64().unwrap() < 100.0,
-            "{name}: {sync}"
         );
     }
 
@@ -368,11 +375,22 @@ fn a_camera_that_stalls_drops_and_corrupts_frames_is_waited_out() {
         ],
     );
     assert!(r.halts().is_empty(), "{:?}", r.halts());
-    assert!(
-        r.adapter_log.contains("frame rejected"),
-        "{}",
-        r.adapter_log
-    );
+    // Every rejection names one of the three corruptions (a wrong intrinsic, a repeated id, a
+    // stale stamp); dropped frames leave gaps in the ids, which are no reason to reject.
+    let rejected: Vec<&str> = r
+        .adapter_log
+        .lines()
+        .filter(|l| l.contains("frame rejected"))
+        .collect();
+    assert!(!rejected.is_empty(), "{}", r.adapter_log);
+    for l in &rejected {
+        assert!(
+            l.contains("not the configured camera")
+                || l.contains("is not after the last frame's")
+                || l.contains("ms old"),
+            "a rejection for another reason: {l}"
+        );
+    }
     assert!(r.complete(), "{}", r.adapter_log);
     r.assert_clean_bus("camera");
     r.assert_world_singulated_without_collision("camera");
@@ -393,8 +411,15 @@ fn the_adapter_killed_mid_task_resumes_from_its_checkpoint_and_completes() {
         "{}",
         r.adapter_log
     );
+    // Killed mid-motion, the arm stood on its path: the new adapter takes it home along it
+    // before it updates its belief from a new look.
+    let home = r
+        .adapter_log
+        .find("back to home along it")
+        .unwrap_or_else(|| panic!("no way home: {}", r.adapter_log));
+    let resumed = r.adapter_log.find("resumed from the checkpoint").unwrap();
+    assert!(home < resumed, "{}", r.adapter_log);
     assert!(r.complete(), "{}", r.adapter_log);
     r.assert_world_singulated_without_collision("restart");
-    let v = r.summary["violations"].as_array().unwrap();
-    assert!(v.is_empty(), "{v:?}");
+    r.assert_clean_bus_across_restarts("restart");
 }

@@ -874,55 +874,105 @@ mod tests {
         assert_ne!(b.master.phase(), Phase::Ready);
     }
 
+    /// Each fault halts in the first cycle the master can know of it — the cycle right after
+    /// the drive's report arrives (its report of a changed state comes with the SYNC of the
+    /// cycle after the change), the first cycle past the heartbeat timeout, the first cycle
+    /// after every target the drive may still be acting on is too far off — with quick stop to
+    /// every drive and the fault named.
     #[test]
     fn each_fault_quick_stops_every_drive_in_the_next_cycle() {
         type Inject = fn(&mut Bench);
-        let faults: [(&str, Inject); 6] = [
-            ("emcy", |b| b.emcy(2, 0x8611)),
-            ("status fault bit", |b| {
-                b.status[0] = State::Fault;
-            }),
-            ("heartbeat lost", |b| {
-                b.silent[1] = true;
-                for _ in 0..30 {
-                    b.step(Some(&[100, -50]));
-                    if b.master.phase() == Phase::Halted {
-                        break;
+        type Cause = fn(&Fault) -> bool;
+        let hold: [i32; 2] = [100, -50];
+        let away: [i32; 2] = [5_000, -50];
+        // (name, what the drives do, targets meanwhile, cycles to the halt, the cause)
+        let faults: [(&str, Inject, [i32; 2], usize, Cause); 5] = [
+            (
+                "emcy",
+                |b| b.emcy(2, 0x8611),
+                hold,
+                1,
+                |f| {
+                    *f == Fault::Emcy {
+                        node: 2,
+                        code: 0x8611,
                     }
-                }
-            }),
-            ("following error", |b| {
-                // The drive stops following while the targets move on: once every target it
-                // might still be acting on is far off, it is a fault.
-                b.stuck[0] = true;
-                for _ in 0..TARGET_LAG {
-                    b.step(Some(&[5_000, -50]));
-                }
-            }),
-            ("left operation enabled", |b| {
-                b.status[1] = State::SwitchOnDisabled;
-            }),
-            ("left operational", |b| {
-                b.nmt[1] = NmtState::PreOperational;
-            }),
+                },
+            ),
+            (
+                "status fault bit",
+                |b| b.status[0] = State::Fault,
+                hold,
+                2,
+                |f| matches!(f, Fault::DriveFault { node: 1, .. }),
+            ),
+            (
+                "following error",
+                |b| b.stuck[0] = true,
+                away,
+                TARGET_LAG + 1,
+                |f| matches!(f, Fault::FollowingError { node: 1, .. }),
+            ),
+            (
+                "left operation enabled",
+                |b| b.status[1] = State::SwitchOnDisabled,
+                hold,
+                2,
+                |f| matches!(f, Fault::NotEnabled { node: 2, .. }),
+            ),
+            (
+                "left operational",
+                |b| b.nmt[1] = NmtState::PreOperational,
+                hold,
+                2,
+                |f| *f == Fault::LeftOperational { node: 2 },
+            ),
         ];
-        for (name, inject) in faults {
+        for (name, inject, targets, cycles, cause) in faults {
             let mut b = Bench::new();
             b.ready();
             inject(&mut b);
-            // Let the drives report what happened, if they have not yet.
-            if b.master.phase() != Phase::Halted {
-                b.step(Some(&[100, -50]));
+            for k in 1..=cycles {
+                assert_ne!(
+                    b.master.phase(),
+                    Phase::Halted,
+                    "{name}: halted before cycle {k}"
+                );
+                b.step(Some(&targets));
             }
-            b.step(Some(&[100, -50]));
             assert_eq!(b.master.phase(), Phase::Halted, "{name}");
             assert!(b.quick_stop_to_all(), "{name}: {:?}", b.sent);
-            assert!(b.master.halted_by().is_some(), "{name}");
+            let by = b.master.halted_by();
+            assert!(by.as_ref().is_some_and(cause), "{name}: halted by {by:?}");
             // Targets are ignored while halted: the drives hold.
             let held = b.position;
             b.step(Some(&[9_000, 9_000]));
             assert!(b.position == held || b.status.contains(&State::QuickStopActive));
         }
+        // A silent drive: the halt comes in the first cycle past the heartbeat timeout after
+        // its last frame.
+        let mut b = Bench::new();
+        b.ready();
+        let last_heard = b.now - 2_000;
+        let timeout = MasterConfig::default().heartbeat_timeout_us as u64;
+        b.silent[1] = true;
+        let mut halt_at = None;
+        for _ in 0..40 {
+            let at = b.now;
+            b.step(Some(&hold));
+            if b.master.phase() == Phase::Halted {
+                halt_at = Some(at);
+                break;
+            }
+        }
+        let at = halt_at.expect("a silent drive halts the bus");
+        assert!(b.quick_stop_to_all(), "{:?}", b.sent);
+        assert_eq!(b.master.halted_by(), Some(Fault::HeartbeatLost { node: 2 }));
+        let after = at - last_heard;
+        assert!(
+            after >= timeout && after < timeout + 4_000,
+            "halt {after} µs after the last frame, timeout {timeout} µs"
+        );
     }
 
     #[test]

@@ -125,8 +125,8 @@ const NO_RAY: u16 = u16::MAX;
 const RETRACE: u32 = 1 << 31;
 
 /// The planner's working memory for a grid of up to `N` cells (`N` ≤ 65 535) and a camera of up
-/// to `R` pixels (`R` < 65 535). It holds no state between calls; allocate it once (it is large)
-/// and reuse it.
+/// to `R` pixels (`R` < 65 535). It holds no state between calls but a count of the rays it
+/// had no room for ([`Scratch::rays_retraced`]); allocate it once (it is large) and reuse it.
 pub struct Scratch<const N: usize, const R: usize, const E: usize = REVEAL_ENTRIES> {
     /// Per occluded cell: how many of the moved object's rays reveal it.
     counts: [u16; N],
@@ -147,6 +147,7 @@ pub struct Scratch<const N: usize, const R: usize, const E: usize = REVEAL_ENTRI
     conv: [u16; MAX_COLUMNS],
     table: DistanceTable,
     moved: [f32; MAX_OBJECTS],
+    retraced: u64,
 }
 
 impl<const N: usize, const R: usize, const E: usize> Scratch<N, R, E> {
@@ -173,7 +174,14 @@ impl<const N: usize, const R: usize, const E: usize> Scratch<N, R, E> {
             conv: [0; MAX_COLUMNS],
             table: DistanceTable::new(),
             moved: [0.0; MAX_OBJECTS],
+            retraced: 0,
         }
+    }
+
+    /// Rays, over every call so far, whose occluded cells did not fit the `E` kept entries
+    /// and are walked through the grid again wherever a placement blocks them.
+    pub fn rays_retraced(&self) -> u64 {
+        self.retraced
     }
 }
 
@@ -375,6 +383,7 @@ fn reveal_set<const N: usize, const R: usize, const E: usize>(
             s.ray_start[r] = if keep {
                 nent as u32
             } else {
+                s.retraced += 1;
                 RETRACE | p as u32
             };
             let start = nent;
