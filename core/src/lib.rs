@@ -8,16 +8,21 @@
 //! The layers, each using only those below it:
 //!
 //! ```text
-//!  plan      task      motion    │ Algorithm 1: rank pick-and-places by a task's reward;
-//!    │        │          │       │ the arm's grasps, motion and timing (3.4–3.8)
-//!    └──── perception ───┘       │ Algorithm 2 (primitives from depth), Algorithm 3 (update)
-//!              │                 │
-//!           belief               │ voxel grid, pinhole camera, sensor model, x̃ (3.2)
-//!              │                 │
-//!          geometry              │ poses, primitives, objects, rays, GJK (3.1, 3.3)
+//!  motion      grasps, kinematics, collision, RRT-connect, trajectories, pick-and-place (3.5)
+//!    │
+//!  plan        supports, placements (3.5.2), enumeration and greedy selection (3.4, Alg. 1)
+//!    │
+//!  task        the Task trait, singulation (3.7), groceries (3.8)
+//!    │
+//!  perception  the table, primitives (3.3, Alg. 2), belief from depth, state update (Alg. 3)
+//!    │
+//!  belief      voxel grid, pinhole camera, sensor model, the belief x̃ (3.2), distance field
+//!    │
+//!  geometry    poses, primitives, objects (Eq. 3.1), rays, GJK distance (Eq. 3.15)
 //!
-//!  canopen   (beside them)       │ CiA 301/402 wire codec, master, joint guard
-//!  scenes    (data)              │ the 4.2 study's tables, the 3.8 cabinet
+//!  canopen     beside them: CiA 301/402 wire codec, master, joint guard
+//!  scenes      data: the 4.2 study's tables, the 3.8 cabinet
+//!  capacity, sampling   the build's capacities; uniform draws from the caller's generator
 //! ```
 //!
 //! - [`geometry`]: primitives with parameter vector φ and an SE(3) pose, objects (Eq. 3.1),
@@ -42,6 +47,7 @@ pub mod geometry;
 pub mod motion;
 pub mod perception;
 pub mod plan;
+pub mod sampling;
 pub mod scenes;
 pub mod task;
 

@@ -1,5 +1,5 @@
 //! Across crates: core's groceries task (3.8) on the planner driving hil's simulated world —
-//! the "must reach" on the experiment's scenes, checked in the true world.
+//! what the groceries study must reach on the experiment's scenes, checked in the true world.
 
 use gpmp_core::capacity::{CELLS, RAYS};
 use gpmp_core::task::groceries::food_of;
@@ -113,7 +113,7 @@ fn a_solved_scene_is_solved_in_the_true_world() {
 #[test]
 fn bad_weights_are_refused() {
     let scene = grocery_scene(0, 1).unwrap();
-    let e = grocery_task(&scene, -1.0, 0.0).unwrap_err().to_string();
+    let e = format!("{:#}", grocery_task(&scene, -1.0, 0.0).unwrap_err());
     assert!(e.contains("α and β"), "{e}");
     assert!(grocery_task(&scene, 0.0, f32::INFINITY).is_err());
 }

@@ -251,6 +251,9 @@ impl Runner<'_> {
     }
 
     fn run(&mut self) -> Result<Ended> {
+        // Long by design: the task's life in order — drives ready, back home after a kill, resume or
+        // first view, then each step of Algorithm 1 — reads best as one sequence; the steps'
+        // work is in the methods it calls.
         std::thread::sleep(self.bus.period * 2);
         let status = self.bus.status();
         match status.realtime {

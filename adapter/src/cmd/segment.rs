@@ -11,7 +11,7 @@ use gpmp_core::capacity::CELLS;
 use gpmp_core::geometry::math::{Point3, Pose, Vec3};
 use gpmp_core::perception::cloud::{DepthFrame, NO_POINT};
 use gpmp_core::perception::free_space::belief_from_depth;
-use gpmp_core::perception::models::Kind;
+use gpmp_core::perception::sac::Kind;
 use gpmp_core::perception::segment::{
     segment_region, Fit, SegmentConfig, SegmentReport, Work, MAX_FITS, NO_SEGMENT,
 };

@@ -11,7 +11,7 @@ use gpmp_core::canopen::joint_guard::JointLimit;
 use gpmp_core::canopen::master::{DriveConfig, MasterConfig, MAX_DRIVES};
 use gpmp_core::canopen::wire::NodeId;
 use gpmp_core::geometry::math::{Point3, Pose, Vec3};
-use gpmp_core::motion::kinematics::MAX_JOINTS;
+use gpmp_core::motion::kinematics::{Chain, MAX_JOINTS};
 use gpmp_core::motion::pickplace::ArmSetup;
 use gpmp_core::task::singulation::Singulation;
 use nalgebra::{Quaternion, Translation3, UnitQuaternion};
@@ -385,280 +385,13 @@ impl Setup {
                 dir.join(f)
             }
         };
-        // Camera.
-        let cam = &file.camera;
-        if cam.service.is_empty() {
-            p.push(problem("camera.service", "must not be empty"));
-        }
-        let cam_pose = pose_of("camera.pose", &cam.pose, &mut p);
-        let intrinsics = match crate::formats::camera_info::read(&resolve(&cam.camera_info)) {
-            Ok(k) => Some(k),
-            Err(e) => {
-                p.push(problem("camera.camera_info", &format!("{e:#}")));
-                None
-            }
-        };
-        if cam.max_age_ms == 0 {
-            p.push(problem("camera.max_age_ms", "must be > 0"));
-        }
-        let camera = intrinsics.and_then(|k| match Camera::new(k, cam_pose) {
-            Ok(c) => Some(c),
-            Err(e) => {
-                p.push(problem("camera.camera_info", &format!("{e}")));
-                None
-            }
-        });
-        let planner_camera = camera.and_then(|c| {
-            let d = cam.planner_decimation;
-            let k: Intrinsics = c.intrinsics.decimated(d.max(1));
-            let rays = k.width as usize * k.height as usize;
-            if d == 0 || rays > gpmp_core::capacity::RAYS {
-                p.push(problem(
-                    "camera.planner_decimation",
-                    &format!(
-                        "{d} leaves {rays} planner rays; at most {} fit (decimate more)",
-                        gpmp_core::capacity::RAYS
-                    ),
-                ));
-                None
-            } else {
-                Some(Camera {
-                    intrinsics: k,
-                    pose: c.pose,
-                })
-            }
-        });
-        // Workspace.
-        let ws = &file.workspace;
-        let grid = if ws.origin.iter().chain(&ws.size).any(|x| !x.is_finite()) {
-            p.push(problem("workspace", "origin and size must be finite"));
-            None
-        } else if ws.size.iter().any(|&s| s <= 0.0) {
-            p.push(problem("workspace.size", "every extent must be > 0"));
-            None
-        } else if !(ws.voxel.is_finite() && ws.voxel > 0.0) {
-            p.push(problem("workspace.voxel", "must be a positive length"));
-            None
-        } else {
-            match GridSpec::covering(
-                Point3::new(ws.origin[0], ws.origin[1], ws.origin[2]),
-                Vec3::new(ws.size[0], ws.size[1], ws.size[2]),
-                ws.voxel,
-            ) {
-                Ok(g) if g.cells() > CELLS => {
-                    p.push(problem(
-                        "workspace.voxel",
-                        &format!(
-                            "{} voxels, more than the belief's {CELLS}: use larger voxels or a smaller space",
-                            g.cells()
-                        ),
-                    ));
-                    None
-                }
-                Ok(g) => Some(g),
-                Err(e) => {
-                    p.push(problem("workspace", &format!("{e}")));
-                    None
-                }
-            }
-        };
-        if let (Some(g), Some(c)) = (grid, planner_camera) {
-            let mut b = gpmp_core::belief::Belief::<CELLS>::unseen(g).ok();
-            if let Some(b) = b.as_mut() {
-                b.observe(&c, &gpmp_core::geometry::object::ObjectSet::new());
-                if b.occluded_count() > 0 {
-                    p.push(problem(
-                        "camera.pose",
-                        &format!(
-                            "{} voxels of the empty workspace are never crossed by a camera ray: the camera does not see all of it",
-                            b.occluded_count()
-                        ),
-                    ));
-                }
-            }
-        }
-        // Task.
-        let t = &file.task;
-        if t.kind != "singulation" {
-            p.push(problem(
-                "task.kind",
-                &format!("'{}' is not a task this adapter runs (singulation)", t.kind),
-            ));
-        }
-        if !(t.separation.is_finite() && t.separation > 0.0) {
-            p.push(problem(
-                "task.separation",
-                "must be a positive distance (m)",
-            ));
-        }
-        if !(t.fit_margin.is_finite() && t.fit_margin >= 0.0) {
-            p.push(problem("task.fit_margin", "must be a distance ≥ 0 (m)"));
-        }
-        if !(t.beta.is_finite() && t.beta >= 0.0) {
-            p.push(problem("task.beta", "must be finite and ≥ 0"));
-        }
-        if t.max_actions == 0 {
-            p.push(problem("task.max_actions", "must be > 0"));
-        }
-        let task = Singulation {
-            e_s: t.separation + t.fit_margin.max(0.0),
-            beta: t.beta,
-            v_max_unknown: t.max_unknown,
-        };
-        // Robot.
-        let r = &file.robot;
-        let base_pose = pose_of("robot.base_pose", &r.base_pose, &mut p);
-        let (chain, names) = match crate::formats::urdf::read(
-            &resolve(&r.urdf),
-            r.base_link.as_deref(),
-            &r.tool_link,
-            base_pose,
-        ) {
-            Ok((c, n)) => (Some(c), n),
-            Err(e) => {
-                p.push(problem("robot.urdf", &format!("{e:#}")));
-                (None, Vec::new())
-            }
-        };
-        if !(r.max_opening.is_finite() && r.max_opening > 0.0) {
-            p.push(problem("robot.max_opening", "must be a positive width (m)"));
-        }
-        let mut home = [0.0; MAX_JOINTS];
-        if let Some(c) = &chain {
-            if r.home.len() != c.dof() {
-                p.push(problem(
-                    "robot.home",
-                    &format!("{} values for a chain of {} joints", r.home.len(), c.dof()),
-                ));
-            } else {
-                for (i, (q, j)) in r.home.iter().zip(c.joints()).enumerate() {
-                    if !(q.is_finite() && *q >= j.lower && *q <= j.upper) {
-                        p.push(problem(
-                            &format!("robot.home[{i}]"),
-                            &format!(
-                                "{q} is outside the joint's limits [{}, {}]",
-                                j.lower, j.upper
-                            ),
-                        ));
-                    }
-                    home[i] = *q;
-                }
-            }
-        }
-        // CAN.
-        let can = &file.can;
-        if can.interface.is_empty() || can.interface.len() > 15 {
-            p.push(problem(
-                "can.interface",
-                "must name a network interface (1–15 characters)",
-            ));
-        }
-        if !(can.cycle_ms.is_finite() && can.cycle_ms >= 0.5 && can.cycle_ms <= 100.0) {
-            p.push(problem("can.cycle_ms", "must be between 0.5 and 100 ms"));
-        }
-        if can.heartbeat_ms == 0 {
-            p.push(problem("can.heartbeat_ms", "must be > 0"));
-        }
-        if (can.heartbeat_timeout_ms as f32) < 2.0 * can.heartbeat_ms as f32 {
-            p.push(problem(
-                "can.heartbeat_timeout_ms",
-                &format!(
-                    "must be at least twice the heartbeat ({} ms), or one late heartbeat faults the bus",
-                    can.heartbeat_ms
-                ),
-            ));
-        }
-        if !(0..=99).contains(&can.realtime_priority) {
-            p.push(problem(
-                "can.realtime_priority",
-                "must be 0 (normal scheduling) or a SCHED_FIFO priority 1–99",
-            ));
-        }
-        if !(can.following_error_rad.is_finite() && can.following_error_rad > 0.0) {
-            p.push(problem("can.following_error_rad", "must be > 0"));
-        }
-        if let Some(c) = &chain {
-            if can.joint.len() != c.dof() {
-                p.push(problem(
-                    "can.joint",
-                    &format!(
-                        "{} drives for the URDF chain's {} joints ({})",
-                        can.joint.len(),
-                        c.dof(),
-                        names.join(", ")
-                    ),
-                ));
-            }
-        }
-        let mut nodes: Vec<(String, u8)> = Vec::new();
-        let mut node_ok = |field: String, n: u8, p: &mut Vec<Problem>| {
-            if NodeId::new(n).is_err() {
-                p.push(problem(&field, &format!("{n} is not a node id (1–127)")));
-            } else if let Some((other, _)) = nodes.iter().find(|(_, m)| *m == n) {
-                p.push(problem(&field, &format!("node {n} is already {other}'s")));
-            } else {
-                nodes.push((field, n));
-            }
-        };
-        for (i, j) in can.joint.iter().enumerate() {
-            node_ok(format!("can.joint[{i}].node"), j.node, &mut p);
-            if !(j.counts_per_rad.is_finite() && j.counts_per_rad > 0.0) {
-                p.push(problem(
-                    &format!("can.joint[{i}].counts_per_rad"),
-                    "must be > 0",
-                ));
-            }
-            if let Some(want) = names.get(i) {
-                if &j.name != want {
-                    p.push(problem(
-                        &format!("can.joint[{i}].name"),
-                        &format!("'{}' is not the URDF chain's joint {i} ('{want}')", j.name),
-                    ));
-                }
-            }
-        }
-        let g = &can.gripper;
-        node_ok("can.gripper.node".into(), g.node, &mut p);
-        if !(g.counts_per_m.is_finite() && g.counts_per_m > 0.0) {
-            p.push(problem("can.gripper.counts_per_m", "must be > 0"));
-        }
-        if !(g.speed.is_finite() && g.speed > 0.0) {
-            p.push(problem("can.gripper.speed", "must be > 0"));
-        }
-        if !(g.squeeze.is_finite() && g.squeeze > 0.0) {
-            p.push(problem("can.gripper.squeeze", "must be > 0"));
-        }
-        if !(g.following_error_m.is_finite() && g.following_error_m > g.squeeze) {
-            p.push(problem(
-                "can.gripper.following_error_m",
-                "must be more than can.gripper.squeeze (the jaws stop on the object that far short of their target)",
-            ));
-        }
-        let drives_n = can.joint.len() + 1;
-        if drives_n > MAX_DRIVES {
-            p.push(problem(
-                "can.joint",
-                &format!("{drives_n} drives with the gripper; at most {MAX_DRIVES}"),
-            ));
-        }
-        // Bus load of one cycle: an RPDO and a TPDO per drive, SYNC; heartbeats.
-        if can.cycle_ms > 0.0 && can.heartbeat_ms > 0 && can.bitrate > 0 {
-            let per_cycle = drives_n as f32 * 2.0 * frame_bits(6) as f32 + frame_bits(0) as f32;
-            let heartbeats = drives_n as f32 * frame_bits(1) as f32 / can.heartbeat_ms as f32;
-            let load = (per_cycle / can.cycle_ms + heartbeats) * 1000.0 / can.bitrate as f32;
-            if load > 0.7 {
-                p.push(problem(
-                    "can.cycle_ms",
-                    &format!(
-                        "the cycle's frames take {:.0} % of a {} bit/s bus (at most 70 %): lengthen the cycle or raise the bitrate",
-                        load * 100.0,
-                        can.bitrate
-                    ),
-                ));
-            }
-        } else if can.bitrate == 0 {
-            p.push(problem("can.bitrate", "must be > 0"));
-        }
+        // Each section is checked whatever the others found, so that every problem is named.
+        let (camera, planner_camera) = check_camera(&file.camera, &resolve, &mut p);
+        let grid = check_workspace(&file.workspace, planner_camera, &mut p);
+        let task = check_task(&file.task, &mut p);
+        let (chain, names, home) = check_robot(&file.robot, &resolve, &mut p);
+        check_can(&file.can, chain.as_ref(), &names, &mut p);
+        let (r, can, g) = (&file.robot, &file.can, &file.can.gripper);
         let (Some(chain), Some(grid), Some(camera), Some(planner_camera), true) =
             (chain, grid, camera, planner_camera, p.is_empty())
         else {
@@ -720,5 +453,305 @@ impl Setup {
             drives,
             file,
         })
+    }
+}
+
+/// `[camera]`: the depth camera and the planner's decimated one.
+fn check_camera(
+    cam: &CameraSection,
+    resolve: &impl Fn(&Path) -> PathBuf,
+    p: &mut Vec<Problem>,
+) -> (Option<Camera>, Option<Camera>) {
+    if cam.service.is_empty() {
+        p.push(problem("camera.service", "must not be empty"));
+    }
+    let cam_pose = pose_of("camera.pose", &cam.pose, p);
+    let intrinsics = match crate::formats::camera_info::read(&resolve(&cam.camera_info)) {
+        Ok(k) => Some(k),
+        Err(e) => {
+            p.push(problem("camera.camera_info", &format!("{e:#}")));
+            None
+        }
+    };
+    if cam.max_age_ms == 0 {
+        p.push(problem("camera.max_age_ms", "must be > 0"));
+    }
+    let camera = intrinsics.and_then(|k| match Camera::new(k, cam_pose) {
+        Ok(c) => Some(c),
+        Err(e) => {
+            p.push(problem("camera.camera_info", &format!("{e}")));
+            None
+        }
+    });
+    let planner_camera = camera.and_then(|c| {
+        let d = cam.planner_decimation;
+        let k: Intrinsics = c.intrinsics.decimated(d.max(1));
+        let rays = k.width as usize * k.height as usize;
+        if d == 0 || rays > gpmp_core::capacity::RAYS {
+            p.push(problem(
+                "camera.planner_decimation",
+                &format!(
+                    "{d} leaves {rays} planner rays; at most {} fit (decimate more)",
+                    gpmp_core::capacity::RAYS
+                ),
+            ));
+            None
+        } else {
+            Some(Camera {
+                intrinsics: k,
+                pose: c.pose,
+            })
+        }
+    });
+    (camera, planner_camera)
+}
+
+/// `[workspace]`: the grid, within the belief's capacity and seen whole by the camera.
+fn check_workspace(
+    ws: &WorkspaceSection,
+    planner_camera: Option<Camera>,
+    p: &mut Vec<Problem>,
+) -> Option<GridSpec> {
+    let grid = if ws.origin.iter().chain(&ws.size).any(|x| !x.is_finite()) {
+        p.push(problem("workspace", "origin and size must be finite"));
+        None
+    } else if ws.size.iter().any(|&s| s <= 0.0) {
+        p.push(problem("workspace.size", "every extent must be > 0"));
+        None
+    } else if !(ws.voxel.is_finite() && ws.voxel > 0.0) {
+        p.push(problem("workspace.voxel", "must be a positive length"));
+        None
+    } else {
+        match GridSpec::covering(
+            Point3::new(ws.origin[0], ws.origin[1], ws.origin[2]),
+            Vec3::new(ws.size[0], ws.size[1], ws.size[2]),
+            ws.voxel,
+        ) {
+            Ok(g) if g.cells() > CELLS => {
+                p.push(problem(
+                    "workspace.voxel",
+                    &format!(
+                        "{} voxels, more than the belief's {CELLS}: use larger voxels or a smaller space",
+                        g.cells()
+                    ),
+                ));
+                None
+            }
+            Ok(g) => Some(g),
+            Err(e) => {
+                p.push(problem("workspace", &format!("{e}")));
+                None
+            }
+        }
+    };
+    if let (Some(g), Some(c)) = (grid, planner_camera) {
+        let mut b = gpmp_core::belief::Belief::<CELLS>::unseen(g).ok();
+        if let Some(b) = b.as_mut() {
+            b.observe(&c, &gpmp_core::geometry::object::ObjectSet::new());
+            if b.occluded_count() > 0 {
+                p.push(problem(
+                    "camera.pose",
+                    &format!(
+                        "{} voxels of the empty workspace are never crossed by a camera ray: the camera does not see all of it",
+                        b.occluded_count()
+                    ),
+                ));
+            }
+        }
+    }
+    grid
+}
+
+/// `[task]`: the singulation task, its distance widened by the fit margin.
+fn check_task(t: &TaskSection, p: &mut Vec<Problem>) -> Singulation {
+    if t.kind != "singulation" {
+        p.push(problem(
+            "task.kind",
+            &format!("'{}' is not a task this adapter runs (singulation)", t.kind),
+        ));
+    }
+    if !(t.separation.is_finite() && t.separation > 0.0) {
+        p.push(problem(
+            "task.separation",
+            "must be a positive distance (m)",
+        ));
+    }
+    if !(t.fit_margin.is_finite() && t.fit_margin >= 0.0) {
+        p.push(problem("task.fit_margin", "must be a distance ≥ 0 (m)"));
+    }
+    if !(t.beta.is_finite() && t.beta >= 0.0) {
+        p.push(problem("task.beta", "must be finite and ≥ 0"));
+    }
+    if t.max_actions == 0 {
+        p.push(problem("task.max_actions", "must be > 0"));
+    }
+    Singulation {
+        e_s: t.separation + t.fit_margin.max(0.0),
+        beta: t.beta,
+        v_max_unknown: t.max_unknown,
+    }
+}
+
+/// `[robot]`: the arm's chain from the URDF, its joint names, and home within its limits.
+fn check_robot(
+    r: &RobotSection,
+    resolve: &impl Fn(&Path) -> PathBuf,
+    p: &mut Vec<Problem>,
+) -> (Option<Chain>, Vec<String>, [f32; MAX_JOINTS]) {
+    let base_pose = pose_of("robot.base_pose", &r.base_pose, p);
+    let (chain, names) = match crate::formats::urdf::read(
+        &resolve(&r.urdf),
+        r.base_link.as_deref(),
+        &r.tool_link,
+        base_pose,
+    ) {
+        Ok((c, n)) => (Some(c), n),
+        Err(e) => {
+            p.push(problem("robot.urdf", &format!("{e:#}")));
+            (None, Vec::new())
+        }
+    };
+    if !(r.max_opening.is_finite() && r.max_opening > 0.0) {
+        p.push(problem("robot.max_opening", "must be a positive width (m)"));
+    }
+    let mut home = [0.0; MAX_JOINTS];
+    if let Some(c) = &chain {
+        if r.home.len() != c.dof() {
+            p.push(problem(
+                "robot.home",
+                &format!("{} values for a chain of {} joints", r.home.len(), c.dof()),
+            ));
+        } else {
+            for (i, (q, j)) in r.home.iter().zip(c.joints()).enumerate() {
+                if !(q.is_finite() && *q >= j.lower && *q <= j.upper) {
+                    p.push(problem(
+                        &format!("robot.home[{i}]"),
+                        &format!(
+                            "{q} is outside the joint's limits [{}, {}]",
+                            j.lower, j.upper
+                        ),
+                    ));
+                }
+                home[i] = *q;
+            }
+        }
+    }
+    (chain, names, home)
+}
+
+/// `[can]`: the bus, the cycle and its load, and one drive per joint of `chain` (named as
+/// the URDF names them) and the gripper, each a distinct node id.
+fn check_can(can: &CanSection, chain: Option<&Chain>, names: &[String], p: &mut Vec<Problem>) {
+    if can.interface.is_empty() || can.interface.len() > 15 {
+        p.push(problem(
+            "can.interface",
+            "must name a network interface (1–15 characters)",
+        ));
+    }
+    if !(can.cycle_ms.is_finite() && can.cycle_ms >= 0.5 && can.cycle_ms <= 100.0) {
+        p.push(problem("can.cycle_ms", "must be between 0.5 and 100 ms"));
+    }
+    if can.heartbeat_ms == 0 {
+        p.push(problem("can.heartbeat_ms", "must be > 0"));
+    }
+    if (can.heartbeat_timeout_ms as f32) < 2.0 * can.heartbeat_ms as f32 {
+        p.push(problem(
+            "can.heartbeat_timeout_ms",
+            &format!(
+                "must be at least twice the heartbeat ({} ms), or one late heartbeat faults the bus",
+                can.heartbeat_ms
+            ),
+        ));
+    }
+    if !(0..=99).contains(&can.realtime_priority) {
+        p.push(problem(
+            "can.realtime_priority",
+            "must be 0 (normal scheduling) or a SCHED_FIFO priority 1–99",
+        ));
+    }
+    if !(can.following_error_rad.is_finite() && can.following_error_rad > 0.0) {
+        p.push(problem("can.following_error_rad", "must be > 0"));
+    }
+    if let Some(c) = &chain {
+        if can.joint.len() != c.dof() {
+            p.push(problem(
+                "can.joint",
+                &format!(
+                    "{} drives for the URDF chain's {} joints ({})",
+                    can.joint.len(),
+                    c.dof(),
+                    names.join(", ")
+                ),
+            ));
+        }
+    }
+    let mut nodes: Vec<(String, u8)> = Vec::new();
+    let mut node_ok = |field: String, n: u8, p: &mut Vec<Problem>| {
+        if NodeId::new(n).is_err() {
+            p.push(problem(&field, &format!("{n} is not a node id (1–127)")));
+        } else if let Some((other, _)) = nodes.iter().find(|(_, m)| *m == n) {
+            p.push(problem(&field, &format!("node {n} is already {other}'s")));
+        } else {
+            nodes.push((field, n));
+        }
+    };
+    for (i, j) in can.joint.iter().enumerate() {
+        node_ok(format!("can.joint[{i}].node"), j.node, p);
+        if !(j.counts_per_rad.is_finite() && j.counts_per_rad > 0.0) {
+            p.push(problem(
+                &format!("can.joint[{i}].counts_per_rad"),
+                "must be > 0",
+            ));
+        }
+        if let Some(want) = names.get(i) {
+            if &j.name != want {
+                p.push(problem(
+                    &format!("can.joint[{i}].name"),
+                    &format!("'{}' is not the URDF chain's joint {i} ('{want}')", j.name),
+                ));
+            }
+        }
+    }
+    let g = &can.gripper;
+    node_ok("can.gripper.node".into(), g.node, p);
+    if !(g.counts_per_m.is_finite() && g.counts_per_m > 0.0) {
+        p.push(problem("can.gripper.counts_per_m", "must be > 0"));
+    }
+    if !(g.speed.is_finite() && g.speed > 0.0) {
+        p.push(problem("can.gripper.speed", "must be > 0"));
+    }
+    if !(g.squeeze.is_finite() && g.squeeze > 0.0) {
+        p.push(problem("can.gripper.squeeze", "must be > 0"));
+    }
+    if !(g.following_error_m.is_finite() && g.following_error_m > g.squeeze) {
+        p.push(problem(
+            "can.gripper.following_error_m",
+            "must be more than can.gripper.squeeze (the jaws stop on the object that far short of their target)",
+        ));
+    }
+    let drives_n = can.joint.len() + 1;
+    if drives_n > MAX_DRIVES {
+        p.push(problem(
+            "can.joint",
+            &format!("{drives_n} drives with the gripper; at most {MAX_DRIVES}"),
+        ));
+    }
+    // Bus load of one cycle: an RPDO and a TPDO per drive, SYNC; heartbeats.
+    if can.cycle_ms > 0.0 && can.heartbeat_ms > 0 && can.bitrate > 0 {
+        let per_cycle = drives_n as f32 * 2.0 * frame_bits(6) as f32 + frame_bits(0) as f32;
+        let heartbeats = drives_n as f32 * frame_bits(1) as f32 / can.heartbeat_ms as f32;
+        let load = (per_cycle / can.cycle_ms + heartbeats) * 1000.0 / can.bitrate as f32;
+        if load > 0.7 {
+            p.push(problem(
+                "can.cycle_ms",
+                &format!(
+                    "the cycle's frames take {:.0} % of a {} bit/s bus (at most 70 %): lengthen the cycle or raise the bitrate",
+                    load * 100.0,
+                    can.bitrate
+                ),
+            ));
+        }
+    } else if can.bitrate == 0 {
+        p.push(problem("can.bitrate", "must be > 0"));
     }
 }

@@ -213,6 +213,8 @@ fn run_cycle(
     shared: &Mutex<Shared>,
     period: Duration,
 ) {
+    // Long by design: one real-time loop — receive, the master, the clamp, send, timing — kept in
+    // one place so that nothing on its path allocates or blocks unseen.
     let n = axes.len().min(MAX_DRIVES);
     let limits: Vec<JointLimit> = axes.iter().map(|a| a.limit).collect();
     let dt = period.as_secs_f32();

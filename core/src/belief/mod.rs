@@ -114,6 +114,26 @@ impl<const N: usize> Belief<N> {
 
     /// The initial belief of 3.3 (`init_grid`): the primitives stamped into an unseen grid, then
     /// every camera ray traced. Returns the belief and which objects the camera saw.
+    ///
+    /// ```
+    /// use gpmp_core::scenes::tabletop::{camera_for, grid_for, Size};
+    /// use gpmp_core::{Belief, Cell, Object, ObjectSet, Point3, Pose, Primitive, Shape};
+    ///
+    /// let grid = grid_for(Size::Large); // 1 × 0.5 × 0.5 m of 2 cm cells, table top at z = 0
+    /// let camera = camera_for(&grid); // in front of the table, looking down at it
+    /// let can = Primitive::new(
+    ///     Shape::Cylinder { radius: 0.05, height: 0.2 },
+    ///     Pose::translation(0.5, 0.25, 0.0),
+    /// );
+    /// let mut objects = ObjectSet::new();
+    /// objects.push(Object::single(can)).unwrap();
+    /// let (belief, seen) = Belief::<32_768>::init(grid, &camera, &objects).unwrap();
+    /// assert_eq!(seen, 0b1); // the camera saw object 0
+    /// let at = |x, y, z| belief.cell(grid.cell_of(&Point3::new(x, y, z)).unwrap());
+    /// assert_eq!(at(0.5, 0.25, 0.1), Cell::Primitive { object: 0, part: 0 });
+    /// assert_eq!(at(0.5, 0.05, 0.1), Cell::Free); // between the camera and the can
+    /// assert_eq!(at(0.5, 0.38, 0.01), Cell::Occluded); // low behind it
+    /// ```
     pub fn init(
         grid: GridSpec,
         camera: &Camera,

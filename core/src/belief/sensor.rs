@@ -3,8 +3,8 @@
 //!
 //! - Axial and lateral noise: C. V. Nguyen, S. Izadi, D. Lovell, "Modeling Kinect Sensor
 //!   Noise for Improved 3D Reconstruction and Tracking", 3DIMPVT 2012, Eqs. (5)–(6):
-//!   σ_z(z, θ) = 0.0012 + 0.0019 (z − 0.4)² + (0.0001 / √z) · θ² / (π/2 − θ)²  [m],
-//!   σ_L(θ) = 0.8 + 0.035 · θ / (π/2 − θ)  [px], with θ the angle between the ray and the
+//!   σ_z(z, θ) = 0.0012 + 0.0019 (z − 0.4)² + (0.0001 / √z) · θ² / (π/2 − θ)² m,
+//!   σ_L(θ) = 0.8 + 0.035 · θ / (π/2 − θ) px, with θ the angle between the ray and the
 //!   surface normal.
 //! - Quantisation: K. Khoshelham, S. O. Elberink, "Accuracy and Resolution of Kinect Depth
 //!   Data for Indoor Mapping Applications", Sensors 12(2), 2012: depth comes from disparity

@@ -271,7 +271,23 @@ fn sdo_download_command(size: u8) -> u8 {
 }
 
 impl Message {
-    /// The message a frame carries.
+    /// The message a frame carries; a frame of a known id with the wrong length is refused.
+    ///
+    /// ```
+    /// use gpmp_core::canopen::wire::{CanFrame, Message, NodeId, WireError};
+    ///
+    /// // RPDO1 of node 3: controlword 0x000F (enable operation), target 1000 counts.
+    /// let frame = CanFrame::new(0x203, &[0x0F, 0x00, 0xE8, 0x03, 0x00, 0x00]).unwrap();
+    /// let m = Message::parse(&frame).unwrap();
+    /// assert_eq!(
+    ///     m,
+    ///     Message::Target { node: NodeId::new(3).unwrap(), control: 0x000F, position: 1000 }
+    /// );
+    /// assert_eq!(m.emit(), frame);
+    /// // The same id with two bytes missing is no RPDO1.
+    /// let short = CanFrame::new(0x203, &[0x0F, 0x00, 0xE8, 0x03]).unwrap();
+    /// assert!(matches!(Message::parse(&short), Err(WireError::BadLength { .. })));
+    /// ```
     pub fn parse(f: &CanFrame) -> Result<Self, WireError> {
         let (id, d) = (f.id(), f.data());
         let bad = || WireError::BadLength { id, len: d.len() };

@@ -10,7 +10,7 @@ use crate::motion::collision::{ArmShape, ArmValidity, HeightMap, Obstacles};
 use crate::motion::grasp::{candidates, Grasp, GraspParams};
 use crate::motion::kinematics::{ik_accepting, Chain, IkParams, MAX_JOINTS};
 use crate::motion::rrt::{
-    motion_valid, rrt_connect, MotionError, Path, RrtParams, Tree, Validity, Q,
+    motion_valid, rrt_connect, MotionError, MotionProblem, Path, RrtParams, Tree, Validity, Q,
 };
 
 /// The arm and how it moves.
@@ -216,6 +216,9 @@ pub fn plan_pick_place<const N: usize, const M: usize>(
     rng: &mut impl rand_core::RngCore,
     scratch: &mut PlanScratch<N, M>,
 ) -> Result<PickPlacePlan, PickPlaceError> {
+    // Long by design: 3.5's sequence (approach, grasp, lift, transport, place, release,
+    // retreat, home) per grasp candidate, with the checkers for each phase built from one
+    // world; splitting it would pass a dozen shared poses and checkers around.
     let obj = objects.get(k);
     let prim = obj.primitive(0);
     let grasps = candidates(&prim, &arm.grasp);
@@ -341,7 +344,16 @@ pub fn plan_pick_place<const N: usize, const M: usize>(
             continue;
         };
         let to_pre = match rrt_connect(
-            &arm.chain, &arm.home, &q_pre, &mut free, &arm.rrt, rng, ta, tb,
+            &MotionProblem {
+                chain: &arm.chain,
+                start: &arm.home,
+                goal: &q_pre,
+            },
+            &mut free,
+            &arm.rrt,
+            rng,
+            ta,
+            tb,
         ) {
             Ok(p) => p,
             Err(MotionError::Capacity) => return Err(PickPlaceError::Capacity),
@@ -349,9 +361,11 @@ pub fn plan_pick_place<const N: usize, const M: usize>(
         };
         reached_any = true;
         let transport = match rrt_connect(
-            &arm.chain,
-            &q_lift,
-            &q_pp,
+            &MotionProblem {
+                chain: &arm.chain,
+                start: &q_lift,
+                goal: &q_pp,
+            },
             &mut carrying,
             &arm.rrt,
             rng,
@@ -371,7 +385,16 @@ pub fn plan_pick_place<const N: usize, const M: usize>(
         };
         let mut back = ArmValidity::new(chain, shape, back_world, table, None);
         let home_path = match rrt_connect(
-            &arm.chain, &q_ret, &arm.home, &mut back, &arm.rrt, rng, ta, tb,
+            &MotionProblem {
+                chain: &arm.chain,
+                start: &q_ret,
+                goal: &arm.home,
+            },
+            &mut back,
+            &arm.rrt,
+            rng,
+            ta,
+            tb,
         ) {
             Ok(p) => p,
             Err(MotionError::Capacity) => return Err(PickPlaceError::Capacity),
@@ -409,7 +432,16 @@ pub fn plan_pick_place<const N: usize, const M: usize>(
             let opened = arm.shape.opened(*opening);
             let mut free = ArmValidity::new(&arm.chain, &opened, world, arm.table_z, None);
             match rrt_connect(
-                &arm.chain, &arm.home, q_pre, &mut free, &arm.rrt, rng, ta, tb,
+                &MotionProblem {
+                    chain: &arm.chain,
+                    start: &arm.home,
+                    goal: q_pre,
+                },
+                &mut free,
+                &arm.rrt,
+                rng,
+                ta,
+                tb,
             ) {
                 Ok(_) => {
                     reached_any = true;

@@ -1,12 +1,13 @@
 //! RRT-connect (Kuffner & LaValle 2000) in joint space, with fixed-capacity trees and a
 //! caller's generator, and shortcut smoothing. Edges are checked by conservative advancement:
-//! each checked state tells how far the robot may move from it without contact
-//! ([`Validity::clearance`]), the edge bounds how far any point moves along it
-//! ([`Validity::sweep`]), and the next check is placed no farther than that — so no contact can
-//! slip between two checked states, however thin the obstacle.
+//! each checked state tells what fraction of the remaining edge the robot surely crosses
+//! without contact ([`Validity::free_fraction`]), and the next check is placed no farther than
+//! that — so no contact can slip between two checked states, however thin the obstacle. The
+//! problem ([`MotionProblem`]), the validity checker ([`Validity`]) and the planner are
+//! separate, as OMPL keeps them.
 
 use crate::motion::kinematics::{Chain, MAX_JOINTS};
-use crate::plan::select::uniform_below;
+use crate::sampling::uniform_below;
 
 /// A configuration, unused joints zero.
 pub type Q = [f32; MAX_JOINTS];
@@ -216,19 +217,29 @@ fn extend<const M: usize>(
     }
 }
 
-/// A collision-free joint path from `start` to `goal` (both within the chain's limits), then
-/// shortcut. Every loop is bounded.
-#[allow(clippy::too_many_arguments)]
+/// What a motion is asked to do, as OMPL's `ProblemDefinition` states it: the state space
+/// (the chain's joints and limits), the start and the goal.
+#[derive(Clone, Copy, Debug)]
+pub struct MotionProblem<'a> {
+    /// The chain whose joint space is searched.
+    pub chain: &'a Chain,
+    /// The start configuration, within the chain's limits.
+    pub start: &'a Q,
+    /// The goal configuration, within the chain's limits.
+    pub goal: &'a Q,
+}
+
+/// A collision-free joint path from the problem's start to its goal, then shortcut; `valid`
+/// is the validity checker, `ta` and `tb` the two trees' storage. Every loop is bounded.
 pub fn rrt_connect<const M: usize>(
-    chain: &Chain,
-    start: &Q,
-    goal: &Q,
+    problem: &MotionProblem<'_>,
     valid: &mut impl Validity,
     p: &RrtParams,
     rng: &mut impl rand_core::RngCore,
     ta: &mut Tree<M>,
     tb: &mut Tree<M>,
 ) -> Result<Path, MotionError> {
+    let MotionProblem { chain, start, goal } = *problem;
     let dof = chain.dof();
     if !valid.valid(start) {
         return Err(MotionError::StartInCollision);
@@ -394,7 +405,16 @@ mod tests {
         let (mut ta, mut tb) = (Tree::<1024>::new(), Tree::<1024>::new());
         let p = RrtParams::default();
         let path = rrt_connect(
-            &chain, &start, &goal, &mut valid, &p, &mut rng, &mut ta, &mut tb,
+            &MotionProblem {
+                chain: &chain,
+                start: &start,
+                goal: &goal,
+            },
+            &mut valid,
+            &p,
+            &mut rng,
+            &mut ta,
+            &mut tb,
         )
         .unwrap();
         assert_eq!(path.first().unwrap()[..2], start[..2]);
@@ -424,9 +444,11 @@ mod tests {
         g[0] = 2.5;
         assert_eq!(
             rrt_connect(
-                &chain,
-                &z,
-                &g,
+                &MotionProblem {
+                    chain: &chain,
+                    start: &z,
+                    goal: &g
+                },
                 &mut FixedStep {
                     valid: |_: &Q| false,
                     step: 0.02,
@@ -447,9 +469,11 @@ mod tests {
         };
         assert_eq!(
             rrt_connect(
-                &chain,
-                &z,
-                &g,
+                &MotionProblem {
+                    chain: &chain,
+                    start: &z,
+                    goal: &g
+                },
                 &mut only_left,
                 &p,
                 &mut rng,

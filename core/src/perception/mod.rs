@@ -3,7 +3,7 @@
 //! Data flow, all in caller-provided buffers of one element per pixel:
 //! depth (u16 mm) → [`cloud::backproject`] world points → [`cloud::estimate_normals`] →
 //! [`plane::fit_table`] and [`plane::filter_cloud`] → [`segment::segment`] (RANSAC per
-//! primitive type from [`models`], [`component::largest_component`], refinement, Algorithm 2's
+//! primitive type from [`sac`], [`component::largest_component`], refinement, Algorithm 2's
 //! loop) → primitives; [`free_space::belief_from_depth`] turns the frame and the primitives
 //! into the belief x̃. [`self_filter::clear_robot_pixels`] takes the arm out of a frame first
 //! when it may be in view.
@@ -12,8 +12,8 @@ pub mod change;
 pub mod cloud;
 pub mod component;
 pub mod free_space;
-pub mod models;
 pub mod plane;
+pub mod sac;
 pub mod segment;
 pub mod self_filter;
 pub mod update;

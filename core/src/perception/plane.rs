@@ -2,7 +2,7 @@
 //! range are kept.
 
 use crate::geometry::math::{Point3, Vec3};
-use crate::plan::select::uniform_below;
+use crate::sampling::uniform_below;
 
 /// A plane `n·x + d = 0` with unit normal `n` pointing up, away from the table.
 #[derive(Clone, Copy, Debug, PartialEq)]

@@ -3,29 +3,21 @@
 
 use super::cloud::{backproject, estimate_normals, DepthFrame, NormalBuffers, NormalConfig};
 use super::component::{largest_component, INLIER};
-use super::models::{
-    explains, hypothesize, is_inlier, plausible, refine, sample_size, side_arc, to_primitive,
-    Context, Kind, Model, Points, KINDS,
-};
 use super::plane::{filter_cloud, fit_table, Plane, TableConfig, CANDIDATE, TABLE};
+use super::sac::ransac::{ransac, RansacParams, SampleSet, ACTIVE, TOP_HYPOTHESES};
+use super::sac::{
+    BoxModel, Context, CylinderModel, Kind, Model, Points, SampleConsensusModel, SphereModel, KINDS,
+};
 use super::{need, PerceptionError};
 use crate::belief::sensor::SensorModel;
 use crate::geometry::math::{Point3, Vec3};
 use crate::geometry::primitive::Primitive;
-use crate::plan::select::uniform_below;
 
 /// A cylinder's side inliers must spread over at least this arc (rad; 50°).
 const MIN_ARC: f32 = 0.8727;
 
 /// In choosing the type, a point facing up counts this many times less than one on a side.
 const TOP_WEIGHT: u32 = 4;
-
-/// Hypotheses per type that RANSAC hands on to be bounded and scored in full.
-const TOP_HYPOTHESES: usize = 3;
-
-/// RANSAC tries at least this many hypotheses per type, whatever Eq. 3.10 says: the inlier
-/// ratio it is fed is an estimate.
-const MIN_ITERATIONS: usize = 20;
 
 /// Most primitives one frame yields.
 pub const MAX_FITS: usize = 32;
@@ -154,10 +146,68 @@ pub struct SegmentReport {
     pub left: usize,
 }
 
-const ACTIVE: u8 = 1;
-
 /// Runs Algorithm 2 on a frame. Returns an empty list (and no table) for a frame that shows
 /// no table; an error only for malformed input.
+///
+/// ```
+/// use gpmp_core::perception::cloud::DepthFrame;
+/// use gpmp_core::perception::sac::Kind;
+/// use gpmp_core::perception::segment::{segment, SegmentConfig, Work, MAX_FITS, NO_SEGMENT};
+/// use gpmp_core::scenes::tabletop::{camera_for, depth_intrinsics, grid_for, Size};
+/// use gpmp_core::{Camera, Point3, Pose, Primitive, Shape, Vec3};
+/// use rand_chacha::{rand_core::SeedableRng, ChaCha8Rng};
+///
+/// // A 640 × 480 frame of a ball of 5 cm radius on the study's table, rendered exactly.
+/// let grid = grid_for(Size::Large);
+/// let camera = Camera { intrinsics: depth_intrinsics(), pose: camera_for(&grid).pose };
+/// let ball = Primitive::new(Shape::Sphere { radius: 0.05 }, Pose::translation(0.5, 0.25, 0.05));
+/// let (w, h) = (640, 480);
+/// let mut depth = vec![0u16; w * h];
+/// for v in 0..h {
+///     for u in 0..w {
+///         let ray = camera.ray(u as u16, v as u16);
+///         let table = Some(-ray.origin.z / ray.dir.z).filter(|&t| {
+///             let p = ray.at(t);
+///             t > 0.0 && (0.0..=1.0).contains(&p.x) && (0.0..=0.5).contains(&p.y)
+///         });
+///         let t = match (ball.ray_entry(&ray), table) {
+///             (Some(a), Some(b)) => Some(a.min(b)),
+///             (a, b) => a.or(b),
+///         };
+///         if let Some(t) = t {
+///             let z = camera.pose.inverse_transform_point(&ray.at(t)).z;
+///             depth[v * w + u] = (z * 1000.0).round() as u16;
+///         }
+///     }
+/// }
+/// let frame = DepthFrame { depth: &depth, camera, scale: 0.001, free_to: &[] };
+/// let n = w * h;
+/// let (mut points, mut normals) = (vec![Point3::origin(); n], vec![Vec3::zeros(); n]);
+/// let mut integral = vec![0.0; 4 * (w + 1) * (h + 1)];
+/// let (mut edge_dist, mut mask, mut segment_of) = (vec![0; n], vec![0; n], vec![NO_SEGMENT; n]);
+/// let (mut active, mut queue, mut tolerance) = (vec![0; n], vec![0; n], vec![0.0; n]);
+/// let work = Work {
+///     points: &mut points,
+///     normals: &mut normals,
+///     integral: &mut integral,
+///     edge_dist: &mut edge_dist,
+///     mask: &mut mask,
+///     active: &mut active,
+///     queue: &mut queue,
+///     segment_of: &mut segment_of,
+///     tolerance: &mut tolerance,
+/// };
+/// let mut fits = heapless::Vec::<_, MAX_FITS>::new();
+/// let mut rng = ChaCha8Rng::seed_from_u64(1);
+/// let report = segment(&frame, &SegmentConfig::default(), work, &mut rng, &mut fits).unwrap();
+/// assert!(report.table.is_some());
+/// assert_eq!(fits.len(), 1);
+/// assert_eq!(fits[0].kind, Kind::Sphere);
+/// let Shape::Sphere { radius } = fits[0].primitive.shape else { unreachable!() };
+/// assert!((radius - 0.05).abs() < 0.005, "radius {radius}");
+/// let centre = fits[0].primitive.pose.translation.vector;
+/// assert!((centre - ball.pose.translation.vector).norm() < 0.01, "centre {centre}");
+/// ```
 pub fn segment(
     frame: &DepthFrame<'_>,
     cfg: &SegmentConfig,
@@ -179,6 +229,8 @@ pub fn segment_region(
     fits: &mut heapless::Vec<Fit, MAX_FITS>,
     region: Option<&[u8]>,
 ) -> Result<SegmentReport, PerceptionError> {
+    // Long by design: Algorithm 2's loop as the thesis writes it (RANSAC per type, best model,
+    // component, refinement, removal of its points) over the shared per-pixel buffers.
     fits.clear();
     frame.validate()?;
     if let Some(r) = region {
@@ -242,6 +294,13 @@ pub fn segment_region(
         min_size: 0.015,
         max_size: 0.15,
     };
+    let params = RansacParams {
+        confidence: cfg.confidence,
+        max_iterations: cfg.max_iterations,
+        subset: cfg.subset,
+        local_sampling: cfg.local_sampling,
+        local_radius: cfg.local_radius,
+    };
     for &i in &w.active[..na] {
         let i = i as usize;
         w.tolerance[i] = ctx.tolerance(&w.points[i], &w.normals[i]);
@@ -250,18 +309,15 @@ pub fn segment_region(
     while na >= cfg.min_primitive_size && fits.len() < MAX_FITS {
         let mut best: Option<(Model, u32, u32)> = None;
         for kind in KINDS {
-            for hyp in ransac(
-                kind,
-                &ctx,
-                cfg,
+            let set = SampleSet {
                 points,
                 normals,
                 tols,
-                &w.active[..na],
-                w.mask,
+                active: &w.active[..na],
+                mask: w.mask,
                 width,
-                rng,
-            ) {
+            };
+            for hyp in hypotheses(kind, &ctx, &params, &set, rng) {
                 let Some((model, count, score)) = bound(
                     &hyp,
                     &ctx,
@@ -291,7 +347,7 @@ pub fn segment_region(
         let id = fits.len() as u8;
         let mut taken = 0;
         let len = connected(
-            |i| explains(&model, &points[i], tols[i]),
+            |i| model.explains(&points[i], tols[i]),
             frame,
             cfg,
             &w.active[..na],
@@ -305,8 +361,8 @@ pub fn segment_region(
         }
         // The loop runs only while fits.len() < MAX_FITS.
         let _ = fits.push(Fit {
-            kind: model.kind,
-            primitive: to_primitive(&model),
+            kind: model.kind(),
+            primitive: model.to_primitive(),
             inliers: count,
         });
         let mut kept = 0;
@@ -328,126 +384,30 @@ pub fn segment_region(
     Ok(report)
 }
 
-/// RANSAC for one type (Algorithm 2, line 6): hypotheses from minimal samples, scored on a
-/// spread subset of the active points, for as many iterations as Eq. 3.10 asks for the best
-/// inlier ratio so far (bounded by `max_iterations`).
-#[allow(clippy::too_many_arguments)]
-fn ransac(
+/// The hypotheses RANSAC keeps for primitive type `kind`.
+fn hypotheses(
     kind: Kind,
     ctx: &Context,
-    cfg: &SegmentConfig,
-    points: &[Point3],
-    normals: &[Vec3],
-    tols: &[f32],
-    active: &[u32],
-    mask: &[u8],
-    width: usize,
+    params: &RansacParams,
+    set: &SampleSet<'_>,
     rng: &mut impl rand_core::RngCore,
 ) -> heapless::Vec<Model, TOP_HYPOTHESES> {
-    let ns = sample_size(kind, ctx.constrained);
-    let step = (active.len() / cfg.subset.max(1)).max(1);
-    let scored = active.len().div_ceil(step);
-    let mut best: Option<(Model, usize)> = None;
-    let mut top: heapless::Vec<(Model, usize), TOP_HYPOTHESES> = heapless::Vec::new();
-    let mut needed = cfg.max_iterations as usize;
-    let mut it = 0;
-    while it < needed.max(MIN_ITERATIONS).min(cfg.max_iterations as usize) {
-        it += 1;
-        let first = active[uniform_below(rng, active.len())] as usize;
-        let mut sample = [(points[first], normals[first]); 2];
-        if ns == 2 {
-            let Some(second) = second_sample(cfg, active, mask, width, first, rng) else {
-                continue;
-            };
-            sample[1] = (points[second], normals[second]);
-        }
-        let Some(h) = hypothesize(kind, ctx, &sample[..ns]) else {
-            continue;
-        };
-        let score = active
-            .iter()
-            .step_by(step)
-            .filter(|&&i| {
-                is_inlier(
-                    &h,
-                    ctx,
-                    &points[i as usize],
-                    &normals[i as usize],
-                    tols[i as usize],
-                )
-            })
-            .count();
-        keep_top(&mut top, h, score);
-        if best.as_ref().is_none_or(|b| score > b.1) {
-            best = Some((h, score));
-            let w = score as f32 / scored as f32;
-            let wn = libm::powf(w, ns as f32);
-            needed = if wn >= 1.0 {
-                1
-            } else if wn <= 0.0 {
-                cfg.max_iterations as usize
-            } else {
-                // Eq. 3.10: k = log(1 − p) / log(1 − wⁿ).
-                let kk = libm::logf(1.0 - cfg.confidence) / libm::logf(1.0 - wn);
-                if kk.is_finite() {
-                    (libm::ceilf(kk) as usize).max(1)
-                } else {
-                    cfg.max_iterations as usize
-                }
-            };
-        }
+    fn of<M: SampleConsensusModel>(
+        ctx: &Context,
+        params: &RansacParams,
+        set: &SampleSet<'_>,
+        rng: &mut impl rand_core::RngCore,
+    ) -> heapless::Vec<Model, TOP_HYPOTHESES> {
+        ransac::<M>(ctx, params, set, rng)
+            .into_iter()
+            .map(M::into_model)
+            .collect()
     }
-    // Runners-up worth bounding: within half of the best's support.
-    let best_score = top.first().map(|t| t.1).unwrap_or(0);
-    top.iter()
-        .filter(|t| 2 * t.1 >= best_score)
-        .map(|t| t.0)
-        .collect()
-}
-
-/// Keeps the best distinct hypotheses, best first: one within 2 cm (and, for round ones, 1 cm
-/// of radius) of a kept one replaces it if it scores better.
-fn keep_top(top: &mut heapless::Vec<(Model, usize), TOP_HYPOTHESES>, h: Model, score: usize) {
-    let same =
-        |a: &Model| (a.origin - h.origin).norm() < 0.02 && (a.radius - h.radius).abs() < 0.01;
-    if let Some(pos) = top.iter().position(|t| same(&t.0)) {
-        if score > top[pos].1 {
-            top[pos] = (h, score);
-        }
-    } else if top.len() < TOP_HYPOTHESES {
-        // Guarded by top.len() < TOP_HYPOTHESES.
-        let _ = top.push((h, score));
-    } else if let Some(last) = top.last_mut() {
-        if score > last.1 {
-            *last = (h, score);
-        }
+    match kind {
+        Kind::Sphere => of::<SphereModel>(ctx, params, set, rng),
+        Kind::Cylinder => of::<CylinderModel>(ctx, params, set, rng),
+        Kind::Box => of::<BoxModel>(ctx, params, set, rng),
     }
-    top.sort_unstable_by_key(|t| core::cmp::Reverse(t.1));
-}
-
-fn second_sample(
-    cfg: &SegmentConfig,
-    active: &[u32],
-    mask: &[u8],
-    width: usize,
-    first: usize,
-    rng: &mut impl rand_core::RngCore,
-) -> Option<usize> {
-    if !cfg.local_sampling {
-        return Some(active[uniform_below(rng, active.len())] as usize);
-    }
-    let r = cfg.local_radius as usize;
-    let (u, v) = (first % width, first / width);
-    let height = mask.len() / width;
-    for _ in 0..16 {
-        let du = uniform_below(rng, 2 * r + 1);
-        let dv = uniform_below(rng, 2 * r + 1);
-        let (x, y) = ((u + du).wrapping_sub(r), (v + dv).wrapping_sub(r));
-        if x < width && y < height && (x, y) != (u, v) && mask[x + width * y] == ACTIVE {
-            return Some(x + width * y);
-        }
-    }
-    None
 }
 
 /// The largest connected set of active points that satisfy `member`, written to the front of
@@ -489,7 +449,7 @@ fn bound(
     queue: &mut [u32],
 ) -> Option<(Model, u32, u32)> {
     let len = connected(
-        |i| is_inlier(h, ctx, &points[i], &normals[i], tols[i]),
+        |i| h.is_inlier(ctx, &points[i], &normals[i], tols[i]),
         frame,
         cfg,
         active,
@@ -502,8 +462,7 @@ fn bound(
     if len < cfg.min_primitive_size / 4 {
         return None;
     }
-    let m = refine(
-        h,
+    let m = h.refine(
         ctx,
         Points {
             idx: &queue[..len],
@@ -512,7 +471,7 @@ fn bound(
             tol: tols,
         },
     )?;
-    if !plausible(&m, ctx) {
+    if !m.plausible(ctx) {
         return None;
     }
     // The score: the largest connected set of the bounded model's inliers, counting only the
@@ -524,7 +483,7 @@ fn bound(
     // Connected through everything the model explains (edges between faces included), counted
     // by the points it fits with their normals too.
     let len = connected(
-        |i| explains(&m, &points[i], tols[i]),
+        |i| m.explains(&points[i], tols[i]),
         frame,
         cfg,
         active,
@@ -534,7 +493,7 @@ fn bound(
     );
     for &q in &queue[..len] {
         let i = q as usize;
-        if is_inlier(&m, ctx, &points[i], &normals[i], tols[i]) {
+        if m.is_inlier(ctx, &points[i], &normals[i], tols[i]) {
             if normals[i].dot(&up) < ctx.cos_normal {
                 sides += 1;
             } else {
@@ -542,20 +501,16 @@ fn bound(
             }
         }
     }
-    if cfg.constrained
-        && m.kind == Kind::Cylinder
-        && side_arc(
-            &m,
-            ctx,
-            Points {
-                idx: &queue[..len],
-                points,
-                normals,
-                tol: tols,
-            },
-        ) < MIN_ARC
-    {
-        return None;
+    if let (true, Model::Cylinder(c)) = (cfg.constrained, &m) {
+        let pts = Points {
+            idx: &queue[..len],
+            points,
+            normals,
+            tol: tols,
+        };
+        if c.side_arc(ctx, pts) < MIN_ARC {
+            return None;
+        }
     }
     Some((m, sides + tops, sides + tops / TOP_WEIGHT))
 }

@@ -342,6 +342,9 @@ pub fn update_state<const N: usize>(
     work: Work<'_>,
     rng: &mut impl rand_core::RngCore,
 ) -> Result<UpdateReport, PerceptionError> {
+    // Long by design: Algorithm 3's steps in the thesis's order (moved pixels, G_moved, G_new,
+    // matching, composition, new objects, the belief), which share the per-call fixed-size
+    // lists of pairs, fits and tracks; each step is commented where it starts.
     let mut report = UpdateReport {
         moved_pixels: moved_pixels(prev, cur, &cfg.change, moved, tmp)?,
         ..UpdateReport::default()

@@ -6,7 +6,7 @@
 //! - [`rank`]: scored actions best first;
 //! - [`select`]: enumeration, the fast incremental prediction of x̃′, greedy and random
 //!   selection;
-//! - [`reference`]: the straightforward prediction the fast one is tested against.
+//! - [`reference`](mod@reference): the straightforward prediction the fast one is tested against.
 
 pub mod placement;
 pub mod rank;

@@ -23,6 +23,7 @@ use crate::plan::placement::{
     PlacementError, MAX_COLUMNS,
 };
 use crate::plan::support::Supports;
+use crate::sampling::uniform_below;
 use crate::task::{DistanceTable, Prediction, Task};
 
 /// Parameters of action generation.
@@ -531,6 +532,40 @@ pub enum TieBreak<'r, G: rand_core::RngCore> {
 
 /// GPMP's choice: an action of greatest reward, or `None` when no object can be placed
 /// anywhere. Also returns how many actions shared that reward.
+///
+/// ```
+/// use gpmp_core::capacity::{CELLS, RAYS};
+/// use gpmp_core::plan::select::{select_greedy, PlannerConfig, Scratch, TieBreak};
+/// use gpmp_core::scenes::tabletop::{camera_for, grid_for, Size};
+/// use gpmp_core::task::singulation::Singulation;
+/// use gpmp_core::{Belief, Object, ObjectSet, Pose, Primitive, Shape};
+/// use rand_chacha::ChaCha8Rng;
+///
+/// // Two boxes 2 cm apart, closer than the singulation distance e_s = 5 cm.
+/// let grid = grid_for(Size::Large);
+/// let camera = camera_for(&grid);
+/// let mut objects = ObjectSet::new();
+/// for x in [0.45, 0.57] {
+///     let b = Shape::Box { size: [0.1, 0.1, 0.15] };
+///     objects.push(Object::single(Primitive::new(b, Pose::translation(x, 0.25, 0.075)))).unwrap();
+/// }
+/// let (belief, _) = Belief::<CELLS>::init(grid, &camera, &objects).unwrap();
+/// let mut scratch: Box<Scratch<CELLS, RAYS>> = Box::new(Scratch::new());
+/// let task = Singulation::default();
+/// let (best, _ties) = select_greedy(
+///     &belief,
+///     &objects,
+///     &camera,
+///     &task,
+///     &PlannerConfig::default(),
+///     &mut scratch,
+///     TieBreak::<ChaCha8Rng>::First,
+/// )
+/// .unwrap()
+/// .expect("a box can be put somewhere");
+/// assert!(best.action.object < 2);
+/// assert!(best.reward > 0.0, "separating them is rewarded");
+/// ```
 pub fn select_greedy<
     T: Task,
     G: rand_core::RngCore,
@@ -639,20 +674,4 @@ pub fn select_random<const N: usize, const R: usize, const E: usize>(
         return Ok(None);
     }
     Ok(None)
-}
-
-/// A uniform integer in `[0, n)`, `n > 0`: Lemire's multiply-shift with rejection. Each draw
-/// is rejected with probability below n / 2⁶⁴, so the bound of 64 draws is never reached in
-/// practice; past it the last draw is used.
-pub fn uniform_below(rng: &mut impl rand_core::RngCore, n: usize) -> usize {
-    let n = n.max(1) as u64;
-    let threshold = n.wrapping_neg() % n;
-    let mut m = 0u128;
-    for _ in 0..64 {
-        m = (rng.next_u64() as u128) * (n as u128);
-        if (m as u64) >= threshold {
-            break;
-        }
-    }
-    (m >> 64) as usize
 }

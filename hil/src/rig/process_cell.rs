@@ -297,6 +297,8 @@ fn start_adapter(
 
 /// Runs the cell; the summary is also written to `out/summary.json`.
 pub fn run(o: &CellOptions) -> Result<CellSummary> {
+    // Long by design: the processes' lives in order (drives, camera, recorder, the adapter and
+    // its restart), each started, watched and ended here so that none outlives a failure.
     let t0 = Instant::now();
     if !Path::new("/sys/class/net").join(&o.can).exists() {
         bail!(

@@ -1,10 +1,10 @@
 //! Perception in the simulated world: frames rendered with the sensor model, segmented by
-//! core's Algorithm 2, matched against the true objects — the report of the perception issue.
+//! core's Algorithm 2, matched against the true objects: the perception report.
 
 use gpmp_core::geometry::object::ObjectSet;
 use gpmp_core::geometry::primitive::{Primitive, Shape};
 use gpmp_core::perception::cloud::DepthFrame;
-use gpmp_core::perception::models::Kind;
+use gpmp_core::perception::sac::Kind;
 use gpmp_core::perception::segment::{Fit, SegmentConfig, NO_SEGMENT};
 
 use crate::world::render::Frame;

@@ -657,7 +657,7 @@ fn truth_vs_depth(all: &[Run], unsafe_total: crate::world::perceived::Safety) ->
     let bad = unsafe_total.total();
     let _ = writeln!(
         s,
-        "\nTargets (issue 5): GPMP solves ≥ 90 % through the camera: {} ({:.1} %); needs ≤ 25 % more actions than from the true objects: {} ({more_actions:+.1} %); nothing unsafe in any run: {} ({bad}).\n",
+        "\nTargets of the closed loop: GPMP solves ≥ 90 % through the camera: {} ({:.1} %); needs ≤ 25 % more actions than from the true objects: {} ({more_actions:+.1} %); nothing unsafe in any run: {} ({bad}).\n",
         holds(solved_share >= 0.9),
         100.0 * solved_share,
         holds(more_actions <= 25.0),

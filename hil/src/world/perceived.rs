@@ -1,4 +1,4 @@
-//! The world seen through the simulated camera (issue 5's closed loop): the belief and the
+//! The world seen through the simulated camera (the closed loop): the belief and the
 //! known objects come from rendered noisy frames, segmentation and Algorithm 3 — never from the
 //! true objects, which only the renderer and the safety counts look at.
 

@@ -175,7 +175,7 @@ pub struct World<'s> {
     pub known_to_scene: Vec<usize>,
     /// The belief x̃.
     pub belief: Box<Belief<CELLS>>,
-    /// Seen through the camera (issue 5's closed loop), not from the true objects.
+    /// Seen through the camera (the closed loop), not from the true objects.
     pub perception: Option<crate::world::perceived::Perception>,
 }
 
@@ -388,6 +388,9 @@ pub fn run_task<T: EpisodeTask>(
     scratch: &mut Scratch<CELLS, RAYS>,
     mut on_step: impl FnMut(&World, &Step),
 ) -> Result<Outcome> {
+    // Long by design: one episode of Algorithm 1 (select, plan the arm, execute with placement
+    // noise, observe or update through the camera, the safety counts) as one loop over shared
+    // world state.
     let mut planner = cfg.planner;
     planner.supports = scene.supports;
     let planner = &planner;

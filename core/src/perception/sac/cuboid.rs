@@ -1,0 +1,259 @@
+//! The box model: its axes from one side face resting on the table (constrained: turning
+//! about the table's normal only) or from two faces (3.3), its extent along each axis from a
+//! connected set of inliers — the median of a seen face's points, the farthest point where a
+//! face is hidden — and, when constrained, its yaw from the circular mean of its side normals.
+
+use super::{Context, Kind, Model, Points, SampleConsensusModel};
+use crate::geometry::math::{Point3, Pose, Vec3};
+use crate::geometry::primitive::{Primitive, Shape};
+use nalgebra::{Matrix3, Rotation3, UnitQuaternion};
+
+/// A box hypothesis (its axes and a point on a face) or fit (bounded: its centre and edges).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct BoxModel {
+    /// The anchor point the hypothesis came from; once bounded, the centroid (3.3's origin).
+    pub origin: Point3,
+    /// The box's axes, as the rotation's columns.
+    pub rot: Rotation3<f32>,
+    /// Edge lengths along the axes (m); zero until bounded.
+    pub size: [f32; 3],
+    /// Whether the extents have been computed.
+    pub bounded: bool,
+}
+
+/// How far a box hypothesis reaches from its anchor (m).
+const BOX_REACH: f32 = 0.35;
+
+impl SampleConsensusModel for BoxModel {
+    const KIND: Kind = Kind::Box;
+
+    fn sample_size(constrained: bool) -> usize {
+        if constrained {
+            1
+        } else {
+            2
+        }
+    }
+
+    fn hypothesize(ctx: &Context, s: &[(Point3, Vec3)]) -> Option<Self> {
+        let up = ctx.table.n;
+        let (origin, rot) = if ctx.constrained {
+            // A side face: its normal, flattened, is one of the box's horizontal axes.
+            let (p, n) = s[0];
+            let x = (n - up * n.dot(&up)).try_normalize(1e-3)?;
+            if n.dot(&up).abs() > 0.5 {
+                return None;
+            }
+            let y = up.cross(&x);
+            (
+                p,
+                Rotation3::from_matrix_unchecked(Matrix3::from_columns(&[x, y, up])),
+            )
+        } else {
+            let ((p1, n1), (_, n2)) = (s[0], s[1]);
+            let x = n1;
+            let y = (n2 - x * n2.dot(&x)).try_normalize(1e-3)?;
+            if n1.dot(&n2).abs() > 0.35 {
+                return None;
+            }
+            let z = x.cross(&y);
+            (
+                p1,
+                Rotation3::from_matrix_unchecked(Matrix3::from_columns(&[x, y, z])),
+            )
+        };
+        Some(BoxModel {
+            origin,
+            rot,
+            size: [0.0; 3],
+            bounded: false,
+        })
+    }
+
+    fn is_inlier(&self, ctx: &Context, p: &Point3, n: &Vec3, tol: f32) -> bool {
+        let q = self.rot.inverse_transform_vector(&(p - self.origin));
+        if !self.bounded {
+            // On a face (normal along an axis), or on an edge or corner (normal between two
+            // or three axes), within reach of the anchor.
+            let c = [0, 1, 2].map(|i| n.dot(&self.rot.matrix().column(i).into_owned()).abs());
+            let aligned = c.iter().any(|&x| x > ctx.cos_normal);
+            let edge = c.iter().filter(|&&x| x > 0.55).count() >= 2;
+            return (aligned || edge) && q.norm() < BOX_REACH;
+        }
+        // Eq. 3.12: the distance to the nearest face, and that face's normal.
+        let half = Vec3::new(self.size[0], self.size[1], self.size[2]) * 0.5;
+        let outside = Vec3::new(
+            (q.x.abs() - half.x).max(0.0),
+            (q.y.abs() - half.y).max(0.0),
+            (q.z.abs() - half.z).max(0.0),
+        );
+        let mut face = 0;
+        let mut best = f32::INFINITY;
+        for i in 0..3 {
+            let d = (half[i] - q[i].abs()).abs();
+            if d < best {
+                best = d;
+                face = i;
+            }
+        }
+        let dist = if outside.norm_squared() > 0.0 {
+            outside.norm()
+        } else {
+            best
+        };
+        let mut fnorm = Vec3::zeros();
+        fnorm[face] = if q[face] >= 0.0 { 1.0 } else { -1.0 };
+        let e = dist / tol;
+        e * e + ctx.normal_term(n, &(self.rot * fnorm)) < 1.0
+    }
+
+    fn same_as(&self, other: &Self) -> bool {
+        (self.origin - other.origin).norm() < 0.02
+    }
+
+    /// The yaw (constrained: the circular mean of the side normals), then each extent from the
+    /// face that bounds it; a constrained box's bottom face is the table.
+    fn refine(&self, ctx: &Context, pts: Points<'_>) -> Option<Self> {
+        if pts.idx.len() < 8 {
+            return None;
+        }
+        let mut out = *self;
+        out.bounded = true;
+        let up = ctx.table.n;
+        if ctx.constrained {
+            let (x0, y0) = (self.rot * Vec3::x(), self.rot * Vec3::y());
+            let (mut c4, mut s4) = (0.0f32, 0.0f32);
+            for (_, nrm) in pts.iter() {
+                if nrm.dot(&up).abs() < 0.5 {
+                    let a = 4.0 * libm::atan2f(nrm.dot(&y0), nrm.dot(&x0));
+                    c4 += libm::cosf(a);
+                    s4 += libm::sinf(a);
+                }
+            }
+            if c4 != 0.0 || s4 != 0.0 {
+                let dyaw = libm::atan2f(s4, c4) / 4.0;
+                out.rot =
+                    Rotation3::from_axis_angle(&nalgebra::Unit::new_normalize(up), dyaw) * self.rot;
+            }
+        }
+        // Each extent from the face that bounds it: where a face is seen (points whose
+        // normal is that axis), the median of its points' coordinate; where it is hidden,
+        // the farthest of all points.
+        let mut lo = [0.0f32; 3];
+        let mut hi = [0.0f32; 3];
+        for (ax, (l, h)) in lo.iter_mut().zip(hi.iter_mut()).enumerate() {
+            let a = out.rot.matrix().column(ax).into_owned();
+            let coord = |p: &Point3| (p - self.origin).dot(&a);
+            let all = Histogram::of(pts.iter().map(|(p, _)| coord(&p)))?;
+            let plus = Histogram::of(
+                pts.iter()
+                    .filter(|(_, n)| n.dot(&a) > ctx.cos_normal)
+                    .map(|(p, _)| coord(&p)),
+            );
+            let minus = Histogram::of(
+                pts.iter()
+                    .filter(|(_, n)| n.dot(&a) < -ctx.cos_normal)
+                    .map(|(p, _)| coord(&p)),
+            );
+            *h = plus
+                .filter(|x| x.count >= 20)
+                .map(|x| x.quantile(0.5))
+                .unwrap_or_else(|| all.quantile(1.0));
+            *l = minus
+                .filter(|x| x.count >= 20)
+                .map(|x| x.quantile(0.5))
+                .unwrap_or_else(|| all.quantile(0.0));
+        }
+        if ctx.constrained {
+            // Resting on the table: the bottom face is the table.
+            lo[2] = -ctx.table.height(&self.origin);
+        }
+        let mid = Vec3::new(
+            0.5 * (lo[0] + hi[0]),
+            0.5 * (lo[1] + hi[1]),
+            0.5 * (lo[2] + hi[2]),
+        );
+        out.origin = self.origin + out.rot * mid;
+        out.size = [hi[0] - lo[0], hi[1] - lo[1], hi[2] - lo[2]];
+        Some(out)
+    }
+
+    fn plausible(&self, ctx: &Context) -> bool {
+        let ok = |x: f32| x.is_finite() && x >= ctx.min_size * 0.5 && x <= ctx.max_size * 2.5;
+        self.bounded && self.size.iter().all(|&s| ok(s))
+    }
+
+    fn surface_gap(&self, p: &Point3) -> f32 {
+        let q = self.rot.inverse_transform_vector(&(p - self.origin));
+        let e = Vec3::new(
+            q.x.abs() - self.size[0] * 0.5,
+            q.y.abs() - self.size[1] * 0.5,
+            q.z.abs() - self.size[2] * 0.5,
+        );
+        let outside = Vec3::new(e.x.max(0.0), e.y.max(0.0), e.z.max(0.0)).norm();
+        if outside > 0.0 {
+            outside
+        } else {
+            e.x.max(e.y).max(e.z)
+        }
+    }
+
+    fn to_primitive(&self) -> Primitive {
+        let q = UnitQuaternion::from_rotation_matrix(&self.rot);
+        let pose = Pose::from_parts(nalgebra::Translation3::from(self.origin.coords), q);
+        Primitive::new(Shape::Box { size: self.size }, pose)
+    }
+
+    fn into_model(self) -> Model {
+        Model::Box(self)
+    }
+}
+
+/// A fixed-size histogram of values, for quantiles without storing the values.
+struct Histogram {
+    lo: f32,
+    width: f32,
+    bins: [u32; 256],
+    count: u32,
+}
+
+impl Histogram {
+    /// The histogram of the values (`None` when there are none). Two passes over a clonable
+    /// iterator: one for the range, one for the counts.
+    fn of<I: Iterator<Item = f32> + Clone>(values: I) -> Option<Histogram> {
+        let (mut lo, mut hi) = (f32::INFINITY, f32::NEG_INFINITY);
+        for v in values.clone() {
+            lo = lo.min(v);
+            hi = hi.max(v);
+        }
+        if !(hi >= lo) {
+            return None;
+        }
+        let width = ((hi - lo) / 256.0).max(1e-6);
+        let mut h = Histogram {
+            lo,
+            width,
+            bins: [0; 256],
+            count: 0,
+        };
+        for v in values {
+            let b = (((v - lo) / width) as usize).min(255);
+            h.bins[b] += 1;
+            h.count += 1;
+        }
+        Some(h)
+    }
+
+    /// The value below which fraction `q` of the values lie (bin centre).
+    fn quantile(&self, q: f32) -> f32 {
+        let target = (q * self.count as f32).max(1.0);
+        let mut acc = 0.0;
+        for (i, &b) in self.bins.iter().enumerate() {
+            acc += b as f32;
+            if acc >= target {
+                return self.lo + (i as f32 + 0.5) * self.width;
+            }
+        }
+        self.lo + 256.0 * self.width
+    }
+}

@@ -1,0 +1,348 @@
+//! The cylinder model: its axis and radius from two oriented points (upright on the table when
+//! constrained), its extent along the axis from a connected set of inliers (3.3), the circle
+//! refined by geometric least squares; and the arc test against flat faces taken for wide
+//! cylinders.
+
+use super::{frame_from_z, Context, Kind, Model, Points, SampleConsensusModel, MIN_TURN_COS};
+use crate::geometry::math::{Point3, Pose, Vec3};
+use crate::geometry::primitive::{Primitive, Shape};
+use nalgebra::{Matrix3, Rotation3, UnitQuaternion, Vector3};
+
+/// A cylinder hypothesis (an infinite one about its axis) or fit (bounded along it).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct CylinderModel {
+    /// A point on the axis; once bounded, the centre of the bottom face (3.3's origin).
+    pub origin: Point3,
+    /// The frame: the axis is its z.
+    pub rot: Rotation3<f32>,
+    /// Radius (m).
+    pub radius: f32,
+    /// Extent along the axis from `origin` (m); 0 until bounded.
+    pub height: f32,
+    /// Whether the extent along the axis has been computed.
+    pub bounded: bool,
+}
+
+/// Intersects the lines `p_i + s·n_i` projected onto the plane ⊥ `axis`; returns the point in
+/// that plane (through `p1`) and both distances to it.
+fn circle_centre(
+    p1: &Point3,
+    n1: &Vec3,
+    p2: &Point3,
+    n2: &Vec3,
+    axis: &Vec3,
+) -> Option<(Point3, f32, f32)> {
+    let flat = |v: &Vec3| v - axis * v.dot(axis);
+    let (m1, m2) = (flat(n1), flat(n2));
+    let d = flat(&(p2 - p1));
+    // Solve s·m1 − t·m2 = d in the plane (least squares via the 2 × 2 normal equations).
+    let a11 = m1.dot(&m1);
+    let a12 = -m1.dot(&m2);
+    let a22 = m2.dot(&m2);
+    let b1 = m1.dot(&d);
+    let b2 = -m2.dot(&d);
+    let det = a11 * a22 - a12 * a12;
+    if det.abs() < 1e-6 * a11.max(1e-12) * a22.max(1e-12) || det.abs() < 1e-12 {
+        return None;
+    }
+    let s = (b1 * a22 - a12 * b2) / det;
+    let t = (a11 * b2 - a12 * b1) / det;
+    let c = p1 + m1 * s;
+    let c2 = p1 + d + m2 * t;
+    if (c - c2).norm() > 0.01 {
+        return None;
+    }
+    // Normals point out of the surface: the centre lies behind both points.
+    if s > 0.0 || t > 0.0 {
+        return None;
+    }
+    Some((c, flat(&(p1 - c)).norm(), flat(&(p1 + d - c)).norm()))
+}
+
+impl CylinderModel {
+    /// The axis direction.
+    pub fn axis(&self) -> Vec3 {
+        self.rot * Vec3::z()
+    }
+
+    /// The longest arc (rad) around the axis over which the side inliers' normals are spread
+    /// without a gap of more than 10°. A cylinder's visible side spans a wide arc; a flat face
+    /// that a wide cylinder happens to fit spans a narrow one, and a box's corner gives two
+    /// narrow clusters — the thesis's box-sides-as-cylinders failure (4.1).
+    pub fn side_arc(&self, ctx: &Context, pts: Points<'_>) -> f32 {
+        const BINS: usize = 36;
+        let mut hist = [0u16; BINS];
+        let axis = self.axis();
+        let (e1, e2) = (self.rot * Vec3::x(), self.rot * Vec3::y());
+        for (p, n, tol) in pts.iter_tol() {
+            if n.dot(&axis).abs() < 0.5 && self.is_inlier(ctx, &p, &n, tol) {
+                let a = libm::atan2f(n.dot(&e2), n.dot(&e1));
+                let b = (((a + core::f32::consts::PI) / core::f32::consts::TAU * BINS as f32)
+                    as usize)
+                    .min(BINS - 1);
+                hist[b] = hist[b].saturating_add(1);
+            }
+        }
+        // A bin counts when it holds a fair share of the side points, not a few noisy normals.
+        let total: u32 = hist.iter().map(|&h| h as u32).sum();
+        let need = (total / 50).max(3) as u16;
+        let filled = |i: usize| hist[i % BINS] >= need;
+        let mut best = 0;
+        for start in 0..BINS {
+            if filled(start) && !filled(start + BINS - 1) {
+                let mut len = 0;
+                while len < BINS && filled(start + len) {
+                    len += 1;
+                }
+                best = best.max(len);
+            }
+        }
+        if (0..BINS).all(filled) {
+            best = BINS;
+        }
+        best as f32 * core::f32::consts::TAU / BINS as f32
+    }
+}
+
+impl SampleConsensusModel for CylinderModel {
+    const KIND: Kind = Kind::Cylinder;
+
+    fn sample_size(_constrained: bool) -> usize {
+        2
+    }
+
+    fn hypothesize(ctx: &Context, s: &[(Point3, Vec3)]) -> Option<Self> {
+        let up = ctx.table.n;
+        let ((p1, n1), (p2, n2)) = (s[0], s[1]);
+        let axis = if ctx.constrained {
+            up
+        } else {
+            let a = n1.cross(&n2).try_normalize(1e-3)?;
+            if a.dot(&up) < 0.0 {
+                -a
+            } else {
+                a
+            }
+        };
+        // Both normals must lie across the axis, and turn by more than normal noise between
+        // the two points: two points of a flat face would give any radius at all.
+        if n1.dot(&axis).abs() > 0.5 || n2.dot(&axis).abs() > 0.5 {
+            return None;
+        }
+        let flat = |v: &Vec3| (v - axis * v.dot(&axis)).normalize();
+        if flat(&n1).dot(&flat(&n2)) > MIN_TURN_COS {
+            return None;
+        }
+        let (c, r1, r2) = circle_centre(&p1, &n1, &p2, &n2, &axis)?;
+        let r = 0.5 * (r1 + r2);
+        if !ctx.size_ok(r) || (r1 - r2).abs() > 0.15 * r + 0.002 {
+            return None;
+        }
+        Some(CylinderModel {
+            origin: c,
+            rot: frame_from_z(axis),
+            radius: r,
+            height: 0.0,
+            bounded: false,
+        })
+    }
+
+    fn is_inlier(&self, ctx: &Context, p: &Point3, n: &Vec3, tol: f32) -> bool {
+        let axis = self.axis();
+        let d = p - self.origin;
+        let t = d.dot(&axis);
+        let rho_v = d - axis * t;
+        let rho = rho_v.norm();
+        let h = self.height;
+        if self.bounded && (t < -tol || t > h + tol) {
+            return false;
+        }
+        // The top cap, once the height is known (before, any disc of points facing up would
+        // vouch for any radius).
+        if n.dot(&axis) > ctx.cos_normal {
+            return self.bounded && rho < self.radius + tol && (t - h).abs() < tol;
+        }
+        if rho <= 0.0 {
+            return false;
+        }
+        let e = (rho - self.radius) / tol;
+        e * e + ctx.normal_term(n, &(rho_v / rho)) < 1.0
+    }
+
+    fn same_as(&self, other: &Self) -> bool {
+        (self.origin - other.origin).norm() < 0.02 && (self.radius - other.radius).abs() < 0.01
+    }
+
+    /// The circle across the axis by geometric least squares (Gauss–Newton from the
+    /// hypothesis) over the side points within 3 tolerances (trimmed); the extent along the
+    /// axis over all the points near the surface. A constrained cylinder stands on the table.
+    fn refine(&self, ctx: &Context, pts: Points<'_>) -> Option<Self> {
+        if pts.idx.len() < 8 {
+            return None;
+        }
+        let mut out = *self;
+        out.bounded = true;
+        let axis = self.axis();
+        let (e1, e2) = (self.rot * Vec3::x(), self.rot * Vec3::y());
+        let o = self.origin;
+        let (mut a, mut b, mut r) = (0.0f32, 0.0f32, self.radius);
+        for _ in 0..6 {
+            let (mut jtj, mut jtr, mut used) =
+                (Matrix3::<f64>::zeros(), Vector3::<f64>::zeros(), 0);
+            for (p, nrm, tol) in pts.iter_tol() {
+                if nrm.dot(&axis).abs() >= 0.5 {
+                    continue;
+                }
+                let d = p - o;
+                let (x, y) = (d.dot(&e1) - a, d.dot(&e2) - b);
+                let rho = libm::sqrtf(x * x + y * y);
+                let res = rho - r;
+                if rho <= 0.0 || res.abs() > 3.0 * tol {
+                    continue;
+                }
+                let row = Vector3::new((-x / rho) as f64, (-y / rho) as f64, -1.0);
+                jtj += row * row.transpose();
+                jtr += row * res as f64;
+                used += 1;
+            }
+            if used < 8 {
+                return None;
+            }
+            let step = jtj.lu().solve(&-jtr)?;
+            a += step[0] as f32;
+            b += step[1] as f32;
+            r += step[2] as f32;
+        }
+        let (mut tmin, mut tmax) = (f32::INFINITY, f32::NEG_INFINITY);
+        for (p, _, tol) in pts.iter_tol() {
+            let d = p - o;
+            let (x, y) = (d.dot(&e1) - a, d.dot(&e2) - b);
+            let rho = libm::sqrtf(x * x + y * y);
+            if rho <= r + 2.0 * tol {
+                let t = d.dot(&axis);
+                tmin = tmin.min(t);
+                tmax = tmax.max(t);
+            }
+        }
+        if !(tmax > tmin) {
+            return None;
+        }
+        let c = o + e1 * a + e2 * b;
+        let r2 = (r * r) as f64;
+        out.radius = libm::sqrt(r2) as f32;
+        if ctx.constrained {
+            // Standing on the table: the base where the axis meets it.
+            let base = c - axis * ctx.table.height(&c);
+            out.origin = base;
+            out.height = (o + axis * tmax - base).dot(&axis);
+        } else {
+            out.origin = c + axis * tmin;
+            out.height = tmax - tmin;
+        }
+        if !(out.height > 0.0) {
+            return None;
+        }
+        Some(out)
+    }
+
+    fn plausible(&self, ctx: &Context) -> bool {
+        let ok = |x: f32| x.is_finite() && x >= ctx.min_size * 0.5 && x <= ctx.max_size * 2.5;
+        self.bounded
+            && self.radius.is_finite()
+            && self.radius >= ctx.min_size * 0.5
+            && self.radius <= ctx.max_size
+            && ok(self.height)
+    }
+
+    fn surface_gap(&self, p: &Point3) -> f32 {
+        let axis = self.axis();
+        let d = p - self.origin;
+        let t = d.dot(&axis);
+        let rho = (d - axis * t).norm();
+        let radial = rho - self.radius;
+        let axial = (-t).max(t - self.height);
+        if radial <= 0.0 && axial <= 0.0 {
+            radial.max(axial)
+        } else {
+            libm::hypotf(radial.max(0.0), axial.max(0.0))
+        }
+    }
+
+    fn to_primitive(&self) -> Primitive {
+        let q = UnitQuaternion::from_rotation_matrix(&self.rot);
+        let pose = Pose::from_parts(nalgebra::Translation3::from(self.origin.coords), q);
+        Primitive::new(
+            Shape::Cylinder {
+                radius: self.radius,
+                height: self.height,
+            },
+            pose,
+        )
+    }
+
+    fn into_model(self) -> Model {
+        Model::Cylinder(self)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::belief::sensor::SensorModel;
+    use crate::perception::plane::Plane;
+
+    fn ctx() -> Context {
+        Context {
+            table: Plane {
+                n: Vec3::z(),
+                d: 0.0,
+            },
+            eye: Point3::new(0.0, -1.0, 0.8),
+            constrained: true,
+            sensor_inliers: true,
+            sensor: SensorModel::default(),
+            fixed_tolerance: 0.006,
+            cos_normal: libm::cosf(0.44),
+            min_size: 0.015,
+            max_size: 0.25,
+        }
+    }
+
+    #[test]
+    fn cylinder_refinement_recovers_radius_and_height_from_a_half_arc() {
+        let (cx, cy, r, h) = (0.2f32, 0.1f32, 0.033f32, 0.1f32);
+        let mut pts = [Point3::origin(); 400];
+        let mut nrm = [Vec3::zeros(); 400];
+        let mut idx = [0u32; 400];
+        for i in 0..400 {
+            let a = -core::f32::consts::PI * (0.1 + 0.8 * (i % 40) as f32 / 40.0);
+            let z = h * (i / 40) as f32 / 10.0 + 0.005;
+            pts[i] = Point3::new(cx + r * libm::cosf(a), cy + r * libm::sinf(a), z);
+            nrm[i] = Vec3::new(libm::cosf(a), libm::sinf(a), 0.0);
+            idx[i] = i as u32;
+        }
+        pts[399].z = h;
+        let c = ctx();
+        let hyp = CylinderModel::hypothesize(&c, &[(pts[5], nrm[5]), (pts[25], nrm[25])]).unwrap();
+        assert!((hyp.radius - r).abs() < 1e-3, "hypothesis r {}", hyp.radius);
+        let tol = [0.004f32; 400];
+        let m = hyp
+            .refine(
+                &c,
+                Points {
+                    idx: &idx,
+                    points: &pts,
+                    normals: &nrm,
+                    tol: &tol,
+                },
+            )
+            .unwrap();
+        assert!((m.radius - r).abs() < 1e-3, "refined r {}", m.radius);
+        assert!(
+            (m.origin.x - cx).abs() < 1e-3
+                && (m.origin.y - cy).abs() < 1e-3
+                && m.origin.z.abs() < 1e-4
+        );
+        assert!((m.height - h).abs() < 1e-3, "height {}", m.height);
+    }
+}
