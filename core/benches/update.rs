@@ -13,7 +13,7 @@ use gpmp_core::geometry::object::{Object, ObjectSet};
 use gpmp_core::perception::cloud::DepthFrame;
 use gpmp_core::perception::free_space::belief_from_depth;
 use gpmp_core::perception::segment::{segment, SegmentConfig};
-use gpmp_core::perception::update::{update_state, UpdateConfig};
+use gpmp_core::perception::update::{update_state, Observation, UpdateConfig, UpdateWork};
 use gpmp_core::scenes::tabletop::{grid_for, Size};
 use rand_chacha::rand_core::SeedableRng;
 use std::hint::black_box;
@@ -53,19 +53,17 @@ fn bench(c: &mut Criterion) {
         let cfg = UpdateConfig::default();
         let (mut belief, mut known) = (belief0.clone(), known0.clone());
         let mut run = |known: &mut ObjectSet, belief: &mut Box<_>| {
-            update_state(
-                &f0,
-                &f1,
-                known,
-                belief,
-                &cfg,
-                None,
-                &mut moved,
-                &mut tmp,
-                bufs.work(),
-                &mut rng,
-            )
-            .unwrap()
+            let obs = Observation {
+                before: f0,
+                after: f1,
+                acted: None,
+            };
+            let work = UpdateWork {
+                moved: &mut moved,
+                tmp: &mut tmp,
+                segment: bufs.work(),
+            };
+            update_state(&obs, known, belief, &cfg, work, &mut rng).unwrap()
         };
         eprintln!("scene {i}: {:?}", run(&mut known, &mut belief));
         g.bench_function(BenchmarkId::from_parameter(i), |b| {

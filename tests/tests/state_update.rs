@@ -15,7 +15,7 @@ use gpmp_core::perception::cloud::DepthFrame;
 use gpmp_core::perception::free_space::belief_from_depth;
 use gpmp_core::perception::segment::SegmentConfig;
 use gpmp_core::perception::self_filter::clear_robot_pixels;
-use gpmp_core::perception::update::{Acted, UpdateConfig};
+use gpmp_core::perception::update::{Acted, Observation, UpdateConfig};
 use gpmp_hil::world::render::{full_camera, render, Frame};
 use gpmp_hil::world::scene::Scene;
 use gpmp_hil::world::tabletop::{random_scene, Size};
@@ -81,12 +81,14 @@ fn update(
     belief: &mut Belief<CELLS>,
 ) -> gpmp_core::perception::update::UpdateReport {
     bufs.update_state(
-        &depth_frame(before),
-        &depth_frame(after),
+        &Observation {
+            before: depth_frame(before),
+            after: depth_frame(after),
+            acted: None,
+        },
         known,
         belief,
         &UpdateConfig::default(),
-        None,
         &mut ChaCha8Rng::seed_from_u64(4),
     )
     .unwrap()
@@ -323,12 +325,14 @@ fn tracing_the_moved_pixels_only_is_conservative_and_close_to_tracing_all() {
                 ..UpdateConfig::default()
             };
             bufs.update_state(
-                &depth_frame(&before),
-                &depth_frame(&after),
+                &Observation {
+                    before: depth_frame(&before),
+                    after: depth_frame(&after),
+                    acted: None,
+                },
                 &mut known,
                 &mut belief,
                 &cfg,
-                None,
                 &mut ChaCha8Rng::seed_from_u64(4),
             )
             .unwrap();
@@ -359,12 +363,14 @@ fn update_after(
     acted: &Acted,
 ) -> gpmp_core::perception::update::UpdateReport {
     bufs.update_state(
-        &depth_frame(before),
-        &depth_frame(after),
+        &Observation {
+            before: depth_frame(before),
+            after: depth_frame(after),
+            acted: Some(acted),
+        },
         known,
         belief,
         &UpdateConfig::default(),
-        Some(acted),
         &mut ChaCha8Rng::seed_from_u64(4),
     )
     .unwrap()

@@ -19,7 +19,7 @@ use tracing::{info, warn};
 
 use crate::engine::arm_plan::{samples_for, Jaws};
 use crate::engine::pipeline::{Depth, Pipeline};
-use crate::formats::checkpoint::{Checkpoint, InFlight};
+use crate::formats::checkpoint::{Checkpoint, InFlight, SavedFrame};
 use crate::formats::config::Setup;
 use crate::io::bus_cycle::{Bus, Sample};
 use crate::io::can_port::CanPort;
@@ -544,11 +544,13 @@ impl Runner<'_> {
             &self.pipe.belief,
             &self.pipe.known,
             in_flight,
-            frame,
-            d.values(),
-            k.width as u32,
-            k.height as u32,
-            d.scale(),
+            &SavedFrame {
+                id: frame,
+                depth: d.values(),
+                width: k.width as u32,
+                height: k.height as u32,
+                depth_scale: d.scale(),
+            },
         )
     }
 

@@ -15,6 +15,7 @@ use gpmp_core::perception::sac::Kind;
 use gpmp_core::perception::segment::{
     segment_region, Fit, SegmentConfig, SegmentReport, Work, MAX_FITS, NO_SEGMENT,
 };
+use gpmp_core::perception::update::{Observation, UpdateWork};
 use gpmp_core::perception::PerceptionError;
 use image::{Rgb, RgbImage};
 
@@ -79,21 +80,21 @@ impl Buffers {
     }
 
     /// Algorithm 3 ([`gpmp_core::perception::update::update_state`]) with these buffers.
-    #[allow(clippy::too_many_arguments)]
     pub fn update_state<const N: usize>(
         &mut self,
-        prev: &DepthFrame<'_>,
-        cur: &DepthFrame<'_>,
+        obs: &Observation<'_>,
         objects: &mut gpmp_core::geometry::object::ObjectSet,
         belief: &mut gpmp_core::belief::Belief<N>,
         cfg: &gpmp_core::perception::update::UpdateConfig,
-        acted: Option<&gpmp_core::perception::update::Acted>,
         rng: &mut impl rand::RngCore,
     ) -> Result<gpmp_core::perception::update::UpdateReport, PerceptionError> {
-        let (work, moved, tmp) = self.split_for(cur);
-        gpmp_core::perception::update::update_state(
-            prev, cur, objects, belief, cfg, acted, moved, tmp, work, rng,
-        )
+        let (segment, moved, tmp) = self.split_for(&obs.after);
+        let work = UpdateWork {
+            moved,
+            tmp,
+            segment,
+        };
+        gpmp_core::perception::update::update_state(obs, objects, belief, cfg, work, rng)
     }
 
     /// World points of the last run.

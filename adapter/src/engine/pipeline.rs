@@ -16,8 +16,8 @@ use gpmp_core::perception::cloud::DepthFrame;
 use gpmp_core::perception::free_space::belief_from_depth;
 use gpmp_core::perception::segment::SegmentConfig;
 use gpmp_core::perception::self_filter::clear_robot_pixels;
-use gpmp_core::perception::update::{Acted, UpdateConfig, UpdateReport};
-use gpmp_core::plan::select::{evaluate_actions, Action, PlannerConfig, Scored, Scratch};
+use gpmp_core::perception::update::{Acted, Observation, UpdateConfig, UpdateReport};
+use gpmp_core::plan::select::{scored_actions, Action, PlannerConfig, Scratch};
 use gpmp_core::task::singulation::Singulation;
 use gpmp_core::task::Task;
 use rand::seq::SliceRandom;
@@ -104,23 +104,6 @@ pub struct Planned {
     pub select_ms: f64,
     /// Time to plan the motion (ms).
     pub plan_ms: f64,
-}
-
-/// Every action of the belief with its predicted reward (the planner's enumeration).
-pub fn scored_actions<T: gpmp_core::task::Task>(
-    belief: &Belief<CELLS>,
-    known: &ObjectSet,
-    camera: &Camera,
-    task: &T,
-    planner: &PlannerConfig,
-    scratch: &mut Scratch<CELLS, RAYS>,
-) -> Result<Vec<Scored>> {
-    let mut scored = Vec::new();
-    evaluate_actions(belief, known, camera, task, planner, scratch, |a| {
-        scored.push(*a)
-    })
-    .context("action selection")?;
-    Ok(scored)
 }
 
 /// The planner's state and working memory.
@@ -303,12 +286,14 @@ impl Pipeline {
         let report = self
             .bufs
             .update_state(
-                &prev.frame(cam),
-                &cur.frame(cam),
+                &Observation {
+                    before: prev.frame(cam),
+                    after: cur.frame(cam),
+                    acted,
+                },
                 &mut self.known,
                 &mut self.belief,
                 &self.update_cfg,
-                acted,
                 &mut rng,
             )
             .context("state update");
@@ -332,14 +317,17 @@ impl Pipeline {
     pub fn plan_next(&mut self) -> Result<Option<Planned>> {
         let mut rng = self.rng(self.actions + 1, 0xac7);
         let t0 = Instant::now();
-        let mut scored = scored_actions(
+        let mut scored = Vec::new();
+        scored_actions(
             &self.belief,
             &self.known,
             &self.planner_camera,
             &self.task,
             &self.planner,
             &mut self.scratch,
-        )?;
+            &mut scored,
+        )
+        .context("action selection")?;
         scored.shuffle(&mut rng);
         gpmp_core::plan::rank::best_first(&mut scored);
         let select_ms = t0.elapsed().as_secs_f64() * 1e3;

@@ -112,6 +112,21 @@ pub struct Loaded {
     pub depth: Vec<u16>,
 }
 
+/// The frame a checkpoint keeps: the one the belief was last updated with.
+#[derive(Clone, Copy, Debug)]
+pub struct SavedFrame<'a> {
+    /// Numbers the frames the state was updated with (within one process).
+    pub id: u64,
+    /// Depth values, row-major.
+    pub depth: &'a [u16],
+    /// Width (px).
+    pub width: u32,
+    /// Height (px).
+    pub height: u32,
+    /// Metres per depth unit.
+    pub depth_scale: f32,
+}
+
 impl Checkpoint {
     /// The checkpoint in `dir` (created on first save).
     pub fn new(dir: &Path) -> Self {
@@ -131,21 +146,23 @@ impl Checkpoint {
         self.state_path().exists()
     }
 
-    /// Saves the state, with `depth` as its frame; `frame` numbers the frames the state was
-    /// updated with, so a frame already saved by this process is not written again.
-    #[allow(clippy::too_many_arguments)]
+    /// Saves the state, with `frame` as the frame it was last updated with; a frame already
+    /// saved by this process (the same id) is not written again.
     pub fn save(
         &self,
         actions: u32,
         belief: &Belief<CELLS>,
         known: &ObjectSet,
         in_flight: Option<InFlight>,
-        frame: u64,
-        depth: &[u16],
-        width: u32,
-        height: u32,
-        depth_scale: f32,
+        frame: &SavedFrame<'_>,
     ) -> Result<()> {
+        let SavedFrame {
+            id: frame,
+            depth,
+            width,
+            height,
+            depth_scale,
+        } = *frame;
         fs::create_dir_all(&self.dir)
             .with_context(|| format!("creating {}", self.dir.display()))?;
         if depth.len() != (width * height) as usize {
@@ -285,10 +302,17 @@ mod tests {
             path: vec![vec![0.0, 0.1], vec![0.01, 0.1]],
             executed: None,
         });
-        c.save(3, &belief, &known, flight.clone(), 1, &depth, 4, 3, 0.001)
+        let frame = |id| SavedFrame {
+            id,
+            depth: &depth,
+            width: 4,
+            height: 3,
+            depth_scale: 0.001,
+        };
+        c.save(3, &belief, &known, flight.clone(), &frame(1))
             .unwrap();
         // A second save replaces the first whole and leaves one frame.
-        c.save(4, &belief, &known, flight.clone(), 2, &depth, 4, 3, 0.001)
+        c.save(4, &belief, &known, flight.clone(), &frame(2))
             .unwrap();
         let l = c.load().unwrap();
         assert_eq!(l.state.actions, 4);

@@ -37,6 +37,7 @@ pub fn largest_component(
 
 /// Breadth-first fill from `seed` over pixels marked `from`, marking them `to`; the visited
 /// pixels end up in `queue[..returned]`.
+// Per-pixel buffers passed apart, so that the borrows of the hot loop stay disjoint.
 #[allow(clippy::too_many_arguments)]
 fn flood(
     mask: &mut [u8],

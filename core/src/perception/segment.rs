@@ -434,6 +434,7 @@ fn connected(
 
 /// Line 7 and the bounds: the hypothesis's largest connected component, the model refined and
 /// bounded on it, and the number of its points that are inliers of the bounded model.
+// Per-pixel buffers passed apart, so that the borrows of the hot loop stay disjoint.
 #[allow(clippy::too_many_arguments)]
 fn bound(
     h: &Model,

@@ -323,28 +323,50 @@ pub struct UpdateReport {
     pub joined: Tracks,
 }
 
-/// Algorithm 3: updates `objects` and `belief` from the frame before the action (`prev`) and
-/// the one after (`cur`), both from the same camera; `acted` says what the robot did between
-/// them, if known. `moved` and `tmp` hold one element per pixel; `work` is segmentation's
-/// scratch. Objects keep their tracks; a relocated object keeps its id; a gone one leaves the
+/// What one update looks at: the frame the belief was last updated with, the frame after the
+/// action (both from the same camera), and what the robot did between them, if known.
+#[derive(Clone, Copy)]
+pub struct Observation<'a> {
+    /// The frame before the action.
+    pub before: DepthFrame<'a>,
+    /// The frame after it.
+    pub after: DepthFrame<'a>,
+    /// What the robot did between them.
+    pub acted: Option<&'a Acted>,
+}
+
+/// The working memory of one update: two bitmaps of one element per pixel, and
+/// segmentation's buffers.
+pub struct UpdateWork<'a> {
+    /// The moved (and then unexplained) pixels.
+    pub moved: &'a mut [u8],
+    /// A second bitmap for the morphology.
+    pub tmp: &'a mut [u8],
+    /// Segmentation's buffers.
+    pub segment: Work<'a>,
+}
+
+/// Algorithm 3: updates `objects` and `belief` from what the camera saw before and after an
+/// action. Objects keep their tracks; a relocated object keeps its id; a gone one leaves the
 /// set (the ones after it move down an index). A frame identical to the last, with nothing
 /// done, changes nothing.
-#[allow(clippy::too_many_arguments)]
 pub fn update_state<const N: usize>(
-    prev: &DepthFrame<'_>,
-    cur: &DepthFrame<'_>,
+    obs: &Observation<'_>,
     objects: &mut ObjectSet,
     belief: &mut Belief<N>,
     cfg: &UpdateConfig,
-    acted: Option<&Acted>,
-    moved: &mut [u8],
-    tmp: &mut [u8],
-    work: Work<'_>,
+    work: UpdateWork<'_>,
     rng: &mut impl rand_core::RngCore,
 ) -> Result<UpdateReport, PerceptionError> {
     // Long by design: Algorithm 3's steps in the thesis's order (moved pixels, G_moved, G_new,
     // matching, composition, new objects, the belief), which share the per-call fixed-size
     // lists of pairs, fits and tracks; each step is commented where it starts.
+    let (prev, cur, acted) = (&obs.before, &obs.after, obs.acted);
+    let UpdateWork {
+        moved,
+        tmp,
+        segment: work,
+    } = work;
     let mut report = UpdateReport {
         moved_pixels: moved_pixels(prev, cur, &cfg.change, moved, tmp)?,
         ..UpdateReport::default()

@@ -348,6 +348,29 @@ pub fn evaluate_actions<T: Task, const N: usize, const R: usize, const E: usize>
     Ok(total)
 }
 
+/// Every action of x̃ with its predicted reward, in [`evaluate_actions`]'s order, appended to
+/// `out` (a `Vec` where there is an allocator; where there is none, [`evaluate_actions`] with a
+/// visitor of the caller's). Returns the number of actions.
+pub fn scored_actions<
+    T: Task,
+    C: Extend<Scored>,
+    const N: usize,
+    const R: usize,
+    const E: usize,
+>(
+    belief: &Belief<N>,
+    objects: &ObjectSet,
+    camera: &Camera,
+    task: &T,
+    cfg: &PlannerConfig,
+    s: &mut Scratch<N, R, E>,
+    out: &mut C,
+) -> Result<usize, PlanError> {
+    evaluate_actions(belief, objects, camera, task, cfg, s, |a| {
+        out.extend(core::iter::once(*a))
+    })
+}
+
 /// Fills the scratch with the rays whose first hit is object `k` and the occluded cells each
 /// would free with `k` gone (up to its next hit t₂), counting rays per cell. Returns the
 /// number of distinct cells: R_v of any placement that blocks none of these rays.
@@ -415,6 +438,7 @@ fn reveal_set<const N: usize, const R: usize, const E: usize>(
 /// The cells of the current reveal set that no ray reaches once `moved_to` stands in the way:
 /// for each ray it stops at t_p before t₂, the cells past t_p lose that ray; a cell left with
 /// none is lost. Leaves the counts as it found them.
+// Per-pixel buffers passed apart, so that the borrows of the hot loop stay disjoint.
 #[allow(clippy::too_many_arguments)]
 fn lost_cells<const N: usize, const R: usize, const E: usize>(
     belief: &Belief<N>,
@@ -488,6 +512,7 @@ fn release(counts: &mut [u16], c: usize, undo: bool) -> u32 {
 }
 
 /// [`lost_cells`] for a ray whose entries did not fit: walk it again through the grid.
+// Per-pixel buffers passed apart, so that the borrows of the hot loop stay disjoint.
 #[allow(clippy::too_many_arguments)]
 fn retrace_tail<const N: usize, const R: usize, const E: usize>(
     belief: &Belief<N>,

@@ -31,14 +31,17 @@ impl Args {
             let world = gpmp_hil::world::sim::World::new(&sc)?;
             let mut scratch: Box<gpmp_core::plan::select::Scratch<CELLS, RAYS>> =
                 Box::new(gpmp_core::plan::select::Scratch::new());
-            let mut scored = gpmp_hil::world::sim::scored_actions(
+            let mut scored = Vec::new();
+            gpmp_core::plan::select::scored_actions(
                 &world.belief,
                 &world.known,
                 &sc.camera,
                 &gpmp_core::task::singulation::Singulation::default(),
                 &gpmp_core::plan::select::PlannerConfig::default(),
                 &mut scratch,
-            )?;
+                &mut scored,
+            )
+            .context("action selection")?;
             gpmp_core::plan::rank::best_first(&mut scored);
             let ranked: Vec<_> = scored.iter().map(|s| s.action).collect();
             let mut rig = gpmp_hil::world::motion::ArmRig::new(arm);

@@ -331,7 +331,6 @@ pub fn write_study(
 
 /// `gpmp-hil groceries`: solves scene `index` of the study seeded `seed` with GPMP (its
 /// placement errors and tie-breaks from `run`) and writes a picture per action.
-#[allow(clippy::too_many_arguments)]
 pub fn solve_one(
     index: usize,
     seed: u64,

@@ -88,15 +88,17 @@ fn problems(
     let (belief, known) =
         first_view::<CELLS>(grid, &camera, &truth).with_context(|| format!("scene {index}"))?;
     let mut scratch: Box<Scratch<CELLS, RAYS>> = Box::new(Scratch::new());
-    let mut scored = crate::world::sim::scored_actions(
+    let mut scored = Vec::new();
+    gpmp_core::plan::select::scored_actions(
         &belief,
         &known,
         &camera,
         &Singulation::default(),
         &PlannerConfig::default(),
         &mut scratch,
+        &mut scored,
     )
-    .with_context(|| format!("scene {index}"))?;
+    .with_context(|| format!("scene {index}: action selection"))?;
     gpmp_core::plan::rank::best_first(&mut scored);
     Ok((
         Box::new(belief),

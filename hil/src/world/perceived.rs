@@ -11,7 +11,7 @@ use gpmp_core::geometry::object::{Object, ObjectSet};
 use gpmp_core::perception::cloud::DepthFrame;
 use gpmp_core::perception::free_space::belief_from_depth;
 use gpmp_core::perception::segment::SegmentConfig;
-use gpmp_core::perception::update::{Acted, UpdateConfig, UpdateReport};
+use gpmp_core::perception::update::{Acted, Observation, UpdateConfig, UpdateReport};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
@@ -135,12 +135,14 @@ impl Perception {
         let report = self
             .bufs
             .update_state(
-                &depth_frame(&self.frame),
-                &depth_frame(&cur),
+                &Observation {
+                    before: depth_frame(&self.frame),
+                    after: depth_frame(&cur),
+                    acted,
+                },
                 known,
                 belief,
                 &self.update,
-                acted,
                 rng,
             )
             .context("state update")?;

@@ -356,7 +356,6 @@ impl World<'_> {
     }
 }
 
-pub use gpmp_adapter::engine::pipeline::scored_actions;
 use gpmp_core::plan::rank::best_first;
 
 fn origin_of(o: &Object) -> Vec3 {
@@ -433,14 +432,17 @@ pub fn run_task<T: EpisodeTask>(
             // Rank every action (GPMP by reward, ties in random order; random: shuffled), then
             // take the first the arm can carry out.
             use rand::seq::SliceRandom;
-            let mut scored = scored_actions(
+            let mut scored = Vec::new();
+            gpmp_core::plan::select::scored_actions(
                 &world.belief,
                 &world.known,
                 &scene.camera,
                 task,
                 planner,
                 scratch,
-            )?;
+                &mut scored,
+            )
+            .context("action selection")?;
             scored.shuffle(rng);
             if method == Method::Gpmp {
                 best_first(&mut scored);
