@@ -3,7 +3,7 @@
 //! connected set of inliers — the median of a seen face's points, the farthest point where a
 //! face is hidden — and, when constrained, its yaw from the circular mean of its side normals.
 
-use super::{Context, Kind, Model, Points, SampleConsensusModel};
+use super::{Context, Model, Points, SampleConsensusModel};
 use crate::geometry::math::{Point3, Pose, Vec3};
 use crate::geometry::primitive::{Primitive, Shape};
 use nalgebra::{Matrix3, Rotation3, UnitQuaternion};
@@ -25,8 +25,6 @@ pub struct BoxModel {
 const BOX_REACH: f32 = 0.35;
 
 impl SampleConsensusModel for BoxModel {
-    const KIND: Kind = Kind::Box;
-
     fn sample_size(constrained: bool) -> usize {
         if constrained {
             1

@@ -3,7 +3,7 @@
 //! refined by geometric least squares; and the arc test against flat faces taken for wide
 //! cylinders.
 
-use super::{frame_from_z, Context, Kind, Model, Points, SampleConsensusModel, MIN_TURN_COS};
+use super::{frame_from_z, Context, Model, Points, SampleConsensusModel, MIN_TURN_COS};
 use crate::geometry::math::{Point3, Pose, Vec3};
 use crate::geometry::primitive::{Primitive, Shape};
 use nalgebra::{Matrix3, Rotation3, UnitQuaternion, Vector3};
@@ -105,8 +105,6 @@ impl CylinderModel {
 }
 
 impl SampleConsensusModel for CylinderModel {
-    const KIND: Kind = Kind::Cylinder;
-
     fn sample_size(_constrained: bool) -> usize {
         2
     }

@@ -123,9 +123,6 @@ impl Points<'_> {
 /// a hypothesis until [`refine`](SampleConsensusModel::refine) has computed the bounds the
 /// sample left open; then it is a bounded fit.
 pub trait SampleConsensusModel: Copy {
-    /// The primitive type.
-    const KIND: Kind;
-
     /// Oriented points a hypothesis needs.
     fn sample_size(constrained: bool) -> usize;
 

@@ -1,7 +1,7 @@
 //! The sphere model: its centre and radius from one oriented point resting on the table
 //! (constrained) or from two (3.3), refined by geometric least squares.
 
-use super::{Context, Kind, Model, Points, SampleConsensusModel, MIN_TURN_COS};
+use super::{Context, Model, Points, SampleConsensusModel, MIN_TURN_COS};
 use crate::geometry::math::{Point3, Pose, Vec3};
 use crate::geometry::primitive::{Primitive, Shape};
 use nalgebra::{Matrix4, Rotation3, UnitQuaternion, Vector4};
@@ -19,8 +19,6 @@ pub struct SphereModel {
 }
 
 impl SampleConsensusModel for SphereModel {
-    const KIND: Kind = Kind::Sphere;
-
     fn sample_size(constrained: bool) -> usize {
         if constrained {
             1
