@@ -17,7 +17,11 @@ use proptest::prelude::*;
 
 fn setup() -> Setup {
     let path = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../adapter/robot.toml");
-    Setup::load(&path).unwrap_or_else(|p| panic!("{p:?}"))
+    let mut s = Setup::load(&path).unwrap_or_else(|p| panic!("{p:?}"));
+    // This machine is itself a VM that loses a CPU for about 100 ms now and then (docs/hil.md):
+    // at the default 100 ms timeout such a stop of the drives' thread halts the stream.
+    s.master.heartbeat_timeout_us = 300_000;
+    s
 }
 
 /// Checks the targets a drive follows (controlword 0x000F, operation enabled) among `frames`:

@@ -24,6 +24,11 @@ fn setup(name: &str) -> Setup {
     s.checkpoint = std::env::temp_dir().join(format!("gpmp-loop-{name}-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&s.checkpoint);
     s.file.task.max_actions = 3;
+    // This machine is itself a VM that loses a CPU for about 100 ms now and then (docs/hil.md):
+    // supervised at the default 100 ms, a fault-free loop can halt on "heartbeat lost". When a
+    // halt comes after the timeout is the master's unit tests' to check.
+    s.file.can.heartbeat_timeout_ms = 300;
+    s.master.heartbeat_timeout_us = 300_000;
     s
 }
 

@@ -150,13 +150,18 @@ impl Run {
     /// limits, nothing dropped by the recorder) and held its SYNC period.
     fn assert_clean_bus(&self, name: &str) {
         self.assert_clean_bus_across_restarts(name);
-        // Held: no gap the drives' own SYNC supervision would take for a lost master (the
-        // heartbeat timeout, 100 ms).
+        // Held: no gap a drive's supervision would take for a lost master (the run's
+        // heartbeat timeout).
         let sync = &self.summary["bus"]["sync"];
         assert!(
-            sync["longest_ms"].as_f64().unwrap() < 100.0,
+            sync["longest_ms"].as_f64().unwrap() < self.heartbeat_timeout_ms(),
             "{name}: {sync}"
         );
+    }
+
+    /// How long the run's adapter lets a drive be silent (ms).
+    fn heartbeat_timeout_ms(&self) -> f64 {
+        self.summary["heartbeat_timeout_ms"].as_f64().unwrap()
     }
 
     /// As [`Run::assert_clean_bus`], but the SYNC may stop while one master is gone and the
@@ -166,6 +171,9 @@ impl Run {
         assert!(v.is_empty(), "{name}: {v:?}");
         let bus = &self.summary["bus"];
         assert_eq!(bus["dropped"].as_u64(), Some(0), "{name}");
+        // Every answer of the drives went out: a silence on the bus is the scenario's.
+        let w = &self.summary["world"];
+        assert_eq!(w["drive_send_errors"].as_u64(), Some(0), "{name}: {w}");
         let drives = bus["drives"].as_array().unwrap();
         assert_eq!(drives.len(), 7, "{name}: six joints and the gripper");
         let mut moved = 0;
@@ -317,7 +325,8 @@ fn an_emcy_mid_motion_quick_stops_every_drive_within_a_cycle_and_the_task_resume
 }
 
 /// Scenario 2, silence: a drive stops talking mid-trajectory for 1.5 s; the adapter halts
-/// every drive once the heartbeat timeout has passed, and resumes when it talks again.
+/// every drive once the heartbeat timeout (100 ms; 300 ms emulated) has passed, and resumes
+/// when it talks again.
 #[test]
 fn a_drive_gone_silent_mid_motion_halts_all_drives_and_the_task_resumes() {
     let _one = serial();
@@ -325,9 +334,11 @@ fn a_drive_gone_silent_mid_motion_halts_all_drives_and_the_task_resumes() {
     let halts = r.halts();
     let h = halt_by(&halts, "node 5 silent");
     let after = h["after_ms"].as_f64().unwrap();
-    // The heartbeat timeout (100 ms) plus the cycle that reacts; the VM wakes timers late.
-    let slack = if r.emulated { 60.0 } else { 10.0 };
-    assert!(after <= 100.0 + 4.0 + slack, "{h}");
+    // The heartbeat timeout plus the cycle that reacts. Emulated, the cycle may also wake
+    // one stop of the machine late (up to a 100 ms CFS period, see `cell`'s heartbeat timeout).
+    let slack = if r.emulated { 120.0 } else { 10.0 };
+    assert!(after <= r.heartbeat_timeout_ms() + 4.0 + slack, "{h}");
+    assert!(after > r.heartbeat_timeout_ms(), "{h}");
     assert_paused_and_kept_belief(&r.adapter_log, "heartbeat");
     assert!(r.complete(), "{}", r.adapter_log);
     r.assert_clean_bus("silent");
@@ -341,6 +352,7 @@ fn a_burst_of_garbage_frames_is_counted_and_ignored() {
     let _one = serial();
     let r = cell("garbage", &["--drive-fault", "garbage@2:500"]);
     assert!(r.halts().is_empty(), "{:?}", r.halts());
+    assert_eq!(r.summary["world"]["garbage_sent"].as_u64(), Some(500));
     assert!(r.summary["bus"]["unknown"].as_u64().unwrap() > 0);
     let counted = r
         .adapter_log

@@ -128,6 +128,10 @@ pub struct Counters {
     pub overruns: u64,
     /// Major page faults (waits on disk) the CAN cycle's thread took.
     pub cycle_major_faults: u64,
+    /// CAN cycles that found the shared state held by the pipeline.
+    pub cycle_lock_misses: u64,
+    /// Of those, the cycles mid-trajectory with no sample of their own left (they held).
+    pub cycle_starved: u64,
     /// Wake-up lateness of the CAN cycle over its recent cycles (µs): median, 99th
     /// percentile, largest.
     pub cycle_late_us: [u32; 3],
@@ -216,6 +220,8 @@ pub fn run(setup: &Setup, port: Box<dyn CanPort>, opts: &RunOptions) -> Result<E
     info!(
         major_faults = c.cycle_major_faults,
         overruns = c.overruns,
+        lock_misses = c.cycle_lock_misses,
+        starved = c.cycle_starved,
         late_us_median = c.cycle_late_us[0],
         late_us_p99 = c.cycle_late_us[1],
         late_us_max = c.cycle_late_us[2],
@@ -224,7 +230,7 @@ pub fn run(setup: &Setup, port: Box<dyn CanPort>, opts: &RunOptions) -> Result<E
     emit(opts, Event::Counters(c));
     if !matches!(out, Ok(Ended::Complete { .. })) {
         // Whatever ended it, the drives hold.
-        r.bus.halt(Fault::Requested);
+        r.bus.halt();
         r.bus.wait_for(Duration::from_millis(100), |s| {
             s.phase == Some(Phase::Halted)
         });
@@ -529,6 +535,8 @@ impl Runner<'_> {
             clamped: b.clamped,
             overruns: b.overruns,
             cycle_major_faults: b.major_faults,
+            cycle_lock_misses: b.lock_misses,
+            cycle_starved: b.starved,
             cycle_late_us: self.bus.lateness_us(),
         }
     }
@@ -663,7 +671,7 @@ impl Runner<'_> {
         let mut rejects = Vec::new();
         loop {
             if self.stopping() {
-                self.bus.halt(Fault::Requested);
+                self.bus.halt();
                 return Ok(Motion::Stopped);
             }
             // Frames taken while the arm moves are of no use; taking them keeps the link's

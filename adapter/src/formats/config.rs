@@ -9,7 +9,7 @@ use gpmp_core::belief::camera::{Camera, Intrinsics};
 use gpmp_core::belief::grid::GridSpec;
 use gpmp_core::canopen::joint_guard::JointLimit;
 use gpmp_core::canopen::master::{DriveConfig, MasterConfig, MAX_DRIVES};
-use gpmp_core::canopen::wire::NodeId;
+use gpmp_core::canopen::wire::{frame_bits, NodeId};
 use gpmp_core::geometry::math::{Point3, Pose, Vec3};
 use gpmp_core::motion::kinematics::{Chain, MAX_JOINTS};
 use gpmp_core::motion::pickplace::ArmSetup;
@@ -313,13 +313,6 @@ pub struct Setup {
     pub drives: Vec<DriveConfig>,
     /// Checkpoint directory, resolved.
     pub checkpoint: PathBuf,
-}
-
-/// Bits a classic CAN frame with `bytes` data bytes takes on the wire at worst (11-bit id,
-/// bit stuffing at its bound, interframe space).
-fn frame_bits(bytes: u32) -> u32 {
-    let unstuffed = 34 + 8 * bytes;
-    unstuffed + (unstuffed - 1) / 4 + 13
 }
 
 fn pose_of(field: &str, v: &[f32; 7], problems: &mut Vec<Problem>) -> Pose {

@@ -2,8 +2,15 @@
 //! [`Master`], passes the next trajectory sample through the last-line clamp and sends the
 //! cycle's frames. The pipeline hands it whole trajectories and reads its status; a fault the
 //! master sees halts the drives in that same cycle and drops the rest of the trajectory.
+//!
+//! The cycle never waits on the pipeline. Requests (halt, resume, stop) are atomic flags, read
+//! every cycle. The trajectory and the status are behind a mutex that the cycle only tries: it
+//! keeps up to [`LOOKAHEAD`] samples of its own, so a cycle that finds the mutex held (its
+//! holder preempted at normal priority: priority inversion) goes on with the motion and
+//! publishes its status at the next cycle that gets the lock.
 
 use std::collections::VecDeque;
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex};
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
@@ -51,8 +58,11 @@ pub struct BusStatus {
     pub motion_started: Option<Instant>,
     /// Cycles that started later than one period after their deadline.
     pub overruns: u64,
-    /// Cycles that found the shared state busy and held their targets.
+    /// Cycles that found the shared state busy (they went on from their own samples).
     pub lock_misses: u64,
+    /// Cycles that, mid-trajectory, had no sample of their own left and found the shared state
+    /// busy, so held the last targets.
+    pub starved: u64,
     /// Whether the cycle's thread was made real-time (`None`: not asked).
     pub realtime: Option<Result<(), String>>,
     /// Whether the process's memory was locked for it (`None`: not asked).
@@ -62,20 +72,34 @@ pub struct BusStatus {
     pub major_faults: u64,
 }
 
+/// Samples the cycle takes from the shared queue ahead of sending them (0.5 s at a 4 ms cycle):
+/// how long the pipeline may hold the shared state before the motion is held up.
+pub const LOOKAHEAD: usize = 128;
+
+/// What the pipeline and the cycle share behind the mutex.
 #[derive(Default)]
 struct Shared {
     queue: VecDeque<Sample>,
-    halt: Option<Fault>,
-    resume: bool,
-    stop: bool,
     status: BusStatus,
     /// Wake-up lateness of recent cycles (µs), refreshed every second.
     lateness_us: VecDeque<u32>,
 }
 
+/// What the pipeline asks of the cycle, read by it every cycle without a lock.
+#[derive(Default)]
+struct Requests {
+    halt: AtomicBool,
+    resume: AtomicBool,
+    stop: AtomicBool,
+}
+
+/// The shared state held ([`Bus::hold_shared`]); released when dropped.
+pub struct HeldShared<'a>(#[allow(dead_code)] std::sync::MutexGuard<'a, Shared>);
+
 /// The running cycle.
 pub struct Bus {
     shared: Arc<Mutex<Shared>>,
+    requests: Arc<Requests>,
     thread: Option<JoinHandle<()>>,
     /// The cycle period.
     pub period: Duration,
@@ -106,8 +130,9 @@ impl Bus {
         priority: i32,
     ) -> Bus {
         let shared = Arc::new(Mutex::new(Shared::default()));
+        let requests = Arc::new(Requests::default());
         let period = Duration::from_micros(master.cycle_us() as u64);
-        let s = shared.clone();
+        let (s, r) = (shared.clone(), requests.clone());
         let thread = std::thread::Builder::new()
             .name("gpmp-can".into())
             .spawn(move || {
@@ -118,11 +143,12 @@ impl Bus {
                     st.status.realtime = Some(r);
                     st.status.memory_locked = Some(m);
                 }
-                run_cycle(&mut *port, &mut master, &axes, &s, period)
+                run_cycle(&mut *port, &mut master, &axes, &s, &r, period)
             })
             .ok();
         Bus {
             shared,
+            requests,
             thread,
             period,
         }
@@ -132,19 +158,21 @@ impl Bus {
     pub fn stream(&self, samples: impl IntoIterator<Item = Sample>) {
         let mut s = lock(&self.shared);
         s.status.grasp_width = None;
+        let before = s.queue.len();
         s.queue.extend(samples);
         // Seen by the next status read, before the cycle has taken anything.
-        s.status.queued = s.queue.len();
+        s.status.queued += s.queue.len() - before;
     }
 
-    /// Halts every drive in quick stop from the next cycle, dropping the queue.
-    pub fn halt(&self, why: Fault) {
-        lock(&self.shared).halt = Some(why);
+    /// Halts every drive in quick stop from the next cycle ([`Fault::Requested`]), dropping
+    /// the queue.
+    pub fn halt(&self) {
+        self.requests.halt.store(true, Ordering::SeqCst);
     }
 
     /// Asks the master to leave quick stop (refused while the cause remains).
     pub fn resume(&self) {
-        lock(&self.shared).resume = true;
+        self.requests.resume.store(true, Ordering::SeqCst);
     }
 
     /// The status now.
@@ -161,6 +189,14 @@ impl Bus {
             percentile(&v, 99.0),
             v.iter().copied().max().unwrap_or(0),
         ]
+    }
+
+    /// Holds the shared state until the guard is dropped, as a pipeline thread preempted
+    /// inside [`Bus::status`] or [`Bus::stream`] would (for tests of the cycle under priority
+    /// inversion). The thread that holds it must not call the bus's other methods meanwhile.
+    #[doc(hidden)]
+    pub fn hold_shared(&self) -> HeldShared<'_> {
+        HeldShared(lock(&self.shared))
     }
 
     /// Waits until `done` holds for the status, or `timeout`; the last status either way.
@@ -184,7 +220,7 @@ impl Bus {
 
     /// Stops the thread (after the cycle in progress).
     pub fn stop(&mut self) {
-        lock(&self.shared).stop = true;
+        self.requests.stop.store(true, Ordering::SeqCst);
         if let Some(t) = self.thread.take() {
             let _ = t.join();
         }
@@ -211,6 +247,7 @@ fn run_cycle(
     master: &mut Master,
     axes: &[Axis],
     shared: &Mutex<Shared>,
+    requests: &Requests,
     period: Duration,
 ) {
     // Long by design: one real-time loop — receive, the master, the clamp, send, timing — kept in
@@ -228,12 +265,18 @@ fn run_cycle(
     let mut clamped = vec![0.0f32; n];
     let (mut foreign, mut overruns, mut streamed, mut n_clamped) = (0, 0, 0, 0);
     let mut io_errors = 0u64;
-    let mut lock_misses = 0;
+    let (mut lock_misses, mut starved) = (0, 0);
     // Every buffer is made here: a cycle allocates nothing (the status snapshot of the
     // lateness, once a second, aside).
     let mut lateness: VecDeque<u32> = VecDeque::with_capacity(LATENESS_KEPT);
+    let mut ahead: VecDeque<Sample> = VecDeque::with_capacity(LOOKAHEAD);
     let mut actual = [0.0f32; MAX_DRIVES];
     let mut want = [0.0f32; MAX_DRIVES];
+    // Status a cycle without the lock could not publish, for the next that has it.
+    let mut motion_started: Option<Instant> = None;
+    let mut grasp_width: Option<f32> = None;
+    // Whether the shared queue held more samples when the cycle last had the lock.
+    let mut queue_left = false;
     let faults_at_start = crate::io::realtime::thread_major_faults();
     loop {
         let now = Instant::now();
@@ -252,6 +295,9 @@ fn run_cycle(
         lateness.push_back(late.as_micros().min(u32::MAX as u128) as u32);
         deadline += period;
         let now_us = (woke - t0).as_micros() as u64;
+        if requests.stop.load(Ordering::SeqCst) {
+            return;
+        }
         // What the drives sent.
         loop {
             match port.recv() {
@@ -271,36 +317,47 @@ fn run_cycle(
                 None => have_actual = false,
             }
         }
-        // The cycle never waits for the pipeline: with the shared state busy it holds the
-        // last targets (the trajectory resumes one cycle later) and tries again next cycle.
-        let mut s = match shared.try_lock() {
-            Ok(s) => s,
-            Err(std::sync::TryLockError::Poisoned(p)) => p.into_inner(),
-            Err(std::sync::TryLockError::WouldBlock) => {
-                lock_misses += 1;
-                let hold = (master.ready() && master.halted_by().is_none() && have_last)
-                    .then_some(counts.as_slice());
-                let _ = master.cycle(now_us, hold, &mut out);
-                send_all(port, &out, &mut io_errors);
-                continue;
-            }
-        };
-        if s.stop {
-            return;
+        if requests.halt.swap(false, Ordering::SeqCst) {
+            master.halt(Fault::Requested);
         }
-        if let Some(f) = s.halt.take() {
-            master.halt(f);
-        }
-        if std::mem::take(&mut s.resume) {
+        if requests.resume.swap(false, Ordering::SeqCst) {
             let _ = master.resume(now_us);
         }
-        let mut grasp_width = None;
-        let targets = if master.ready() && master.halted_by().is_none() {
+        let streaming = master.ready() && master.halted_by().is_none();
+        // The cycle never waits for the pipeline: with the shared state busy it goes on from
+        // the samples it took ahead.
+        let mut guard = match shared.try_lock() {
+            Ok(s) => Some(s),
+            Err(std::sync::TryLockError::Poisoned(p)) => Some(p.into_inner()),
+            Err(std::sync::TryLockError::WouldBlock) => {
+                lock_misses += 1;
+                None
+            }
+        };
+        if let Some(s) = guard.as_mut() {
+            if streaming {
+                while ahead.len() < LOOKAHEAD {
+                    match s.queue.pop_front() {
+                        Some(x) => ahead.push_back(x),
+                        None => break,
+                    }
+                }
+            } else {
+                // Not streaming: whatever was queued is void.
+                s.queue.clear();
+            }
+            queue_left = !s.queue.is_empty();
+        }
+        let targets = if streaming {
             if !have_last && have_actual {
                 last_sent.copy_from_slice(&actual[..n]);
                 have_last = true;
             }
-            let wanted = s.queue.pop_front();
+            let wanted = ahead.pop_front();
+            let starving = wanted.is_none() && guard.is_none() && queue_left;
+            if starving {
+                starved += 1;
+            }
             match wanted {
                 Some(w) => want[..n].copy_from_slice(&w.q[..n]),
                 None => want[..n].copy_from_slice(&last_sent),
@@ -314,8 +371,7 @@ fn run_cycle(
                     if c.not_a_number > 0 || ((c.position + c.velocity) > 0 && changed) {
                         n_clamped += 1;
                     }
-                    // All axes convert or none is sent (`counts` keeps the last targets sent,
-                    // which a busy cycle holds).
+                    // All axes convert or none is sent (`counts` keeps the last targets sent).
                     let mut next = [0i32; MAX_DRIVES];
                     let ok = (0..n).all(|i| {
                         to_counts(i, clamped[i], axes[i].counts_per_unit)
@@ -328,10 +384,11 @@ fn run_cycle(
                         if wanted.is_some() {
                             streamed += 1;
                             if !was_streaming {
-                                s.status.motion_started = Some(Instant::now());
+                                motion_started = Some(Instant::now());
                             }
                         }
-                        was_streaming = wanted.is_some();
+                        // A starved cycle holds mid-trajectory: still streaming.
+                        was_streaming = wanted.is_some() || starving;
                         if wanted.is_some_and(|w| w.mark) && have_actual {
                             // The gripper is the last axis.
                             grasp_width = Some(actual[n - 1]);
@@ -344,44 +401,49 @@ fn run_cycle(
                 _ => None,
             }
         } else {
-            // Not streaming: whatever was queued is void, and the clamp starts again from
-            // where the drives stand.
-            s.queue.clear();
+            // Not streaming: the samples taken are void, and the clamp starts again from where
+            // the drives stand.
+            ahead.clear();
             have_last = false;
             was_streaming = false;
             None
         };
         // Master errors are only wrong target counts, which cannot happen here.
         let _ = master.cycle(now_us, targets, &mut out);
-        let queued = s.queue.len();
-        let st = &mut s.status;
-        st.phase = Some(master.phase());
-        st.halted_by = master.halted_by();
-        match (&mut st.actual, have_actual) {
-            (Some(v), true) => v.copy_from_slice(&actual[..n]),
-            (a, true) => *a = Some(actual[..n].to_vec()),
-            (a, false) => *a = None,
-        }
-        st.queued = queued;
-        if grasp_width.is_some() {
-            st.grasp_width = grasp_width;
-        }
-        st.counters = master.counters();
-        st.foreign = foreign;
-        st.io_errors = io_errors;
-        st.clamped = n_clamped;
-        st.streamed = streamed;
-        st.overruns = overruns;
-        st.lock_misses = lock_misses;
-        if master.counters().cycles % 250 == 0 || s.lateness_us.is_empty() {
-            s.lateness_us.clone_from(&lateness);
-            if let (Some(a), Some(b)) =
-                (faults_at_start, crate::io::realtime::thread_major_faults())
-            {
-                s.status.major_faults = b.saturating_sub(a);
+        if let Some(mut s) = guard {
+            let queued = s.queue.len() + ahead.len();
+            let st = &mut s.status;
+            st.phase = Some(master.phase());
+            st.halted_by = master.halted_by();
+            match (&mut st.actual, have_actual) {
+                (Some(v), true) => v.copy_from_slice(&actual[..n]),
+                (a, true) => *a = Some(actual[..n].to_vec()),
+                (a, false) => *a = None,
+            }
+            st.queued = queued;
+            if let Some(t) = motion_started.take() {
+                st.motion_started = Some(t);
+            }
+            if let Some(w) = grasp_width.take() {
+                st.grasp_width = Some(w);
+            }
+            st.counters = master.counters();
+            st.foreign = foreign;
+            st.io_errors = io_errors;
+            st.clamped = n_clamped;
+            st.streamed = streamed;
+            st.overruns = overruns;
+            st.lock_misses = lock_misses;
+            st.starved = starved;
+            if master.counters().cycles % 250 == 0 || s.lateness_us.is_empty() {
+                s.lateness_us.clone_from(&lateness);
+                if let (Some(a), Some(b)) =
+                    (faults_at_start, crate::io::realtime::thread_major_faults())
+                {
+                    s.status.major_faults = b.saturating_sub(a);
+                }
             }
         }
-        drop(s);
         send_all(port, &out, &mut io_errors);
     }
 }

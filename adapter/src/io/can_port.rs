@@ -42,6 +42,17 @@ impl SocketCanPort {
         socket.set_error_filter_accept_all()?;
         Ok(Self { socket })
     }
+
+    /// Opens interface `name` to send only: the socket takes in no frame (without the filter
+    /// an unread socket is handed a copy of every frame on the bus and drops them once its
+    /// buffer is full).
+    pub fn open_send_only(name: &str) -> io::Result<Self> {
+        use socketcan::SocketOptions;
+        let port = Self::open(name)?;
+        port.socket.set_filter_drop_all()?;
+        port.socket.set_error_filter_drop_all()?;
+        Ok(port)
+    }
 }
 
 impl CanPort for SocketCanPort {

@@ -60,6 +60,24 @@ impl CanFrame {
     pub fn data(&self) -> &[u8] {
         &self.data[..self.len as usize]
     }
+
+    /// Bits the frame takes on the wire at worst: [`frame_bits`] of its length.
+    pub fn wire_bits(&self) -> u32 {
+        frame_bits(self.len as u32)
+    }
+}
+
+/// Bits a classic CAN frame with `bytes` data bytes (0–8) takes on the wire at worst: 11-bit
+/// id, bit stuffing at its bound, interframe space.
+///
+/// ```
+/// use gpmp_core::canopen::wire::frame_bits;
+/// assert_eq!(frame_bits(0), 55);
+/// assert_eq!(frame_bits(8), 135);
+/// ```
+pub const fn frame_bits(bytes: u32) -> u32 {
+    let unstuffed = 34 + 8 * bytes;
+    unstuffed + (unstuffed - 1) / 4 + 13
 }
 
 /// Why a frame is not a message of this profile.

@@ -5,7 +5,7 @@
 //! target outside the drive's range. Faults are injected through [`Injected`]. The codec and
 //! the state machine's transitions are core's, the same the adapter's master uses.
 
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::{Arc, Mutex};
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
@@ -252,14 +252,26 @@ impl SimDrive {
     }
 }
 
+/// The guard of `m` if it is free now (a poisoned one too: its holder's writes are whole).
+fn try_lock<T>(m: &Mutex<T>) -> Option<std::sync::MutexGuard<'_, T>> {
+    match m.try_lock() {
+        Ok(g) => Some(g),
+        Err(std::sync::TryLockError::Poisoned(p)) => Some(p.into_inner()),
+        Err(std::sync::TryLockError::WouldBlock) => None,
+    }
+}
+
 /// A rack of drives on one port, run by a thread.
 pub struct Rack {
-    /// The drives (read their state; they are stepped by the thread).
+    /// The drives as the thread last published them (read their state; they are stepped by
+    /// the thread).
     pub drives: Arc<Mutex<Vec<SimDrive>>>,
     /// Faults to inject, one per drive.
     pub injected: Arc<Mutex<Vec<Injected>>>,
     /// Frames taken off the bus that were not this profile's.
-    pub foreign: Arc<Mutex<u64>>,
+    pub foreign: Arc<AtomicU64>,
+    /// Frames the interface refused to send (each a drive's answer the bus never carried).
+    pub send_errors: Arc<AtomicU64>,
     stop: Arc<AtomicBool>,
     thread: Option<JoinHandle<()>>,
 }
@@ -280,16 +292,17 @@ impl Rack {
         cycle: f32,
         priority: i32,
     ) -> Rack {
-        let drives = Arc::new(Mutex::new(
-            specs.iter().map(|s| SimDrive::new(*s)).collect::<Vec<_>>(),
-        ));
+        let mut local: Vec<SimDrive> = specs.iter().map(|s| SimDrive::new(*s)).collect();
+        let drives = Arc::new(Mutex::new(local.clone()));
         let injected = Arc::new(Mutex::new(vec![Injected::default(); specs.len()]));
-        let foreign = Arc::new(Mutex::new(0u64));
+        let foreign = Arc::new(AtomicU64::new(0));
+        let send_errors = Arc::new(AtomicU64::new(0));
         let stop = Arc::new(AtomicBool::new(false));
-        let (d, inj, fo, st) = (
+        let (d, inj, fo, se, st) = (
             drives.clone(),
             injected.clone(),
             foreign.clone(),
+            send_errors.clone(),
             stop.clone(),
         );
         let thread = std::thread::Builder::new()
@@ -304,7 +317,7 @@ impl Rack {
                 }
                 let mut out = Vec::new();
                 // Boot-up messages.
-                for dr in d.lock().unwrap_or_else(|p| p.into_inner()).iter() {
+                for dr in &local {
                     let _ = port.send(
                         &Message::Heartbeat {
                             node: dr.spec.node,
@@ -313,26 +326,31 @@ impl Rack {
                         .emit(),
                     );
                 }
-                let mut injs: Vec<Injected> = Vec::new();
+                // The drives are this thread's; the shared copies are only tried, never waited
+                // for: whoever reads or injects runs at normal priority, and a holder preempted
+                // must not silence the drives (they go on with the faults last taken in).
+                let mut injs = vec![Injected::default(); local.len()];
                 while !st.load(Ordering::SeqCst) {
                     let mut got = false;
-                    // The injected faults as they stand for this batch of frames.
-                    injs.clone_from(&inj.lock().unwrap_or_else(|p| p.into_inner()));
+                    if let Some(mut shared) = try_lock(&inj) {
+                        injs.clone_from(&shared);
+                        // An EMCY is raised once: taken in here.
+                        shared.iter_mut().for_each(|i| i.emcy = None);
+                    }
                     while let Ok(Some(r)) = port.recv() {
                         got = true;
                         let f: CanFrame = match r {
                             Received::Frame(f) => f,
                             Received::Foreign(_) => {
-                                *fo.lock().unwrap_or_else(|p| p.into_inner()) += 1;
+                                fo.fetch_add(1, Ordering::Relaxed);
                                 continue;
                             }
                         };
                         let Ok(m) = Message::parse(&f) else {
-                            *fo.lock().unwrap_or_else(|p| p.into_inner()) += 1;
+                            fo.fetch_add(1, Ordering::Relaxed);
                             continue;
                         };
-                        let mut ds = d.lock().unwrap_or_else(|p| p.into_inner());
-                        for (dr, i) in ds.iter_mut().zip(&injs) {
+                        for (dr, i) in local.iter_mut().zip(&injs) {
                             let mut o = Vec::new();
                             dr.on_message(&m, i, cycle, &mut o);
                             if !i.silent {
@@ -340,23 +358,24 @@ impl Rack {
                             }
                         }
                     }
-                    {
-                        let mut ds = d.lock().unwrap_or_else(|p| p.into_inner());
-                        let mut injs = inj.lock().unwrap_or_else(|p| p.into_inner());
-                        let now = Instant::now();
-                        for (dr, i) in ds.iter_mut().zip(injs.iter_mut()) {
-                            let mut o = Vec::new();
-                            if let Some(code) = i.emcy.take() {
-                                dr.fault(code, &mut o);
-                            }
-                            dr.tick(now, &mut o);
-                            if !i.silent {
-                                out.extend(o);
-                            }
+                    let now = Instant::now();
+                    for (dr, i) in local.iter_mut().zip(injs.iter_mut()) {
+                        let mut o = Vec::new();
+                        if let Some(code) = i.emcy.take() {
+                            dr.fault(code, &mut o);
+                        }
+                        dr.tick(now, &mut o);
+                        if !i.silent {
+                            out.extend(o);
                         }
                     }
                     for m in out.drain(..) {
-                        let _ = port.send(&m.emit());
+                        if port.send(&m.emit()).is_err() {
+                            se.fetch_add(1, Ordering::Relaxed);
+                        }
+                    }
+                    if let Some(mut shared) = try_lock(&d) {
+                        shared.clone_from(&local);
                     }
                     if !got {
                         std::thread::sleep(Duration::from_micros(200));
@@ -368,6 +387,7 @@ impl Rack {
             drives,
             injected,
             foreign,
+            send_errors,
             stop,
             thread,
         }

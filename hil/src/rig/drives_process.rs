@@ -42,7 +42,9 @@ pub enum DriveFault {
         /// Code.
         code: u16,
     },
-    /// A burst of `frames` garbage frames from a node that is not the arm's.
+    /// A burst of `frames` frames no drive of the profile sends (ids of no node, and the
+    /// drives' own TPDO ids with a length their mapping does not have), back to back at the
+    /// bus's bitrate.
     Garbage {
         /// Start (s).
         at: f32,
@@ -112,6 +114,9 @@ pub struct WorldReport {
     pub contacts: Vec<crate::world::physics::Contact>,
     /// Garbage frames sent by injection.
     pub garbage_sent: usize,
+    /// The drives' frames the interface refused to send.
+    #[serde(default)]
+    pub drive_send_errors: u64,
 }
 
 /// Options of `gpmp-hil drives`.
@@ -130,6 +135,33 @@ pub struct DrivesOptions {
     pub faults: Vec<DriveFault>,
 }
 
+/// Sends `frames` garbage frames on `port` no faster than a bus of `bitrate` bit/s carries
+/// them (vcan has no bitrate: unpaced, a burst floods every receiver's socket at once, which no
+/// real bus can); the number sent.
+fn garbage_burst(mut port: Box<dyn CanPort>, frames: usize, bitrate: u32) -> usize {
+    let t0 = Instant::now();
+    let (mut bits, mut sent) = (0u64, 0);
+    for k in 0..frames {
+        let f = match k % 3 {
+            0 => CanFrame::new(0x3A5, &[k as u8; 3]),
+            1 => CanFrame::new(0x181 + (k % 7) as u16, &[0xFF; 2]),
+            _ => CanFrame::new(0x19F, &[0x37, 0, 1, 2, 3, 4]),
+        };
+        let Ok(f) = f else { continue };
+        // The frame goes out once the bus has carried the ones before it.
+        let due = t0 + Duration::from_secs_f64(bits as f64 / bitrate.max(1) as f64);
+        let now = Instant::now();
+        if due > now {
+            std::thread::sleep(due - now);
+        }
+        if port.send(&f).is_ok() {
+            sent += 1;
+        }
+        bits += f.wire_bits() as u64;
+    }
+    sent
+}
+
 /// Runs the drives and the world until SIGINT/SIGTERM.
 pub fn run(o: &DrivesOptions) -> Result<()> {
     let setup = Setup::read(&o.config)?;
@@ -143,7 +175,8 @@ pub fn run(o: &DrivesOptions) -> Result<()> {
     let mut start: Vec<f32> = setup.arm.home[..dof].to_vec();
     start.push(setup.file.robot.max_opening);
     let port = SocketCanPort::open(&o.can)?;
-    let mut garbage_port = SocketCanPort::open(&o.can)?;
+    let bitrate = setup.file.can.bitrate;
+    let mut bursts: Vec<std::thread::JoinHandle<usize>> = Vec::new();
     let cycle = setup.master.cycle_us as f32 * 1e-6;
     let rack = Rack::start_with_priority(Box::new(port), &specs_for(&setup, &start), cycle, 70);
     let mut physics = Physics::new(
@@ -208,18 +241,10 @@ pub fn run(o: &DrivesOptions) -> Result<()> {
                         rack.inject(drive, |i| i.emcy = Some(code))
                     }
                     DriveFault::Garbage { frames, .. } => {
-                        for k in 0..frames {
-                            let f = match k % 3 {
-                                0 => CanFrame::new(0x3A5, &[k as u8; 3]),
-                                1 => CanFrame::new(0x181 + (k % 7) as u16, &[0xFF; 2]),
-                                _ => CanFrame::new(0x19F, &[0x37, 0, 1, 2, 3, 4]),
-                            };
-                            if let Ok(f) = f {
-                                if garbage_port.send(&f).is_ok() {
-                                    garbage_sent += 1;
-                                }
-                            }
-                        }
+                        let port = SocketCanPort::open_send_only(&o.can)?;
+                        bursts.push(std::thread::spawn(move || {
+                            garbage_burst(Box::new(port), frames, bitrate)
+                        }));
                     }
                 }
             }
@@ -237,6 +262,9 @@ pub fn run(o: &DrivesOptions) -> Result<()> {
         }
         std::thread::sleep(Duration::from_millis(2));
     }
+    for b in bursts {
+        garbage_sent += b.join().unwrap_or(0);
+    }
     let report = WorldReport {
         objects: physics.truth.clone(),
         grasps: physics.grasps,
@@ -244,14 +272,15 @@ pub fn run(o: &DrivesOptions) -> Result<()> {
         first_collision: physics.first_collision.clone(),
         contacts: physics.contacts.clone(),
         garbage_sent,
+        drive_send_errors: rack.send_errors.load(Ordering::Relaxed),
     };
     if let Some(p) = &o.report {
         std::fs::write(p, serde_json::to_vec_pretty(&report)?)
             .with_context(|| format!("writing {}", p.display()))?;
     }
     eprintln!(
-        "gpmp-hil drives: stopped; {} grasps, {} colliding steps",
-        report.grasps, report.collisions
+        "gpmp-hil drives: stopped; {} grasps, {} colliding steps, {} drive frames not sent",
+        report.grasps, report.collisions, report.drive_send_errors
     );
     Ok(())
 }

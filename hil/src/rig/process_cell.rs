@@ -69,6 +69,8 @@ pub struct CellSummary {
     pub seconds: f64,
     /// Under emulation (figures are the VM's, not the machine's).
     pub emulated: bool,
+    /// The run's heartbeat timeout (ms): how long the adapter lets a drive be silent.
+    pub heartbeat_timeout_ms: f64,
     /// Frame in → first target out of each action (ms), from the adapter's log.
     pub frame_to_target_ms: Vec<f64>,
     /// The bus, checked.
@@ -92,6 +94,10 @@ pub struct WorldCheck {
     pub min_gap_m: f32,
     /// Every true object at least e_s from every other.
     pub singulated: bool,
+    /// The drives' frames their interface refused to send (the rig's fault, not the adapter's).
+    pub drive_send_errors: u64,
+    /// Garbage frames injected.
+    pub garbage_sent: usize,
 }
 
 fn world_check(path: &Path, setup: &Setup) -> Result<WorldCheck> {
@@ -120,6 +126,8 @@ fn world_check(path: &Path, setup: &Setup) -> Result<WorldCheck> {
             ..setup.task
         }
         .singulated(o),
+        drive_send_errors: w.drive_send_errors,
+        garbage_sent: w.garbage_sent,
     })
 }
 
@@ -157,6 +165,17 @@ fn write_config(o: &CellOptions) -> Result<(PathBuf, Setup)> {
     absolute(&mut robot, "urdf");
     let mut can = table(&mut doc, "can")?;
     can.insert("interface".into(), toml::Value::String(o.can.clone()));
+    if o.emulated {
+        // The machine running the VM is itself a guest that loses its CPUs for up to a CFS
+        // period (100 ms) at a time: the emulated bus then stops whole — the master's SYNC
+        // and the drives' answers alike (SYNC gaps of 103–105 ms in candump logs). A
+        // supervision that takes such a stop for a lost drive tests the machine, not the
+        // adapter; three periods keep it above any one stop.
+        can.insert(
+            "heartbeat_timeout_ms".into(),
+            toml::Value::Integer(EMULATED_HEARTBEAT_TIMEOUT_MS),
+        );
+    }
     let mut task = table(&mut doc, "task")?;
     task.insert(
         "max_actions".into(),
@@ -185,6 +204,9 @@ fn write_config(o: &CellOptions) -> Result<(PathBuf, Setup)> {
     let setup = Setup::read(&path).context("the run's config")?;
     Ok((path, setup))
 }
+
+/// The heartbeat timeout of an emulated run (ms).
+pub const EMULATED_HEARTBEAT_TIMEOUT_MS: i64 = 300;
 
 fn log_file(out: &Path, name: &str) -> Result<std::fs::File> {
     std::fs::File::create(out.join(name)).with_context(|| format!("creating {name}"))
@@ -486,6 +508,7 @@ pub fn run(o: &CellOptions) -> Result<CellSummary> {
         runs,
         seconds: t0.elapsed().as_secs_f64(),
         emulated: o.emulated,
+        heartbeat_timeout_ms: setup.master.heartbeat_timeout_us as f64 * 1e-3,
         frame_to_target_ms: frame_to_target,
         violations: bus.violations(),
         bus,
