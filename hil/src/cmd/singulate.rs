@@ -60,6 +60,29 @@ impl Args {
     }
 }
 
+/// Each known object as perceived, beside the true object it is taken for.
+fn print_known(world: &World) {
+    let v = |p: &gpmp_core::geometry::math::Vec3| format!("({:.3}, {:.3}, {:.3})", p.x, p.y, p.z);
+    println!("first view: {} objects known", world.known.len());
+    for (k, o) in world.known.iter().enumerate() {
+        let parts: Vec<String> = o.primitives().map(|p| format!("{:?}", p.shape)).collect();
+        let at = o.pose.translation.vector;
+        let truth = match world.known_to_scene.get(k) {
+            Some(&t) if t < world.truth.len() => {
+                let d = world.truth.get(t).pose.translation.vector - at;
+                format!(
+                    "the true {} ({}) {:.1} cm off",
+                    world.scene.objects[t].name,
+                    t,
+                    d.xy().norm() * 100.0
+                )
+            }
+            _ => "no true object".into(),
+        };
+        println!("  known {k} at {}: {} — {truth}", v(&at), parts.join(" + "));
+    }
+}
+
 fn singulate(
     scene: &Scene,
     method: Method,
@@ -78,6 +101,11 @@ fn singulate(
     );
     let mut scratch: Box<Scratch<CELLS, RAYS>> = Box::new(Scratch::new());
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+    if cfg.perception {
+        // The episode's first view: its first draw seeds the frame.
+        let first = World::new_perceived(scene, rand::RngCore::next_u64(&mut rng.clone()))?;
+        print_known(&first);
+    }
     let mut n = 0;
     let mut err = None;
     let mut safety_before = gpmp_hil::world::perceived::Safety::default();
@@ -113,7 +141,6 @@ fn singulate(
                     m.not_graspable,
                     m.ungraspable
                         .iter()
-                        .map(|&k| world.known.get(k).pose.translation.vector)
                         .map(|v| format!("({:.2}, {:.2}, {:.2})", v.x, v.y, v.z))
                         .collect::<Vec<_>>(),
                     m.no_placement

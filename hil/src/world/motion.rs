@@ -5,7 +5,7 @@
 use anyhow::Context;
 use std::time::Instant;
 
-use gpmp_core::belief::Belief;
+use gpmp_core::belief::{label_object, Belief, FREE, OCCLUDED};
 use gpmp_core::geometry::distance::gjk_distance;
 use gpmp_core::geometry::math::Point3;
 use gpmp_core::geometry::object::{ObjectId, ObjectSet};
@@ -24,6 +24,53 @@ pub const TREE: usize = 4096;
 pub const DT: f32 = 0.004;
 /// Actions tried, best first, before a step gives up.
 pub const MAX_TRIES: usize = 60;
+
+/// What the belief held in the cells of `object` (a true one) that `capsule` overlaps: how
+/// many were free, unseen, or some known object's.
+fn belief_there(
+    belief: &Belief<CELLS>,
+    capsule: &Capsule,
+    object: &gpmp_core::geometry::object::Object,
+) -> String {
+    let g = belief.grid();
+    let reach = capsule.radius + g.voxel() * 0.5 * 3f32.sqrt();
+    let mut bounds = object.aabb();
+    for a in 0..3 {
+        bounds.min[a] = bounds.min[a].max(capsule.a[a].min(capsule.b[a]) - reach);
+        bounds.max[a] = bounds.max[a].min(capsule.a[a].max(capsule.b[a]) + reach);
+    }
+    let (mut free, mut unseen) = (0, 0);
+    let mut known: Vec<(ObjectId, usize)> = Vec::new();
+    let [(x0, x1), (y0, y1), (z0, z1)] = g.cell_range(&bounds);
+    for k in z0..z1 {
+        for j in y0..y1 {
+            for i in x0..x1 {
+                let c = g.center(i, j, k);
+                if capsule.axis_distance(&c) > reach || !object.contains(&c) {
+                    continue;
+                }
+                let label = belief.label(g.index(i, j, k));
+                match (label, label_object(label)) {
+                    (FREE, _) => free += 1,
+                    (OCCLUDED, _) | (_, None) => unseen += 1,
+                    (_, Some(o)) => match known.iter_mut().find(|(k, _)| *k == o) {
+                        Some((_, n)) => *n += 1,
+                        None => known.push((o, 1)),
+                    },
+                }
+            }
+        }
+    }
+    let known: Vec<String> = known
+        .iter()
+        .map(|(o, n)| format!("{n} of known object {o}"))
+        .collect();
+    format!(
+        "the belief there: {free} free, {unseen} unseen cells{}{}",
+        if known.is_empty() { "" } else { ", " },
+        known.join(", ")
+    )
+}
 
 /// The arm, its planner's trees and a trajectory buffer.
 pub struct ArmRig {
@@ -54,8 +101,8 @@ pub struct Executed {
     pub not_graspable: [usize; 5],
     /// See `not_graspable`.
     pub no_placement: usize,
-    /// The objects found not graspable (ids of the belief's objects).
-    pub ungraspable: Vec<ObjectId>,
+    /// Where the objects found not graspable stood (their origins in the belief planned on).
+    pub ungraspable: Vec<Point3>,
 }
 
 impl ArmRig {
@@ -93,7 +140,11 @@ impl ArmRig {
             tried: t.tried,
             not_graspable: t.not_graspable,
             no_placement: t.no_placement,
-            ungraspable: t.ungraspable.to_vec(),
+            ungraspable: t
+                .ungraspable
+                .iter()
+                .map(|&k| Point3::from(known.get(k).pose.translation.vector))
+                .collect(),
             ..Executed::default()
         };
         (found, ex)
@@ -106,6 +157,7 @@ impl ArmRig {
     pub fn execute(
         &mut self,
         plan: &PickPlacePlan,
+        belief: &Belief<CELLS>,
         truth: &ObjectSet,
         handled: Option<ObjectId>,
         ex: &mut Executed,
@@ -150,7 +202,12 @@ impl ArmRig {
                     caps[..nc]
                         .iter()
                         .position(|c| prims().any(|p| gjk_distance(c, &p) <= 0.0))
-                        .map(|c| format!("capsule {c} met object {o}"))
+                        .map(|c| {
+                            format!(
+                                "capsule {c} met object {o}; {}",
+                                belief_there(belief, &caps[c], truth.get(o))
+                            )
+                        })
                 });
                 if let (true, None, Some((obj, tool_from_object))) = (carrying, &hit, &held) {
                     let mut moved = obj.clone();

@@ -504,6 +504,7 @@ pub fn run_task<T: EpisodeTask>(
             (Some((plan, mut ex)), Some(rig)) => {
                 rig.execute(
                     &plan,
+                    &world.belief,
                     &world.truth,
                     world
                         .known_to_scene
