@@ -4,7 +4,8 @@
 //! depth (u16 mm) → [`cloud::backproject`] world points → [`cloud::estimate_normals`] →
 //! [`plane::fit_table`] and [`plane::filter_cloud`] → [`segment::segment`] (RANSAC per
 //! primitive type from [`sac`], [`component::largest_component`], refinement, Algorithm 2's
-//! loop) → primitives; [`free_space::belief_from_depth`] turns the frame and the primitives
+//! loop; a fit the frame's free space contradicts, [`seen_through`], is refused) →
+//! primitives; [`free_space::belief_from_depth`] turns the frame and the primitives
 //! into the belief x̃. [`self_filter::clear_robot_pixels`] takes the arm out of a frame first
 //! when it may be in view.
 
@@ -14,6 +15,7 @@ pub mod component;
 pub mod free_space;
 pub mod plane;
 pub mod sac;
+pub mod seen_through;
 pub mod segment;
 pub mod self_filter;
 pub mod update;

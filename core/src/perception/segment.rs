@@ -8,6 +8,7 @@ use super::sac::ransac::{ransac, RansacParams, SampleSet, ACTIVE, TOP_HYPOTHESES
 use super::sac::{
     BoxModel, Context, CylinderModel, Kind, Model, Points, SampleConsensusModel, SphereModel, KINDS,
 };
+use super::seen_through::seen_through;
 use super::{need, PerceptionError};
 use crate::belief::sensor::SensorModel;
 use crate::geometry::math::{Point3, Vec3};
@@ -18,6 +19,22 @@ const MIN_ARC: f32 = 0.8727;
 
 /// In choosing the type, a point facing up counts this many times less than one on a side.
 const TOP_WEIGHT: u32 = 4;
+
+/// How far past a fit's front surface a pixel must have seen to contradict it (m: a voxel).
+const SEEN_THROUGH_MARGIN: f32 = 0.02;
+
+/// The fit is checked shrunk by this much on every side (m), so that one a little too large and
+/// the rays grazing its silhouette contradict nothing.
+const SEEN_THROUGH_SHRINK: f32 = 0.01;
+
+/// Pixels looked at per fit in that check, at most (a subsample beyond).
+const SEEN_THROUGH_RAYS: u32 = 1500;
+
+/// Fewer contradicting pixels than this never refuse a fit (a silhouette's stray rays).
+const MIN_SEEN_THROUGH: u32 = 8;
+
+/// Mask value of the points a refused fit explains, while they are taken out.
+const SET_ASIDE: u8 = 0xFE;
 
 /// Most primitives one frame yields.
 pub const MAX_FITS: usize = 32;
@@ -54,6 +71,9 @@ pub struct SegmentConfig {
     pub depth_jump: f32,
     /// Radius of local sampling (px).
     pub local_radius: u16,
+    /// Largest share of the pixels meeting a fit that may have seen past its front surface
+    /// ([`super::seen_through`]); a fit above it is refused. 1 or more: no such check.
+    pub max_seen_through: f32,
     /// The sensor.
     pub sensor: SensorModel,
 }
@@ -76,6 +96,7 @@ impl Default for SegmentConfig {
             min_primitive_size: 150,
             depth_jump: 0.02,
             local_radius: 20,
+            max_seen_through: 0.02,
             sensor: SensorModel::default(),
         }
     }
@@ -90,6 +111,7 @@ impl SegmentConfig {
             constrained: false,
             sensor_inliers: false,
             local_sampling: false,
+            max_seen_through: 1.0,
             ..Self::default()
         }
     }
@@ -308,6 +330,8 @@ pub fn segment_region(
     let (points, normals, tols) = (&*w.points, &*w.normals, &*w.tolerance);
     while na >= cfg.min_primitive_size && fits.len() < MAX_FITS {
         let mut best: Option<(Model, u32, u32)> = None;
+        // The best hypothesis the frame's free space contradicted.
+        let mut refused: Option<(Model, u32)> = None;
         for kind in KINDS {
             let set = SampleSet {
                 points,
@@ -318,7 +342,7 @@ pub fn segment_region(
                 width,
             };
             for hyp in hypotheses(kind, &ctx, &params, &set, rng) {
-                let Some((model, count, score)) = bound(
+                let Some((model, count, score, seen_through)) = bound(
                     &hyp,
                     &ctx,
                     cfg,
@@ -333,16 +357,27 @@ pub fn segment_region(
                 ) else {
                     continue;
                 };
-                if best.as_ref().is_none_or(|b| score > b.2) {
+                if seen_through {
+                    if count as usize >= cfg.min_primitive_size
+                        && refused.as_ref().is_none_or(|r| score > r.1)
+                    {
+                        refused = Some((model, score));
+                    }
+                } else if best.as_ref().is_none_or(|b| score > b.2) {
                     best = Some((model, count, score));
                 }
             }
         }
-        let Some((model, count, _)) = best.filter(|b| b.1 as usize >= cfg.min_primitive_size)
-        else {
-            break;
+        // The best fit, or else the best hypothesis the frame contradicts: its points stay
+        // unexplained (their cells unseen), and the search goes on among the others.
+        let (model, count) = match best.filter(|b| b.1 as usize >= cfg.min_primitive_size) {
+            Some((model, count, _)) => (model, Some(count)),
+            None => match refused.take() {
+                Some((model, _)) => (model, None),
+                None => break,
+            },
         };
-        // Take out what the fit explains: the points in or on it (edges included, whatever
+        // Take out what the model explains: the points in or on it (edges included, whatever
         // their normals), as far as they connect to its inliers.
         let id = fits.len() as u8;
         let mut taken = 0;
@@ -356,19 +391,25 @@ pub fn segment_region(
             w.queue,
         );
         for &q in &w.queue[..len] {
-            w.segment_of[q as usize] = id;
+            match count {
+                Some(_) => w.segment_of[q as usize] = id,
+                // `connected` leaves what it took marked ACTIVE.
+                None => w.mask[q as usize] = SET_ASIDE,
+            }
             taken += 1;
         }
-        // The loop runs only while fits.len() < MAX_FITS.
-        let _ = fits.push(Fit {
-            kind: model.kind(),
-            primitive: model.to_primitive(),
-            inliers: count,
-        });
+        if let Some(count) = count {
+            // The loop runs only while fits.len() < MAX_FITS.
+            let _ = fits.push(Fit {
+                kind: model.kind(),
+                primitive: model.to_primitive(),
+                inliers: count,
+            });
+        }
         let mut kept = 0;
         for a in 0..na {
             let i = w.active[a] as usize;
-            if w.segment_of[i] == NO_SEGMENT {
+            if w.segment_of[i] == NO_SEGMENT && w.mask[i] != SET_ASIDE {
                 w.active[kept] = i as u32;
                 kept += 1;
             } else {
@@ -433,7 +474,8 @@ fn connected(
 }
 
 /// Line 7 and the bounds: the hypothesis's largest connected component, the model refined and
-/// bounded on it, and the number of its points that are inliers of the bounded model.
+/// bounded on it, the number of its points that are inliers of the bounded model, its score,
+/// and whether the frame's free space contradicts it ([`seen_through`]).
 // Per-pixel buffers passed apart, so that the borrows of the hot loop stay disjoint.
 #[allow(clippy::too_many_arguments)]
 fn bound(
@@ -448,7 +490,7 @@ fn bound(
     mask: &mut [u8],
     width: usize,
     queue: &mut [u32],
-) -> Option<(Model, u32, u32)> {
+) -> Option<(Model, u32, u32, bool)> {
     let len = connected(
         |i| h.is_inlier(ctx, &points[i], &normals[i], tols[i]),
         frame,
@@ -475,6 +517,12 @@ fn bound(
     if !m.plausible(ctx) {
         return None;
     }
+    let contradicted = cfg.max_seen_through < 1.0 && {
+        let fit = m.to_primitive();
+        let inner = Primitive::new(fit.shape.offset(-SEEN_THROUGH_SHRINK), fit.pose);
+        let s = seen_through(&inner, frame, SEEN_THROUGH_MARGIN, SEEN_THROUGH_RAYS);
+        s.through >= MIN_SEEN_THROUGH && s.fraction() > cfg.max_seen_through
+    };
     // The score: the largest connected set of the bounded model's inliers, counting only the
     // points that do not face up. Flat tops — a box's, a cylinder's cap — fit a box, a cylinder
     // and sometimes a sphere alike; the sides tell the types apart. (The tops still join the
@@ -513,5 +561,5 @@ fn bound(
             return None;
         }
     }
-    Some((m, sides + tops, sides + tops / TOP_WEIGHT))
+    Some((m, sides + tops, sides + tops / TOP_WEIGHT, contradicted))
 }

@@ -232,6 +232,13 @@ pub fn report_configs() -> Vec<(&'static str, SegmentConfig)> {
                 ..full
             },
         ),
+        (
+            "without the seen-through check",
+            SegmentConfig {
+                max_seen_through: 1.0,
+                ..full
+            },
+        ),
     ]
 }
 
