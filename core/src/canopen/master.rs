@@ -201,6 +201,10 @@ struct Drive {
     actual: i32,
     /// The last targets sent, newest first.
     recent: [i32; TARGET_LAG],
+    /// `recent` as it stood when `actual` came in: the targets that position answers. A drive
+    /// that paused its reports is judged on what it was following then, not on targets sent
+    /// since (its silence is the heartbeat timeout's to judge).
+    answered: [i32; TARGET_LAG],
     last_heard: u64,
     nmt: Option<NmtState>,
     /// Next setup write; `setup_writes().len()` when done.
@@ -289,6 +293,7 @@ impl Master {
                 status: None,
                 actual: 0,
                 recent: [0; TARGET_LAG],
+                answered: [0; TARGET_LAG],
                 last_heard: 0,
                 nmt: None,
                 setup: 0,
@@ -408,6 +413,7 @@ impl Master {
                 d.last_heard = now;
                 d.status = Some(status);
                 d.actual = position;
+                d.answered = d.recent;
                 if status & STATUS_FAULT != 0 {
                     fault = Some(Fault::DriveFault { node: n, status });
                 } else if phase == Phase::Ready && status & STATUS_FOLLOWING_ERROR != 0 {
@@ -506,6 +512,7 @@ impl Master {
                 // (a restarted master) were never sent a hold to remember.
                 for d in self.drives.iter_mut() {
                     d.recent = [d.actual; TARGET_LAG];
+                    d.answered = d.recent;
                 }
             }
             _ => {}
@@ -561,7 +568,7 @@ impl Master {
                     abort: None,
                 })
             } else {
-                let error = following_error(&d.recent, d.actual);
+                let error = following_error(&d.answered, d.actual);
                 (self.phase == Phase::Ready && error > d.cfg.following_error)
                     .then_some(Fault::FollowingError { node: n, error })
             };
@@ -639,6 +646,7 @@ impl Master {
         };
         for d in self.drives.iter_mut() {
             d.recent = [d.actual; TARGET_LAG];
+            d.answered = d.recent;
             d.sdo_sent = None;
         }
         Ok(())
@@ -1014,6 +1022,36 @@ mod tests {
         assert!(matches!(
             b.master.halted_by(),
             Some(Fault::FollowingError { node: 2, .. })
+        ));
+    }
+
+    #[test]
+    fn a_drive_whose_reports_pause_is_judged_on_what_it_was_following() {
+        let mut b = Bench::new();
+        b.ready();
+        // The targets ramp 500 counts a cycle and the drive follows; then its reports stop for
+        // ten cycles (well inside the heartbeat timeout) while the targets go on.
+        let mut t = 100;
+        for k in 0..30 {
+            b.silent[0] = (10..20).contains(&k);
+            t += 500;
+            b.step(Some(&[t, -50]));
+            assert_eq!(
+                b.master.phase(),
+                Phase::Ready,
+                "cycle {k}: {:?}",
+                b.master.halted_by()
+            );
+        }
+        // A drive that does lag is still caught, at its next report.
+        b.stuck[0] = true;
+        for _ in 0..8 {
+            t += 500;
+            b.step(Some(&[t, -50]));
+        }
+        assert!(matches!(
+            b.master.halted_by(),
+            Some(Fault::FollowingError { node: 1, .. })
         ));
     }
 
