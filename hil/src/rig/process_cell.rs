@@ -29,7 +29,7 @@ pub struct CellOptions {
     pub out: PathBuf,
     /// CAN interface.
     pub can: String,
-    /// Running under emulation (the VM): frames may be 15 s old, the camera renders at 2 Hz.
+    /// Running under emulation (the VM): frames may be 30 s old, the camera renders at 2 Hz.
     pub emulated: bool,
     /// Action cap.
     pub max_actions: u32,
@@ -159,7 +159,10 @@ fn write_config(o: &CellOptions) -> Result<(PathBuf, Setup)> {
     let mut camera = table(&mut doc, "camera")?;
     absolute(&mut camera, "camera_info");
     if o.emulated {
-        camera.insert("max_age_ms".into(), toml::Value::Integer(15_000));
+        // The emulated camera stamps a frame when it starts rendering it and renders one in
+        // several seconds (13 frames in 110 s in one run): a frame is taken up to two renders
+        // after its stamp. The stale frames the camera scenario injects are 60 s old.
+        camera.insert("max_age_ms".into(), toml::Value::Integer(30_000));
     }
     let mut robot = table(&mut doc, "robot")?;
     absolute(&mut robot, "urdf");
