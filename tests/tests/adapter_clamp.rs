@@ -3,26 +3,17 @@
 //! velocity step of the one before: the frames are recorded off the bus by a listener and
 //! decoded with core's codec.
 
-use std::path::PathBuf;
-use std::sync::{Arc, Mutex};
+mod common;
+
 use std::time::Duration;
 
+use common::{eager_drives, home, setup, Recorder};
 use gpmp_adapter::formats::config::Setup;
 use gpmp_adapter::io::bus_cycle::{Bus, Sample};
-use gpmp_adapter::io::can_port::{CanPort, MemoryBus, Received};
+use gpmp_adapter::io::can_port::MemoryBus;
 use gpmp_core::canopen::master::{Master, Phase, MAX_DRIVES};
 use gpmp_core::canopen::wire::{CanFrame, Message};
-use gpmp_hil::rig::drive::{specs_for, Rack};
 use proptest::prelude::*;
-
-fn setup() -> Setup {
-    let path = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../adapter/robot.toml");
-    let mut s = Setup::load(&path).unwrap_or_else(|p| panic!("{p:?}"));
-    // This machine is itself a VM that loses a CPU for about 100 ms now and then (docs/hil.md):
-    // at the default 100 ms timeout such a stop of the drives' thread halts the stream.
-    s.master.heartbeat_timeout_us = 300_000;
-    s
-}
 
 /// Checks the targets a drive follows (controlword 0x000F, operation enabled) among `frames`:
 /// each inside its axis's limits and within one cycle's velocity step of the one before.
@@ -71,9 +62,7 @@ fn targets_within_limits(s: &Setup, frames: &[CanFrame]) -> Result<usize, String
 #[test]
 fn targets_without_the_clamp_fail_the_bus_check() {
     let s = setup();
-    let dof = s.arm.chain.dof();
-    let mut home: Vec<f32> = s.arm.home[..dof].to_vec();
-    home.push(s.file.robot.max_opening);
+    let home = home(&s);
     let frames_for = |wanted: &[f32]| -> Vec<CanFrame> {
         s.axes
             .iter()
@@ -122,31 +111,10 @@ proptest! {
         seq in proptest::collection::vec(proptest::collection::vec(wanted(), 7), 20..120),
     ) {
         let s = setup();
-        let dof = s.arm.chain.dof();
-        let mut home: Vec<f32> = s.arm.home[..dof].to_vec();
-        home.push(s.file.robot.max_opening);
+        let home = home(&s);
         let bus = MemoryBus::new();
-        // Drives that follow whatever the clamp lets through (no acceleration bound to speak
-        // of): the test is of the targets on the bus, and a drive lagging a reversal at full
-        // speed into a following error would halt the stream early.
-        let mut specs = specs_for(&s, &home);
-        for d in &mut specs {
-            d.max_acceleration = 1000.0 * d.max_velocity;
-            d.quick_stop_deceleration = 1000.0 * d.max_velocity;
-        }
-        let _rack = Rack::start(Box::new(bus.port()), &specs, 0.004);
-        // The listener: every frame on the bus.
-        let seen = Arc::new(Mutex::new(Vec::new()));
-        let (stop, mut listen) = (Arc::new(std::sync::atomic::AtomicBool::new(false)), bus.port());
-        let (st, sn) = (stop.clone(), seen.clone());
-        let listener = std::thread::spawn(move || {
-            while !st.load(std::sync::atomic::Ordering::SeqCst) {
-                while let Ok(Some(Received::Frame(f))) = listen.recv() {
-                    sn.lock().unwrap().push(f);
-                }
-                std::thread::sleep(Duration::from_micros(300));
-            }
-        });
+        let _rack = eager_drives(&s, &bus);
+        let recorder = Recorder::start(&bus);
         let master = Master::new(s.master, &s.drives).unwrap();
         let mut cycle = Bus::start(Box::new(bus.port()), master, s.axes.clone());
         let (ok, _) = cycle.wait_for(Duration::from_secs(5), |st| st.phase == Some(Phase::Ready));
@@ -165,10 +133,8 @@ proptest! {
         prop_assert!(ok);
         std::thread::sleep(Duration::from_millis(20));
         cycle.stop();
-        stop.store(true, std::sync::atomic::Ordering::SeqCst);
-        listener.join().unwrap();
+        let frames = recorder.finish();
         prop_assert!(st.clamped > 0, "the sequence needed the clamp");
-        let frames = seen.lock().unwrap().clone();
         let targets = match targets_within_limits(&s, &frames) {
             Ok(n) => n,
             Err(why) => return Err(TestCaseError::fail(why)),

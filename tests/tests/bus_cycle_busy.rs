@@ -4,26 +4,15 @@
 //! longer than that look-ahead makes the targets stand. The targets are recorded off the bus
 //! by a listener and decoded with core's codec.
 
-use std::path::PathBuf;
-use std::sync::atomic::{AtomicBool, Ordering};
-use std::sync::{Arc, Mutex};
+mod common;
+
 use std::time::Duration;
 
-use gpmp_adapter::formats::config::Setup;
+use common::{eager_drives, home, setup, Recorder};
 use gpmp_adapter::io::bus_cycle::{Bus, BusStatus, Sample, LOOKAHEAD};
-use gpmp_adapter::io::can_port::{CanPort, MemoryBus, Received};
+use gpmp_adapter::io::can_port::MemoryBus;
 use gpmp_core::canopen::master::{Master, Phase, MAX_DRIVES};
 use gpmp_core::canopen::wire::{CanFrame, Message};
-use gpmp_hil::rig::drive::{specs_for, Rack};
-
-fn setup() -> Setup {
-    let path = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../adapter/robot.toml");
-    let mut s = Setup::load(&path).unwrap_or_else(|p| panic!("{p:?}"));
-    // This machine is itself a VM that loses a CPU for about 100 ms now and then (docs/hil.md):
-    // at the default 100 ms timeout such a stop of the drives' thread halts the stream.
-    s.master.heartbeat_timeout_us = 300_000;
-    s
-}
 
 /// What one run recorded: the followed targets of axis 0 in bus order, and the final status.
 struct Recorded {
@@ -37,32 +26,11 @@ struct Recorded {
 /// the listener counts them: a loaded machine runs fewer cycles in a given time).
 fn run(samples: usize, before: u64, held: usize) -> Recorded {
     let s = setup();
-    let dof = s.arm.chain.dof();
-    let mut home: Vec<f32> = s.arm.home[..dof].to_vec();
-    home.push(s.file.robot.max_opening);
+    let home = home(&s);
     let bus = MemoryBus::new();
-    // Drives that keep up with any target (the test is of what the master sends).
-    let mut specs = specs_for(&s, &home);
-    for d in &mut specs {
-        d.max_acceleration = 1000.0 * d.max_velocity;
-        d.quick_stop_deceleration = 1000.0 * d.max_velocity;
-    }
-    let _rack = Rack::start(
-        Box::new(bus.port()),
-        &specs,
-        s.master.cycle_us as f32 * 1e-6,
-    );
-    let seen = Arc::new(Mutex::new(Vec::<CanFrame>::new()));
-    let (stop, mut listen) = (Arc::new(AtomicBool::new(false)), bus.port());
-    let (st, sn) = (stop.clone(), seen.clone());
-    let listener = std::thread::spawn(move || {
-        while !st.load(Ordering::SeqCst) {
-            while let Ok(Some(Received::Frame(f))) = listen.recv() {
-                sn.lock().unwrap().push(f);
-            }
-            std::thread::sleep(Duration::from_micros(300));
-        }
-    });
+    let _rack = eager_drives(&s, &bus);
+    let recorder = Recorder::start(&bus);
+    let seen = recorder.seen.clone();
     let master = Master::new(s.master, &s.drives).unwrap();
     let mut cycle = Bus::start(Box::new(bus.port()), master, s.axes.clone());
     let (ok, _) = cycle.wait_for(Duration::from_secs(5), |st| st.phase == Some(Phase::Ready));
@@ -100,11 +68,8 @@ fn run(samples: usize, before: u64, held: usize) -> Recorded {
     assert!(ok, "the motion did not end: {status:?}");
     std::thread::sleep(Duration::from_millis(20));
     cycle.stop();
-    stop.store(true, Ordering::SeqCst);
-    listener.join().unwrap();
-    let targets = seen
-        .lock()
-        .unwrap()
+    let targets = recorder
+        .finish()
         .iter()
         .filter_map(|f| match Message::parse(f) {
             Ok(Message::Target {
