@@ -137,6 +137,10 @@ pub struct CanSection {
     /// Following error that faults a joint (rad).
     #[serde(default = "default_following_error")]
     pub following_error_rad: f32,
+    /// Cycles a drive's reported position may lag the targets sent (1–64): its following
+    /// error is taken against that many recent targets.
+    #[serde(default = "default_target_lag_cycles")]
+    pub target_lag_cycles: u8,
     /// SCHED_FIFO priority of the cycle's thread (1–99; 0: normal scheduling).
     #[serde(default = "default_realtime_priority")]
     pub realtime_priority: i32,
@@ -230,6 +234,10 @@ fn default_bitrate() -> u32 {
 fn default_cycle_ms() -> f32 {
     4.0
 }
+fn default_target_lag_cycles() -> u8 {
+    gpmp_core::canopen::master::TARGET_LAG as u8
+}
+
 fn default_heartbeat_ms() -> u16 {
     20
 }
@@ -433,6 +441,7 @@ impl Setup {
             heartbeat_ms: can.heartbeat_ms,
             heartbeat_timeout_us: can.heartbeat_timeout_ms * 1000,
             sdo_timeout_us: 200_000,
+            target_lag: can.target_lag_cycles,
         };
         Ok(Setup {
             checkpoint: resolve(&file.run.checkpoint),
@@ -646,6 +655,16 @@ fn check_can(can: &CanSection, chain: Option<&Chain>, names: &[String], p: &mut 
     }
     if can.heartbeat_ms == 0 {
         p.push(problem("can.heartbeat_ms", "must be > 0"));
+    }
+    if !(1..=gpmp_core::canopen::master::MAX_TARGET_LAG).contains(&(can.target_lag_cycles as usize))
+    {
+        p.push(problem(
+            "can.target_lag_cycles",
+            &format!(
+                "must be 1 to {}",
+                gpmp_core::canopen::master::MAX_TARGET_LAG
+            ),
+        ));
     }
     if (can.heartbeat_timeout_ms as f32) < 2.0 * can.heartbeat_ms as f32 {
         p.push(problem(

@@ -31,6 +31,9 @@ pub struct MasterConfig {
     pub heartbeat_timeout_us: u32,
     /// An SDO unanswered for this long fails the setup (µs).
     pub sdo_timeout_us: u32,
+    /// Cycles a drive's reported position may lag the targets sent, 1 to [`MAX_TARGET_LAG`]:
+    /// the following error is the position's distance to the nearest of that many targets.
+    pub target_lag: u8,
 }
 
 impl Default for MasterConfig {
@@ -40,6 +43,7 @@ impl Default for MasterConfig {
             heartbeat_ms: 20,
             heartbeat_timeout_us: 100_000,
             sdo_timeout_us: 200_000,
+            target_lag: TARGET_LAG as u8,
         }
     }
 }
@@ -189,10 +193,13 @@ pub fn setup_writes(cfg: &MasterConfig) -> [(u16, u8, u32, u8); 3] {
     ]
 }
 
-/// Cycles a drive's reported position may lag the targets sent (the RPDO reaches it, it acts
-/// on the next SYNC, the TPDO comes back): the following error is the actual position's
-/// distance to the nearest of the last `TARGET_LAG` targets.
+/// Cycles a drive's reported position lags the targets sent on a bus that delivers in time
+/// (the RPDO reaches it, it acts on the next SYNC, the TPDO comes back): the default
+/// [`MasterConfig::target_lag`].
 pub const TARGET_LAG: usize = 4;
+
+/// The largest [`MasterConfig::target_lag`].
+pub const MAX_TARGET_LAG: usize = 64;
 
 #[derive(Clone, Copy, Debug)]
 struct Drive {
@@ -200,11 +207,11 @@ struct Drive {
     status: Option<u16>,
     actual: i32,
     /// The last targets sent, newest first.
-    recent: [i32; TARGET_LAG],
+    recent: [i32; MAX_TARGET_LAG],
     /// `recent` as it stood when `actual` came in: the targets that position answers. A drive
     /// that paused its reports is judged on what it was following then, not on targets sent
     /// since (its silence is the heartbeat timeout's to judge).
-    answered: [i32; TARGET_LAG],
+    answered: [i32; MAX_TARGET_LAG],
     last_heard: u64,
     nmt: Option<NmtState>,
     /// Next setup write; `setup_writes().len()` when done.
@@ -257,7 +264,10 @@ impl core::fmt::Display for MasterError {
         match self {
             MasterError::DriveCount(n) => write!(f, "{n} drives (1 to {MAX_DRIVES} supported)"),
             MasterError::DuplicateNode(n) => write!(f, "node id {n} is given to two drives"),
-            MasterError::BadTiming => write!(f, "cycle, timeouts and thresholds must be > 0"),
+            MasterError::BadTiming => write!(
+                f,
+                "cycle, timeouts and thresholds must be > 0, the target lag 1 to {MAX_TARGET_LAG}"
+            ),
             MasterError::TargetCount { expected, got } => {
                 write!(f, "{got} targets for {expected} drives")
             }
@@ -278,6 +288,7 @@ impl Master {
             || cfg.heartbeat_ms == 0
             || cfg.heartbeat_timeout_us == 0
             || cfg.sdo_timeout_us == 0
+            || !(1..=MAX_TARGET_LAG).contains(&(cfg.target_lag as usize))
             || drives.iter().any(|d| d.following_error == 0)
         {
             return Err(MasterError::BadTiming);
@@ -292,8 +303,8 @@ impl Master {
                 cfg: *d,
                 status: None,
                 actual: 0,
-                recent: [0; TARGET_LAG],
-                answered: [0; TARGET_LAG],
+                recent: [0; MAX_TARGET_LAG],
+                answered: [0; MAX_TARGET_LAG],
                 last_heard: 0,
                 nmt: None,
                 setup: 0,
@@ -381,6 +392,7 @@ impl Master {
             }
         };
         let phase = self.phase;
+        let lag = self.cfg.target_lag as usize;
         let writes = setup_writes(&self.cfg);
         let Some(d) = self.drive_of(node) else {
             self.counters.ignored += 1;
@@ -420,7 +432,7 @@ impl Master {
                     // The drive's own following-error window (0x6065) was exceeded.
                     fault = Some(Fault::FollowingError {
                         node: n,
-                        error: following_error(&d.recent, position),
+                        error: following_error(&d.recent[..lag], position),
                     });
                 } else if phase == Phase::Ready
                     && State::from_status(status) != Some(State::OperationEnabled)
@@ -511,7 +523,7 @@ impl Master {
                 // Hold where they stand until targets come: drives found already enabled
                 // (a restarted master) were never sent a hold to remember.
                 for d in self.drives.iter_mut() {
-                    d.recent = [d.actual; TARGET_LAG];
+                    d.recent = [d.actual; MAX_TARGET_LAG];
                     d.answered = d.recent;
                 }
             }
@@ -535,7 +547,7 @@ impl Master {
                         d.actual,
                     ),
                 };
-                d.recent.copy_within(0..TARGET_LAG - 1, 1);
+                d.recent.copy_within(0..MAX_TARGET_LAG - 1, 1);
                 d.recent[0] = position;
                 push(
                     out,
@@ -554,6 +566,7 @@ impl Master {
     /// Heartbeats, following errors and SDO answers overdue at `now`.
     fn supervise(&mut self, now: u64) {
         let cfg = self.cfg;
+        let lag = cfg.target_lag as usize;
         for d in &self.drives {
             let n = d.cfg.node.get();
             let fault = if now.saturating_sub(d.last_heard) > cfg.heartbeat_timeout_us as u64 {
@@ -568,7 +581,7 @@ impl Master {
                     abort: None,
                 })
             } else {
-                let error = following_error(&d.answered, d.actual);
+                let error = following_error(&d.answered[..lag], d.actual);
                 (self.phase == Phase::Ready && error > d.cfg.following_error)
                     .then_some(Fault::FollowingError { node: n, error })
             };
@@ -645,7 +658,7 @@ impl Master {
             Phase::Configuring
         };
         for d in self.drives.iter_mut() {
-            d.recent = [d.actual; TARGET_LAG];
+            d.recent = [d.actual; MAX_TARGET_LAG];
             d.answered = d.recent;
             d.sdo_sent = None;
         }
@@ -654,7 +667,7 @@ impl Master {
 }
 
 /// |actual − target| for the nearest of the recent targets (counts, saturated).
-fn following_error(recent: &[i32; TARGET_LAG], actual: i32) -> u32 {
+fn following_error(recent: &[i32], actual: i32) -> u32 {
     recent
         .iter()
         .map(|&t| (t as i64 - actual as i64).unsigned_abs())
@@ -1158,6 +1171,13 @@ mod tests {
         );
         let zero = MasterConfig { cycle_us: 0, ..cfg };
         assert_eq!(Master::new(zero, &[d]).err(), Some(MasterError::BadTiming));
+        for lag in [0, MAX_TARGET_LAG as u8 + 1] {
+            let c = MasterConfig {
+                target_lag: lag,
+                ..cfg
+            };
+            assert_eq!(Master::new(c, &[d]).err(), Some(MasterError::BadTiming));
+        }
         let mut m = Master::new(cfg, &[d]).unwrap();
         let mut out = Outbox::new();
         assert_eq!(

@@ -178,6 +178,10 @@ fn write_config(o: &CellOptions) -> Result<(PathBuf, Setup)> {
             "heartbeat_timeout_ms".into(),
             toml::Value::Integer(EMULATED_HEARTBEAT_TIMEOUT_MS),
         );
+        // Such a stop also delays the frames a stopped CPU had queued: a drive's TPDO reached
+        // the master 140 ms after its kernel stamp, judged against targets sent since. The
+        // master takes a report as answering any of the last 40 targets (160 ms) here.
+        can.insert("target_lag_cycles".into(), toml::Value::Integer(40));
     }
     let mut task = table(&mut doc, "task")?;
     task.insert(
