@@ -103,9 +103,10 @@ impl SimDrive {
     /// object (`stop_below`) stop there, unless already past it.
     fn follow(&mut self, target: f32, cycle: f32, stop_below: Option<i32>) {
         let (vmax, a) = (self.spec.max_velocity, self.spec.max_acceleration);
-        // A target held for a cycle or two is a late or busy master (the adapter's cycle holds
-        // its targets when it finds its queue busy), not a stop: braking for it made the drive
-        // lag into a following error once the targets moved on. Three cycles: a stop.
+        // A target held for a cycle or two is a late master (a starved cycle holds its last
+        // targets, as do slow ramps that round to the same count), not a stop: braking for it
+        // made the drive lag into a following error once the targets moved on. Three cycles:
+        // a stop.
         if self.target == self.last_target {
             self.still_cycles = self.still_cycles.saturating_add(1);
         } else {
