@@ -81,6 +81,32 @@ fn a_box_is_picked_and_placed_along_a_collision_free_path() {
     )
     .unwrap();
     assert!(plan.close_at < plan.open_at && plan.open_at < plan.waypoints.len());
+    // The tool moves straight next to the object: along the approach axis into the grasp and
+    // out of the release, straight up from the grasp and straight down onto the placement.
+    let grasp = plan.grasp.pose;
+    let place = Pose::translation(0.2, 0.0, 0.0) * grasp;
+    let axis = |p: &Pose| p.rotation * Vec3::z();
+    let w = &plan.waypoints;
+    for (edge, through, dir) in [
+        (plan.close_at - 1, grasp, axis(&grasp)),
+        (plan.close_at, grasp, Vec3::z()),
+        (plan.open_at - 1, place, Vec3::z()),
+        (plan.open_at, place, axis(&place)),
+    ] {
+        for k in 0..=20 {
+            let t = k as f32 / 20.0;
+            let mut q = [0.0; MAX_JOINTS];
+            for i in 0..MAX_JOINTS {
+                q[i] = w[edge][i] + (w[edge + 1][i] - w[edge][i]) * t;
+            }
+            let d = arm.chain.fk(&q[..6]).translation.vector - through.translation.vector;
+            let off = (d - dir * d.dot(&dir)).norm();
+            assert!(
+                off <= 1.5 * arm.straight.position_tol,
+                "edge {edge}: the tool {off} m off its line"
+            );
+        }
+    }
     // Re-check every edge with states a tenth of the planner's least spacing apart (no point
     // of the arm moves more than margin / 20 between two), against the belief, with the object
     // in the gripper between the jaws closing and opening: each keeps nearly half the margin.

@@ -14,5 +14,6 @@ pub mod grasp;
 pub mod kinematics;
 pub mod pickplace;
 pub mod rrt;
+pub mod straight;
 pub mod trajectory;
 pub mod ur_ik;

@@ -10,8 +10,9 @@ use crate::motion::collision::{ArmShape, ArmValidity, HeightMap, Obstacles};
 use crate::motion::grasp::{candidates, Grasp, GraspParams};
 use crate::motion::kinematics::{ik_accepting, Chain, IkParams, MAX_JOINTS};
 use crate::motion::rrt::{
-    motion_valid, rrt_connect, MotionError, MotionProblem, Path, RrtParams, Tree, Validity, Q,
+    rrt_connect, MotionError, MotionProblem, Path, RrtParams, Tree, Validity, Q,
 };
+use crate::motion::straight::{straight_move, StraightParams, StraightPath};
 
 /// The arm and how it moves.
 #[derive(Clone, Debug)]
@@ -28,6 +29,8 @@ pub struct ArmSetup {
     pub ik: IkParams,
     /// Path search.
     pub rrt: RrtParams,
+    /// How straight the approach, lift, descent and retreat are.
+    pub straight: StraightParams,
     /// Approach and retreat distance along the tool axis (m).
     pub approach: f32,
     /// Lift height before transport (m): the object is raised straight up by this, or by one
@@ -45,7 +48,8 @@ pub struct ArmSetup {
 impl ArmSetup {
     /// A UR5e-shaped arm on `chain`, starting from `home`, over a table at `table_z`, with
     /// gpmp's defaults: 8 cm approach and retreat, 12 cm lift, 1 cm clearance, at most 40
-    /// grasp candidates, and the default grasp, IK and path-search parameters.
+    /// grasp candidates, straight moves within 3 mm and 0.02 rad, and the default grasp, IK and
+    /// path-search parameters.
     pub fn new(chain: Chain, home: Q, table_z: f32) -> Self {
         Self {
             chain,
@@ -54,6 +58,7 @@ impl ArmSetup {
             grasp: GraspParams::default(),
             ik: IkParams::default(),
             rrt: RrtParams::default(),
+            straight: StraightParams::default(),
             approach: 0.08,
             lift: 0.12,
             margin: 0.01,
@@ -306,36 +311,43 @@ pub fn plan_pick_place<const N: usize, const M: usize>(
             continue;
         };
         furthest = furthest.max(2);
-        if !motion_valid(&q_pre, &q_grasp, &mut close) {
+        let line = |qa: &Q, qb: &Q, rng: &mut _, v: &mut ArmValidity<'_, N>| {
+            straight_move(&arm.chain, qa, qb, &arm.straight, v, &mut |p, seed, v| {
+                solve(p, seed, rng, v)
+            })
+            .ok()
+        };
+        let Some(approach) = line(&q_pre, &q_grasp, rng, &mut close) else {
             continue;
-        }
+        };
         furthest = furthest.max(3);
         // Straight up, as high as it takes (within LIFT_TRIES heights).
         let mut lifted_to = None;
         for h in (0..LIFT_TRIES).map(|i| arm.lift + LIFT_STEP * i as f32) {
             if let Some(q) = solve(&up_by(&grasp, h), &q_grasp, rng, &mut lifting) {
-                if carrying.valid(&q) && motion_valid(&q_grasp, &q, &mut lifting) {
-                    lifted_to = Some((q, h));
-                    break;
+                if carrying.valid(&q) {
+                    if let Some(up) = line(&q_grasp, &q, rng, &mut lifting) {
+                        lifted_to = Some((q, h, up));
+                        break;
+                    }
                 }
             }
         }
-        let Some((q_lift, height)) = lifted_to else {
+        let Some((q_lift, height, lift_path)) = lifted_to else {
             continue;
         };
         let pre_place = up_by(&place, height);
         furthest = furthest.max(4);
         // Put it down and let go.
-        let mut put_down = || {
+        let mut put_down = || -> Option<(Q, StraightPath, StraightPath)> {
             let q_pp = solve(&pre_place, &q_lift, rng, &mut carrying)?;
             let q_place = solve(&place, &q_pp, rng, &mut carrying)?;
-            if !motion_valid(&q_pp, &q_place, &mut carrying) {
-                return None;
-            }
+            let down = line(&q_pp, &q_place, rng, &mut carrying)?;
             let q_ret = solve(&retreat, &q_place, rng, &mut close)?;
-            motion_valid(&q_place, &q_ret, &mut close).then_some((q_pp, q_place, q_ret))
+            let back = line(&q_place, &q_ret, rng, &mut close)?;
+            Some((q_pp, down, back))
         };
-        let Some((q_pp, q_place, q_ret)) = put_down() else {
+        let Some((q_pp, descent, retreat_path)) = put_down() else {
             // Graspable, if the arm can get there: asked only if nothing else succeeds.
             if !reached_any {
                 // At most 8 are kept: the fallback that looks for a path from home tries the first eight.
@@ -376,6 +388,7 @@ pub fn plan_pick_place<const N: usize, const M: usize>(
             Err(MotionError::Capacity) => return Err(PickPlaceError::Capacity),
             Err(_) => continue,
         };
+        let q_ret = *retreat_path.last().unwrap_or(&q_pp);
         // Back home, with the object where it was put.
         let mut placed_set = objects.clone();
         *placed_set.get_mut(k) = obj.translated(translation);
@@ -402,20 +415,24 @@ pub fn plan_pick_place<const N: usize, const M: usize>(
         };
         let mut waypoints = Path::new();
         let cap = |_| PickPlaceError::Capacity;
+        // Each piece starts where the one before it ends: the path to the pre-grasp pose, the
+        // approach to the grasp, the lift, the transport over the placement, the descent, the
+        // retreat and the way home.
         for q in &to_pre {
             waypoints.push(*q).map_err(cap)?;
         }
-        waypoints.push(q_grasp).map_err(cap)?;
-        let close_at = waypoints.len() - 1;
-        // The transport path starts at the lift pose and ends over the placement.
-        for q in &transport {
+        for q in approach.iter().skip(1) {
             waypoints.push(*q).map_err(cap)?;
         }
-        waypoints.push(q_place).map_err(cap)?;
+        let close_at = waypoints.len() - 1;
+        for q in lift_path.iter().skip(1).chain(transport.iter().skip(1)) {
+            waypoints.push(*q).map_err(cap)?;
+        }
+        for q in descent.iter().skip(1) {
+            waypoints.push(*q).map_err(cap)?;
+        }
         let open_at = waypoints.len() - 1;
-        waypoints.push(q_ret).map_err(cap)?;
-        // The way home starts at the retreat pose.
-        for q in home_path.iter().skip(1) {
+        for q in retreat_path.iter().skip(1).chain(home_path.iter().skip(1)) {
             waypoints.push(*q).map_err(cap)?;
         }
         return Ok(PickPlacePlan {
