@@ -204,10 +204,11 @@ fn singulate(
     if outcome.solved {
         println!("solved in {} actions", outcome.actions);
     } else {
+        let cause = gpmp_hil::world::cause::cause_of(&outcome).map_or("", |c| c.name());
         println!(
-            "not solved after {} actions: {}",
+            "not solved after {} actions: {} (cause: {cause})",
             outcome.actions,
-            outcome.stopped.unwrap_or_default()
+            outcome.stopped.as_deref().unwrap_or_default()
         );
     }
     Ok(())

@@ -15,6 +15,7 @@ use rand_chacha::ChaCha8Rng;
 
 use crate::report::plot::{mean_ci_plot, Series};
 use crate::report::stats::{anova3, mean_ci, AnovaRow};
+use crate::world::cause::{cause_of, Cause, CAUSES, WINDOW};
 use crate::world::scene::Scene;
 use crate::world::sim::{run_episode, EpisodeConfig, Method, World};
 use crate::world::tabletop::random_scene;
@@ -71,6 +72,8 @@ pub struct Run {
     pub perception: bool,
     /// With perception: what must never happen, counted.
     pub safety: Option<crate::world::perceived::Safety>,
+    /// Why an unsolved run ended.
+    pub cause: Option<Cause>,
 }
 
 /// The run seed of one (size, n, scene, rep, method).
@@ -170,6 +173,7 @@ pub fn run_study(cfg: &StudyConfig) -> Result<Vec<Run>> {
                     collisions: o.collisions,
                     perception: seen,
                     safety: o.safety,
+                    cause: cause_of(&o),
                     stopped: o.stopped,
                 });
             bar.set_message(format!(
@@ -191,7 +195,7 @@ pub fn run_study(cfg: &StudyConfig) -> Result<Vec<Run>> {
 
 fn write_csv(runs: &[Run], kinematics: bool, path: &Path) -> Result<()> {
     let mut s = String::from(
-        "size,objects,scene,rep,method,actions,solved,select_ms_mean,kinematics,plan_ms_mean,collisions,perception,phantom_picks,placed_on_objects,placed_in_occluded\n",
+        "size,objects,scene,rep,method,actions,solved,select_ms_mean,kinematics,plan_ms_mean,collisions,perception,phantom_picks,placed_on_objects,placed_in_occluded,cause\n",
     );
     for r in runs {
         let ms = if r.select_ms_mean.is_nan() {
@@ -207,7 +211,7 @@ fn write_csv(runs: &[Run], kinematics: bool, path: &Path) -> Result<()> {
         let sf = r.safety.unwrap_or_default();
         let _ = writeln!(
             s,
-            "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
+            "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
             r.size.name(),
             r.objects,
             r.scene,
@@ -222,7 +226,8 @@ fn write_csv(runs: &[Run], kinematics: bool, path: &Path) -> Result<()> {
             if r.perception { "depth" } else { "truth" },
             sf.phantom_picks,
             sf.placed_on_objects,
-            sf.placed_in_occluded
+            sf.placed_in_occluded,
+            r.cause.map_or("", Cause::name)
         );
     }
     std::fs::write(path, s).with_context(|| format!("writing {}", path.display()))
@@ -277,6 +282,7 @@ pub fn write_outputs(all: &[Run], cfg: &StudyConfig, dir: &Path, wall_s: f64) ->
     let runs: &[Run] = if e.perception { &depth } else { all };
     let mut s = String::new();
     overview(&mut s, runs, cfg, wall_s);
+    causes_section(&mut s, all);
     if e.kinematics {
         arm_section(&mut s, runs);
     }
@@ -437,6 +443,56 @@ fn overview(s: &mut String, runs: &[Run], cfg: &StudyConfig, wall_s: f64) {
             );
         }
     }
+}
+
+/// Why the unsolved runs ended, counted per method (and, with perception, per way of seeing).
+fn causes_section(s: &mut String, all: &[Run]) {
+    if all.iter().all(|r| r.solved) {
+        return;
+    }
+    // Each column: a method, and with perception whether through the camera.
+    let seen_both = all.iter().any(|r| r.perception);
+    let mut columns: Vec<(String, Method, Option<bool>)> = Vec::new();
+    for m in METHODS {
+        if seen_both {
+            columns.push((format!("{} (true objects)", m.name()), m, Some(false)));
+            columns.push((format!("{} (camera)", m.name()), m, Some(true)));
+        } else {
+            columns.push((m.name().to_string(), m, None));
+        }
+    }
+    let of = |r: &Run, m: Method, seen: Option<bool>| {
+        r.method == m && seen.is_none_or(|v| r.perception == v)
+    };
+    let _ = writeln!(
+        s,
+        "\n## Why runs ended unsolved\n\nWhen no action could be carried out, the refusals of that last round; at the cap, the cap itself if the unseen volume still shrank over the last {WINDOW} actions, else the refusals met over them (most often met first), else a stalled reveal.\n"
+    );
+    let head: Vec<&str> = columns.iter().map(|(h, _, _)| h.as_str()).collect();
+    let _ = writeln!(s, "| cause | {} |", head.join(" | "));
+    let _ = writeln!(s, "|---|{}", "---:|".repeat(columns.len()));
+    for c in CAUSES {
+        let counts: Vec<String> = columns
+            .iter()
+            .map(|&(_, m, seen)| {
+                all.iter()
+                    .filter(|r| of(r, m, seen) && r.cause == Some(c))
+                    .count()
+                    .to_string()
+            })
+            .collect();
+        let _ = writeln!(s, "| {} | {} |", c.name(), counts.join(" | "));
+    }
+    let unsolved: Vec<String> = columns
+        .iter()
+        .map(|&(_, m, seen)| {
+            all.iter()
+                .filter(|r| of(r, m, seen) && !r.solved)
+                .count()
+                .to_string()
+        })
+        .collect();
+    let _ = writeln!(s, "| **unsolved** | {} |", unsolved.join(" | "));
 }
 
 /// The arm's figures: contacts with the true objects and motion-planning time.

@@ -161,6 +161,8 @@ pub struct Outcome {
     pub collisions: usize,
     /// With perception: what must never happen, counted.
     pub safety: Option<crate::world::perceived::Safety>,
+    /// With kinematics, when no action could be carried out: that last round's refusals.
+    pub refused: Option<crate::world::motion::Executed>,
 }
 
 /// The live state of the simulated world and the robot's belief about it.
@@ -406,6 +408,7 @@ pub fn run_task<T: EpisodeTask>(
         steps: Vec::new(),
         collisions: 0,
         safety: None,
+        refused: None,
     };
     let mut rig = if cfg.kinematics {
         let arm = gpmp_core::scenes::tabletop::arm_for(&scene.grid, rng).ok_or_else(|| {
@@ -428,6 +431,7 @@ pub fn run_task<T: EpisodeTask>(
         let t0 = Instant::now();
         let mut planned = None;
         let mut tried = 0;
+        let mut refused = None;
         let choice = if let Some(rig) = rig.as_mut() {
             // Rank every action (GPMP by reward, ties in random order; random: shuffled), then
             // take the first the arm can carry out.
@@ -450,6 +454,9 @@ pub fn run_task<T: EpisodeTask>(
             let ranked: Vec<Action> = scored.iter().map(|s| s.action).collect();
             let (found, ex) = rig.plan_first(&world.belief, &world.known, &ranked, rng);
             tried = ex.tried;
+            if found.is_none() {
+                refused = Some(ex.clone());
+            }
             found.map(|(a, plan)| {
                 let s = scored.iter().find(|s| s.action == a).copied();
                 planned = Some((plan, ex));
@@ -490,6 +497,7 @@ pub fn run_task<T: EpisodeTask>(
         };
         let ms = t0.elapsed().as_secs_f64() * 1e3;
         let Some((action, reward, revealed)) = choice else {
+            out.refused = refused;
             out.stopped = Some(if cfg.kinematics {
                 format!(
                     "the arm can carry out none of the {tried} best-ranked actions (of the objects it can grasp at all)"
