@@ -255,8 +255,10 @@ impl<const N: usize> Obstacles<'_, N> {
 
     fn blocked(&self, label: u8, centre: &Point3) -> bool {
         match label_object(label) {
-            // Another object's cells always count; the ignored object's never.
-            Some(o) => Some(o) != self.ignore,
+            // Another object's cells count unless its exact shape is checked instead (a cell
+            // reaches up to half a voxel past the shape that labelled it); the ignored
+            // object's never.
+            Some(o) => Some(o) != self.ignore && !self.objects.is_some_and(|set| o < set.len()),
             // Unseen cells count except inside the ignore box.
             None => {
                 label != FREE
