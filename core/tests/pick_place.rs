@@ -329,3 +329,71 @@ fn a_bad_placement_is_an_error_not_a_panic() {
         assert_eq!(r.unwrap_err(), PickPlaceError::NoPlacement, "{t:?}");
     }
 }
+
+/// A box standing 6 mm from another (less than the 1 cm margin) is lifted straight up beside
+/// it: the lift keeps the room it stood in less the straight move's tolerance, and the carried
+/// box never comes nearer its neighbour than the least lift margin.
+#[test]
+fn a_box_close_beside_another_is_lifted_along_it() {
+    use gpmp_core::geometry::distance::gjk_distance;
+    use gpmp_core::motion::pickplace::MIN_LIFT_MARGIN;
+    let (arm, grid, _) = setup();
+    // From straight above, so that nothing beside the boxes is unseen.
+    let above = Camera::new(
+        Intrinsics::from_fov(160, 120, 60f32.to_radians()),
+        Camera::look_at(
+            Point3::new(0.25, 0.25, 1.2),
+            Point3::new(0.25, 0.25, 0.0),
+            Vec3::y(),
+        )
+        .unwrap(),
+    )
+    .unwrap();
+    let block = |x: f32| {
+        Object::single(Primitive::new(
+            Shape::Box {
+                size: [0.05, 0.05, 0.12],
+            },
+            Pose::translation(x, 0.25, 0.06),
+        ))
+    };
+    let mut objects = ObjectSet::new();
+    objects.push(block(0.15)).unwrap();
+    objects.push(block(0.15 + 0.05 + 0.006)).unwrap();
+    let (belief, _) = Belief::<16384>::init(grid, &above, &objects).unwrap();
+    let mut rng = ChaCha8Rng::seed_from_u64(3);
+    let mut scratch = Box::new(PlanScratch::<16384, 4096>::new());
+    let plan = plan_pick_place(
+        &arm,
+        &belief,
+        &objects,
+        0,
+        &Vec3::new(0.0, -0.15, 0.0),
+        &mut rng,
+        &mut scratch,
+    )
+    .unwrap();
+    let held = objects.get(0).clone();
+    let tool_from_object = plan.grasp.pose.inverse() * held.pose;
+    let neighbour = objects.get(1).primitive(0);
+    let mut nearest = f32::INFINITY;
+    for w in plan.waypoints[plan.close_at..=plan.open_at].windows(2) {
+        for k in 0..=40 {
+            let mut q = [0.0; MAX_JOINTS];
+            for i in 0..MAX_JOINTS {
+                q[i] = w[0][i] + (w[1][i] - w[0][i]) * k as f32 / 40.0;
+            }
+            let pose = arm.chain.fk(&q[..6]) * tool_from_object;
+            let d = gjk_distance(&Primitive::new(held.primitive(0).shape, pose), &neighbour);
+            nearest = nearest.min(d);
+        }
+    }
+    assert!(
+        nearest >= 0.5 * MIN_LIFT_MARGIN,
+        "the carried box came {nearest} m from its neighbour"
+    );
+    assert!(
+        nearest < 0.01,
+        "it never came within the margin ({nearest} m)"
+    );
+}

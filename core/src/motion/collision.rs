@@ -636,6 +636,7 @@ pub struct ArmValidity<'a, const N: usize> {
     obstacles: Obstacles<'a, N>,
     table_z: f32,
     carried: Option<(&'a Object, &'a Pose)>,
+    carried_margin: Option<f32>,
 }
 
 impl<'a, const N: usize> ArmValidity<'a, N> {
@@ -653,7 +654,15 @@ impl<'a, const N: usize> ArmValidity<'a, N> {
             obstacles,
             table_z,
             carried,
+            carried_margin: None,
         }
+    }
+
+    /// The same checker keeping only `margin` between the carried object and the obstacles
+    /// (the arm keeps the obstacles' own).
+    pub fn with_carried_margin(mut self, margin: f32) -> Self {
+        self.carried_margin = Some(margin);
+        self
     }
 }
 
@@ -697,12 +706,17 @@ impl<const N: usize> Validity for ArmValidity<'_, N> {
         if let Some((obj, tool_from_object)) = self.carried {
             let mut moved = obj.clone();
             moved.pose = frames[n] * tool_from_object;
+            let obstacles = Obstacles {
+                margin: self.carried_margin.unwrap_or(margin),
+                ..self.obstacles
+            };
+            let keep = |gap: f32| (gap - 0.5 * obstacles.margin).max(1e-4);
             for p in moved.primitives() {
                 // It may rest on the table (it is put down there), not sink into it.
                 if p.aabb().min.z < self.table_z - 0.002 {
                     return None;
                 }
-                let gap = self.obstacles.primitive_gap(&p)?;
+                let gap = obstacles.primitive_gap(&p)?;
                 let (bc, br) = p.bounding_ball();
                 let far = |o: &Point3, u: &Vec3| to_axis(&bc, o, u) + br;
                 tau = tau.min(fraction_for(chain, &frames, n, delta, keep(gap), far));

@@ -72,6 +72,9 @@ impl ArmSetup {
 /// gripper's maximum.
 pub const JAW_CLEARANCE: f32 = 0.02;
 
+/// The least room kept between a lifted object and what stands beside it (m).
+pub const MIN_LIFT_MARGIN: f32 = 0.001;
+
 /// How much higher each further lift height tried is (m).
 pub const LIFT_STEP: f32 = 0.1;
 /// Lift heights tried per candidate.
@@ -267,6 +270,16 @@ pub fn plan_pick_place<const N: usize, const M: usize>(
     away.fill_field(away_field);
     away.field = Some(away_field);
     let dof = arm.chain.dof();
+    // The room the object stands in among the obstacles of the lift.
+    let standing = Obstacles {
+        margin: 0.0,
+        ..near
+    };
+    let room = obj
+        .primitives()
+        .map(|p| standing.primitive_gap(&p).unwrap_or(0.0))
+        .fold(f32::INFINITY, f32::min);
+    let lift_margin = (room - arm.straight.position_tol).clamp(MIN_LIFT_MARGIN, arm.margin);
     // Whether some candidate can be grasped and lifted along a path from home (3.5's
     // "graspable"), and the pre-grasp configurations of those that could be lifted but not put
     // down, whose path from home is looked for only if no candidate succeeds.
@@ -298,9 +311,13 @@ pub fn plan_pick_place<const N: usize, const M: usize>(
         let mut free = ArmValidity::new(chain, shape, world, table, None);
         let mut close = ArmValidity::new(chain, shape, near, table, None);
         let held = Some((obj, &tool_from_object));
-        // Lifting out of the grip, the unseen cells round the object do not count; once it is
-        // up and away, only those inside its own box do not (nothing else can be there).
-        let mut lifting = ArmValidity::new(chain, shape, near, table, held);
+        // Lifting out of the grip, the unseen cells round the object do not count, and the
+        // object keeps the room it stands in (less the straight move's tolerance) where that
+        // is less than the margin: a straight lift moves it along, not towards, what is
+        // beside it. Once it is up and away, only the unseen cells inside its own box do not
+        // count (nothing else can be there).
+        let mut lifting =
+            ArmValidity::new(chain, shape, near, table, held).with_carried_margin(lift_margin);
         let mut carrying = ArmValidity::new(chain, shape, away, table, held);
         // The poses and straight moves first (cheap), the two searched paths last.
         let Some(q_pre) = solve(&pre, &arm.home, rng, &mut free) else {
