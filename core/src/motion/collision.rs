@@ -258,7 +258,7 @@ impl<const N: usize> Obstacles<'_, N> {
             // Another object's cells count unless its exact shape is checked instead (a cell
             // reaches up to half a voxel past the shape that labelled it); the ignored
             // object's never.
-            Some(o) => Some(o) != self.ignore && !self.objects.is_some_and(|set| o < set.len()),
+            Some(o) => Some(o) != self.ignore && self.objects.is_none_or(|set| o >= set.len()),
             // Unseen cells count except inside the ignore box.
             None => {
                 label != FREE
