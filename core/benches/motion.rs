@@ -19,6 +19,28 @@ use std::hint::black_box;
 
 use gpmp_core::capacity::{CELLS, RAYS};
 
+/// The camera's first view of the study's large N = 6 scene `index` (seed 1): the belief and
+/// the objects it knows.
+fn first_view(
+    index: usize,
+    camera: &gpmp_core::belief::camera::Camera,
+) -> (Box<gpmp_core::belief::Belief<CELLS>>, ObjectSet) {
+    let objs = random_objects(
+        Size::Large,
+        6,
+        &mut ChaCha8Rng::seed_from_u64(scene_seed(1, Size::Large, 6, index)),
+    )
+    .unwrap();
+    let mut truth = ObjectSet::new();
+    for (_, p) in &objs {
+        truth.push(Object::single(*p)).unwrap();
+    }
+    let (belief, known) =
+        gpmp_core::scenes::tabletop::first_view::<CELLS>(grid_for(Size::Large), camera, &truth)
+            .unwrap();
+    (Box::new(belief), known)
+}
+
 fn bench(c: &mut Criterion) {
     let grid = grid_for(Size::Large);
     let camera = camera_for(&grid);
@@ -28,19 +50,7 @@ fn bench(c: &mut Criterion) {
     let mut g = c.benchmark_group("pick_place_large6");
     g.sample_size(20);
     for index in 0..5 {
-        let objs = random_objects(
-            Size::Large,
-            6,
-            &mut ChaCha8Rng::seed_from_u64(scene_seed(1, Size::Large, 6, index)),
-        )
-        .unwrap();
-        let mut truth = ObjectSet::new();
-        for (_, p) in &objs {
-            truth.push(Object::single(*p)).unwrap();
-        }
-        let (belief, known) =
-            gpmp_core::scenes::tabletop::first_view::<CELLS>(grid, &camera, &truth).unwrap();
-        let belief = Box::new(belief);
+        let (belief, known) = first_view(index, &camera);
         let (best, _) = select_greedy(
             &belief,
             &known,
@@ -102,19 +112,7 @@ fn decision(c: &mut Criterion) {
     let mut g = c.benchmark_group("decision_large6");
     g.sample_size(20);
     for index in 0..5 {
-        let objs = random_objects(
-            Size::Large,
-            6,
-            &mut ChaCha8Rng::seed_from_u64(scene_seed(1, Size::Large, 6, index)),
-        )
-        .unwrap();
-        let mut truth = ObjectSet::new();
-        for (_, p) in &objs {
-            truth.push(Object::single(*p)).unwrap();
-        }
-        let (belief, known) =
-            gpmp_core::scenes::tabletop::first_view::<CELLS>(grid, &camera, &truth).unwrap();
-        let belief = Box::new(belief);
+        let (belief, known) = first_view(index, &camera);
         let mut scored = Vec::new();
         let mut ranked: Vec<Action> = Vec::new();
         g.bench_function(BenchmarkId::from_parameter(index), |b| {
