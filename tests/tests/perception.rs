@@ -146,6 +146,67 @@ fn fast_belief_from_depth_equals_the_ray_by_ray_one() {
     }
 }
 
+/// A return is a surface: no cell holding one above the table that no fit explains is free,
+/// whatever rays crossed it beside it — with the frame's fits and with no fit at all (every
+/// return unexplained). Both builders, noisy frames.
+#[test]
+fn no_return_lies_in_a_free_cell() {
+    use gpmp_core::perception::plane::TABLE;
+    use gpmp_core::perception::unexplained::{Explainer, SURFACE_TOLERANCE};
+    let mut bufs = Buffers::new(640, 480);
+    let mut checked = 0;
+    for index in 0..3 {
+        let scene = random_scene(Size::Large, 6, index, 1).unwrap();
+        let truth = scene.object_set();
+        let mut rng = ChaCha8Rng::seed_from_u64(20 + index as u64);
+        let frame = render(
+            &scene,
+            &truth,
+            &full_camera(&scene),
+            Some(&mut rng),
+            &SensorModel::default(),
+        );
+        let df = DepthFrame {
+            depth: &frame.depth,
+            camera: frame.camera,
+            scale: 0.001,
+            free_to: &[],
+        };
+        let (fits, _) = bufs
+            .segment(&df, &SegmentConfig::default(), &mut rng)
+            .unwrap();
+        let grid = scene.grid;
+        for fits in [&fits[..], &[]] {
+            let known = Explainer::new(fits.iter().map(|f| f.primitive), SURFACE_TOLERANCE);
+            let fast = belief_from_depth::<CELLS>(&df, &bufs.mask, grid, fits).unwrap();
+            let slow =
+                belief_from_depth_reference::<CELLS>(&df, bufs.points(), &bufs.mask, grid, fits)
+                    .unwrap();
+            for b in [&fast, &slow] {
+                let w = df.camera.intrinsics.width as usize;
+                for i in 0..df.camera.pixels() {
+                    let z = df.z(i);
+                    if z <= 0.0 || bufs.mask[i] == TABLE {
+                        continue;
+                    }
+                    let p = df.camera.point_at(i % w, i / w, z);
+                    if p.z <= grid.origin().z + SURFACE_TOLERANCE || known.explains(&p) {
+                        continue;
+                    }
+                    let Some(c) = grid.cell_of(&p) else { continue };
+                    assert_ne!(
+                        b.cell(c),
+                        Cell::Free,
+                        "scene {index}: pixel {i}'s return at {p:?}"
+                    );
+                    checked += 1;
+                }
+            }
+        }
+    }
+    assert!(checked > 10_000);
+}
+
 #[test]
 fn bad_frames_get_errors_or_empty_results() {
     let scene = random_scene(Size::Large, 4, 0, 1).unwrap();

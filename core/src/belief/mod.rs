@@ -290,6 +290,18 @@ impl<const N: usize> Belief<N> {
         marked
     }
 
+    /// Makes cell `idx` occluded if it is free (it holds a surface nothing known explains);
+    /// returns whether it did.
+    pub fn mark_unseen(&mut self, idx: usize) -> bool {
+        if self.labels[idx] == FREE {
+            self.labels[idx] = OCCLUDED;
+            self.occluded += 1;
+            true
+        } else {
+            false
+        }
+    }
+
     /// Frees cell `idx` if it is occluded (something saw through it); returns whether it did.
     pub fn mark_seen(&mut self, idx: usize) -> bool {
         if self.labels[idx] == OCCLUDED {

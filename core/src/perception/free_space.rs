@@ -7,12 +7,15 @@
 //! [`belief_from_depth`] decides cell by cell: a cell is free when some pixel whose ray meets
 //! it has its return at or beyond the ray's exit from the cell. Only the pixels the cell
 //! projects onto can; those whose return lies nearer than the whole cell are skipped with one
-//! comparison, and the first pixel that frees the cell ends its search. The per-ray traversal
+//! comparison, and the first pixel that frees the cell ends its search. A cell holding a return
+//! that no fit explains is unknown again however many rays crossed it
+//! ([`super::unexplained`]). The per-ray traversal
 //! it replaces is [`belief_from_depth_reference`]; tests assert they agree.
 
 use super::cloud::DepthFrame;
 use super::plane::TABLE;
 use super::segment::Fit;
+use super::unexplained::{unknown_at_returns, Explainer, SURFACE_TOLERANCE, UNKNOWN_DEPTH};
 use super::PerceptionError;
 use crate::belief::grid::{GridError, GridSpec};
 use crate::belief::Belief;
@@ -157,9 +160,7 @@ pub fn belief_from_depth<const N: usize>(
             }
         }
     }
-    for (id, f) in fits.iter().enumerate() {
-        b.stamp(id, &Object::single(f.primitive));
-    }
+    stamp_fits(frame, mask, fits, &mut b);
     Ok(b)
 }
 
@@ -212,8 +213,30 @@ pub fn belief_from_depth_reference<const N: usize>(
         };
         b.reveal_along(&ray, t);
     }
+    stamp_fits(frame, mask, fits, &mut b);
+    Ok(b)
+}
+
+/// The end of both builders: the cells holding returns that no fit explains made unknown
+/// again (not the table's: its returns end at the grid's bottom face), then each fit's cells
+/// given its id.
+fn stamp_fits<const N: usize>(
+    frame: &DepthFrame<'_>,
+    mask: &[u8],
+    fits: &[Fit],
+    b: &mut Belief<N>,
+) {
+    let known = Explainer::new(fits.iter().map(|f| f.primitive), SURFACE_TOLERANCE);
+    let not_table = |i: usize| mask.get(i) != Some(&TABLE);
+    unknown_at_returns(
+        frame,
+        b,
+        &known,
+        not_table,
+        SURFACE_TOLERANCE,
+        UNKNOWN_DEPTH,
+    );
     for (id, f) in fits.iter().enumerate() {
         b.stamp(id, &Object::single(f.primitive));
     }
-    Ok(b)
 }

@@ -18,6 +18,7 @@ pub mod sac;
 pub mod seen_through;
 pub mod segment;
 pub mod self_filter;
+pub mod unexplained;
 pub mod update;
 
 use crate::belief::camera::CameraError;
