@@ -54,3 +54,74 @@ fn small_six_scene_one_through_the_camera_touches_nothing() {
         );
     }
 }
+
+/// The extended study's large N = 12 scene 0, GPMP's first two repetitions (seed 1) through the
+/// camera with the arm: no trajectory sample meets a true object. Here the jaws closing on the
+/// cracker box once met a sugar box whose top the camera saw only after the wood block was
+/// moved: a ray beside its returns had freed their cell, and no fit explained them.
+#[test]
+fn large_twelve_scene_zero_through_the_camera_touches_nothing() {
+    let scene = random_scene(Size::Large, 12, 0, 1).unwrap();
+    let cfg = EpisodeConfig {
+        kinematics: true,
+        ..EpisodeConfig::default()
+    }
+    .with_perception(true);
+    let mut scratch: Box<Scratch<CELLS, RAYS>> = Box::new(Scratch::new());
+    for rep in 0..2 {
+        let mut rng = ChaCha8Rng::seed_from_u64(run_seed(1, Size::Large, 12, 0, rep, Method::Gpmp));
+        let out = run_episode(
+            &scene,
+            Method::Gpmp,
+            &cfg,
+            &mut rng,
+            &mut scratch,
+            |_, _| {},
+        )
+        .unwrap();
+        assert!(out.actions >= 2, "rep {rep}: {:?}", out.stopped);
+        assert_eq!(
+            out.collisions, 0,
+            "rep {rep}: trajectory samples in contact"
+        );
+    }
+}
+
+/// Two runs of the thesis's study (seed 1, GPMP, through the camera with the arm) that once
+/// touched a true object: large N = 5 scene 2 rep 1, where the first view fitted a 1.4 cm
+/// sliver box to the coffee can and the arm took the can by it; small N = 5 scene 3 rep 4,
+/// where a put-down cracker box was relocated by a fit of part of it, 4 cm off, and carried
+/// from there into the sugar box. Neither touches anything now.
+#[test]
+fn study_runs_that_once_touched_touch_nothing() {
+    let cfg = EpisodeConfig {
+        kinematics: true,
+        ..EpisodeConfig::default()
+    }
+    .with_perception(true);
+    let mut scratch: Box<Scratch<CELLS, RAYS>> = Box::new(Scratch::new());
+    for (size, n, index, rep) in [(Size::Large, 5, 2, 1), (Size::Small, 5, 3, 4)] {
+        let scene = random_scene(size, n, index, 1).unwrap();
+        let mut rng = ChaCha8Rng::seed_from_u64(run_seed(1, size, n, index, rep, Method::Gpmp));
+        let out = run_episode(
+            &scene,
+            Method::Gpmp,
+            &cfg,
+            &mut rng,
+            &mut scratch,
+            |_, _| {},
+        )
+        .unwrap();
+        assert!(
+            out.actions >= 2,
+            "{size:?} {n} {index} {rep}: {:?}",
+            out.stopped
+        );
+        assert_eq!(out.collisions, 0, "{size:?} {n} {index} {rep}: contact");
+        assert_eq!(
+            out.safety.unwrap().total(),
+            0,
+            "{size:?} {n} {index} {rep}: unsafe"
+        );
+    }
+}

@@ -684,3 +684,34 @@ fn a_self_filtered_arm_frees_the_space_before_it_and_nothing_behind_it() {
         "{differ} cells differ from the reference"
     );
 }
+
+/// An object put down 1.5 cm beside where it was planned to go (the placement's error and its
+/// slip in the gripper) is known where it stands, within 6 mm, on each of three scenes.
+#[test]
+fn an_object_put_down_off_its_planned_place_is_known_where_it_stands() {
+    for index in 0..3 {
+        let (scene, truth, before, mut bufs, mut known, mut belief) = start(index);
+        let (k, d) = mover(&scene, &truth, &before);
+        let centre = truth.get(k).pose.translation.vector;
+        let id = nearest(&known, &centre);
+        let slip = Vec3::new(0.012, -0.009, 0.0);
+        let mut after_truth = truth.clone();
+        after_truth.get_mut(k).pose.translation.vector += d + slip;
+        let after = shoot(&scene, &after_truth);
+        let acted = Acted {
+            object: id,
+            placed: known.get(id).translated(&d),
+            held: true,
+        };
+        let track = known.track(id);
+        let report = update_after(&mut bufs, &before, &after, &mut known, &mut belief, &acted);
+        let at = known.find_track(track).expect("still known");
+        let now = known.get(at).pose.translation.vector;
+        let want = centre + d + slip;
+        assert!(
+            (now - want).xy().norm() < 0.006,
+            "scene {index}: known at {now:?}, stands at {want:?} ({report:?})"
+        );
+        labels_name_known_objects(&belief, &known);
+    }
+}

@@ -232,7 +232,8 @@ pub fn belief_json(b: &Belief<CELLS>) -> String {
     serde_json::json!({ "dims": g.dims(), "origin": [o.x, o.y, o.z], "voxel": g.voxel(), "order": "x-fastest", "labels": labels }).to_string()
 }
 
-/// Segments a frame and builds its belief on `grid`.
+/// Segments a frame and builds its belief on `grid` from the fits that are objects (as the
+/// first view does: [`gpmp_core::perception::segment::objects_of`]).
 pub fn frame_belief(
     depth: &[u16],
     cam: &Camera,
@@ -252,6 +253,7 @@ pub fn frame_belief(
     );
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
     let (fits, _) = bufs.segment(&frame, &SegmentConfig::default(), &mut rng)?;
+    let fits = gpmp_core::perception::segment::objects_of(&fits);
     let b = belief_from_depth::<CELLS>(&frame, &bufs.mask, grid, &fits)?;
     Ok((b, fits.to_vec()))
 }

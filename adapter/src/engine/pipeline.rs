@@ -14,7 +14,7 @@ use gpmp_core::motion::collision::{capsules, Capsule, MAX_CAPSULES};
 use gpmp_core::motion::pickplace::{PickPlacePlan, PlanScratch};
 use gpmp_core::perception::cloud::DepthFrame;
 use gpmp_core::perception::free_space::belief_from_depth;
-use gpmp_core::perception::segment::SegmentConfig;
+use gpmp_core::perception::segment::{objects_of, SegmentConfig};
 use gpmp_core::perception::self_filter::clear_robot_pixels;
 use gpmp_core::perception::update::{Acted, Observation, UpdateConfig, UpdateReport};
 use gpmp_core::plan::select::{scored_actions, Action, PlannerConfig, Scratch};
@@ -235,6 +235,7 @@ impl Pipeline {
             .bufs
             .segment(&df, &SegmentConfig::default(), &mut rng)
             .context("segmentation")?;
+        let fits = objects_of(&fits);
         let belief = belief_from_depth::<CELLS>(&df, &self.bufs.mask, *self.belief.grid(), &fits)
             .context("belief")?;
         let mut known = ObjectSet::new();

@@ -12,7 +12,7 @@ use super::seen_through::seen_through;
 use super::{need, PerceptionError};
 use crate::belief::sensor::SensorModel;
 use crate::geometry::math::{Point3, Vec3};
-use crate::geometry::primitive::Primitive;
+use crate::geometry::primitive::{Primitive, Shape};
 
 /// A cylinder's side inliers must spread over at least this arc (rad; 50°).
 const MIN_ARC: f32 = 0.8727;
@@ -562,4 +562,45 @@ fn bound(
         }
     }
     Some((m, sides + tops, sides + tops / TOP_WEIGHT, contradicted))
+}
+/// The least dimension of a shape (m): a box's smallest side, a cylinder's diameter or
+/// height, a sphere's diameter.
+pub fn thickness(s: &Shape) -> f32 {
+    match *s {
+        Shape::Sphere { radius } => 2.0 * radius,
+        Shape::Cylinder { radius, height } => (2.0 * radius).min(height),
+        Shape::Box { size } => size[0].min(size[1]).min(size[2]),
+    }
+}
+
+/// A fit thinner than this (m) — less than a cell — is a sliver of a side seen edge-on, not
+/// an object: the first view and the update take no such fit for an object, and its returns
+/// stay unexplained (their cells unseen, [`super::unexplained`]).
+pub const MIN_THICKNESS: f32 = 0.02;
+
+/// The fits of `fits` that are objects: none thinner than [`MIN_THICKNESS`].
+///
+/// ```
+/// use gpmp_core::geometry::math::Pose;
+/// use gpmp_core::geometry::primitive::{Primitive, Shape};
+/// use gpmp_core::perception::sac::Kind;
+/// use gpmp_core::perception::segment::{objects_of, Fit};
+///
+/// let fit = |size| Fit {
+///     kind: Kind::Box,
+///     primitive: Primitive::new(Shape::Box { size }, Pose::identity()),
+///     inliers: 500,
+/// };
+/// // A box 1.4 cm thick (the side of a can seen edge-on) is left out.
+/// let fits = [fit([0.06, 0.16, 0.21]), fit([0.014, 0.06, 0.14])];
+/// let objects = objects_of(&fits);
+/// assert_eq!(objects.len(), 1);
+/// assert_eq!(objects[0], fits[0]);
+/// ```
+pub fn objects_of(fits: &[Fit]) -> heapless::Vec<Fit, MAX_FITS> {
+    fits.iter()
+        .filter(|f| thickness(&f.primitive.shape) >= MIN_THICKNESS)
+        .take(MAX_FITS)
+        .copied()
+        .collect()
 }

@@ -2,8 +2,9 @@
 //! frame and this one, which known objects lie on them (`is_visible(g, ΔP)`), segmentation of
 //! the moved pixels alone, which new fit is a moved object relocated (φ within e_φ), whether
 //! one not found again may merely be hidden (`is_occluded`) or is gone, and the new belief —
-//! relocated objects moved, new ones added, gone ones forgotten, then the frame's rays traced,
-//! which only ever turn occluded cells free.
+//! relocated objects moved, new ones added, gone ones forgotten, then the frame's rays traced
+//! (which turn occluded cells free) and its returns that nothing known explains marked as
+//! surfaces ([`crate::perception::unexplained`]).
 
 use crate::belief::camera::Camera;
 use crate::belief::Belief;
@@ -12,7 +13,12 @@ use crate::geometry::object::{Object, ObjectId, ObjectSet, Track, MAX_OBJECTS};
 use crate::geometry::primitive::{Primitive, Shape};
 use crate::perception::change::{moved_pixels, ChangeConfig, MOVED};
 use crate::perception::cloud::DepthFrame;
-use crate::perception::segment::{segment_region, Fit, SegmentConfig, Work, MAX_FITS};
+use crate::perception::segment::{
+    segment_region, thickness, Fit, SegmentConfig, Work, MAX_FITS, MIN_THICKNESS,
+};
+use crate::perception::unexplained::{
+    unknown_at_returns, Explainer, SURFACE_TOLERANCE, UNKNOWN_DEPTH,
+};
 use crate::perception::PerceptionError;
 
 /// A pixel whose return no known object explains, beside [`MOVED`] in the update's bitmap.
@@ -280,9 +286,9 @@ impl Default for UpdateConfig {
             e_phi: 0.015,
             moved_fraction: MOVED_FRACTION,
             place_tolerance: 0.05,
-            surface_tolerance: 0.015,
-            min_thickness: 0.02,
-            unknown_depth: 0.04,
+            surface_tolerance: SURFACE_TOLERANCE,
+            min_thickness: MIN_THICKNESS,
+            unknown_depth: UNKNOWN_DEPTH,
             together_tolerance: 0.02,
             hidden_tolerance: 0.01,
             hidden_fraction: 0.5,
@@ -417,7 +423,10 @@ pub fn update_state<const N: usize>(
     let mut pairs: heapless::Vec<(ObjectId, usize), MAX_OBJECTS> = heapless::Vec::new();
     let mut used: u64 = 0;
     let mut known_shape_at_place = false;
-    if let Some(a) = held {
+    // Where it was put is known to the placement's error: the known shape is slid there to
+    // where it explains the frame best before any fit is weighed against it.
+    let placed = held.map(|a| registered(&a.placed, cur, cfg.hidden_tolerance));
+    if let (Some(a), Some(placed)) = (held, &placed) {
         let old = objects.get(a.object);
         let fit = |o: &Object| agreement(o, cur, cfg.hidden_tolerance);
         let candidates = fits_at_place(old, &a.placed, &new, cfg);
@@ -426,7 +435,7 @@ pub fn update_state<const N: usize>(
             .map(|j| (j, fit(&moved_with(old, &new[j]))))
             .max_by_key(|&(_, score)| score);
         match best {
-            Some((j, score)) if score >= fit(&a.placed) => {
+            Some((j, score)) if score >= fit(placed) => {
                 // One pair per known object at most (MAX_OBJECTS).
                 let _ = pairs.push((a.object, j));
                 used |= 1 << j;
@@ -474,12 +483,15 @@ pub fn update_state<const N: usize>(
     }
     // The object put down and not fitted there: where it was put if the frame shows it there
     // or cannot see there.
-    if let Some(a) = held.filter(|a| !pairs.iter().any(|&(k, _)| k == a.object)) {
-        let at = Presence::of_object(&a.placed, cur, cfg.hidden_tolerance);
+    if let (Some(a), Some(placed)) = (
+        held.filter(|a| !pairs.iter().any(|&(k, _)| k == a.object)),
+        &placed,
+    ) {
+        let at = Presence::of_object(placed, cur, cfg.hidden_tolerance);
         if known_shape_at_place || at.shows_surface() || at.may_be_hidden(cfg.hidden_fraction) {
             belief.clear(a.object, objects.get(a.object));
             // The held object is not among the pairs: still one entry per known object at most.
-            let _ = relocated.push((a.object, a.placed.clone()));
+            let _ = relocated.push((a.object, placed.clone()));
             let _ = report.relocated.push(objects.track(a.object));
         }
     }
@@ -593,70 +605,40 @@ pub fn update_state<const N: usize>(
     }
     // The frame's rays: every occluded cell crossed whole before a return is free now. Only
     // the moved pixels (and those where a forgotten object was) can free anything:
-    // the others see what the last frame saw, and the belief holds that already. A return in
-    // a free cell that no known object explains is something the belief had wrongly freed
-    // (a cleared fit had been larger than its object and covered it): that cell and those
-    // just behind it are unknown.
+    // the others see what the last frame saw, and the belief holds that already.
     let axis = cam.pose.rotation * crate::geometry::math::Vec3::z();
     let w = cam.intrinsics.width as usize;
-    let grid = *belief.grid();
-    let tol = cfg.surface_tolerance;
-    let known = Explainer::new(objects.iter().flat_map(Object::primitives), tol);
+    let traced = |i: usize| cfg.trace_all || moved[i] != 0;
     for v in 0..cam.intrinsics.height {
         for u in 0..cam.intrinsics.width {
             let i = v as usize * w + u as usize;
-            if !(cfg.trace_all || moved[i] != 0) {
+            if !traced(i) {
                 continue;
             }
-            // A return, or the self-filtered arm: free up to it, nothing known behind it.
+            // A return, or the self-filtered arm: free up to it.
             let (z, free) = (cur.z(i), cur.free_z(i));
             if z <= 0.0 && free <= 0.0 {
                 continue;
             }
             let ray = cam.ray(u, v);
-            let t = z.max(free) / ray.dir.dot(&axis);
-            belief.reveal_along(&ray, t);
-            if z > 0.0 {
-                let p = ray.at(t);
-                if let Some(c) = grid.cell_of(&p) {
-                    if belief.label(c) == crate::belief::FREE
-                        && p.z > grid.origin().z + tol
-                        && !known.explains(&p)
-                    {
-                        belief.unknown_behind(&ray, t, cfg.unknown_depth);
-                    }
-                }
-            }
+            belief.reveal_along(&ray, z.max(free) / ray.dir.dot(&axis));
         }
     }
+    // Then the returns, once every ray has freed what it crossed: every pixel's, as a moved
+    // ray may have freed a surface cell that an unmoved pixel's return lies in.
+    let known = Explainer::new(
+        objects.iter().flat_map(Object::primitives),
+        cfg.surface_tolerance,
+    );
+    unknown_at_returns(
+        cur,
+        belief,
+        &known,
+        |_| true,
+        cfg.surface_tolerance,
+        cfg.unknown_depth,
+    );
     Ok(report)
-}
-
-/// The known primitives grown by a tolerance, each with its box: whether a point lies within
-/// the tolerance of a known object.
-struct Explainer {
-    grown: heapless::Vec<
-        (crate::geometry::math::Aabb, Primitive),
-        { MAX_OBJECTS * crate::geometry::object::MAX_PARTS },
-    >,
-}
-
-impl Explainer {
-    fn new(primitives: impl Iterator<Item = Primitive>, tol: f32) -> Self {
-        let mut grown = heapless::Vec::new();
-        for q in primitives {
-            let g = Primitive::new(q.shape.offset(tol), q.pose);
-            // The known primitives: at most MAX_OBJECTS × MAX_PARTS, the capacity.
-            let _ = grown.push((g.aabb(), g));
-        }
-        Self { grown }
-    }
-
-    fn explains(&self, p: &crate::geometry::math::Point3) -> bool {
-        self.grown
-            .iter()
-            .any(|(b, g)| (0..3).all(|a| p[a] >= b.min[a] && p[a] <= b.max[a]) && g.contains(p))
-    }
 }
 
 /// The fits of `new` (as bits) that may be `old` put down at `placed`: of its first
@@ -684,6 +666,35 @@ fn moved_with(old: &Object, f: &Primitive) -> Object {
     let mut o = old.clone();
     o.pose = f.pose * old.primitive(0).pose.inverse() * old.pose;
     o
+}
+
+/// How far a put-down object's known shape is slid about where it was put, in x and y (m):
+/// the placement's error and the object's slip in the gripper.
+pub const PLACE_SEARCH: f32 = 0.02;
+
+/// `placed` slid in x and y, by up to [`PLACE_SEARCH`], to where it explains `frame` best
+/// ([`agreement`]): a 5 × 5 search at a centimetre, then 3 × 3 at 5 mm round the best. The
+/// shape stays the known one; only where it stands is read from the frame.
+fn registered(placed: &Object, frame: &DepthFrame<'_>, tolerance: f32) -> Object {
+    use crate::geometry::math::Vec3;
+    let score = |d: &Vec3| agreement(&placed.translated(d), frame, tolerance);
+    let mut best = (Vec3::zeros(), score(&Vec3::zeros()));
+    for (step, n) in [(PLACE_SEARCH / 2.0, 2i32), (PLACE_SEARCH / 4.0, 1)] {
+        let centre = best.0;
+        for i in -n..=n {
+            for j in -n..=n {
+                let d = centre + Vec3::new(i as f32 * step, j as f32 * step, 0.0);
+                if (i, j) == (0, 0) {
+                    continue;
+                }
+                let s = score(&d);
+                if s > best.1 {
+                    best = (d, s);
+                }
+            }
+        }
+    }
+    placed.translated(&best.0)
 }
 
 /// How well `o` explains `frame`: the pixels where the frame shows its surface, less those
@@ -739,14 +750,6 @@ fn centre(o: &Object) -> crate::geometry::math::Vec3 {
 }
 
 /// A shape's smallest extent (m).
-fn thickness(s: &Shape) -> f32 {
-    match *s {
-        Shape::Sphere { radius } => 2.0 * radius,
-        Shape::Cylinder { radius, height } => (2.0 * radius).min(height),
-        Shape::Box { size } => size[0].min(size[1]).min(size[2]),
-    }
-}
-
 /// Marks the pixels of `b`'s image rectangle moved (to be segmented or traced again).
 fn mark_pixels(cam: &Camera, b: &crate::geometry::math::Aabb, moved: &mut [u8]) {
     let w = cam.intrinsics.width as usize;

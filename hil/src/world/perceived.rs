@@ -10,7 +10,7 @@ use gpmp_core::geometry::distance::gjk_distance;
 use gpmp_core::geometry::object::{Object, ObjectSet};
 use gpmp_core::perception::cloud::DepthFrame;
 use gpmp_core::perception::free_space::belief_from_depth;
-use gpmp_core::perception::segment::SegmentConfig;
+use gpmp_core::perception::segment::{objects_of, SegmentConfig};
 use gpmp_core::perception::update::{Acted, Observation, UpdateConfig, UpdateReport};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
@@ -90,6 +90,7 @@ impl Perception {
         let (fits, _) = bufs
             .segment(&df, &SegmentConfig::default(), &mut rng)
             .context("segmentation")?;
+        let fits = objects_of(&fits);
         let belief = Box::new(
             belief_from_depth::<CELLS>(&df, &bufs.mask, scene.grid, &fits).context("belief")?,
         );
