@@ -482,3 +482,52 @@ fn an_object_fitted_into_the_table_is_lifted_from_where_it_stands() {
     ));
     assert!((lowest_carried(&resting, 0.0) + TABLE_SINK).abs() < 1e-6);
 }
+
+/// The study's large N = 5 scene 2 (seed 1): the cracker box, 21 cm tall, can be closed on
+/// only across its 6 cm depth, with the far jaw behind it in its own shadow, which begins a
+/// little below its top edge. It is taken by its top: the fingertips reach only
+/// `SHALLOW_HOLD` below it.
+#[test]
+fn a_tall_box_with_its_back_in_shadow_is_taken_by_its_top() {
+    use gpmp_core::motion::collision::fingers;
+    use gpmp_core::motion::pickplace::SHALLOW_HOLD;
+    use gpmp_core::scenes::tabletop::{
+        arm_for, camera_for, first_view, grid_for, random_objects, scene_seed, Size,
+    };
+    let grid = grid_for(Size::Large);
+    let camera = camera_for(&grid);
+    let arm = arm_for(&grid, &mut ChaCha8Rng::seed_from_u64(1)).unwrap();
+    let scene = scene_seed(1, Size::Large, 5, 2);
+    let objs = random_objects(Size::Large, 5, &mut ChaCha8Rng::seed_from_u64(scene)).unwrap();
+    assert_eq!(objs[0].0, "cracker box");
+    let mut truth = ObjectSet::new();
+    for (_, p) in &objs {
+        truth.push(Object::single(*p)).unwrap();
+    }
+    let (belief, _) = first_view::<32768>(grid, &camera, &truth).unwrap();
+    let belief = Box::new(belief);
+    let mut scratch = Box::new(PlanScratch::<32768, 4096>::new());
+    let top = truth.get(0).aabb().max.z;
+    let mut taken = 0;
+    // Towards the camera, to the left, to the right.
+    for d in [
+        Vec3::new(0.0, -0.12, 0.0),
+        Vec3::new(-0.15, 0.0, 0.0),
+        Vec3::new(0.15, 0.0, 0.0),
+    ] {
+        let mut rng = ChaCha8Rng::seed_from_u64(7);
+        let Ok(plan) = plan_pick_place(&arm, &belief, &truth, 0, &d, &mut rng, &mut scratch) else {
+            continue;
+        };
+        taken += 1;
+        let lowest = fingers(&plan.grasp.pose, &arm.shape.opened(plan.opening))
+            .iter()
+            .map(|c| c.a.z.min(c.b.z) - c.radius)
+            .fold(f32::INFINITY, f32::min);
+        assert!(
+            (lowest - (top - SHALLOW_HOLD)).abs() < 2e-3,
+            "fingertips at {lowest}, the top at {top}"
+        );
+    }
+    assert!(taken > 0, "the cracker box was not taken");
+}

@@ -227,6 +227,28 @@ pub fn clear_of_table(g: &Grasp, top: f32, arm: &ArmSetup) -> Option<Grasp> {
     (raised.pose.translation.vector.z <= top - MIN_HOLD).then_some(raised)
 }
 
+/// How far below the object's top the fingertips reach in a shallow grasp (m).
+pub const SHALLOW_HOLD: f32 = 0.02;
+
+/// `g`, an approach from above, raised until its fingertips at the approach opening reach only
+/// [`SHALLOW_HOLD`] below the object's top `top`; `None` if they already reach no lower. The
+/// unseen cells just behind a tall object are in its own shadow, and that shadow begins
+/// below its top edge: a shallow grasp keeps the far finger in what the camera saw past the
+/// top, where a deep one would meet the shadow.
+pub fn shallow(g: &Grasp, top: f32, arm: &ArmSetup) -> Option<Grasp> {
+    let opening = (g.width + JAW_CLEARANCE).min(arm.grasp.max_opening);
+    let lowest = crate::motion::collision::fingers(&g.pose, &arm.shape.opened(opening))
+        .iter()
+        .map(|c| c.a.z.min(c.b.z) - c.radius)
+        .fold(f32::INFINITY, f32::min);
+    let need = top - SHALLOW_HOLD - lowest;
+    (need > 1e-3).then(|| {
+        let mut raised = *g;
+        raised.pose.translation.vector.z += need;
+        raised
+    })
+}
+
 fn up_by(p: &Pose, h: f32) -> Pose {
     let mut q = *p;
     q.translation.vector += Vec3::new(0.0, 0.0, h);
@@ -257,18 +279,32 @@ pub fn plan_pick_place<const N: usize, const M: usize>(
         return Err(PickPlaceError::NoGrasp);
     }
     // From above first: a top-down approach keeps the gripper clear of the table and of the
-    // unseen space round the object's foot (stable sort: 3.5.1's order among equals).
+    // unseen space round the object's foot (stable sort: 3.5.1's order among equals); then
+    // the same approaches holding only the object's top; then the rest.
     let down = |g: &Grasp| (g.pose.rotation * Vec3::z()).z < -0.5;
     let top = obj.aabb().max.z;
     let mut ordered = crate::motion::grasp::Grasps::new();
     for g in grasps
         .iter()
         .filter(|g| down(g))
-        .chain(grasps.iter().filter(|g| !down(g)))
         .filter_map(|g| clear_of_table(g, top, arm))
+        .chain(
+            grasps
+                .iter()
+                .filter(|g| down(g))
+                .filter_map(|g| shallow(g, top, arm)),
+        )
+        .chain(
+            grasps
+                .iter()
+                .filter(|g| !down(g))
+                .filter_map(|g| clear_of_table(g, top, arm)),
+        )
     {
-        // `ordered` has the capacity of `grasps`, which it reorders.
-        let _ = ordered.push(g);
+        // At most MAX_GRASPS: the side approaches, last, are the ones left out.
+        if ordered.push(g).is_err() {
+            break;
+        }
     }
     let PlanScratch {
         ta,
