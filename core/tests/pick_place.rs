@@ -489,8 +489,7 @@ fn an_object_fitted_into_the_table_is_lifted_from_where_it_stands() {
 /// `SHALLOW_HOLD` below it.
 #[test]
 fn a_tall_box_with_its_back_in_shadow_is_taken_by_its_top() {
-    use gpmp_core::motion::collision::fingers;
-    use gpmp_core::motion::pickplace::SHALLOW_HOLD;
+    use gpmp_core::motion::pickplace::{lowest_finger, SHALLOW_HOLD};
     use gpmp_core::scenes::tabletop::{
         arm_for, camera_for, first_view, grid_for, random_objects, scene_seed, Size,
     };
@@ -520,10 +519,7 @@ fn a_tall_box_with_its_back_in_shadow_is_taken_by_its_top() {
             continue;
         };
         taken += 1;
-        let lowest = fingers(&plan.grasp.pose, &arm.shape.opened(plan.opening))
-            .iter()
-            .map(|c| c.a.z.min(c.b.z) - c.radius)
-            .fold(f32::INFINITY, f32::min);
+        let lowest = lowest_finger(&plan.grasp, &arm);
         assert!(
             (lowest - (top - SHALLOW_HOLD)).abs() < 2e-3,
             "fingertips at {lowest}, the top at {top}"

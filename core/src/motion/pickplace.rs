@@ -204,6 +204,15 @@ pub fn obstacles_for<'a, const N: usize>(
     (world, near)
 }
 
+/// The lowest point of `g`'s fingers at the approach opening (m).
+pub fn lowest_finger(g: &Grasp, arm: &ArmSetup) -> f32 {
+    let opening = (g.width + JAW_CLEARANCE).min(arm.grasp.max_opening);
+    crate::motion::collision::fingers(&g.pose, &arm.shape.opened(opening))
+        .iter()
+        .map(|c| c.a.z.min(c.b.z) - c.radius)
+        .fold(f32::INFINITY, f32::min)
+}
+
 /// The least height of the object the fingertips hold when a grasp is raised clear of the
 /// table (m).
 pub const MIN_HOLD: f32 = 0.01;
@@ -213,11 +222,7 @@ pub const MIN_HOLD: f32 = 0.01;
 /// than [`MIN_HOLD`] below the object's top `top` (a can 3 cm tall is held by its upper part
 /// instead of at its centre line, where the fingers would touch the table).
 pub fn clear_of_table(g: &Grasp, top: f32, arm: &ArmSetup) -> Option<Grasp> {
-    let opening = (g.width + JAW_CLEARANCE).min(arm.grasp.max_opening);
-    let lowest = crate::motion::collision::fingers(&g.pose, &arm.shape.opened(opening))
-        .iter()
-        .map(|c| c.a.z.min(c.b.z) - c.radius)
-        .fold(f32::INFINITY, f32::min);
+    let lowest = lowest_finger(g, arm);
     let need = arm.table_z + arm.margin + 0.001 - lowest;
     if need <= 0.0 {
         return Some(*g);
@@ -236,12 +241,7 @@ pub const SHALLOW_HOLD: f32 = 0.02;
 /// below its top edge: a shallow grasp keeps the far finger in what the camera saw past the
 /// top, where a deep one would meet the shadow.
 pub fn shallow(g: &Grasp, top: f32, arm: &ArmSetup) -> Option<Grasp> {
-    let opening = (g.width + JAW_CLEARANCE).min(arm.grasp.max_opening);
-    let lowest = crate::motion::collision::fingers(&g.pose, &arm.shape.opened(opening))
-        .iter()
-        .map(|c| c.a.z.min(c.b.z) - c.radius)
-        .fold(f32::INFINITY, f32::min);
-    let need = top - SHALLOW_HOLD - lowest;
+    let need = top - SHALLOW_HOLD - lowest_finger(g, arm);
     (need > 1e-3).then(|| {
         let mut raised = *g;
         raised.pose.translation.vector.z += need;
