@@ -4,10 +4,29 @@
 use gpmp_core::capacity::{CELLS, RAYS};
 use gpmp_core::plan::select::Scratch;
 use gpmp_hil::studies::singulation::run_seed;
-use gpmp_hil::world::sim::{run_episode, EpisodeConfig, Method};
+use gpmp_hil::world::sim::{run_episode, EpisodeConfig, Method, Outcome};
 use gpmp_hil::world::tabletop::{random_scene, Size};
 use rand_chacha::rand_core::SeedableRng;
 use rand_chacha::ChaCha8Rng;
+
+/// GPMP's repetition `rep` of the experiment (seed 1) on study scene `index` of `n` objects,
+/// through the camera with the arm.
+fn through_the_camera(
+    size: Size,
+    n: usize,
+    index: usize,
+    rep: usize,
+    scratch: &mut Scratch<CELLS, RAYS>,
+) -> Outcome {
+    let scene = random_scene(size, n, index, 1).unwrap();
+    let cfg = EpisodeConfig {
+        kinematics: true,
+        ..EpisodeConfig::default()
+    }
+    .with_perception(true);
+    let mut rng = ChaCha8Rng::seed_from_u64(run_seed(1, size, n, index, rep, Method::Gpmp));
+    run_episode(&scene, Method::Gpmp, &cfg, &mut rng, scratch, |_, _| {}).unwrap()
+}
 
 /// The study's small N = 6 scene 1, GPMP's five repetitions of the experiment (seed 1) through
 /// the camera with the arm: no trajectory sample meets a true object, nothing is picked where
@@ -15,24 +34,9 @@ use rand_chacha::ChaCha8Rng;
 /// lifted box swung sideways into a neighbour the camera had only partly seen.
 #[test]
 fn small_six_scene_one_through_the_camera_touches_nothing() {
-    let scene = random_scene(Size::Small, 6, 1, 1).unwrap();
-    let cfg = EpisodeConfig {
-        kinematics: true,
-        ..EpisodeConfig::default()
-    }
-    .with_perception(true);
     let mut scratch: Box<Scratch<CELLS, RAYS>> = Box::new(Scratch::new());
     for rep in 0..5 {
-        let mut rng = ChaCha8Rng::seed_from_u64(run_seed(1, Size::Small, 6, 1, rep, Method::Gpmp));
-        let out = run_episode(
-            &scene,
-            Method::Gpmp,
-            &cfg,
-            &mut rng,
-            &mut scratch,
-            |_, _| {},
-        )
-        .unwrap();
+        let out = through_the_camera(Size::Small, 6, 1, rep, &mut scratch);
         assert!(
             out.actions >= 1,
             "rep {rep}: no action taken ({:?})",
@@ -61,24 +65,9 @@ fn small_six_scene_one_through_the_camera_touches_nothing() {
 /// moved: a ray beside its returns had freed their cell, and no fit explained them.
 #[test]
 fn large_twelve_scene_zero_through_the_camera_touches_nothing() {
-    let scene = random_scene(Size::Large, 12, 0, 1).unwrap();
-    let cfg = EpisodeConfig {
-        kinematics: true,
-        ..EpisodeConfig::default()
-    }
-    .with_perception(true);
     let mut scratch: Box<Scratch<CELLS, RAYS>> = Box::new(Scratch::new());
     for rep in 0..2 {
-        let mut rng = ChaCha8Rng::seed_from_u64(run_seed(1, Size::Large, 12, 0, rep, Method::Gpmp));
-        let out = run_episode(
-            &scene,
-            Method::Gpmp,
-            &cfg,
-            &mut rng,
-            &mut scratch,
-            |_, _| {},
-        )
-        .unwrap();
+        let out = through_the_camera(Size::Large, 12, 0, rep, &mut scratch);
         assert!(out.actions >= 2, "rep {rep}: {:?}", out.stopped);
         assert_eq!(
             out.collisions, 0,
@@ -94,24 +83,9 @@ fn large_twelve_scene_zero_through_the_camera_touches_nothing() {
 /// from there into the sugar box. Neither touches anything now.
 #[test]
 fn study_runs_that_once_touched_touch_nothing() {
-    let cfg = EpisodeConfig {
-        kinematics: true,
-        ..EpisodeConfig::default()
-    }
-    .with_perception(true);
     let mut scratch: Box<Scratch<CELLS, RAYS>> = Box::new(Scratch::new());
     for (size, n, index, rep) in [(Size::Large, 5, 2, 1), (Size::Small, 5, 3, 4)] {
-        let scene = random_scene(size, n, index, 1).unwrap();
-        let mut rng = ChaCha8Rng::seed_from_u64(run_seed(1, size, n, index, rep, Method::Gpmp));
-        let out = run_episode(
-            &scene,
-            Method::Gpmp,
-            &cfg,
-            &mut rng,
-            &mut scratch,
-            |_, _| {},
-        )
-        .unwrap();
+        let out = through_the_camera(size, n, index, rep, &mut scratch);
         assert!(
             out.actions >= 2,
             "{size:?} {n} {index} {rep}: {:?}",
