@@ -12,10 +12,35 @@ use gpmp_core::perception::free_space::{belief_from_depth, belief_from_depth_ref
 use gpmp_core::perception::segment::SegmentConfig;
 use gpmp_core::perception::PerceptionError;
 use gpmp_hil::studies::perception_report::{kind_of, match_fits};
-use gpmp_hil::world::render::{full_camera, render};
+use gpmp_hil::world::render::{full_camera, render, Frame};
 use gpmp_hil::world::tabletop::{random_scene, Size};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
+
+/// A noisy frame of `truth` in `scene`, from the study's camera.
+fn noisy_frame(
+    scene: &gpmp_hil::world::scene::Scene,
+    truth: &gpmp_core::geometry::object::ObjectSet,
+    rng: &mut ChaCha8Rng,
+) -> Frame {
+    render(
+        scene,
+        truth,
+        &full_camera(scene),
+        Some(rng),
+        &SensorModel::default(),
+    )
+}
+
+/// `frame`'s depth in metres, with no self-filtered pixels.
+fn depth_of(frame: &Frame) -> DepthFrame<'_> {
+    DepthFrame {
+        depth: &frame.depth,
+        camera: frame.camera,
+        scale: 0.001,
+        free_to: &[],
+    }
+}
 
 /// On ideal frames every visible object comes out with its type, within a centimetre.
 #[test]
@@ -91,19 +116,8 @@ fn fast_belief_from_depth_equals_the_ray_by_ray_one() {
         .unwrap();
         let truth = scene.object_set();
         let mut rng = ChaCha8Rng::seed_from_u64(index as u64);
-        let frame = render(
-            &scene,
-            &truth,
-            &full_camera(&scene),
-            Some(&mut rng),
-            &SensorModel::default(),
-        );
-        let df = DepthFrame {
-            depth: &frame.depth,
-            camera: frame.camera,
-            scale: 0.001,
-            free_to: &[],
-        };
+        let frame = noisy_frame(&scene, &truth, &mut rng);
+        let df = depth_of(&frame);
         let (fits, _) = bufs
             .segment(&df, &SegmentConfig::default(), &mut rng)
             .unwrap();
@@ -159,19 +173,8 @@ fn no_return_lies_in_a_free_cell() {
         let scene = random_scene(Size::Large, 6, index, 1).unwrap();
         let truth = scene.object_set();
         let mut rng = ChaCha8Rng::seed_from_u64(20 + index as u64);
-        let frame = render(
-            &scene,
-            &truth,
-            &full_camera(&scene),
-            Some(&mut rng),
-            &SensorModel::default(),
-        );
-        let df = DepthFrame {
-            depth: &frame.depth,
-            camera: frame.camera,
-            scale: 0.001,
-            free_to: &[],
-        };
+        let frame = noisy_frame(&scene, &truth, &mut rng);
+        let df = depth_of(&frame);
         let (fits, _) = bufs
             .segment(&df, &SegmentConfig::default(), &mut rng)
             .unwrap();
