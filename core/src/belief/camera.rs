@@ -244,9 +244,105 @@ impl Camera {
     }
 }
 
+/// [`Camera::point_at`] and [`Camera::ray`] for many pixels of one camera: the rotation as a
+/// matrix and the focal lengths' reciprocals computed once, so each costs a few multiply-adds.
+/// Both agree with the camera's own to rounding (a test holds them to 1e-6).
+///
+/// ```
+/// use gpmp_core::belief::camera::{Backprojection, Camera, Intrinsics};
+/// use gpmp_core::geometry::math::{Point3, Vec3};
+/// let pose = Camera::look_at(Point3::new(0.0, -0.5, 0.8), Point3::origin(), Vec3::z()).unwrap();
+/// let cam = Camera::new(Intrinsics::from_fov(64, 48, 1.0), pose).unwrap();
+/// let fast = Backprojection::of(&cam);
+/// let (a, b) = (fast.point_at(10, 20, 0.9), cam.point_at(10, 20, 0.9));
+/// assert!((a - b).norm() < 1e-5);
+/// ```
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Backprojection {
+    /// The optical frame's axes in the world (the rotation's columns).
+    axes: nalgebra::Matrix3<f32>,
+    origin: Vec3,
+    inv_fx: f32,
+    inv_fy: f32,
+    cx: f32,
+    cy: f32,
+}
+
+impl Backprojection {
+    /// The backprojection of `camera`'s pixels.
+    pub fn of(camera: &Camera) -> Self {
+        let k = &camera.intrinsics;
+        Self {
+            axes: camera.pose.rotation.to_rotation_matrix().into_inner(),
+            origin: camera.pose.translation.vector,
+            inv_fx: 1.0 / k.fx,
+            inv_fy: 1.0 / k.fy,
+            cx: k.cx,
+            cy: k.cy,
+        }
+    }
+
+    /// The world point of a return of depth `z` at pixel `(u, v)`, as [`Camera::point_at`].
+    #[inline]
+    pub fn point_at(&self, u: usize, v: usize, z: f32) -> Point3 {
+        let x = (u as f32 - self.cx) * self.inv_fx * z;
+        let y = (v as f32 - self.cy) * self.inv_fy * z;
+        let a = &self.axes;
+        Point3::from(self.origin + a.column(0) * x + a.column(1) * y + a.column(2) * z)
+    }
+
+    /// The ray through the centre of pixel `(u, v)`, as [`Camera::ray`].
+    #[inline]
+    pub fn ray(&self, u: u16, v: u16) -> Ray {
+        let x = (u as f32 - self.cx) * self.inv_fx;
+        let y = (v as f32 - self.cy) * self.inv_fy;
+        let a = &self.axes;
+        Ray::new(
+            Point3::from(self.origin),
+            a.column(0) * x + a.column(1) * y + a.column(2),
+        )
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_backprojection_agrees_with_point_at() {
+        use rand_chacha::rand_core::{RngCore, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(5);
+        let mut u = move || rng.next_u32() as f32 / u32::MAX as f32;
+        for _ in 0..200 {
+            let eye = Point3::new(u() * 2.0 - 1.0, u() * 2.0 - 1.0, u() * 2.0 + 0.1);
+            let target = Point3::new(u() - 0.5, u() - 0.5, 0.0);
+            let Some(pose) = Camera::look_at(eye, target, Vec3::z()) else {
+                continue;
+            };
+            let k = Intrinsics {
+                width: 640,
+                height: 480,
+                fx: 300.0 + 400.0 * u(),
+                fy: 300.0 + 400.0 * u(),
+                cx: 280.0 + 80.0 * u(),
+                cy: 200.0 + 80.0 * u(),
+            };
+            let cam = Camera::new(k, pose).unwrap();
+            let fast = Backprojection::of(&cam);
+            for _ in 0..100 {
+                let (pu, pv) = ((u() * 640.0) as usize, (u() * 480.0) as usize);
+                let z = 0.2 + 5.0 * u();
+                let (a, b) = (fast.point_at(pu, pv, z), cam.point_at(pu, pv, z));
+                assert!((a - b).norm() <= 1e-6 * z.max(1.0) + 1e-6, "{a} vs {b}");
+                let (a, b) = (
+                    fast.ray(pu as u16, pv as u16),
+                    cam.ray(pu as u16, pv as u16),
+                );
+                assert!((a.origin - b.origin).norm() <= 1e-6, "{a:?} vs {b:?}");
+                assert!((a.dir - b.dir).norm() <= 1e-6, "{a:?} vs {b:?}");
+            }
+        }
+    }
 
     #[test]
     fn look_at_points_the_optical_axis_at_the_target() {

@@ -220,11 +220,16 @@ impl GridSpec {
                 }
             }
         };
+        // Amanatides & Woo (1987): where the ray leaves the current cell through each axis's
+        // face, advanced by one cell's crossing time along the axis it steps along.
+        let mut bt = [0, 1, 2].map(|a| boundary_t(a, cell[a]));
+        let delta = [0, 1, 2].map(|a| match step[a] {
+            0 => f32::INFINITY,
+            _ => self.voxel / ray.dir[a].abs(),
+        });
         let max_steps = dims[0] + dims[1] + dims[2] + 3;
         for _ in 0..max_steps {
-            let tx = boundary_t(0, cell[0]);
-            let ty = boundary_t(1, cell[1]);
-            let tz = boundary_t(2, cell[2]);
+            let [tx, ty, tz] = bt;
             let (axis, t_next) = if tx <= ty && tx <= tz {
                 (0, tx)
             } else if ty <= tz {
@@ -241,12 +246,14 @@ impl GridSpec {
                 return;
             }
             cell[axis] = next as usize;
+            bt[axis] += delta[axis];
         }
     }
 }
 
 #[cfg(test)]
 mod tests {
+    extern crate std;
     use super::*;
 
     #[test]
@@ -275,6 +282,76 @@ mod tests {
         }
         assert!(inside > 500);
         assert_eq!(g.cell_of(&Point3::new(f32::NAN, 0.0, 0.0)), None);
+    }
+
+    /// The walk of [`GridSpec::traverse`] written plainly: every face's crossing distance
+    /// computed from the cell at each step.
+    fn traverse_reference(g: &GridSpec, ray: &Ray, out: &mut std::vec::Vec<(usize, f32)>) {
+        let Some((t_in, t_out)) = ray_aabb(ray, &g.aabb()) else {
+            return;
+        };
+        if t_out < 0.0 {
+            return;
+        }
+        let dims = g.dims();
+        let p = ray.at(t_in.max(0.0));
+        let mut cell = [0usize; 3];
+        for a in 0..3 {
+            let c = libm::floorf((p[a] - g.origin()[a]) / g.voxel());
+            cell[a] = c.clamp(0.0, (dims[a] - 1) as f32) as usize;
+        }
+        let face = |a: usize, c: usize| -> f32 {
+            let d = ray.dir[a];
+            if d == 0.0 {
+                return f32::INFINITY;
+            }
+            let edge = if d > 0.0 { c + 1 } else { c };
+            (g.origin()[a] + edge as f32 * g.voxel() - ray.origin[a]) / d
+        };
+        loop {
+            let t = [0, 1, 2].map(|a| face(a, cell[a]));
+            let a = if t[0] <= t[1] && t[0] <= t[2] {
+                0
+            } else if t[1] <= t[2] {
+                1
+            } else {
+                2
+            };
+            out.push((g.index(cell[0], cell[1], cell[2]), t[a].min(t_out)));
+            let next = cell[a] as isize + if ray.dir[a] > 0.0 { 1 } else { -1 };
+            if t[a] >= t_out || next < 0 || next >= dims[a] as isize {
+                return;
+            }
+            cell[a] = next as usize;
+        }
+    }
+
+    #[test]
+    fn traversal_walks_the_cells_of_the_plain_walk() {
+        use rand_chacha::rand_core::{RngCore, SeedableRng};
+        let g = GridSpec::new(Point3::new(0.1, -0.4, 0.0), [40, 32, 25], 0.02).unwrap();
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
+        let mut u = move || rng.next_u32() as f32 / u32::MAX as f32;
+        let (mut fast, mut plain) = (std::vec::Vec::new(), std::vec::Vec::new());
+        for _ in 0..5000 {
+            let o = Point3::new(u() * 2.0 - 0.5, u() * 2.0 - 1.4, u() * 1.5 - 0.2);
+            let ray = Ray::new(o, Vec3::new(u() - 0.5, u() - 0.5, u() - 0.5));
+            fast.clear();
+            plain.clear();
+            g.traverse(&ray, |c, t| {
+                fast.push((c, t));
+                true
+            });
+            traverse_reference(&g, &ray, &mut plain);
+            assert_eq!(fast.len(), plain.len(), "{ray:?}");
+            for (a, b) in fast.iter().zip(&plain) {
+                assert_eq!(a.0, b.0, "{ray:?}");
+                assert!(
+                    (a.1 - b.1).abs() <= 1e-5 * b.1.abs().max(1.0),
+                    "{a:?} vs {b:?}"
+                );
+            }
+        }
     }
 
     #[test]

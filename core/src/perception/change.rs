@@ -88,26 +88,26 @@ pub fn moved_pixels(
     let o = cfg.open_radius as usize;
     if o > 0 {
         // Opening: erode, then dilate.
-        window(out, tmp, w, h, o, false);
-        window(out, tmp, w, h, o, true);
+        window::<false>(out, tmp, w, h, o);
+        window::<true>(out, tmp, w, h, o);
     }
     let r = cfg.close_radius as usize;
     if r > 0 {
         // Closing: dilate (outside the image counts as still), then erode (outside counts as
         // moved, so a region touching the border is not eaten from it).
-        window(out, tmp, w, h, r, true);
-        window(out, tmp, w, h, r, false);
+        window::<true>(out, tmp, w, h, r);
+        window::<false>(out, tmp, w, h, r);
     }
     Ok(out[..n].iter().filter(|&&m| m == MOVED).count())
 }
 
-/// A square max (`dilate`) or min filter of half-width `r`, separable: rows into `tmp`, then
+/// A square max (`DILATE`) or min filter of half-width `r`, separable: rows into `tmp`, then
 /// columns back into `img`, each by a running count over the window.
-fn window(img: &mut [u8], tmp: &mut [u8], w: usize, h: usize, r: usize, dilate: bool) {
+fn window<const DILATE: bool>(img: &mut [u8], tmp: &mut [u8], w: usize, h: usize, r: usize) {
     // A hit is a moved pixel for the dilation, a still one for the erosion; outside the image
     // is never a hit (still for the dilation, moved for the erosion).
-    let hit = |x: u8| usize::from(if dilate { x == MOVED } else { x != MOVED });
-    let out = |count: usize| u8::from((count > 0) == dilate);
+    let hit = |x: u8| usize::from(if DILATE { x == MOVED } else { x != MOVED });
+    let out = |count: usize| u8::from((count > 0) == DILATE);
     for v in 0..h {
         let row = v * w;
         let (src, dst) = (&img[row..row + w], &mut tmp[row..row + w]);
@@ -222,8 +222,8 @@ mod tests {
                 }
                 let want = close_reference(&img, w, h, r);
                 let mut tmp = [0u8; 4096];
-                window(&mut img, &mut tmp, w, h, r, true);
-                window(&mut img, &mut tmp, w, h, r, false);
+                window::<true>(&mut img, &mut tmp, w, h, r);
+                window::<false>(&mut img, &mut tmp, w, h, r);
                 assert_eq!(img[..w * h], want[..w * h], "{w}×{h} r {r}");
             }
         }

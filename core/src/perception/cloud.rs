@@ -72,6 +72,7 @@ pub fn backproject(
     let k = frame.camera.intrinsics;
     let n = frame.camera.pixels();
     need(points, n, "points")?;
+    let back = crate::belief::camera::Backprojection::of(&frame.camera);
     let mut valid = 0;
     for v in 0..k.height as usize {
         for u in 0..k.width as usize {
@@ -79,7 +80,7 @@ pub fn backproject(
             let z = frame.z(i);
             points[i] = if z > 0.0 {
                 valid += 1;
-                frame.camera.point_at(u, v, z)
+                back.point_at(u, v, z)
             } else {
                 NO_POINT
             };
@@ -151,19 +152,40 @@ pub fn estimate_normals(
     let k = frame.camera.intrinsics;
     let (w, h) = (k.width as usize, k.height as usize);
     let n = w * h;
-    let stride = w + 1;
     need(points, n, "points")?;
     need(normals, n, "normals")?;
-    need(bufs.integral, 4 * stride * (h + 1), "integral")?;
+    need(bufs.integral, 4 * (w + 1) * (h + 1), "integral")?;
     need(bufs.edge_dist, n, "edge_dist")?;
     let integral = bufs.integral;
     let dist = bufs.edge_dist;
-    // Integral images, four planes of (w+1)(h+1).
-    let plane = stride * (h + 1);
-    integral[..4 * plane].fill(0.0);
+    let wanted = |i: usize| only.is_none_or(|(l, want)| l.get(i) == Some(&want));
+    // Only the pixels wanted and the windows round them are looked at: the rectangle holding
+    // them, grown by the largest window and a pixel (the means reach that far, and the
+    // distance to an edge matters only up to it).
+    let (mut u0, mut u1, mut v0, mut v1) = (w, 0, h, 0);
     for v in 0..h {
-        let mut row = [0f64; 4];
         for u in 0..w {
+            let i = u + w * v;
+            if wanted(i) && points[i].x.is_finite() {
+                (u0, u1, v0, v1) = (u0.min(u), u1.max(u + 1), v0.min(v), v1.max(v + 1));
+            }
+        }
+    }
+    normals[..n].fill(Vec3::new(f32::NAN, f32::NAN, f32::NAN));
+    if u0 >= u1 {
+        return Ok(0);
+    }
+    let reach = cfg.max_px as usize + 1;
+    let (u0, v0) = (u0.saturating_sub(reach), v0.saturating_sub(reach));
+    let (u1, v1) = ((u1 + reach).min(w), (v1 + reach).min(h));
+    // Integral images of the rectangle, four planes of (rw+1)(rh+1).
+    let stride = u1 - u0 + 1;
+    let plane = stride * (v1 - v0 + 1);
+    let at = |u: usize, v: usize| (u - u0) + stride * (v - v0);
+    integral[..4 * plane].fill(0.0);
+    for v in v0..v1 {
+        let mut row = [0f64; 4];
+        for u in u0..u1 {
             let p = points[u + w * v];
             if p.x.is_finite() {
                 row[0] += p.x as f64;
@@ -172,15 +194,15 @@ pub fn estimate_normals(
                 row[3] += 1.0;
             }
             for c in 0..4 {
-                integral[c * plane + (u + 1) + stride * (v + 1)] =
-                    integral[c * plane + (u + 1) + stride * v] + row[c];
+                integral[c * plane + at(u + 1, v + 1)] =
+                    integral[c * plane + at(u + 1, v)] + row[c];
             }
         }
     }
-    // Distance to the nearest depth edge (two-pass city-block transform).
+    // Distance to the nearest depth edge in the rectangle (two-pass city-block transform).
     if cfg.edge_aware {
-        for v in 0..h {
-            for u in 0..w {
+        for v in v0..v1 {
+            for u in u0..u1 {
                 let i = u + w * v;
                 let z = frame.z(i);
                 // A depth jump to a neighbour that has a return: missing returns are not edges
@@ -197,58 +219,57 @@ pub fn estimate_normals(
                 dist[i] = if edge { 0 } else { u16::MAX };
             }
         }
-        for v in 0..h {
-            for u in 0..w {
+        for v in v0..v1 {
+            for u in u0..u1 {
                 let i = u + w * v;
                 let mut d = dist[i];
-                if u > 0 {
+                if u > u0 {
                     d = d.min(dist[i - 1].saturating_add(1));
                 }
-                if v > 0 {
+                if v > v0 {
                     d = d.min(dist[i - w].saturating_add(1));
                 }
                 dist[i] = d;
             }
         }
-        for v in (0..h).rev() {
-            for u in (0..w).rev() {
+        for v in (v0..v1).rev() {
+            for u in (u0..u1).rev() {
                 let i = u + w * v;
                 let mut d = dist[i];
-                if u + 1 < w {
+                if u + 1 < u1 {
                     d = d.min(dist[i + 1].saturating_add(1));
                 }
-                if v + 1 < h {
+                if v + 1 < v1 {
                     d = d.min(dist[i + w].saturating_add(1));
                 }
                 dist[i] = d;
             }
         }
     }
-    let sum = |c: usize, u0: usize, v0: usize, u1: usize, v1: usize| -> f64 {
-        // Sum over [u0, u1) × [v0, v1).
-        integral[c * plane + u1 + stride * v1]
-            - integral[c * plane + u0 + stride * v1]
-            - integral[c * plane + u1 + stride * v0]
-            + integral[c * plane + u0 + stride * v0]
+    let sum = |c: usize, a0: usize, b0: usize, a1: usize, b1: usize| -> f64 {
+        // Sum over [a0, a1) × [b0, b1).
+        integral[c * plane + at(a1, b1)]
+            - integral[c * plane + at(a0, b1)]
+            - integral[c * plane + at(a1, b0)]
+            + integral[c * plane + at(a0, b0)]
     };
-    let mean = |u0: usize, v0: usize, u1: usize, v1: usize| -> Option<Vec3> {
-        let cnt = sum(3, u0, v0, u1, v1);
+    let mean = |a0: usize, b0: usize, a1: usize, b1: usize| -> Option<Vec3> {
+        let cnt = sum(3, a0, b0, a1, b1);
         (cnt > 0.0).then(|| {
             Vec3::new(
-                (sum(0, u0, v0, u1, v1) / cnt) as f32,
-                (sum(1, u0, v0, u1, v1) / cnt) as f32,
-                (sum(2, u0, v0, u1, v1) / cnt) as f32,
+                (sum(0, a0, b0, a1, b1) / cnt) as f32,
+                (sum(1, a0, b0, a1, b1) / cnt) as f32,
+                (sum(2, a0, b0, a1, b1) / cnt) as f32,
             )
         })
     };
     let eye = frame.camera.position();
     let mut count = 0;
-    for v in 0..h {
-        for u in 0..w {
+    for v in v0..v1 {
+        for u in u0..u1 {
             let i = u + w * v;
-            normals[i] = Vec3::new(f32::NAN, f32::NAN, f32::NAN);
             let p = points[i];
-            if !p.x.is_finite() || only.is_some_and(|(l, want)| l.get(i) != Some(&want)) {
+            if !p.x.is_finite() || !wanted(i) {
                 continue;
             }
             let s = if cfg.edge_aware {
@@ -287,4 +308,99 @@ pub fn estimate_normals(
         }
     }
     Ok(count)
+}
+
+#[cfg(test)]
+mod tests {
+    extern crate std;
+    use super::*;
+    use crate::belief::camera::Intrinsics;
+    use rand_chacha::rand_core::{RngCore, SeedableRng};
+    use std::vec;
+
+    #[test]
+    fn normals_of_the_wanted_pixels_are_those_of_the_whole_frame() {
+        let (w, h) = (160usize, 120usize);
+        let pose = Camera::look_at(
+            Point3::new(0.3, -0.6, 0.9),
+            Point3::new(0.3, 0.2, 0.0),
+            Vec3::z(),
+        )
+        .unwrap();
+        let cam = Camera::new(Intrinsics::from_fov(w as u16, h as u16, 1.0), pose).unwrap();
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(8);
+        for trial in 0..20 {
+            // A slanted plane with random steps (depth edges), holes and noise.
+            let mut depth = vec![0u16; w * h];
+            let steps: vec::Vec<(usize, usize, usize, usize, u16)> = (0..4)
+                .map(|_| {
+                    let (u, v) = (rng.next_u32() as usize % w, rng.next_u32() as usize % h);
+                    let (a, b) = (rng.next_u32() as usize % 40, rng.next_u32() as usize % 30);
+                    (u, v, u + a, v + b, (rng.next_u32() % 200) as u16)
+                })
+                .collect();
+            for v in 0..h {
+                for u in 0..w {
+                    let mut d = 900 + (v as u16) * 2 + (rng.next_u32() % 4) as u16;
+                    for &(u0, v0, u1, v1, dz) in &steps {
+                        if (u0..u1).contains(&u) && (v0..v1).contains(&v) {
+                            d -= dz;
+                        }
+                    }
+                    depth[u + w * v] = if rng.next_u32() % 50 == 0 { 0 } else { d };
+                }
+            }
+            let frame = DepthFrame {
+                depth: &depth,
+                camera: cam,
+                scale: 0.001,
+                free_to: &[],
+            };
+            let mut points = vec![NO_POINT; w * h];
+            backproject(&frame, &mut points).unwrap();
+            // A random small region of wanted pixels (none in some trials).
+            let mut labels = vec![0u8; w * h];
+            let (cu, cv) = (rng.next_u32() as usize % w, rng.next_u32() as usize % h);
+            let r = (trial % 5) * 8;
+            for v in cv.saturating_sub(r)..(cv + r).min(h) {
+                for u in cu.saturating_sub(r)..(cu + r).min(w) {
+                    labels[u + w * v] = u8::from(rng.next_u32() % 3 != 0);
+                }
+            }
+            // Windows up to the largest (8 px here), and the plain fixed window.
+            let cfg = if trial % 4 == 3 {
+                NormalConfig::plain()
+            } else {
+                NormalConfig {
+                    window: 0.06,
+                    ..NormalConfig::default()
+                }
+            };
+            let mut integral = vec![0f64; 4 * (w + 1) * (h + 1)];
+            let mut edge = vec![0u16; w * h];
+            let mut all = vec![Vec3::zeros(); w * h];
+            let mut some = vec![Vec3::zeros(); w * h];
+            let bufs = NormalBuffers {
+                integral: &mut integral,
+                edge_dist: &mut edge,
+            };
+            estimate_normals(&frame, &points, &cfg, bufs, &mut all, None).unwrap();
+            let bufs = NormalBuffers {
+                integral: &mut integral,
+                edge_dist: &mut edge,
+            };
+            let got = estimate_normals(&frame, &points, &cfg, bufs, &mut some, Some((&labels, 1)))
+                .unwrap();
+            let mut want = 0;
+            for i in 0..w * h {
+                if labels[i] == 1 && all[i].x.is_finite() {
+                    want += 1;
+                    assert!((some[i] - all[i]).norm() < 1e-6, "pixel {i}");
+                } else {
+                    assert!(some[i].x.is_nan(), "pixel {i} not wanted");
+                }
+            }
+            assert_eq!(got, want);
+        }
+    }
 }

@@ -280,7 +280,14 @@ pub fn segment_region(
     report.table = Some(table);
     let eye = frame.camera.position();
     report.candidates = filter_cloud(&w.points[..n], &eye, &table, &cfg.table, w.mask);
-    // Normals only where they are needed: the points above the table.
+    // Normals only where they are needed: the points above the table, in the region.
+    if region.is_some() {
+        for (i, m) in w.mask[..n].iter_mut().enumerate() {
+            if *m == CANDIDATE && !in_region(i) {
+                *m = 0;
+            }
+        }
+    }
     let nb = NormalBuffers {
         integral: w.integral,
         edge_dist: w.edge_dist,

@@ -4,6 +4,7 @@
 //! primitive explains a return, nothing else keeps motion out of its cell, so that cell and
 //! the free cells just behind it along the ray are unseen again.
 
+use crate::belief::camera::Backprojection;
 use crate::belief::{Belief, FREE};
 use crate::geometry::math::{Aabb, Point3, Vec3};
 use crate::geometry::object::{MAX_OBJECTS, MAX_PARTS};
@@ -66,6 +67,7 @@ pub fn unknown_at_returns<const N: usize>(
     let axis = cam.pose.rotation * Vec3::z();
     let grid = *belief.grid();
     let floor = grid.origin().z + tol;
+    let back = Backprojection::of(cam);
     let mut marked = 0;
     for i in 0..n {
         let z = frame.z(i);
@@ -73,7 +75,7 @@ pub fn unknown_at_returns<const N: usize>(
             continue;
         }
         let (u, v) = (i % w, i / w);
-        let p = cam.point_at(u, v, z);
+        let p = back.point_at(u, v, z);
         if p.z <= floor {
             continue;
         }

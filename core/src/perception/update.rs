@@ -54,13 +54,16 @@ pub fn moved_objects(
     if moved.len() < camera.pixels() {
         return all;
     }
+    // A ray can meet an object only inside its rectangle: the others are not tried there.
+    let rects = crate::belief::object_rects(camera, objects);
+    let back = crate::belief::camera::Backprojection::of(camera);
     let mut out = 0;
     for (k, o) in objects.iter().enumerate().take(32) {
-        let rect = camera.rect_of(&o.aabb()).intersect(&camera.full_rect());
+        let rect = rects[k].intersect(&camera.full_rect());
         let (mut covered, mut hit) = (0u32, 0u32);
         for v in rect.v0..rect.v1 {
             for u in rect.u0..rect.u1 {
-                let ray = camera.ray(u, v);
+                let ray = back.ray(u, v);
                 let Some(t) = o
                     .primitives()
                     .filter_map(|p| p.ray_entry(&ray))
@@ -71,6 +74,7 @@ pub fn moved_objects(
                 // Only where nothing known is in front of it.
                 let blocked = objects.iter().enumerate().any(|(j, other)| {
                     j != k
+                        && rects[j].contains(u, v)
                         && other
                             .primitives()
                             .any(|p| p.ray_entry(&ray).is_some_and(|s| s < t))
@@ -200,9 +204,10 @@ impl Presence {
         let w = cam.intrinsics.width as usize;
         let axis = cam.pose.rotation * crate::geometry::math::Vec3::z();
         let rect = cam.rect_of(&p.aabb()).intersect(&cam.full_rect());
+        let back = crate::belief::camera::Backprojection::of(cam);
         for v in rect.v0..rect.v1 {
             for u in rect.u0..rect.u1 {
-                let ray = cam.ray(u, v);
+                let ray = back.ray(u, v);
                 let Some(t) = p.ray_entry(&ray) else { continue };
                 out.covered += 1;
                 // Depth along the optical axis of the primitive's surface on this ray.
@@ -609,6 +614,7 @@ pub fn update_state<const N: usize>(
     let axis = cam.pose.rotation * crate::geometry::math::Vec3::z();
     let w = cam.intrinsics.width as usize;
     let traced = |i: usize| cfg.trace_all || moved[i] != 0;
+    let back = crate::belief::camera::Backprojection::of(&cam);
     for v in 0..cam.intrinsics.height {
         for u in 0..cam.intrinsics.width {
             let i = v as usize * w + u as usize;
@@ -620,7 +626,7 @@ pub fn update_state<const N: usize>(
             if z <= 0.0 && free <= 0.0 {
                 continue;
             }
-            let ray = cam.ray(u, v);
+            let ray = back.ray(u, v);
             belief.reveal_along(&ray, z.max(free) / ray.dir.dot(&axis));
         }
     }
@@ -773,11 +779,12 @@ fn mark_returns_of(frame: &DepthFrame<'_>, o: &Object, tol: f32, bits: &mut [u8]
     b.min -= crate::geometry::math::Vec3::repeat(tol);
     b.max += crate::geometry::math::Vec3::repeat(tol);
     let r = cam.rect_of(&b).intersect(&cam.full_rect());
+    let back = crate::belief::camera::Backprojection::of(cam);
     for v in r.v0 as usize..r.v1 as usize {
         for u in r.u0 as usize..r.u1 as usize {
             let i = v * w + u;
             let z = frame.z(i);
-            if z > 0.0 && i < bits.len() && near.explains(&cam.point_at(u, v, z)) {
+            if z > 0.0 && i < bits.len() && near.explains(&back.point_at(u, v, z)) {
                 bits[i] |= UNEXPLAINED;
             }
         }
@@ -807,6 +814,7 @@ pub fn mark_unexplained<const N: usize>(
     }
     let grid = belief.grid();
     let known = Explainer::new(objects.iter().flat_map(Object::primitives), tol);
+    let back = crate::belief::camera::Backprojection::of(cam);
     for v in 0..h {
         for u in 0..w {
             let i = v * w + u;
@@ -815,7 +823,7 @@ pub fn mark_unexplained<const N: usize>(
             if z <= 0.0 {
                 continue;
             }
-            let p = cam.point_at(u, v, z);
+            let p = back.point_at(u, v, z);
             if p.z <= grid.origin().z + tol {
                 continue;
             }
