@@ -11,7 +11,7 @@ use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use anyhow::{anyhow, bail, Context, Result};
-use gpmp_core::canopen::master::{Fault, Master, Phase, MAX_DRIVES};
+use gpmp_core::canopen::master::{Event as MasterEvent, Fault, Master, Phase, MAX_DRIVES};
 use gpmp_core::geometry::object::Object;
 use gpmp_core::perception::update::{Acted, UpdateReport};
 use gpmp_core::plan::select::Action;
@@ -272,7 +272,7 @@ impl Runner<'_> {
                 "CAN cycle runs SCHED_FIFO"
             ),
             Some(Err(why)) => warn!(reason = %why, "CAN cycle runs at normal priority"),
-            None => {}
+            None => info!("CAN cycle runs at normal priority (none configured)"),
         }
         match status.memory_locked {
             Some(Ok(())) => info!("memory locked: the CAN cycle takes no page fault"),
@@ -443,6 +443,7 @@ impl Runner<'_> {
                 },
             );
             let done = self.follow(total)?;
+            self.log_bus_events();
             let st = self.bus.status();
             // Frame in (the one this plan was made on) → the motion's first target out.
             let frame_to_target_ms = st
@@ -585,6 +586,16 @@ impl Runner<'_> {
         Ok(q)
     }
 
+    /// Logs what the master did on its own since the last call.
+    fn log_bus_events(&self) {
+        for e in self.bus.take_events() {
+            match e {
+                MasterEvent::SetupRetry { .. } => warn!(event = %e, "drives"),
+                _ => info!(event = %e, "drives"),
+            }
+        }
+    }
+
     /// Waits until every drive is enabled, retrying the resume while they are halted and
     /// reporting each fault other than `reported` (logged and sent as an event). Never an
     /// error: the drives may be powered later; the wait is logged again every timeout.
@@ -594,6 +605,7 @@ impl Runner<'_> {
             if self.stopping() {
                 return Ok(None);
             }
+            self.log_bus_events();
             let st = self.bus.status();
             match (st.phase, st.actual) {
                 (Some(Phase::Ready), Some(a)) => return Ok(Some(a)),
@@ -684,6 +696,7 @@ impl Runner<'_> {
             for r in rejects.drain(..) {
                 warn!(reason = %r, "frame rejected");
             }
+            self.log_bus_events();
             let st = self.bus.status();
             if st.phase == Some(Phase::Halted) {
                 let f = st.halted_by.unwrap_or(Fault::Requested);

@@ -8,7 +8,7 @@ use std::path::{Path, PathBuf};
 use gpmp_core::belief::camera::{Camera, Intrinsics};
 use gpmp_core::belief::grid::GridSpec;
 use gpmp_core::canopen::joint_guard::JointLimit;
-use gpmp_core::canopen::master::{DriveConfig, MasterConfig, MAX_DRIVES};
+use gpmp_core::canopen::master::{interpolation_period, DriveConfig, MasterConfig, MAX_DRIVES};
 use gpmp_core::canopen::wire::{frame_bits, NodeId};
 use gpmp_core::geometry::math::{Point3, Pose, Vec3};
 use gpmp_core::motion::kinematics::{Chain, MAX_JOINTS};
@@ -664,6 +664,11 @@ fn check_can(can: &CanSection, chain: Option<&Chain>, names: &[String], p: &mut 
     }
     if !(can.cycle_ms.is_finite() && can.cycle_ms >= 0.5 && can.cycle_ms <= 100.0) {
         p.push(problem("can.cycle_ms", "must be between 0.5 and 100 ms"));
+    } else if interpolation_period((can.cycle_ms * 1000.0).round() as u32).is_none() {
+        p.push(problem(
+            "can.cycle_ms",
+            "must be a whole number (1 to 255) of ms, 0.1 ms, 0.01 ms or µs: the drives' interpolation period (0x60C2) is one",
+        ));
     }
     if can.heartbeat_ms == 0 {
         p.push(problem("can.heartbeat_ms", "must be > 0"));

@@ -16,7 +16,7 @@ use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
 use gpmp_core::canopen::joint_guard::{clamp_targets, to_counts, JointLimit};
-use gpmp_core::canopen::master::{Counters, Fault, Master, Outbox, Phase, MAX_DRIVES};
+use gpmp_core::canopen::master::{Counters, Event, Fault, Master, Outbox, Phase, MAX_DRIVES};
 
 use crate::engine::release::ReleaseFloor;
 use crate::formats::config::Axis;
@@ -87,7 +87,13 @@ struct Shared {
     status: BusStatus,
     /// Wake-up lateness of recent cycles (µs), refreshed every second.
     lateness_us: VecDeque<u32>,
+    /// The master's events not taken yet ([`Bus::take_events`]), at most [`EVENTS_KEPT`].
+    events: Vec<Event>,
 }
+
+/// Master events the shared state holds for the pipeline; beyond, they wait in the master
+/// (which drops its oldest and counts them).
+const EVENTS_KEPT: usize = 256;
 
 /// What the pipeline asks of the cycle, read by it every cycle without a lock.
 #[derive(Default)]
@@ -133,7 +139,11 @@ impl Bus {
         axes: Vec<Axis>,
         priority: i32,
     ) -> Bus {
-        let shared = Arc::new(Mutex::new(Shared::default()));
+        // The events' room is taken once: the cycle never allocates for them.
+        let shared = Arc::new(Mutex::new(Shared {
+            events: Vec::with_capacity(EVENTS_KEPT),
+            ..Shared::default()
+        }));
         let requests = Arc::new(Requests::default());
         let period = Duration::from_micros(master.cycle_us() as u64);
         let (s, r) = (shared.clone(), requests.clone());
@@ -184,6 +194,12 @@ impl Bus {
     /// Asks the master to leave quick stop (refused while the cause remains).
     pub fn resume(&self) {
         self.requests.resume.store(true, Ordering::SeqCst);
+    }
+
+    /// What the master did on its own since the last call (setup retries, boot-ups, the
+    /// start), oldest first, for the log.
+    pub fn take_events(&self) -> Vec<Event> {
+        lock(&self.shared).events.drain(..).collect()
     }
 
     /// The status now.
@@ -457,6 +473,11 @@ fn run_cycle(
                 st.grasp_width = Some(w);
             }
             st.counters = master.counters();
+            while s.events.len() < EVENTS_KEPT {
+                let Some(e) = master.take_event() else { break };
+                s.events.push(e);
+            }
+            let st = &mut s.status;
             st.foreign = foreign;
             st.io_errors = io_errors;
             st.clamped = n_clamped;

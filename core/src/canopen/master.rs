@@ -4,7 +4,11 @@
 //! them through CiA 402 to operation enabled, streams targets, and supervises them: an EMCY, a
 //! heartbeat silent past its timeout, a following error above its threshold, the statusword's
 //! fault bit or a drive leaving NMT operational halts every drive in quick stop in the same
-//! cycle. The adapter owns the socket and the clock; the tests drive this with simulated time.
+//! cycle. As an NMT master it sets a node up again whenever that node announces its boot-up,
+//! and a setup write left unanswered (a drive not powered yet) is sent again with a growing
+//! wait; a node is held to its heartbeat only once it was set up to produce one. What it
+//! decided on its own is queued as [`Event`]s for the log. The adapter owns the socket and the
+//! clock; the tests drive this with simulated time.
 
 use super::cia402::{
     towards_enabled, Command, State, MODE_CSP, STATUS_FAULT, STATUS_FOLLOWING_ERROR,
@@ -29,7 +33,9 @@ pub struct MasterConfig {
     pub heartbeat_ms: u16,
     /// A drive not heard (heartbeat or TPDO) for this long is lost (µs).
     pub heartbeat_timeout_us: u32,
-    /// An SDO unanswered for this long fails the setup (µs).
+    /// How long the first attempt of a setup write waits for its answer before it is sent
+    /// again (µs); each further attempt waits twice as long, up to 2^[`SETUP_BACKOFF_DOUBLINGS`]
+    /// times this.
     pub sdo_timeout_us: u32,
     /// Cycles a drive's reported position may lag the targets sent, 1 to [`MAX_TARGET_LAG`]:
     /// the following error is the position's distance to the nearest of that many targets.
@@ -107,14 +113,14 @@ pub enum Fault {
         /// The drive.
         node: u8,
     },
-    /// A drive refused or did not answer its setup.
+    /// A drive refused its setup (an unanswered one is sent again instead, [`Event::SetupRetry`]).
     Setup {
         /// The drive.
         node: u8,
         /// Object written.
         index: u16,
-        /// The abort code, or `None` for no answer.
-        abort: Option<u32>,
+        /// The SDO abort code.
+        abort: u32,
     },
 }
 
@@ -137,24 +143,65 @@ impl core::fmt::Display for Fault {
                 )
             }
             Fault::LeftOperational { node } => write!(f, "node {node}: left NMT operational"),
-            Fault::Setup {
-                node,
-                index,
-                abort: Some(code),
-            } => write!(
+            Fault::Setup { node, index, abort } => write!(
                 f,
-                "node {node}: setup of 0x{index:04X} aborted (0x{code:08X})"
+                "node {node}: setup of 0x{index:04X} aborted (0x{abort:08X})"
             ),
-            Fault::Setup {
-                node,
-                index,
-                abort: None,
-            } => write!(f, "node {node}: setup of 0x{index:04X} not answered"),
         }
     }
 }
 
 impl core::error::Error for Fault {}
+
+/// Something the master did on its own that the log should name.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Event {
+    /// A node announced its boot-up: its setup starts again.
+    BootUp {
+        /// The node.
+        node: u8,
+    },
+    /// A setup write was not answered in time and is sent again.
+    SetupRetry {
+        /// The node.
+        node: u8,
+        /// Object written.
+        index: u16,
+        /// Which attempt this is (2 for the first retry).
+        attempt: u32,
+        /// How long this attempt waits for its answer (µs).
+        wait_us: u64,
+    },
+    /// Every drive was set up and NMT start was sent.
+    Started,
+}
+
+impl core::fmt::Display for Event {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        match *self {
+            Event::BootUp { node } => write!(f, "node {node}: boot-up, set up again"),
+            Event::SetupRetry {
+                node,
+                index,
+                attempt,
+                wait_us,
+            } => write!(
+                f,
+                "node {node}: setup of 0x{index:04X} not answered, attempt {attempt} waits {} ms",
+                wait_us / 1000
+            ),
+            Event::Started => write!(f, "every drive set up, NMT start sent"),
+        }
+    }
+}
+
+/// Events a master keeps until they are taken ([`Master::take_event`]); beyond, the oldest
+/// are dropped and counted ([`Counters::events_dropped`]).
+pub const MAX_EVENTS: usize = 16;
+
+/// The longest wait for one setup answer: the SDO timeout doubles with each unanswered
+/// attempt of the same write up to this many times.
+pub const SETUP_BACKOFF_DOUBLINGS: u32 = 3;
 
 /// Where the master is with its drives.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -184,18 +231,46 @@ pub struct Counters {
     pub emcy: u64,
     /// Cycles run.
     pub cycles: u64,
+    /// Setup writes sent again after no answer.
+    pub setup_retries: u64,
+    /// Boot-up messages received.
+    pub boot_ups: u64,
+    /// Events dropped because nobody took them.
+    pub events_dropped: u64,
 }
 
-/// The setup each drive gets over SDO: (index, sub, value, size in bytes).
-pub fn setup_writes(cfg: &MasterConfig) -> [(u16, u8, u32, u8); 3] {
-    let period_ms = (cfg.cycle_us / 1000).clamp(1, 255);
+/// The SYNC period as CiA 402's interpolation time period (0x60C2): `value` × 10^`index` s,
+/// `value` an UNSIGNED8 and `index` an INTEGER8 — the coarsest unit from the millisecond to
+/// the microsecond that gives `cycle_us` exactly; `None` when none does (1234 µs, say).
+///
+/// ```
+/// use gpmp_core::canopen::master::interpolation_period;
+/// assert_eq!(interpolation_period(4_000), Some((4, -3)));
+/// assert_eq!(interpolation_period(2_500), Some((25, -4)));
+/// assert_eq!(interpolation_period(1_234), None);
+/// ```
+pub fn interpolation_period(cycle_us: u32) -> Option<(u8, i8)> {
+    [(1000, -3), (100, -4), (10, -5), (1, -6)]
+        .into_iter()
+        .find_map(|(unit, index)| {
+            let value = u8::try_from(cycle_us / unit).ok()?;
+            (cycle_us % unit == 0 && value > 0).then_some((value, index))
+        })
+}
+
+/// The setup each drive gets over SDO: (index, sub, value, size in bytes). The configuration
+/// was checked by [`Master::new`]: a cycle [`interpolation_period`] cannot express is refused
+/// there.
+pub fn setup_writes(cfg: &MasterConfig) -> [(u16, u8, u32, u8); 4] {
+    let (period, exponent) = interpolation_period(cfg.cycle_us).unwrap_or((1, -3));
     [
         // Mode of operation: cyclic synchronous position.
         (0x6060, 0, MODE_CSP as u8 as u32, 1),
         // Heartbeat producer time (ms).
         (0x1017, 0, cfg.heartbeat_ms as u32, 2),
-        // Interpolation time period: the SYNC period in ms (10^-3 s, sub 2 keeps its default).
-        (0x60C2, 1, period_ms, 1),
+        // Interpolation time period: the SYNC period, value and exponent.
+        (0x60C2, 1, period as u32, 1),
+        (0x60C2, 2, exponent as u8 as u32, 1),
     ]
 }
 
@@ -224,6 +299,8 @@ struct Drive {
     setup: usize,
     /// When the outstanding SDO was sent.
     sdo_sent: Option<u64>,
+    /// Attempts of the current setup write that went unanswered.
+    unanswered: u32,
 }
 
 impl Drive {
@@ -243,6 +320,7 @@ pub struct Master {
     pending: Option<Fault>,
     started: bool,
     counters: Counters,
+    events: heapless::Deque<Event, MAX_EVENTS>,
 }
 
 /// Why a master cannot be made or a call cannot be honoured.
@@ -254,6 +332,8 @@ pub enum MasterError {
     DuplicateNode(u8),
     /// A cycle, timeout or threshold of zero.
     BadTiming,
+    /// A cycle the drives' interpolation period (0x60C2) cannot give exactly (µs).
+    CycleNotExpressible(u32),
     /// Targets given for a different number of drives.
     TargetCount {
         /// Drives.
@@ -270,6 +350,11 @@ impl core::fmt::Display for MasterError {
         match self {
             MasterError::DriveCount(n) => write!(f, "{n} drives (1 to {MAX_DRIVES} supported)"),
             MasterError::DuplicateNode(n) => write!(f, "node id {n} is given to two drives"),
+            MasterError::CycleNotExpressible(us) => write!(
+                f,
+                "a cycle of {us} µs is no whole number (1 to 255) of ms, 100 µs, 10 µs or µs, \
+                 as the drives' interpolation period 0x60C2 needs"
+            ),
             MasterError::BadTiming => write!(
                 f,
                 "cycle, timeouts and thresholds must be > 0, the target lag 1 to {MAX_TARGET_LAG}"
@@ -289,6 +374,9 @@ impl Master {
     pub fn new(cfg: MasterConfig, drives: &[DriveConfig]) -> Result<Self, MasterError> {
         if drives.is_empty() || drives.len() > MAX_DRIVES {
             return Err(MasterError::DriveCount(drives.len()));
+        }
+        if cfg.cycle_us != 0 && interpolation_period(cfg.cycle_us).is_none() {
+            return Err(MasterError::CycleNotExpressible(cfg.cycle_us));
         }
         if cfg.cycle_us == 0
             || cfg.heartbeat_ms == 0
@@ -315,6 +403,7 @@ impl Master {
                 nmt: None,
                 setup: 0,
                 sdo_sent: None,
+                unanswered: 0,
             });
         }
         Ok(Self {
@@ -325,7 +414,22 @@ impl Master {
             pending: None,
             started: false,
             counters: Counters::default(),
+            events: heapless::Deque::new(),
         })
+    }
+
+    /// The oldest event not taken yet.
+    pub fn take_event(&mut self) -> Option<Event> {
+        self.events.pop_front()
+    }
+
+    fn record(&mut self, e: Event) {
+        if self.events.is_full() {
+            self.events.pop_front();
+            self.counters.events_dropped += 1;
+        }
+        // Room was made above.
+        let _ = self.events.push_back(e);
     }
 
     /// Where the master is.
@@ -414,6 +518,27 @@ impl Master {
                     fault = Some(Fault::Emcy { node: n, code });
                 }
             }
+            Message::Heartbeat {
+                state: NmtState::BootUp,
+                ..
+            } => {
+                // Powered up (again): whatever it was told before is gone, and its setup
+                // starts over. While targets stream, that drive has left operational: a
+                // fault. Before, nothing moves yet: it is set up and started again.
+                d.nmt = Some(NmtState::BootUp);
+                d.last_heard = now;
+                d.setup = 0;
+                d.sdo_sent = None;
+                d.unanswered = 0;
+                d.status = None;
+                self.counters.boot_ups += 1;
+                match phase {
+                    Phase::Ready => fault = Some(Fault::LeftOperational { node: n }),
+                    Phase::Enabling => self.phase = Phase::Configuring,
+                    Phase::Configuring | Phase::Halted => {}
+                }
+                self.record(Event::BootUp { node: n });
+            }
             Message::Heartbeat { state, .. } => {
                 d.last_heard = now;
                 let was = d.nmt.replace(state);
@@ -459,13 +584,14 @@ impl Master {
                 }
                 d.last_heard = now;
                 d.sdo_sent = None;
+                d.unanswered = 0;
                 match abort {
                     None => d.setup += 1,
                     Some(code) => {
                         fault = Some(Fault::Setup {
                             node: n,
                             index,
-                            abort: Some(code),
+                            abort: code,
                         })
                     }
                 }
@@ -573,23 +699,18 @@ impl Master {
         Ok(())
     }
 
-    /// Heartbeats, following errors and SDO answers overdue at `now`.
+    /// Heartbeats and following errors overdue at `now`. A node is held to its heartbeat
+    /// once its setup (which tells it to produce one) is done.
     fn supervise(&mut self, now: u64) {
         let cfg = self.cfg;
         let lag = cfg.target_lag as usize;
+        let writes = setup_writes(&cfg).len();
         for d in &self.drives {
             let n = d.cfg.node.get();
-            let fault = if now.saturating_sub(d.last_heard) > cfg.heartbeat_timeout_us as u64 {
-                Some(Fault::HeartbeatLost { node: n })
-            } else if d
-                .sdo_sent
-                .is_some_and(|t| now.saturating_sub(t) > cfg.sdo_timeout_us as u64)
+            let fault = if d.setup == writes
+                && now.saturating_sub(d.last_heard) > cfg.heartbeat_timeout_us as u64
             {
-                Some(Fault::Setup {
-                    node: n,
-                    index: setup_writes(&cfg).get(d.setup).map_or(0, |w| w.0),
-                    abort: None,
-                })
+                Some(Fault::HeartbeatLost { node: n })
             } else {
                 let error = following_error(&d.answered[..lag], d.actual);
                 (self.phase == Phase::Ready && error > d.cfg.following_error)
@@ -601,12 +722,29 @@ impl Master {
         }
     }
 
-    /// Sends each drive its next setup write; all done: NMT start.
+    /// Sends each drive its next setup write, or the same again when its answer is overdue
+    /// (each unanswered attempt doubles the wait, [`SETUP_BACKOFF_DOUBLINGS`] times at most);
+    /// all done: NMT start.
     fn configure(&mut self, now: u64, out: &mut Outbox) {
         let writes = setup_writes(&self.cfg);
+        let timeout = self.cfg.sdo_timeout_us as u64;
+        let wait = |unanswered: u32| timeout << unanswered.min(SETUP_BACKOFF_DOUBLINGS);
+        let mut retries: heapless::Vec<Event, MAX_DRIVES> = heapless::Vec::new();
         for d in self.drives.iter_mut() {
-            if d.sdo_sent.is_some() {
-                continue;
+            if let Some(t) = d.sdo_sent {
+                if now.saturating_sub(t) <= wait(d.unanswered) {
+                    continue;
+                }
+                d.unanswered += 1;
+                if let Some(&(index, ..)) = writes.get(d.setup) {
+                    // One per drive at most, and there are at most MAX_DRIVES.
+                    let _ = retries.push(Event::SetupRetry {
+                        node: d.cfg.node.get(),
+                        index,
+                        attempt: d.unanswered + 1,
+                        wait_us: wait(d.unanswered),
+                    });
+                }
             }
             if let Some(&(index, sub, value, size)) = writes.get(d.setup) {
                 d.sdo_sent = Some(now);
@@ -635,6 +773,11 @@ impl Master {
                 d.nmt = None;
             }
             self.phase = Phase::Enabling;
+            self.record(Event::Started);
+        }
+        self.counters.setup_retries += retries.len() as u64;
+        for e in retries {
+            self.record(e);
         }
     }
 
@@ -645,12 +788,14 @@ impl Master {
         if self.phase != Phase::Halted {
             return Ok(());
         }
+        let writes = setup_writes(&self.cfg).len();
         for d in &self.drives {
             let n = d.cfg.node.get();
             if now_us.saturating_sub(d.last_heard) > self.cfg.heartbeat_timeout_us as u64 {
                 return Err(MasterError::StillFaulted(Fault::HeartbeatLost { node: n }));
             }
-            if d.nmt.is_some_and(|s| s != NmtState::Operational) {
+            // A node that booted again is set up and started by the resume itself.
+            if d.setup == writes && d.nmt.is_some_and(|s| s != NmtState::Operational) {
                 return Err(MasterError::StillFaulted(Fault::LeftOperational {
                     node: n,
                 }));
@@ -671,6 +816,7 @@ impl Master {
             d.recent = [d.actual; MAX_TARGET_LAG];
             d.answered = d.recent;
             d.sdo_sent = None;
+            d.unanswered = 0;
         }
         Ok(())
     }
@@ -1135,6 +1281,122 @@ mod tests {
         assert_eq!(b.position, [101, -49]);
     }
 
+    /// The setup writes the last step sent to drive `n`.
+    fn setup_writes_to(b: &Bench, n: u8) -> usize {
+        b.sent
+            .iter()
+            .filter(|f| {
+                matches!(Message::parse(f), Ok(Message::SdoWrite { node, .. }) if node.get() == n)
+            })
+            .count()
+    }
+
+    /// Drive `n` (index `n − 1`) powers up: boot-up, pre-operational, switch on disabled.
+    fn boot(b: &mut Bench, n: u8) {
+        let i = n as usize - 1;
+        b.silent[i] = false;
+        b.nmt[i] = NmtState::PreOperational;
+        b.status[i] = State::SwitchOnDisabled;
+        let m = Message::Heartbeat {
+            node: node(n),
+            state: NmtState::BootUp,
+        };
+        b.master.on_frame(b.now, &m.emit());
+    }
+
+    #[test]
+    fn a_drive_powered_after_the_master_is_set_up_once_it_boots() {
+        let mut b = Bench::new();
+        // Drive 2 has no power for 2 s: its setup goes unanswered, and is sent again with a
+        // growing wait (0.2, 0.4, 0.8, 1.6 s); nothing halts.
+        b.silent[1] = true;
+        let mut writes = 0;
+        for _ in 0..500 {
+            b.step(None);
+            writes += setup_writes_to(&b, 2);
+        }
+        assert_eq!(b.master.phase(), Phase::Configuring);
+        assert_eq!(b.master.halted_by(), None);
+        assert_eq!(writes, 4, "attempts at 0, 0.2, 0.6 and 1.4 s");
+        assert_eq!(b.master.counters().setup_retries, 3);
+        let mut waits = heapless::Vec::<u64, 8>::new();
+        while let Some(e) = b.master.take_event() {
+            if let Event::SetupRetry {
+                node: 2, wait_us, ..
+            } = e
+            {
+                waits.push(wait_us).unwrap();
+            }
+        }
+        assert_eq!(waits[..], [400_000, 800_000, 1_600_000]);
+        boot(&mut b, 2);
+        for _ in 0..20 {
+            b.step(None);
+        }
+        assert_eq!(b.master.phase(), Phase::Ready);
+        assert_eq!(b.master.counters().boot_ups, 1);
+    }
+
+    #[test]
+    fn a_drive_that_boots_again_mid_run_halts_and_is_set_up_again_on_resume() {
+        let mut b = Bench::new();
+        b.ready();
+        boot(&mut b, 2);
+        b.step(None);
+        assert_eq!(
+            b.master.halted_by(),
+            Some(Fault::LeftOperational { node: 2 })
+        );
+        // Held while halted: drive 1 in quick stop, drive 2 (no position reported since its
+        // boot) sent nothing, and no setup until the operator resumes.
+        let targets = |b: &Bench| {
+            b.sent
+                .iter()
+                .filter_map(|f| match Message::parse(f) {
+                    Ok(Message::Target { node, control, .. }) => Some((node.get(), control)),
+                    _ => None,
+                })
+                .collect::<heapless::Vec<(u8, u16), 8>>()
+        };
+        for _ in 0..10 {
+            b.step(None);
+            assert_eq!(targets(&b)[..], [(1, Command::QuickStop.controlword())]);
+            assert_eq!(setup_writes_to(&b, 2), 0);
+        }
+        b.master.resume(b.now).unwrap();
+        let mut writes = 0;
+        for _ in 0..20 {
+            b.step(None);
+            writes += setup_writes_to(&b, 2);
+        }
+        assert_eq!(writes, setup_writes(&MasterConfig::default()).len());
+        assert_eq!(b.master.phase(), Phase::Ready);
+        assert_eq!(b.master.halted_by(), None);
+    }
+
+    #[test]
+    fn a_boot_up_while_enabling_sets_that_drive_up_before_the_start() {
+        let mut b = Bench::new();
+        // Set up and started, not all enabled yet (the walk to operation enabled takes
+        // cycles of its own).
+        for _ in 0..20 {
+            if b.master.phase() == Phase::Enabling {
+                break;
+            }
+            b.step(None);
+        }
+        assert_eq!(b.master.phase(), Phase::Enabling);
+        boot(&mut b, 1);
+        let mut writes = 0;
+        for _ in 0..20 {
+            b.step(None);
+            writes += setup_writes_to(&b, 1);
+        }
+        assert_eq!(writes, setup_writes(&MasterConfig::default()).len());
+        assert_eq!(b.master.phase(), Phase::Ready);
+        assert_eq!(b.master.halted_by(), None);
+    }
+
     #[test]
     fn a_refused_setup_halts_with_the_object_named() {
         let mut b = Bench::new();
@@ -1152,7 +1414,7 @@ mod tests {
             Some(Fault::Setup {
                 node: 2,
                 index: 0x6060,
-                abort: Some(0x0609_0030)
+                abort: 0x0609_0030
             })
         );
     }
@@ -1196,6 +1458,14 @@ mod tests {
         );
         let zero = MasterConfig { cycle_us: 0, ..cfg };
         assert_eq!(Master::new(zero, &[d]).err(), Some(MasterError::BadTiming));
+        let odd = MasterConfig {
+            cycle_us: 1_234,
+            ..cfg
+        };
+        assert_eq!(
+            Master::new(odd, &[d]).err(),
+            Some(MasterError::CycleNotExpressible(1_234))
+        );
         for lag in [0, MAX_TARGET_LAG as u8 + 1] {
             let c = MasterConfig {
                 target_lag: lag,

@@ -49,6 +49,9 @@ pub struct Injected {
     pub stop_below: Option<i32>,
     /// The drive no longer follows its targets (a blocked joint).
     pub stuck: bool,
+    /// Power the drive up again once: everything it was told is lost (mode, heartbeat,
+    /// CiA 402 state), its encoder keeps the position, and it announces its boot-up.
+    pub reboot: bool,
 }
 
 /// One drive's live state.
@@ -147,6 +150,20 @@ impl SimDrive {
         }
     }
 
+    /// Powered up again where it stands: [`SimDrive::new`] at its position, and the boot-up
+    /// message.
+    fn power_up(&mut self, out: &mut Vec<Message>) {
+        let spec = DriveSpec {
+            start: self.position.round() as i32,
+            ..self.spec
+        };
+        *self = SimDrive::new(spec);
+        out.push(Message::Heartbeat {
+            node: spec.node,
+            state: NmtState::BootUp,
+        });
+    }
+
     fn fault(&mut self, code: u16, out: &mut Vec<Message>) {
         self.state = State::Fault;
         out.push(Message::Emcy {
@@ -191,7 +208,7 @@ impl SimDrive {
                         self.heartbeat_ms = value as u16;
                         true
                     }
-                    (0x60C2, 1) => true,
+                    (0x60C2, 1) | (0x60C2, 2) => true,
                     _ => false,
                 };
                 out.push(Message::SdoReply {
@@ -335,8 +352,11 @@ impl Rack {
                     let mut got = false;
                     if let Some(mut shared) = try_lock(&inj) {
                         injs.clone_from(&shared);
-                        // An EMCY is raised once: taken in here.
-                        shared.iter_mut().for_each(|i| i.emcy = None);
+                        // An EMCY and a reboot happen once: taken in here.
+                        shared.iter_mut().for_each(|i| {
+                            i.emcy = None;
+                            i.reboot = false;
+                        });
                     }
                     while let Ok(Some(r)) = port.recv() {
                         got = true;
@@ -362,6 +382,9 @@ impl Rack {
                     let now = Instant::now();
                     for (dr, i) in local.iter_mut().zip(injs.iter_mut()) {
                         let mut o = Vec::new();
+                        if std::mem::take(&mut i.reboot) {
+                            dr.power_up(&mut o);
+                        }
                         if let Some(code) = i.emcy.take() {
                             dr.fault(code, &mut o);
                         }
