@@ -435,3 +435,44 @@ fn the_adapter_killed_mid_task_resumes_from_its_checkpoint_and_completes() {
     r.assert_world_singulated_without_collision("restart");
     r.assert_clean_bus_across_restarts("restart");
 }
+
+/// Scenario 6, drives powered after the computer: the drives' process starts 2 s after the
+/// adapter's CAN cycle. The setup they do not answer is sent again with a growing wait and
+/// named in the log; their boot-up sets them up, and the task completes as in scenario 1.
+#[test]
+fn drives_powered_after_the_adapter_are_set_up_when_they_boot_and_the_task_completes() {
+    let _one = serial();
+    let r = cell("late-drives", &["--drives-after", "2"]);
+    assert!(
+        r.adapter_log.contains("not answered, attempt 2"),
+        "{}",
+        r.adapter_log
+    );
+    assert!(
+        r.adapter_log.contains("boot-up, set up again"),
+        "{}",
+        r.adapter_log
+    );
+    assert!(r.halts().is_empty(), "{:?}", r.halts());
+    assert!(r.complete(), "{}", r.adapter_log);
+    r.assert_clean_bus("late-drives");
+    r.assert_world_singulated_without_collision("late-drives");
+}
+
+/// Scenario 7, a drive power-cycled mid-run: the elbow's drive loses power for 1 s mid-motion
+/// and boots again. Every drive halts; the rebooted one is set up again and the task
+/// resumes and completes.
+#[test]
+fn a_drive_power_cycled_mid_motion_is_set_up_again_and_the_task_completes() {
+    let _one = serial();
+    let r = cell("power-cycle", &["--drive-fault", "power:2@2+1"]);
+    assert!(
+        r.adapter_log.contains("node 3: boot-up, set up again"),
+        "{}",
+        r.adapter_log
+    );
+    assert!(!r.halts().is_empty(), "the drives were halted");
+    assert!(r.complete(), "{}", r.adapter_log);
+    r.assert_clean_bus("power-cycle");
+    r.assert_world_singulated_without_collision("power-cycle");
+}

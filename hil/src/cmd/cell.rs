@@ -40,6 +40,10 @@ pub struct Args {
     /// (it resumes from its checkpoint).
     #[arg(long)]
     kill_after: Option<f32>,
+    /// Start the drives this many seconds after the adapter's CAN cycle started (drives
+    /// powered after the computer) instead of before the adapter.
+    #[arg(long)]
+    drives_after: Option<f32>,
     /// Give up after this many seconds.
     #[arg(long, default_value_t = 900.0)]
     timeout: f32,
@@ -57,6 +61,7 @@ impl Args {
             drive_fault,
             camera_fault,
             kill_after,
+            drives_after,
             timeout,
         } = self;
         {
@@ -65,6 +70,9 @@ impl Args {
             }
             if kill_after.is_some_and(|k| !(k.is_finite() && k >= 0.0)) {
                 bail!("--kill-after: must be a number of seconds, at least 0");
+            }
+            if drives_after.is_some_and(|k| !(k.is_finite() && k >= 0.0)) {
+                bail!("--drives-after: must be a number of seconds, at least 0");
             }
             scene.load()?;
             for f in &drive_fault {
@@ -83,6 +91,7 @@ impl Args {
                 drive_faults: drive_fault,
                 camera_faults: camera_fault,
                 kill_after,
+                drives_after,
                 timeout,
             })?;
             print!("{}", gpmp_hil::rig::process_cell::timing_report(&s));

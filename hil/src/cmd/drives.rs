@@ -21,8 +21,9 @@ pub struct Args {
     /// Write the final world (objects, grasps, collisions) here as JSON on exit.
     #[arg(long)]
     report: Option<PathBuf>,
-    /// Inject a fault, counted from the arm's first move: silent:D@T+S, emcy:D@T[:CODE],
-    /// garbage@T[:N] (D: axis index, T and S in seconds). Repeatable.
+    /// Inject a fault, counted from the arm's first move: silent:D@T+S, power:D@T+S (without
+    /// power for S, then boots again), emcy:D@T[:CODE], garbage@T[:N] (D: axis index, T and S
+    /// in seconds). Repeatable.
     #[arg(long)]
     fault: Vec<String>,
 }

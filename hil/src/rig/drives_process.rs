@@ -42,6 +42,15 @@ pub enum DriveFault {
         /// Code.
         code: u16,
     },
+    /// Drive `drive` loses power for `secs`, then boots again (a power cycle).
+    PowerCycle {
+        /// Axis index.
+        drive: usize,
+        /// Start (s).
+        at: f32,
+        /// Time without power (s).
+        secs: f32,
+    },
     /// A burst of `frames` frames no drive of the profile sends (ids of no node, and the
     /// drives' own TPDO ids with a length their mapping does not have), back to back at the
     /// bus's bitrate.
@@ -54,18 +63,29 @@ pub enum DriveFault {
 }
 
 impl DriveFault {
-    /// Parses `silent:D@T+S`, `emcy:D@T[:CODE]`, `garbage@T[:N]`.
+    /// Parses `silent:D@T+S`, `power:D@T+S`, `emcy:D@T[:CODE]`, `garbage@T[:N]`.
     pub fn parse(s: &str) -> Result<Self> {
-        let bad =
-            || anyhow!("--fault {s:?}: expected silent:D@T+S, emcy:D@T[:CODE] or garbage@T[:N]");
+        let bad = || {
+            anyhow!(
+                "--fault {s:?}: expected silent:D@T+S, power:D@T+S, emcy:D@T[:CODE] or garbage@T[:N]"
+            )
+        };
         let num = |t: &str| t.parse::<f32>().ok().filter(|x| x.is_finite() && *x >= 0.0);
-        if let Some(rest) = s.strip_prefix("silent:") {
+        for (prefix, power) in [("silent:", false), ("power:", true)] {
+            let Some(rest) = s.strip_prefix(prefix) else {
+                continue;
+            };
             let (d, rest) = rest.split_once('@').ok_or_else(bad)?;
             let (at, secs) = rest.split_once('+').ok_or_else(bad)?;
-            return Ok(DriveFault::Silent {
-                drive: d.parse().map_err(|_| bad())?,
-                at: num(at).ok_or_else(bad)?,
-                secs: num(secs).ok_or_else(bad)?,
+            let (drive, at, secs) = (
+                d.parse().map_err(|_| bad())?,
+                num(at).ok_or_else(bad)?,
+                num(secs).ok_or_else(bad)?,
+            );
+            return Ok(if power {
+                DriveFault::PowerCycle { drive, at, secs }
+            } else {
+                DriveFault::Silent { drive, at, secs }
             });
         }
         if let Some(rest) = s.strip_prefix("emcy:") {
@@ -90,7 +110,9 @@ impl DriveFault {
 
     fn at(&self) -> f32 {
         match *self {
-            DriveFault::Silent { at, .. } | DriveFault::Emcy { at, .. } => at,
+            DriveFault::Silent { at, .. }
+            | DriveFault::PowerCycle { at, .. }
+            | DriveFault::Emcy { at, .. } => at,
             DriveFault::Garbage { at, .. } => at,
         }
     }
@@ -193,7 +215,8 @@ pub fn run(o: &DrivesOptions) -> Result<()> {
     let cpm = setup.axes[gripper].counts_per_unit;
     let (mut enabled, mut moved_at): (bool, Option<Instant>) = (false, None);
     let mut pending: Vec<DriveFault> = o.faults.clone();
-    let mut silent_until: Vec<Option<Instant>> = vec![None; setup.axes.len()];
+    // Until when each drive is silent, and whether it boots again then (a power cycle).
+    let mut silent_until: Vec<Option<(Instant, bool)>> = vec![None; setup.axes.len()];
     let mut garbage_sent = 0;
     let mut last_pub = Instant::now() - Duration::from_secs(1);
     let mut q = vec![0.0f32; setup.axes.len()];
@@ -231,10 +254,12 @@ pub fn run(o: &DrivesOptions) -> Result<()> {
             for f in due {
                 eprintln!("gpmp-hil drives: injecting {f:?}");
                 match f {
-                    DriveFault::Silent { drive, secs, .. } => {
+                    DriveFault::Silent { drive, secs, .. }
+                    | DriveFault::PowerCycle { drive, secs, .. } => {
+                        let reboot = matches!(f, DriveFault::PowerCycle { .. });
                         rack.inject(drive, |i| i.silent = true);
                         if let Some(s) = silent_until.get_mut(drive) {
-                            *s = Some(Instant::now() + Duration::from_secs_f32(secs));
+                            *s = Some((Instant::now() + Duration::from_secs_f32(secs), reboot));
                         }
                     }
                     DriveFault::Emcy { drive, code, .. } => {
@@ -250,10 +275,19 @@ pub fn run(o: &DrivesOptions) -> Result<()> {
             }
         }
         for (d, until) in silent_until.iter_mut().enumerate() {
-            if until.is_some_and(|u| Instant::now() >= u) {
-                rack.inject(d, |i| i.silent = false);
-                *until = None;
-                eprintln!("gpmp-hil drives: drive {d} talks again");
+            if let Some((u, reboot)) = *until {
+                if Instant::now() >= u {
+                    rack.inject(d, |i| {
+                        i.silent = false;
+                        i.reboot = reboot;
+                    });
+                    *until = None;
+                    if reboot {
+                        eprintln!("gpmp-hil drives: drive {d} powered again (boot-up)");
+                    } else {
+                        eprintln!("gpmp-hil drives: drive {d} talks again");
+                    }
+                }
             }
         }
         if last_pub.elapsed() >= Duration::from_millis(20) {

@@ -39,6 +39,9 @@ pub struct CellOptions {
     pub camera_faults: Vec<String>,
     /// SIGKILL the adapter this long after its first motion began, then start it again.
     pub kill_after: Option<f32>,
+    /// Start the drives this long after the adapter's CAN cycle started (s; drives powered
+    /// after the computer), instead of before the adapter.
+    pub drives_after: Option<f32>,
     /// Give up after this long (s).
     pub timeout: f32,
 }
@@ -392,7 +395,10 @@ pub fn run(o: &CellOptions) -> Result<CellSummary> {
     for f in &o.drive_faults {
         drive_args.extend(["--fault".to_string(), f.clone()]);
     }
-    let mut drives = hil("drives", drive_args, "drives.log")?;
+    let mut drives = match o.drives_after {
+        None => Some(hil("drives", drive_args.clone(), "drives.log")?),
+        Some(_) => None,
+    };
     let rate = if o.emulated { "2" } else { "30" };
     let mut camera_args = vec!["--rate".to_string(), rate.into()];
     for f in &o.camera_faults {
@@ -412,12 +418,22 @@ pub fn run(o: &CellOptions) -> Result<CellSummary> {
     let mut killed_once = false;
     let mut started = Instant::now();
     let mut adapter = start_adapter(&bin, &config, true, log.try_clone()?, tx.clone())?;
+    let mut drives_at: Option<Instant> = None;
     let mut frame_to_target = Vec::new();
     let mut ended: Option<String> = None;
     let mut timed_out = false;
     // Until the (last) adapter run ends by itself or is stopped at the time limit.
     let exit = loop {
+        if drives.is_none() && drives_at.is_some_and(|t| Instant::now() >= t) {
+            println!("cell: starting the drives after the adapter");
+            drives = Some(hil("drives", drive_args.clone(), "drives.log")?);
+        }
         while let Ok(line) = rx.try_recv() {
+            if let (Some(s), None, None) = (o.drives_after, &drives, drives_at) {
+                if line.contains("CAN cycle runs") {
+                    drives_at = Some(Instant::now() + Duration::from_secs_f32(s));
+                }
+            }
             if line.contains("moving: the pick-and-place") && !killed_once && kill_at.is_none() {
                 kill_at = o
                     .kill_after
@@ -467,11 +483,14 @@ pub fn run(o: &CellOptions) -> Result<CellSummary> {
         ended: ended.take(),
         seconds: started.elapsed().as_secs_f64(),
     });
-    for c in [&camera, &drives] {
-        terminate(c);
+    terminate(&camera);
+    if let Some(d) = &drives {
+        terminate(d);
     }
     reap(&mut camera, Duration::from_secs(20));
-    reap(&mut drives, Duration::from_secs(20));
+    if let Some(d) = &mut drives {
+        reap(d, Duration::from_secs(20));
+    }
     std::thread::sleep(Duration::from_millis(200));
     terminate(&dump);
     reap(&mut dump, Duration::from_secs(10));
