@@ -436,7 +436,7 @@ fn the_adapter_killed_mid_task_resumes_from_its_checkpoint_and_completes() {
     r.assert_clean_bus_across_restarts("restart");
 }
 
-/// Scenario 6, drives powered after the computer: the drives' process starts 2 s after the
+/// Scenario 5, drives powered after the computer: the drives' process starts 2 s after the
 /// adapter's CAN cycle. The setup they do not answer is sent again with a growing wait and
 /// named in the log; their boot-up sets them up, and the task completes as in scenario 1.
 #[test]
@@ -459,7 +459,7 @@ fn drives_powered_after_the_adapter_are_set_up_when_they_boot_and_the_task_compl
     r.assert_world_singulated_without_collision("late-drives");
 }
 
-/// Scenario 7, a drive power-cycled mid-run: the elbow's drive loses power for 1 s mid-motion
+/// Scenario 2, power cycle: the elbow's drive loses power for 1 s mid-motion
 /// and boots again. Every drive halts; the rebooted one is set up again and the task
 /// resumes and completes.
 #[test]
