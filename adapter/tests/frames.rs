@@ -167,3 +167,42 @@ fn a_service_of_another_type_is_waited_out_with_its_reason() {
         }
     }
 }
+
+#[test]
+fn frames_drained_while_none_is_wanted_are_dropped_when_old_and_rejected_when_bad() {
+    let svc = service("drain");
+    let mut link = CameraLink::new(&svc, k(), Duration::from_millis(500)).unwrap();
+    let mut pubr = FramePublisher::new(&svc, 640 * 480).unwrap();
+    let depth = vec![1000u16; 640 * 480];
+    let mut rejects = Vec::new();
+    let _ = link.poll(&mut rejects);
+    // An old frame while the arm moves: dropped, no rejection.
+    let old = DepthFrameHeader {
+        stamp_ns: now_ns() - 5_000_000_000,
+        ..header()
+    };
+    pubr.publish(old, &depth, false).unwrap();
+    std::thread::sleep(Duration::from_millis(20));
+    let _ = link.drain(&mut rejects);
+    assert!(rejects.is_empty(), "{rejects:?}");
+    assert_eq!(link.counters.rejected, 0);
+    assert_eq!(link.counters.superseded, 1);
+    // A frame of another camera is still rejected, with its reason.
+    let other = DepthFrameHeader {
+        fx: 500.0,
+        ..header()
+    };
+    pubr.publish(other, &depth, false).unwrap();
+    std::thread::sleep(Duration::from_millis(20));
+    let _ = link.drain(&mut rejects);
+    assert!(
+        matches!(rejects[..], [Reject::Intrinsics(_)]),
+        "{rejects:?}"
+    );
+    // The same old frame when one is wanted: rejected as old.
+    rejects.clear();
+    pubr.publish(old, &depth, false).unwrap();
+    std::thread::sleep(Duration::from_millis(20));
+    assert!(!matches!(link.poll(&mut rejects), Polled::Frame(_)));
+    assert!(matches!(rejects[..], [Reject::Stale { .. }]), "{rejects:?}");
+}

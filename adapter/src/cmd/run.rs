@@ -691,8 +691,9 @@ impl Runner<'_> {
                 return Ok(Motion::Stopped);
             }
             // Frames taken while the arm moves are of no use; taking them keeps the link's
-            // view of its publisher current and the queue short.
-            let _ = self.cam.poll(&mut rejects);
+            // view of its publisher current and the queue short. Being old is no fault of
+            // theirs then.
+            let _ = self.cam.drain(&mut rejects);
             for r in rejects.drain(..) {
                 warn!(reason = %r, "frame rejected");
             }

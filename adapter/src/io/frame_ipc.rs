@@ -240,7 +240,8 @@ pub struct FrameCounters {
     pub accepted: u64,
     /// Frames rejected by [`check_frame`].
     pub rejected: u64,
-    /// Frames dropped because a newer one was already there.
+    /// Frames dropped because a newer one was already there, or too old while none was
+    /// wanted ([`CameraLink::drain`]).
     pub superseded: u64,
     /// Publisher restarts seen.
     pub restarts: u64,
@@ -329,6 +330,17 @@ impl CameraLink {
     /// The newest checked frame since the last poll, if any. Every older frame is dropped;
     /// every frame that fails [`check_frame`] is counted and its reason returned in `rejects`.
     pub fn poll(&mut self, rejects: &mut Vec<Reject>) -> Polled {
+        self.receive(rejects, true)
+    }
+
+    /// Takes every frame waiting, while none is wanted (the arm moves): as [`CameraLink::poll`],
+    /// but a frame that is only too old is dropped as superseded, not rejected — no frame
+    /// taken now would be used, however fresh.
+    pub fn drain(&mut self, rejects: &mut Vec<Reject>) -> Polled {
+        self.receive(rejects, false)
+    }
+
+    fn receive(&mut self, rejects: &mut Vec<Reject>, stale_rejected: bool) -> Polled {
         if let Err(e) = self.connect() {
             return Polled::Waiting(e);
         }
@@ -363,6 +375,9 @@ impl CameraLink {
                             if newest.replace(s).is_some() {
                                 self.counters.superseded += 1;
                             }
+                        }
+                        Err(Reject::Stale { .. }) if !stale_rejected => {
+                            self.counters.superseded += 1;
                         }
                         Err(r) => {
                             self.counters.rejected += 1;
