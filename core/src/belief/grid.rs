@@ -253,7 +253,6 @@ impl GridSpec {
 
 #[cfg(test)]
 mod tests {
-    extern crate std;
     use super::*;
 
     #[test]
@@ -286,7 +285,7 @@ mod tests {
 
     /// The walk of [`GridSpec::traverse`] written plainly: every face's crossing distance
     /// computed from the cell at each step.
-    fn traverse_reference(g: &GridSpec, ray: &Ray, out: &mut std::vec::Vec<(usize, f32)>) {
+    fn traverse_reference(g: &GridSpec, ray: &Ray, out: &mut heapless::Vec<(usize, f32), 128>) {
         let Some((t_in, t_out)) = ray_aabb(ray, &g.aabb()) else {
             return;
         };
@@ -317,7 +316,8 @@ mod tests {
             } else {
                 2
             };
-            out.push((g.index(cell[0], cell[1], cell[2]), t[a].min(t_out)));
+            out.push((g.index(cell[0], cell[1], cell[2]), t[a].min(t_out)))
+                .unwrap();
             let next = cell[a] as isize + if ray.dir[a] > 0.0 { 1 } else { -1 };
             if t[a] >= t_out || next < 0 || next >= dims[a] as isize {
                 return;
@@ -332,14 +332,15 @@ mod tests {
         let g = GridSpec::new(Point3::new(0.1, -0.4, 0.0), [40, 32, 25], 0.02).unwrap();
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
         let mut u = move || rng.next_u32() as f32 / u32::MAX as f32;
-        let (mut fast, mut plain) = (std::vec::Vec::new(), std::vec::Vec::new());
+        let mut fast = heapless::Vec::<(usize, f32), 128>::new();
+        let mut plain = heapless::Vec::<(usize, f32), 128>::new();
         for _ in 0..5000 {
             let o = Point3::new(u() * 2.0 - 0.5, u() * 2.0 - 1.4, u() * 1.5 - 0.2);
             let ray = Ray::new(o, Vec3::new(u() - 0.5, u() - 0.5, u() - 0.5));
             fast.clear();
             plain.clear();
             g.traverse(&ray, |c, t| {
-                fast.push((c, t));
+                fast.push((c, t)).unwrap();
                 true
             });
             traverse_reference(&g, &ray, &mut plain);

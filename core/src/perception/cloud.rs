@@ -312,42 +312,47 @@ pub fn estimate_normals(
 
 #[cfg(test)]
 mod tests {
-    extern crate std;
     use super::*;
     use crate::belief::camera::Intrinsics;
     use rand_chacha::rand_core::{RngCore, SeedableRng};
-    use std::vec;
+
+    const W: usize = 64;
+    const H: usize = 48;
 
     #[test]
     fn normals_of_the_wanted_pixels_are_those_of_the_whole_frame() {
-        let (w, h) = (160usize, 120usize);
         let pose = Camera::look_at(
             Point3::new(0.3, -0.6, 0.9),
             Point3::new(0.3, 0.2, 0.0),
             Vec3::z(),
         )
         .unwrap();
-        let cam = Camera::new(Intrinsics::from_fov(w as u16, h as u16, 1.0), pose).unwrap();
+        let cam = Camera::new(Intrinsics::from_fov(W as u16, H as u16, 1.0), pose).unwrap();
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(8);
+        let mut depth = [0u16; W * H];
+        let mut points = [NO_POINT; W * H];
+        let mut labels = [0u8; W * H];
+        let mut integral = [0f64; 4 * (W + 1) * (H + 1)];
+        let mut edge = [0u16; W * H];
+        let mut all = [Vec3::zeros(); W * H];
+        let mut some = [Vec3::zeros(); W * H];
         for trial in 0..20 {
             // A slanted plane with random steps (depth edges), holes and noise.
-            let mut depth = vec![0u16; w * h];
-            let steps: vec::Vec<(usize, usize, usize, usize, u16)> = (0..4)
-                .map(|_| {
-                    let (u, v) = (rng.next_u32() as usize % w, rng.next_u32() as usize % h);
-                    let (a, b) = (rng.next_u32() as usize % 40, rng.next_u32() as usize % 30);
-                    (u, v, u + a, v + b, (rng.next_u32() % 200) as u16)
-                })
-                .collect();
-            for v in 0..h {
-                for u in 0..w {
-                    let mut d = 900 + (v as u16) * 2 + (rng.next_u32() % 4) as u16;
+            let mut steps = [(0usize, 0usize, 0usize, 0usize, 0u16); 4];
+            for st in &mut steps {
+                let (u, v) = (rng.next_u32() as usize % W, rng.next_u32() as usize % H);
+                let (a, b) = (rng.next_u32() as usize % 16, rng.next_u32() as usize % 12);
+                *st = (u, v, u + a, v + b, (rng.next_u32() % 200) as u16);
+            }
+            for v in 0..H {
+                for u in 0..W {
+                    let mut d = 900 + (v as u16) * 5 + (rng.next_u32() % 4) as u16;
                     for &(u0, v0, u1, v1, dz) in &steps {
                         if (u0..u1).contains(&u) && (v0..v1).contains(&v) {
                             d -= dz;
                         }
                     }
-                    depth[u + w * v] = if rng.next_u32() % 50 == 0 { 0 } else { d };
+                    depth[u + W * v] = if rng.next_u32() % 50 == 0 { 0 } else { d };
                 }
             }
             let frame = DepthFrame {
@@ -356,15 +361,14 @@ mod tests {
                 scale: 0.001,
                 free_to: &[],
             };
-            let mut points = vec![NO_POINT; w * h];
             backproject(&frame, &mut points).unwrap();
             // A random small region of wanted pixels (none in some trials).
-            let mut labels = vec![0u8; w * h];
-            let (cu, cv) = (rng.next_u32() as usize % w, rng.next_u32() as usize % h);
-            let r = (trial % 5) * 8;
-            for v in cv.saturating_sub(r)..(cv + r).min(h) {
-                for u in cu.saturating_sub(r)..(cu + r).min(w) {
-                    labels[u + w * v] = u8::from(rng.next_u32() % 3 != 0);
+            labels.fill(0);
+            let (cu, cv) = (rng.next_u32() as usize % W, rng.next_u32() as usize % H);
+            let r = (trial % 5) * 3;
+            for v in cv.saturating_sub(r)..(cv + r).min(H) {
+                for u in cu.saturating_sub(r)..(cu + r).min(W) {
+                    labels[u + W * v] = u8::from(rng.next_u32() % 3 != 0);
                 }
             }
             // Windows up to the largest (8 px here), and the plain fixed window.
@@ -372,14 +376,10 @@ mod tests {
                 NormalConfig::plain()
             } else {
                 NormalConfig {
-                    window: 0.06,
+                    window: 0.15,
                     ..NormalConfig::default()
                 }
             };
-            let mut integral = vec![0f64; 4 * (w + 1) * (h + 1)];
-            let mut edge = vec![0u16; w * h];
-            let mut all = vec![Vec3::zeros(); w * h];
-            let mut some = vec![Vec3::zeros(); w * h];
             let bufs = NormalBuffers {
                 integral: &mut integral,
                 edge_dist: &mut edge,
@@ -392,7 +392,7 @@ mod tests {
             let got = estimate_normals(&frame, &points, &cfg, bufs, &mut some, Some((&labels, 1)))
                 .unwrap();
             let mut want = 0;
-            for i in 0..w * h {
+            for i in 0..W * H {
                 if labels[i] == 1 && all[i].x.is_finite() {
                     want += 1;
                     assert!((some[i] - all[i]).norm() < 1e-6, "pixel {i}");
