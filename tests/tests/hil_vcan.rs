@@ -209,6 +209,14 @@ impl Run {
         );
     }
 
+    /// The task completed, the bus obeyed CiA 402 ([`Run::assert_clean_bus`]) and the true
+    /// objects end singulated without a contact.
+    fn assert_completed_clean_and_singulated(&self, name: &str) {
+        assert!(self.complete(), "{name}: {}", self.adapter_log);
+        self.assert_clean_bus(name);
+        self.assert_world_singulated_without_collision(name);
+    }
+
     /// The true objects end singulated, and nothing of the arm or its load met an object.
     fn assert_world_singulated_without_collision(&self, name: &str) {
         let w = &self.summary["world"];
@@ -319,9 +327,7 @@ fn an_emcy_mid_motion_quick_stops_every_drive_within_a_cycle_and_the_task_resume
     let h = halt_by(&halts, "EMCY node 3");
     assert!(h["cycles_after"].as_u64().unwrap() <= 1, "{h}");
     assert_paused_and_kept_belief(&r.adapter_log, "emergency 0x8612");
-    assert!(r.complete(), "{}", r.adapter_log);
-    r.assert_clean_bus("emcy");
-    r.assert_world_singulated_without_collision("emcy");
+    r.assert_completed_clean_and_singulated("emcy");
 }
 
 /// Scenario 2, silence: a drive stops talking mid-trajectory for 1.5 s; the adapter halts
@@ -340,9 +346,7 @@ fn a_drive_gone_silent_mid_motion_halts_all_drives_and_the_task_resumes() {
     assert!(after <= r.heartbeat_timeout_ms() + 4.0 + slack, "{h}");
     assert!(after > r.heartbeat_timeout_ms(), "{h}");
     assert_paused_and_kept_belief(&r.adapter_log, "heartbeat");
-    assert!(r.complete(), "{}", r.adapter_log);
-    r.assert_clean_bus("silent");
-    r.assert_world_singulated_without_collision("silent");
+    r.assert_completed_clean_and_singulated("silent");
 }
 
 /// Scenario 2, garbage: a burst of 500 frames of no drive's profile is counted and acted on
@@ -364,9 +368,7 @@ fn a_burst_of_garbage_frames_is_counted_and_ignored() {
         "the adapter counted no garbage:\n{}",
         r.adapter_log
     );
-    assert!(r.complete(), "{}", r.adapter_log);
-    r.assert_clean_bus("garbage");
-    r.assert_world_singulated_without_collision("garbage");
+    r.assert_completed_clean_and_singulated("garbage");
 }
 
 /// Scenario 2, camera: the driver stalls for 8 s, drops every fifth frame and corrupts every
@@ -403,9 +405,7 @@ fn a_camera_that_stalls_drops_and_corrupts_frames_is_waited_out() {
             "a rejection for another reason: {l}"
         );
     }
-    assert!(r.complete(), "{}", r.adapter_log);
-    r.assert_clean_bus("camera");
-    r.assert_world_singulated_without_collision("camera");
+    r.assert_completed_clean_and_singulated("camera");
 }
 
 /// Scenario 3: the adapter SIGKILLed 4 s into its first pick-and-place and started again
@@ -454,9 +454,7 @@ fn drives_powered_after_the_adapter_are_set_up_when_they_boot_and_the_task_compl
         r.adapter_log
     );
     assert!(r.halts().is_empty(), "{:?}", r.halts());
-    assert!(r.complete(), "{}", r.adapter_log);
-    r.assert_clean_bus("late-drives");
-    r.assert_world_singulated_without_collision("late-drives");
+    r.assert_completed_clean_and_singulated("late-drives");
 }
 
 /// Scenario 2, power cycle: the elbow's drive loses power for 1 s mid-motion
@@ -472,7 +470,5 @@ fn a_drive_power_cycled_mid_motion_is_set_up_again_and_the_task_completes() {
         r.adapter_log
     );
     assert!(!r.halts().is_empty(), "the drives were halted");
-    assert!(r.complete(), "{}", r.adapter_log);
-    r.assert_clean_bus("power-cycle");
-    r.assert_world_singulated_without_collision("power-cycle");
+    r.assert_completed_clean_and_singulated("power-cycle");
 }

@@ -1291,6 +1291,16 @@ mod tests {
             .count()
     }
 
+    /// Runs `steps` cycles; the setup writes they sent to drive `n`.
+    fn setup_writes_over(b: &mut Bench, n: u8, steps: usize) -> usize {
+        (0..steps)
+            .map(|_| {
+                b.step(None);
+                setup_writes_to(b, n)
+            })
+            .sum()
+    }
+
     /// Drive `n` (index `n − 1`) powers up: boot-up, pre-operational, switch on disabled.
     fn boot(b: &mut Bench, n: u8) {
         let i = n as usize - 1;
@@ -1310,11 +1320,7 @@ mod tests {
         // Drive 2 has no power for 2 s: its setup goes unanswered, and is sent again with a
         // growing wait (0.2, 0.4, 0.8, 1.6 s); nothing halts.
         b.silent[1] = true;
-        let mut writes = 0;
-        for _ in 0..500 {
-            b.step(None);
-            writes += setup_writes_to(&b, 2);
-        }
+        let writes = setup_writes_over(&mut b, 2, 500);
         assert_eq!(b.master.phase(), Phase::Configuring);
         assert_eq!(b.master.halted_by(), None);
         assert_eq!(writes, 4, "attempts at 0, 0.2, 0.6 and 1.4 s");
@@ -1364,11 +1370,7 @@ mod tests {
             assert_eq!(setup_writes_to(&b, 2), 0);
         }
         b.master.resume(b.now).unwrap();
-        let mut writes = 0;
-        for _ in 0..20 {
-            b.step(None);
-            writes += setup_writes_to(&b, 2);
-        }
+        let writes = setup_writes_over(&mut b, 2, 20);
         assert_eq!(writes, setup_writes(&MasterConfig::default()).len());
         assert_eq!(b.master.phase(), Phase::Ready);
         assert_eq!(b.master.halted_by(), None);
@@ -1387,11 +1389,7 @@ mod tests {
         }
         assert_eq!(b.master.phase(), Phase::Enabling);
         boot(&mut b, 1);
-        let mut writes = 0;
-        for _ in 0..20 {
-            b.step(None);
-            writes += setup_writes_to(&b, 1);
-        }
+        let writes = setup_writes_over(&mut b, 1, 20);
         assert_eq!(writes, setup_writes(&MasterConfig::default()).len());
         assert_eq!(b.master.phase(), Phase::Ready);
         assert_eq!(b.master.halted_by(), None);
