@@ -61,6 +61,21 @@ enum Cmd {
         #[arg(long)]
         log_json: bool,
     },
+    /// Ask the running `gpmp run` something over its control service: `status`, `resume` (the
+    /// halted drives, refused while the fault's cause remains), `home` (resume, back home,
+    /// end the run) or `stop` (halt, checkpoint, end). Exits 1 when refused.
+    Ctl {
+        /// status, resume, home or stop.
+        #[arg(value_parser = ["status", "resume", "home", "stop"])]
+        command: String,
+        /// The robot's configuration (its `run.control_service`); without it the default
+        /// service.
+        #[arg(long)]
+        config: Option<PathBuf>,
+        /// How long to wait for the answer (s).
+        #[arg(long, default_value_t = 30.0)]
+        timeout: f64,
+    },
     /// Check a configuration and name every bad field.
     CheckConfig {
         /// The robot's configuration (TOML).
@@ -125,6 +140,36 @@ fn run_task(config: &std::path::Path, fresh: bool, log_json: bool) -> Result<()>
     Ok(())
 }
 
+fn ctl(command: &str, config: Option<&std::path::Path>, timeout: f64) -> Result<()> {
+    use gpmp_adapter::io::control_ipc::{request, Command, Outcome, SERVICE_NAME};
+    let service = match config {
+        Some(c) => gpmp_adapter::formats::config::Setup::read(c)?
+            .file
+            .run
+            .control_service
+            .clone(),
+        None => SERVICE_NAME.to_string(),
+    };
+    let c = Command::parse(command).ok_or_else(|| anyhow!("no command '{command}'"))?;
+    if !(timeout.is_finite() && timeout > 0.0) {
+        return Err(anyhow!("--timeout must be > 0 s"));
+    }
+    let reply = request(
+        &service,
+        c,
+        std::time::Duration::from_secs_f64(timeout.min(3600.0)),
+    )
+    .map_err(|e| anyhow!("{e}"))?;
+    match reply.outcome {
+        Outcome::Done => {
+            println!("{}", reply.text);
+            Ok(())
+        }
+        Outcome::Refused => Err(anyhow!("refused: {}", reply.text)),
+        Outcome::Unknown => Err(anyhow!("the run does not know it: {}", reply.text)),
+    }
+}
+
 fn main() -> ExitCode {
     match run(Cli::parse()) {
         Ok(()) => ExitCode::SUCCESS,
@@ -145,6 +190,11 @@ fn run(cli: Cli) -> Result<()> {
             fresh,
             log_json,
         } => run_task(&config, fresh, log_json),
+        Cmd::Ctl {
+            command,
+            config,
+            timeout,
+        } => ctl(&command, config.as_deref(), timeout),
         Cmd::CheckConfig { config } => match gpmp_adapter::formats::config::Setup::load(&config) {
             Ok(s) => {
                 println!(

@@ -1,10 +1,12 @@
 //! The shipped EDS (`adapter/robots/gpmp_cia402_drive.eds`) describes what the adapter's
-//! codec and master actually do: the objects it writes over SDO exist, are writable and have
-//! the size it writes; the PDO mappings and COB-IDs are the frames it sends and reads.
+//! codec and master actually do: the objects it writes over SDO (and reads back) exist, are
+//! readable and writable and have the size it writes; the PDO mappings and COB-IDs are the
+//! frames it sends and reads.
 
 use std::collections::HashMap;
 
-use gpmp_core::canopen::master::{setup_writes, MasterConfig};
+use gpmp_adapter::formats::config::Setup;
+use gpmp_core::canopen::master::setup_writes;
 use gpmp_core::canopen::wire::{Message, NodeId};
 
 type Sections = HashMap<String, HashMap<String, String>>;
@@ -78,7 +80,18 @@ fn every_listed_object_is_described() {
 #[test]
 fn the_setup_the_master_writes_fits_the_described_objects() {
     let e = eds();
-    for (index, sub, value, size) in setup_writes(&MasterConfig::default()) {
+    let setup = Setup::read(std::path::Path::new(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/robot.toml"
+    )))
+    .unwrap();
+    let writes: Vec<_> = setup
+        .drives
+        .iter()
+        .flat_map(|d| setup_writes(&setup.master, d))
+        .collect();
+    assert!(writes.len() >= 13 * setup.drives.len());
+    for (index, sub, value, size) in writes {
         let o = if entry(&e, index, None).get("SubNumber").is_some() {
             entry(&e, index, Some(sub))
         } else {
@@ -90,9 +103,9 @@ fn the_setup_the_master_writes_fits_the_described_objects() {
             size,
             "0x{index:04X}:{sub}"
         );
-        assert!(
-            o["AccessType"].contains('w'),
-            "0x{index:04X}:{sub} is not writable"
+        assert_eq!(
+            o["AccessType"], "rw",
+            "0x{index:04X}:{sub} is not readable and writable"
         );
         if index == 0x6060 {
             assert_eq!(value, 8, "cyclic synchronous position");

@@ -10,8 +10,9 @@ use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 use gpmp_adapter::cmd::run::{run, Ended, Event, RunOptions};
-use gpmp_adapter::formats::config::Setup;
+use gpmp_adapter::formats::config::{Retry, Setup};
 use gpmp_adapter::io::can_port::MemoryBus;
+use gpmp_adapter::io::control_ipc::{request, Command as Control, Outcome, Reply};
 use gpmp_core::canopen::cia402::State;
 use gpmp_core::canopen::master::Fault;
 use gpmp_hil::rig::sim_cell::SimCell;
@@ -21,6 +22,7 @@ fn setup(name: &str) -> Setup {
     let path = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../adapter/robot.toml");
     let mut s = Setup::load(&path).unwrap_or_else(|p| panic!("{p:?}"));
     s.file.camera.service = format!("gpmp/test/loop/{name}/{}", std::process::id());
+    s.file.run.control_service = format!("gpmp/test/loop/{name}/control/{}", std::process::id());
     s.checkpoint = std::env::temp_dir().join(format!("gpmp-loop-{name}-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&s.checkpoint);
     s.file.task.max_actions = 3;
@@ -115,13 +117,17 @@ fn count(events: &[Event], f: impl Fn(&Event) -> bool) -> usize {
     events.iter().filter(|e| f(e)).count()
 }
 
-/// Waits until every drive but `except` is in quick stop; the time it took.
+/// Waits until every drive but `except` is in quick stop, or past it (the default 0x605A ends
+/// a quick stop in switch on disabled); the time it took.
 fn all_quick_stopped(l: &Loop, except: Option<usize>) -> Option<Duration> {
     let t0 = Instant::now();
     while t0.elapsed() < Duration::from_secs(2) {
-        let all = (0..7)
-            .filter(|&i| Some(i) != except)
-            .all(|i| matches!(l.cell.rack.drive(i), Some((State::QuickStopActive, _, _))));
+        let all = (0..7).filter(|&i| Some(i) != except).all(|i| {
+            matches!(
+                l.cell.rack.drive(i),
+                Some((State::QuickStopActive | State::SwitchOnDisabled, _, _))
+            )
+        });
         if all {
             return Some(t0.elapsed());
         }
@@ -210,20 +216,34 @@ fn the_task_runs_from_frames_to_drive_targets_and_the_world_follows() {
     let log = l.cell.log.lock().unwrap().clone();
     assert_eq!(log.moved, executed.len());
     assert_eq!(log.picks_of_nothing, 0);
-    // Every drive ended enabled (the run ended at the cap, the drives held in quick stop).
+    // Every drive ended disabled (the end of a run quick-stops and then disables them), and
+    // none was sent a controlword it had to refuse.
     for i in 0..7 {
         let (state, _, _) = l.cell.rack.drive(i).unwrap();
-        assert!(
-            matches!(state, State::OperationEnabled | State::QuickStopActive),
-            "drive {i}: {state:?}"
-        );
+        assert_eq!(state, State::SwitchOnDisabled, "drive {i}");
+        assert_eq!(l.cell.rack.refused(i), Some(0), "drive {i}");
     }
     let _ = std::fs::remove_dir_all(&s.checkpoint);
 }
 
+/// `gpmp ctl <command>` to the loop's run.
+fn ctl(s: &Setup, c: Control) -> Reply {
+    request(&s.file.run.control_service, c, Duration::from_secs(30)).unwrap()
+}
+
+/// A fault halts every drive and the task until a decision: an EMCY waits for the operator
+/// (no resume of its own, `status` names it), whose resume continues the task; a drive gone
+/// silent is resumed by the fault policy (`heartbeat_lost`: once, after 0.3 s) — refused while
+/// the drive stays silent, and then left to the operator, whose resume is refused too until
+/// the drive talks again.
 #[test]
-fn drive_faults_mid_motion_halt_every_drive_pause_the_task_and_it_resumes_when_they_clear() {
-    let s = setup("faults");
+fn drive_faults_halt_every_drive_until_a_resume_the_cause_allows() {
+    let mut s = setup("faults");
+    s.file.faults.auto_resume.heartbeat_lost = Some(Retry {
+        retries: 1,
+        after_ms: 300,
+        backoff: 2.0,
+    });
     let l = start(&s);
     let h = spawn_run(&l, &s);
     // An emergency from the elbow drive while the arm moves.
@@ -238,6 +258,13 @@ fn drive_faults_mid_motion_halt_every_drive_pause_the_task_and_it_resumes_when_t
             code: 0x2310
         })
     ))));
+    // Nothing resumes it by itself.
+    std::thread::sleep(Duration::from_secs(2));
+    let status = ctl(&s, Control::Status);
+    assert!(status.text.contains("emergency 0x2310"), "{status:?}");
+    assert!(matches!(l.cell.rack.drive(2), Some((State::Fault, _, _))));
+    let r = ctl(&s, Control::Resume);
+    assert_eq!(r.outcome, Outcome::Done, "{r:?}");
     // Then the wrist's drive falls silent during a later motion.
     assert!(wait_n(&l, 2, |e| matches!(e, Event::Streaming { .. })));
     std::thread::sleep(Duration::from_millis(800));
@@ -247,13 +274,21 @@ fn drive_faults_mid_motion_halt_every_drive_pause_the_task_and_it_resumes_when_t
         e,
         Event::Halted(Fault::HeartbeatLost { node: 5 })
     ))));
-    // While it is silent the task stays paused.
-    std::thread::sleep(Duration::from_millis(500));
+    // The policy's one resume comes after 0.3 s and is refused; the operator's is too.
+    std::thread::sleep(Duration::from_millis(1000));
+    let r = ctl(&s, Control::Resume);
+    assert_eq!(r.outcome, Outcome::Refused, "{r:?}");
+    assert!(r.text.contains("node 5: heartbeat lost"), "{r:?}");
+    let status = ctl(&s, Control::Status);
+    assert!(status.text.contains("heartbeat_lost 1"), "{status:?}");
     let streaming = count(&l.events.lock().unwrap(), |e| {
         matches!(e, Event::Streaming { .. })
     });
-    assert_eq!(streaming, 2);
+    assert_eq!(streaming, 2, "the task stayed paused");
     l.cell.rack.inject(4, |i| i.silent = false);
+    std::thread::sleep(Duration::from_millis(200));
+    let r = ctl(&s, Control::Resume);
+    assert_eq!(r.outcome, Outcome::Done, "{r:?}");
     let ended = h.join().unwrap().unwrap();
     let events = l.events.lock().unwrap().clone();
     println!(
@@ -268,6 +303,45 @@ fn drive_faults_mid_motion_halt_every_drive_pause_the_task_and_it_resumes_when_t
     // Both interrupted actions were looked at again; the task went on to the cap.
     assert!(count(&events, |e| matches!(e, Event::Executed { .. })) >= 1);
     assert_eq!(l.cell.log.lock().unwrap().picks_of_nothing, 0);
+    // The drives refused no controlword the master sent them.
+    for i in 0..7 {
+        assert_eq!(l.cell.rack.refused(i), Some(0), "drive {i}");
+    }
+    let _ = std::fs::remove_dir_all(&s.checkpoint);
+}
+
+/// `gpmp ctl home` after a halt: the arm goes back home along its path and the run ends
+/// there, checkpointed; `stop` ends a run that is not halted.
+#[test]
+fn home_ends_a_halted_run_at_home_and_stop_ends_a_running_one() {
+    let s = setup("home");
+    let l = start(&s);
+    let h = spawn_run(&l, &s);
+    assert!(wait_n(&l, 1, |e| matches!(e, Event::Streaming { .. })));
+    let r = ctl(&s, Control::Resume);
+    assert_eq!(r.outcome, Outcome::Refused, "nothing is halted: {r:?}");
+    std::thread::sleep(Duration::from_millis(800));
+    l.cell.rack.inject(1, |i| i.emcy = Some(0x2310));
+    assert!(wait_event(&l, 5, |e| e.iter().any(|e| matches!(
+        e,
+        Event::Halted(Fault::Emcy { node: 2, .. })
+    ))));
+    let r = ctl(&s, Control::Home);
+    assert_eq!(r.outcome, Outcome::Done, "{r:?}");
+    let ended = h.join().unwrap().unwrap();
+    assert!(matches!(ended, Ended::Stopped { .. }), "{ended:?}");
+    assert!(wait_event(&l, 1, |e| e
+        .iter()
+        .any(|e| matches!(e, Event::Returning { .. }))));
+    let _ = std::fs::remove_dir_all(&s.checkpoint);
+    drop(l);
+    let l = start(&s);
+    let h = spawn_run(&l, &s);
+    assert!(wait_n(&l, 1, |e| matches!(e, Event::Started { .. })));
+    let r = ctl(&s, Control::Stop);
+    assert_eq!(r.outcome, Outcome::Done, "{r:?}");
+    let ended = h.join().unwrap().unwrap();
+    assert!(matches!(ended, Ended::Stopped { .. }), "{ended:?}");
     let _ = std::fs::remove_dir_all(&s.checkpoint);
 }
 

@@ -316,27 +316,65 @@ fn assert_paused_and_kept_belief(log: &str, fault: &str) {
     );
 }
 
+impl Run {
+    /// What the harness's operator asked (`gpmp ctl resume`), as (outcome, text).
+    fn operator(&self) -> Vec<(String, String)> {
+        self.summary["operator"]
+            .as_array()
+            .cloned()
+            .unwrap_or_default()
+            .iter()
+            .map(|a| {
+                (
+                    a["outcome"].as_str().unwrap_or_default().to_string(),
+                    a["text"].as_str().unwrap_or_default().to_string(),
+                )
+            })
+            .collect()
+    }
+}
+
 /// Scenario 2, EMCY: a drive raises EMCY mid-trajectory; every drive is in quick stop within
-/// one cycle of it, the adapter reports it, keeps its belief, and finishes once the fault is
-/// reset.
+/// one cycle of it, the adapter reports it, keeps its belief, holds until the operator's
+/// `gpmp ctl resume` (the fault reset on its edge), and then finishes.
 #[test]
-fn an_emcy_mid_motion_quick_stops_every_drive_within_a_cycle_and_the_task_resumes() {
+fn an_emcy_mid_motion_quick_stops_every_drive_within_a_cycle_and_holds_until_the_operator_resumes()
+{
     let _one = serial();
     let r = cell("emcy", &["--drive-fault", "emcy:2@2"]);
     let halts = r.halts();
     let h = halt_by(&halts, "EMCY node 3");
     assert!(h["cycles_after"].as_u64().unwrap() <= 1, "{h}");
     assert_paused_and_kept_belief(&r.adapter_log, "emergency 0x8612");
+    assert!(
+        r.adapter_log.contains("until the operator decides"),
+        "{}",
+        r.adapter_log
+    );
+    // The task went on only after the operator's resume, which was answered done.
+    let ops = r.operator();
+    assert_eq!(ops.last().map(|o| o.0.as_str()), Some("done"), "{ops:?}");
+    let asked = r.adapter_log.find("command=resume outcome=Done").unwrap();
+    let cleared = r.adapter_log.find("fault cleared").unwrap();
+    assert!(asked < cleared, "{}", r.adapter_log);
     r.assert_completed_clean_and_singulated("emcy");
 }
 
-/// Scenario 2, silence: a drive stops talking mid-trajectory for 1.5 s; the adapter halts
-/// every drive once the heartbeat timeout (100 ms; 300 ms emulated) has passed, and resumes
-/// when it talks again.
+/// Scenario 2, silence: a drive stops talking mid-trajectory for 4 s; the adapter halts every
+/// drive once the heartbeat timeout (100 ms; 300 ms emulated) has passed; the operator's
+/// resume, a second after the halt, is refused while the drive is silent and done once it
+/// talks again.
 #[test]
-fn a_drive_gone_silent_mid_motion_halts_all_drives_and_the_task_resumes() {
+fn a_drive_gone_silent_mid_motion_halts_all_drives_and_a_resume_waits_for_it() {
     let _one = serial();
-    let r = cell("silent", &["--drive-fault", "silent:4@2+1.5"]);
+    let r = cell("silent", &["--drive-fault", "silent:4@2+4"]);
+    let ops = r.operator();
+    assert!(
+        ops.iter()
+            .any(|(o, t)| o == "refused" && t.contains("node 5: heartbeat lost")),
+        "{ops:?}"
+    );
+    assert_eq!(ops.last().map(|o| o.0.as_str()), Some("done"), "{ops:?}");
     let halts = r.halts();
     let h = halt_by(&halts, "node 5 silent");
     let after = h["after_ms"].as_f64().unwrap();
@@ -418,6 +456,22 @@ fn the_adapter_killed_mid_task_resumes_from_its_checkpoint_and_completes() {
     let runs = r.summary["runs"].as_array().unwrap();
     assert_eq!(runs.len(), 2, "{runs:?}");
     assert_eq!(runs[0]["killed"].as_bool(), Some(true));
+    // Killed, the adapter sent nothing more: each drive noticed its heartbeat gone within its
+    // consumer time (0x1016) and one of its own cycles, reported it (EMCY 0x8130) and
+    // quick-stopped by itself (the new adapter found them disabled and enabled them again:
+    // no controlword CiA 402 refuses, checked with the bus). Emulated, a drive may see the
+    // loss one stop of the machine late (see `cell`'s heartbeat timeout).
+    let losses = r.summary["bus"]["master_losses"].as_array().unwrap();
+    let timeout = r.summary["master_timeout_ms"].as_f64().unwrap();
+    let slack = if r.emulated { 120.0 } else { 10.0 };
+    let mut nodes: Vec<u64> = Vec::new();
+    for l in losses.iter().take(7) {
+        let after = l["after_ms"].as_f64().unwrap();
+        assert!(after > timeout && after <= timeout + 4.0 + slack, "{l}");
+        nodes.push(l["node"].as_u64().unwrap());
+    }
+    nodes.sort_unstable();
+    assert_eq!(nodes, [1, 2, 3, 4, 5, 6, 7], "{losses:?}");
     assert!(
         r.adapter_log.contains("resumed from the checkpoint"),
         "{}",

@@ -1,9 +1,13 @@
 //! `gpmp run`: the task on the robot. Frames in from the camera link, Algorithm 1 on the
 //! pipeline, trajectories out through the CAN cycle, the state checkpointed after every step.
-//! A drive fault pauses the task (the drives are already in quick stop); once the fault
-//! clears the arm goes back to home along the path it came and the task goes on from a new
-//! look. A stop request (SIGINT, SIGTERM) halts the drives, checkpoints and returns; a later
-//! run resumes from the checkpoint.
+//!
+//! A drive fault pauses the task (the drives are already in quick stop) until a decision: the
+//! operator's over the control service (`gpmp ctl resume`, `home` or `stop`), or — for a kind
+//! the config lets resume by itself — the fault policy's, a bounded number of times. A resume
+//! is refused while the fault's cause remains. Once the drives are enabled again the arm goes
+//! back to home along the path it came and the task goes on from a new look (after `home`,
+//! the run ends there). A stop request (SIGINT, SIGTERM, `gpmp ctl stop`) halts the drives,
+//! checkpoints and returns; a later run resumes from the checkpoint.
 
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::mpsc::Sender;
@@ -18,15 +22,20 @@ use gpmp_core::plan::select::Action;
 use tracing::{info, warn};
 
 use crate::engine::arm_plan::{samples_for, Jaws};
+use crate::engine::fault_policy::{self, Decision, FaultPolicy};
 use crate::engine::pipeline::{Depth, Pipeline};
 use crate::formats::checkpoint::{Checkpoint, InFlight, SavedFrame};
 use crate::formats::config::Setup;
 use crate::io::bus_cycle::{Bus, Sample};
 use crate::io::can_port::CanPort;
+use crate::io::control_ipc::{Command as Control, ControlServer, Reply};
 use crate::io::frame_ipc::{CameraLink, Frame, Polled};
 
 /// How long the drives stay in quick stop after a fault before the run asks them back.
 pub const RESUME_AFTER: Duration = Duration::from_millis(500);
+
+/// How long a resume waits for every drive to be enabled before it answers the operator.
+pub const RESUME_WAIT: Duration = Duration::from_secs(10);
 
 /// How far from home (rad) the arm may stand when a run starts.
 pub const HOME_TOLERANCE: f32 = 0.05;
@@ -175,6 +184,12 @@ struct Runner<'a> {
     frame_in: Instant,
     /// The trajectory sampler's buffer, kept from step to step.
     traj_buf: Vec<gpmp_core::motion::rrt::Q>,
+    /// The operator's requests.
+    control: ControlServer,
+    /// Which halts end without the operator.
+    policy: FaultPolicy,
+    /// The operator asked for home: the run ends once the arm is back there.
+    home_requested: bool,
 }
 
 fn emit(opts: &RunOptions, e: Event) {
@@ -193,6 +208,8 @@ pub fn run(setup: &Setup, port: Box<dyn CanPort>, opts: &RunOptions) -> Result<E
         Duration::from_millis(setup.file.camera.max_age_ms as u64),
     )
     .map_err(|e| anyhow!("camera: {e}"))?;
+    let control = ControlServer::new(&setup.file.run.control_service)
+        .map_err(|e| anyhow!("control service: {e}"))?;
     let g = &setup.file.can.gripper;
     let mut r = Runner {
         setup,
@@ -214,6 +231,9 @@ pub fn run(setup: &Setup, port: Box<dyn CanPort>, opts: &RunOptions) -> Result<E
         last_wait: None,
         frame_in: Instant::now(),
         traj_buf: Vec::new(),
+        control,
+        policy: FaultPolicy::new(setup.file.faults.auto_resume.clone()),
+        home_requested: false,
     };
     // The jaws let go of an object wider than it was seen: past its measured width by the
     // squeeze.
@@ -300,7 +320,7 @@ impl Runner<'_> {
             match path.and_then(|p| retrace_from(p, &q, &self.max_step())) {
                 Some(back) => {
                     info!(samples = back.len(), "the arm is on the interrupted path: back to home along it");
-                    if !self.move_and_wait(back)? {
+                    if !self.move_and_wait(back)? || self.home_requested {
                         return self.stopped();
                     }
                 }
@@ -596,30 +616,69 @@ impl Runner<'_> {
         }
     }
 
-    /// Waits until every drive is enabled, retrying the resume while they are halted and
-    /// reporting each fault other than `reported` (logged and sent as an event). Never an
+    /// Waits until every drive is enabled. While they are halted, each new halt is logged,
+    /// sent as an event (unless it is `reported`) and decided: resumed after the fault
+    /// policy's wait, or left to the operator's `gpmp ctl resume` / `home` / `stop`. Never an
     /// error: the drives may be powered later; the wait is logged again every timeout.
-    fn until_enabled(&mut self, mut reported: Option<Fault>) -> Result<Option<Vec<f32>>> {
+    fn until_enabled(&mut self, reported: Option<Fault>) -> Result<Option<Vec<f32>>> {
         let mut t0 = Instant::now();
+        // The halt decided on, and when the policy resumes it.
+        let mut decided: Option<Fault> = None;
+        let mut auto_at: Option<Instant> = None;
+        let mut reported = reported;
         loop {
             if self.stopping() {
                 return Ok(None);
             }
             self.log_bus_events();
             let st = self.bus.status();
-            match (st.phase, st.actual) {
-                (Some(Phase::Ready), Some(a)) => return Ok(Some(a)),
+            match (st.phase, &st.actual) {
+                (Some(Phase::Ready), Some(a)) => return Ok(Some(a.clone())),
                 (Some(Phase::Halted), _) => {
-                    if reported != st.halted_by {
-                        warn!(fault = %st.halted_by.map(|f| f.to_string()).unwrap_or_default(), "drives halted; waiting for the fault to clear");
-                        reported = st.halted_by;
-                        if let Some(f) = st.halted_by {
+                    let f = st.halted_by.unwrap_or(Fault::Requested);
+                    if decided != Some(f) {
+                        decided = Some(f);
+                        if reported != Some(f) {
+                            warn!(fault = %f, "drives halted");
                             emit(self.opts, Event::Halted(f));
                         }
+                        reported = None;
+                        auto_at = match self.policy.decide(&f) {
+                            Decision::Resume { after, attempt, of } => {
+                                warn!(fault = %f, attempt, of, after_ms = after.as_millis() as u64, "the fault policy resumes this kind: resuming after the wait");
+                                Some(Instant::now() + after)
+                            }
+                            Decision::AskOperator { why } => {
+                                warn!(fault = %f, reason = %why, "drives halted until the operator decides: gpmp ctl resume, home or stop");
+                                None
+                            }
+                        };
                     }
-                    self.bus.resume();
+                    if auto_at.is_some_and(|t| Instant::now() >= t) {
+                        auto_at = None;
+                        match self.bus.resume(Duration::from_secs(1)) {
+                            Ok(()) => info!(fault = %f, "resumed by the fault policy"),
+                            Err(why) => {
+                                warn!(fault = %f, reason = %why, "the fault policy's resume was refused");
+                                // Decided again: another try if the kind has one left.
+                                decided = None;
+                                reported = Some(f);
+                            }
+                        }
+                    }
                 }
                 _ => {}
+            }
+            if let Some(c) = self.serve_control(st.phase == Some(Phase::Halted)) {
+                match c {
+                    Control::Stop => return Ok(None),
+                    Control::Resume | Control::Home => {
+                        // Resumed: a halt from here on is a new one.
+                        decided = None;
+                        auto_at = None;
+                    }
+                    Control::Status => {}
+                }
             }
             if t0.elapsed() > self.opts.timeout {
                 warn!(
@@ -636,6 +695,88 @@ impl Runner<'_> {
         }
     }
 
+    /// What `gpmp ctl status` says.
+    fn status_text(&self) -> String {
+        let st = self.bus.status();
+        let used: Vec<String> = self
+            .policy
+            .used()
+            .into_iter()
+            .map(|(k, n)| format!("{} {n}", fault_policy::name(k)))
+            .collect();
+        format!(
+            "phase {}; {}; actions {}; objects {}; frames {} taken, {} rejected; automatic resumes: {}",
+            st.phase.map_or("starting".into(), |p| format!("{p:?}")),
+            st.halted_by
+                .map_or("no fault".into(), |f| format!("halted by {f}")),
+            self.pipe.actions,
+            self.pipe.known.len(),
+            self.cam.counters.accepted,
+            self.cam.counters.rejected,
+            if used.is_empty() {
+                "none".into()
+            } else {
+                used.join(", ")
+            },
+        )
+    }
+
+    /// Answers the operator's requests waiting. `status` is answered at any time and `stop`
+    /// sets the stop request; `resume` and `home` only while `halted`: the master is asked to
+    /// resume and the answer waits for every drive enabled (or the halt that came instead).
+    /// The last command acted on.
+    fn serve_control(&mut self, halted: bool) -> Option<Control> {
+        let status = self.status_text();
+        let (bus, stop) = (&self.bus, &self.opts.stop);
+        let mut acted = None;
+        let mut home = false;
+        self.control.poll(|c| {
+            let reply = match c {
+                Control::Status => Reply::done(status.clone()),
+                Control::Stop => {
+                    stop.store(true, Ordering::SeqCst);
+                    Reply::done("stopping: drives halted, state checkpointed")
+                }
+                Control::Resume | Control::Home if !halted => Reply::refused(format!(
+                    "nothing to {}: the drives are not halted ({status})",
+                    c.name()
+                )),
+                Control::Resume | Control::Home => match bus.resume(Duration::from_secs(1)) {
+                    Err(why) => Reply::refused(why),
+                    Ok(()) => {
+                        let (_, st) = bus.wait_for(RESUME_WAIT, |s| {
+                            s.phase == Some(Phase::Ready) || s.phase == Some(Phase::Halted)
+                        });
+                        match st.phase {
+                            Some(Phase::Ready) => {
+                                home |= c == Control::Home;
+                                Reply::done(if c == Control::Home {
+                                    "drives enabled: back to home, then the run ends"
+                                } else {
+                                    "drives enabled: back to home along the path, the task goes on"
+                                })
+                            }
+                            Some(Phase::Halted) => Reply::refused(format!(
+                                "the resume did not hold: {}",
+                                st.halted_by.map_or("halted".into(), |f| f.to_string())
+                            )),
+                            p => Reply::done(format!(
+                                "resume accepted; the drives are not all enabled yet ({p:?})"
+                            )),
+                        }
+                    }
+                },
+            };
+            if reply.outcome == crate::io::control_ipc::Outcome::Done {
+                acted = Some(c);
+            }
+            info!(command = c.name(), outcome = ?reply.outcome, answer = %reply.text, "operator");
+            reply
+        });
+        self.home_requested |= home;
+        acted
+    }
+
     /// The first accepted frame captured from now on, however long it takes (the camera may
     /// stall, vanish or restart; the drives hold meanwhile); every rejected one logged with its
     /// reason. `None` on a stop request.
@@ -647,6 +788,7 @@ impl Runner<'_> {
             if self.stopping() {
                 return Ok(None);
             }
+            self.serve_control(false);
             let polled = self.cam.poll(&mut rejects);
             for r in rejects.drain(..) {
                 warn!(reason = %r, "frame rejected");
@@ -697,6 +839,7 @@ impl Runner<'_> {
             for r in rejects.drain(..) {
                 warn!(reason = %r, "frame rejected");
             }
+            self.serve_control(false);
             self.log_bus_events();
             let st = self.bus.status();
             if st.phase == Some(Phase::Halted) {
@@ -731,8 +874,9 @@ impl Runner<'_> {
         Ok(matches!(self.follow(n)?, Motion::Done))
     }
 
-    /// After a halt mid-motion: waits for the fault to clear (retrying the resume), then goes
-    /// back to home along the `sent` part of the path. `false` on a stop request.
+    /// After a halt mid-motion: waits for the halt's decision ([`Runner::until_enabled`]),
+    /// then goes back to home along the `sent` part of the path. `false` on a stop request,
+    /// or once home after the operator's `home`.
     fn recover(&mut self, fault: Fault, sent: &[Sample]) -> Result<bool> {
         // Let the drives come to rest in quick stop, and the frames of before the halt
         // drain, before asking them back.
@@ -747,7 +891,7 @@ impl Runner<'_> {
             "fault cleared: back to home along the path, the belief kept"
         );
         if sent.is_empty() {
-            return Ok(true);
+            return Ok(!self.home_requested);
         }
         let path: Vec<&[f32]> = sent.iter().map(|s| &s.q[..q.len()]).collect();
         let Some(back) = retrace_from(&path, &q, &self.max_step()) else {
@@ -755,7 +899,7 @@ impl Runner<'_> {
                 "after the fault the arm stands off the path it was on (more than {HOME_TOLERANCE} from every sample): bring it home first"
             );
         };
-        self.move_and_wait(back)
+        Ok(self.move_and_wait(back)? && !self.home_requested)
     }
 }
 

@@ -7,8 +7,12 @@ use std::path::{Path, PathBuf};
 
 use gpmp_core::belief::camera::{Camera, Intrinsics};
 use gpmp_core::belief::grid::GridSpec;
+use gpmp_core::canopen::cia402::QuickStopOption;
 use gpmp_core::canopen::joint_guard::JointLimit;
-use gpmp_core::canopen::master::{interpolation_period, DriveConfig, MasterConfig, MAX_DRIVES};
+use gpmp_core::canopen::master::{
+    interpolation_period, DriveConfig, FaultKind, MasterConfig, ABORT_CONNECTION_QUICK_STOP,
+    MAX_DRIVES,
+};
 use gpmp_core::canopen::wire::{frame_bits, NodeId};
 use gpmp_core::geometry::math::{Point3, Pose, Vec3};
 use gpmp_core::motion::kinematics::{Chain, MAX_JOINTS};
@@ -36,6 +40,9 @@ pub struct RobotConfig {
     /// Checkpoints and logs.
     #[serde(default)]
     pub run: RunSection,
+    /// What happens after a fault.
+    #[serde(default)]
+    pub faults: FaultsSection,
 }
 
 /// `[camera]`.
@@ -144,6 +151,35 @@ pub struct CanSection {
     /// SCHED_FIFO priority of the cycle's thread (1–99; 0: normal scheduling).
     #[serde(default = "default_realtime_priority")]
     pub realtime_priority: i32,
+    /// The adapter's own node id (1–127, no drive's): the COB-ID of its heartbeat.
+    #[serde(default = "default_master_node")]
+    pub master_node: u8,
+    /// The adapter's heartbeat period (ms).
+    #[serde(default = "default_heartbeat_ms")]
+    pub master_heartbeat_ms: u16,
+    /// How long the drives wait for the adapter's heartbeat before they stop by themselves
+    /// (ms, written to each drive's 0x1016:01).
+    #[serde(default = "default_master_timeout_ms")]
+    pub master_timeout_ms: u16,
+    /// How a drive ends a quick stop (0x605A): 0–4 end in switch on disabled, 5–8 stay in
+    /// quick stop active. CiA 402's default, 2: brake on the quick-stop ramp, then disable.
+    #[serde(default = "default_quick_stop_option")]
+    pub quick_stop_option: i16,
+    /// What a drive does when it loses the adapter (0x6007): 0 nothing, 1 fault, 2 disable
+    /// voltage, 3 quick stop.
+    #[serde(default = "default_abort_connection_option")]
+    pub abort_connection_option: i16,
+    /// The NMT state a drive goes to on a communication error (0x1029:01): 0
+    /// pre-operational, 1 no change, 2 stopped.
+    #[serde(default)]
+    pub comm_error_behaviour: u8,
+    /// How long a drive tolerates more than its following error before it reports it (ms,
+    /// 0x6066).
+    #[serde(default = "default_following_error_time_ms")]
+    pub following_error_time_ms: u16,
+    /// The joints' quick-stop deceleration (rad/s², 0x6085).
+    #[serde(default = "default_quick_stop_deceleration")]
+    pub quick_stop_deceleration_rad_s2: f32,
     /// One per arm joint, base to tool, named as in the URDF.
     pub joint: Vec<JointDrive>,
     /// The gripper's drive.
@@ -180,6 +216,77 @@ pub struct GripperDrive {
     /// Following error that faults the gripper (m); more than `squeeze`.
     #[serde(default = "default_gripper_following")]
     pub following_error_m: f32,
+    /// The jaws' quick-stop deceleration (m/s², 0x6085).
+    #[serde(default = "default_gripper_quick_stop_deceleration")]
+    pub quick_stop_deceleration_m_s2: f32,
+}
+
+/// `[faults]`: what ends a halt. By default only the operator does (`gpmp ctl resume`);
+/// a kind listed under `[faults.auto_resume]` is resumed by the adapter itself, a few times.
+#[derive(Clone, Debug, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct FaultsSection {
+    /// The fault kinds the adapter resumes on its own.
+    #[serde(default)]
+    pub auto_resume: AutoResumeSection,
+}
+
+/// `[faults.auto_resume]`: one entry per fault kind that may end without the operator.
+#[derive(Clone, Debug, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct AutoResumeSection {
+    /// A drive's emergency.
+    pub emcy: Option<Retry>,
+    /// A drive silent past the heartbeat timeout (a blip on the bus).
+    pub heartbeat_lost: Option<Retry>,
+    /// A following error.
+    pub following_error: Option<Retry>,
+    /// A drive that reports a fault in its statusword.
+    pub drive_fault: Option<Retry>,
+    /// A drive that left operation enabled by itself.
+    pub not_enabled: Option<Retry>,
+    /// A drive that left NMT operational (rebooted).
+    pub left_operational: Option<Retry>,
+}
+
+/// How often and after how long a halt of one kind is resumed by the adapter.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Retry {
+    /// Resumes of this kind in one run at most; the next halt of it waits for the operator.
+    pub retries: u32,
+    /// The wait before the first resume (ms); each further one waits `backoff` times longer.
+    #[serde(default = "default_retry_after_ms")]
+    pub after_ms: u32,
+    /// The factor the wait grows by (≥ 1).
+    #[serde(default = "default_retry_backoff")]
+    pub backoff: f32,
+}
+
+impl AutoResumeSection {
+    /// The policy of a fault kind (none for an operator's stop or a refused setup).
+    pub fn of(&self, kind: FaultKind) -> Option<Retry> {
+        match kind {
+            FaultKind::Emcy => self.emcy,
+            FaultKind::HeartbeatLost => self.heartbeat_lost,
+            FaultKind::FollowingError => self.following_error,
+            FaultKind::DriveFault => self.drive_fault,
+            FaultKind::NotEnabled => self.not_enabled,
+            FaultKind::LeftOperational => self.left_operational,
+            FaultKind::Requested | FaultKind::Setup => None,
+        }
+    }
+
+    fn entries(&self) -> [(&'static str, Option<Retry>); 6] {
+        [
+            ("emcy", self.emcy),
+            ("heartbeat_lost", self.heartbeat_lost),
+            ("following_error", self.following_error),
+            ("drive_fault", self.drive_fault),
+            ("not_enabled", self.not_enabled),
+            ("left_operational", self.left_operational),
+        ]
+    }
 }
 
 /// `[run]`.
@@ -189,12 +296,16 @@ pub struct RunSection {
     /// Directory of the checkpoint (relative to the config file).
     #[serde(default = "default_checkpoint")]
     pub checkpoint: PathBuf,
+    /// The iceoryx2 request-response service the operator's `gpmp ctl` talks to.
+    #[serde(default = "default_control_service")]
+    pub control_service: String,
 }
 
 impl Default for RunSection {
     fn default() -> Self {
         Self {
             checkpoint: default_checkpoint(),
+            control_service: default_control_service(),
         }
     }
 }
@@ -249,6 +360,38 @@ fn default_following_error() -> f32 {
 }
 fn default_realtime_priority() -> i32 {
     80
+}
+fn default_master_node() -> u8 {
+    MasterConfig::default().node
+}
+fn default_master_timeout_ms() -> u16 {
+    MasterConfig::default().master_timeout_ms
+}
+fn default_quick_stop_option() -> i16 {
+    QuickStopOption::DEFAULT.code()
+}
+fn default_abort_connection_option() -> i16 {
+    ABORT_CONNECTION_QUICK_STOP
+}
+fn default_following_error_time_ms() -> u16 {
+    20
+}
+/// From the UR5e's 3.14 rad/s to rest in 25 ms (0.04 rad on).
+fn default_quick_stop_deceleration() -> f32 {
+    125.0
+}
+/// From 0.1 m/s to rest in 25 ms.
+fn default_gripper_quick_stop_deceleration() -> f32 {
+    4.0
+}
+fn default_retry_after_ms() -> u32 {
+    500
+}
+fn default_retry_backoff() -> f32 {
+    2.0
+}
+fn default_control_service() -> String {
+    crate::io::control_ipc::SERVICE_NAME.into()
 }
 /// How far below where the jaws stand the gripper's target is sent at most (m): the squeeze,
 /// or where more, how far the jaws move over the master's target lag — so that closing jaws
@@ -402,6 +545,10 @@ impl Setup {
         let task = check_task(&file.task, &mut p);
         let (chain, names, home) = check_robot(&file.robot, &resolve, &mut p);
         check_can(&file.can, chain.as_ref(), &names, &mut p);
+        check_faults(&file.faults, &mut p);
+        if file.run.control_service.is_empty() {
+            p.push(problem("run.control_service", "must not be empty"));
+        }
         let (r, can, g) = (&file.robot, &file.can, &file.can.gripper);
         let (Some(chain), Some(grid), Some(camera), Some(planner_camera), true) =
             (chain, grid, camera, planner_camera, p.is_empty())
@@ -433,18 +580,29 @@ impl Setup {
         let mut drives: Vec<DriveConfig> = can
             .joint
             .iter()
-            .map(|j| {
+            .zip(&axes)
+            .map(|(j, a)| {
+                let (lo, hi) = a.count_limits();
                 Ok(DriveConfig {
                     node: node(j.node)?,
                     following_error: (can.following_error_rad * j.counts_per_rad).max(1.0) as u32,
                     grip_lead: 0,
+                    following_error_time_ms: can.following_error_time_ms,
+                    position_limits: [lo, hi],
+                    quick_stop_deceleration: (can.quick_stop_deceleration_rad_s2 * j.counts_per_rad)
+                        .round() as u32,
                 })
             })
             .collect::<Result<_, Vec<Problem>>>()?;
+        let (lo, hi) = axes[axes.len() - 1].count_limits();
         drives.push(DriveConfig {
             node: node(g.node)?,
             following_error: (g.following_error_m * g.counts_per_m).max(1.0) as u32,
             grip_lead: (grip_lead(can) * g.counts_per_m).ceil().max(1.0) as u32,
+            following_error_time_ms: can.following_error_time_ms,
+            position_limits: [lo, hi],
+            quick_stop_deceleration: (g.quick_stop_deceleration_m_s2 * g.counts_per_m).round()
+                as u32,
         });
         let mut arm = ArmSetup::new(chain, home, grid.aabb().min.z);
         arm.grasp.max_opening = r.max_opening;
@@ -454,6 +612,13 @@ impl Setup {
             heartbeat_timeout_us: can.heartbeat_timeout_ms * 1000,
             sdo_timeout_us: 200_000,
             target_lag: can.target_lag_cycles,
+            node: can.master_node,
+            master_heartbeat_ms: can.master_heartbeat_ms,
+            master_timeout_ms: can.master_timeout_ms,
+            quick_stop: QuickStopOption::new(can.quick_stop_option)
+                .unwrap_or(QuickStopOption::DEFAULT),
+            abort_connection: can.abort_connection_option,
+            comm_error: can.comm_error_behaviour,
         };
         Ok(Setup {
             checkpoint: resolve(&file.run.checkpoint),
@@ -467,6 +632,23 @@ impl Setup {
             drives,
             file,
         })
+    }
+}
+
+/// `[faults]`: each automatic resume a bounded number of tries with a growing wait.
+fn check_faults(f: &FaultsSection, p: &mut Vec<Problem>) {
+    for (name, r) in f.auto_resume.entries() {
+        let Some(r) = r else { continue };
+        let field = |k: &str| format!("faults.auto_resume.{name}.{k}");
+        if !(1..=100).contains(&r.retries) {
+            p.push(problem(&field("retries"), "must be 1 to 100"));
+        }
+        if !(10..=600_000).contains(&r.after_ms) {
+            p.push(problem(&field("after_ms"), "must be 10 ms to 10 min"));
+        }
+        if !(r.backoff.is_finite() && (1.0..=10.0).contains(&r.backoff)) {
+            p.push(problem(&field("backoff"), "must be 1 to 10"));
+        }
     }
 }
 
@@ -743,6 +925,47 @@ fn check_can(can: &CanSection, chain: Option<&Chain>, names: &[String], p: &mut 
     }
     let g = &can.gripper;
     node_ok("can.gripper.node".into(), g.node, p);
+    node_ok("can.master_node".into(), can.master_node, p);
+    if can.master_heartbeat_ms == 0 {
+        p.push(problem("can.master_heartbeat_ms", "must be > 0"));
+    }
+    if (can.master_timeout_ms as f32) < 2.0 * can.master_heartbeat_ms as f32 {
+        p.push(problem(
+            "can.master_timeout_ms",
+            &format!(
+                "must be at least twice the adapter's heartbeat ({} ms), or one late heartbeat stops the drives",
+                can.master_heartbeat_ms
+            ),
+        ));
+    }
+    if QuickStopOption::new(can.quick_stop_option).is_none() {
+        p.push(problem(
+            "can.quick_stop_option",
+            "must be a CiA 402 quick-stop option code, 0 to 8",
+        ));
+    }
+    if !(0..=3).contains(&can.abort_connection_option) {
+        p.push(problem(
+            "can.abort_connection_option",
+            "must be 0 (nothing), 1 (fault), 2 (disable voltage) or 3 (quick stop)",
+        ));
+    }
+    if can.comm_error_behaviour > 2 {
+        p.push(problem(
+            "can.comm_error_behaviour",
+            "must be 0 (pre-operational), 1 (no change) or 2 (stopped)",
+        ));
+    }
+    let decel_ok = |x: f32| x.is_finite() && x > 0.0;
+    if !decel_ok(can.quick_stop_deceleration_rad_s2) {
+        p.push(problem("can.quick_stop_deceleration_rad_s2", "must be > 0"));
+    }
+    if !decel_ok(g.quick_stop_deceleration_m_s2) {
+        p.push(problem(
+            "can.gripper.quick_stop_deceleration_m_s2",
+            "must be > 0",
+        ));
+    }
     if !(g.counts_per_m.is_finite() && g.counts_per_m > 0.0) {
         p.push(problem("can.gripper.counts_per_m", "must be > 0"));
     }

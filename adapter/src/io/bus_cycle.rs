@@ -3,6 +3,11 @@
 //! cycle's frames. The pipeline hands it whole trajectories and reads its status; a fault the
 //! master sees halts the drives in that same cycle and drops the rest of the trajectory.
 //!
+//! Stopping it ([`Bus::stop`], or dropping it — an unwinding panic too) first quick-stops and
+//! disables every drive ([`Master::shut_down`]), and only then ends SYNC and the master's
+//! heartbeat; a cycle that dies without that (a killed process) leaves the drives to stop by
+//! themselves when the heartbeat stops (their 0x1016 and 0x6007).
+//!
 //! The cycle never waits on the pipeline. Requests (halt, resume, stop) are atomic flags, read
 //! every cycle. The trajectory and the status are behind a mutex that the cycle only tries: it
 //! keeps up to [`LOOKAHEAD`] samples of its own, so a cycle that finds the mutex held (its
@@ -16,7 +21,9 @@ use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
 use gpmp_core::canopen::joint_guard::{clamp_targets, to_counts, JointLimit};
-use gpmp_core::canopen::master::{Counters, Event, Fault, Master, Outbox, Phase, MAX_DRIVES};
+use gpmp_core::canopen::master::{
+    Counters, Event, Fault, Master, MasterError, Outbox, Phase, MAX_DRIVES,
+};
 
 use crate::engine::release::ReleaseFloor;
 use crate::formats::config::Axis;
@@ -71,6 +78,12 @@ pub struct BusStatus {
     /// Major page faults the cycle's thread took since its first cycle (each a wait on
     /// disk), refreshed every 250 cycles.
     pub major_faults: u64,
+    /// Resume requests the master has answered.
+    pub resumes: u64,
+    /// Its answer to the latest.
+    pub last_resume: Option<Result<(), MasterError>>,
+    /// Every drive disabled after a stop ([`Master::is_off`]).
+    pub off: bool,
 }
 
 /// Samples the cycle takes from the shared queue ahead of sending them (0.5 s at a 4 ms cycle):
@@ -100,8 +113,13 @@ const EVENTS_KEPT: usize = 256;
 struct Requests {
     halt: AtomicBool,
     resume: AtomicBool,
+    shut_down: AtomicBool,
     stop: AtomicBool,
 }
+
+/// How long a stop waits for the drives to report themselves disabled before it ends the
+/// cycle anyway (they then stop by themselves when the master's heartbeat does).
+pub const SHUTDOWN_WAIT: Duration = Duration::from_secs(1);
 
 /// The shared state held ([`Bus::hold_shared`]); released when dropped.
 pub struct HeldShared<'a>(#[allow(dead_code)] std::sync::MutexGuard<'a, Shared>);
@@ -191,9 +209,17 @@ impl Bus {
         self.requests.halt.store(true, Ordering::SeqCst);
     }
 
-    /// Asks the master to leave quick stop (refused while the cause remains).
-    pub fn resume(&self) {
+    /// Asks the master to leave the halt and waits up to `timeout` for its answer: refused
+    /// while the cause remains ([`MasterError::StillFaulted`]).
+    pub fn resume(&self, timeout: Duration) -> Result<(), String> {
+        let before = self.status().resumes;
         self.requests.resume.store(true, Ordering::SeqCst);
+        let (answered, st) = self.wait_for(timeout, |s| s.resumes > before);
+        match (answered, st.last_resume) {
+            (true, Some(Ok(()))) => Ok(()),
+            (true, Some(Err(e))) => Err(e.to_string()),
+            _ => Err(format!("the CAN cycle did not answer within {timeout:?}")),
+        }
     }
 
     /// What the master did on its own since the last call (setup retries, boot-ups, the
@@ -245,8 +271,25 @@ impl Bus {
         }
     }
 
-    /// Stops the thread (after the cycle in progress).
+    /// Ends the cycle at once, without [`Bus::stop`]'s quick stop and disable: SYNC and the
+    /// master's heartbeat simply stop, as when the process is killed (for tests of the
+    /// drives' own reaction).
+    #[doc(hidden)]
+    pub fn abandon(mut self) {
+        self.requests.stop.store(true, Ordering::SeqCst);
+        if let Some(t) = self.thread.take() {
+            let _ = t.join();
+        }
+    }
+
+    /// Quick-stops and disables every drive (waiting up to [`SHUTDOWN_WAIT`] for them to
+    /// report it), then stops the thread: no SYNC, no heartbeat after that.
     pub fn stop(&mut self) {
+        let alive = self.thread.as_ref().is_some_and(|t| !t.is_finished());
+        if alive {
+            self.requests.shut_down.store(true, Ordering::SeqCst);
+            self.wait_for(SHUTDOWN_WAIT, |s| s.off);
+        }
         self.requests.stop.store(true, Ordering::SeqCst);
         if let Some(t) = self.thread.take() {
             let _ = t.join();
@@ -293,6 +336,8 @@ fn run_cycle(
     let (mut foreign, mut overruns, mut streamed, mut n_clamped) = (0, 0, 0, 0);
     let mut io_errors = 0u64;
     let (mut lock_misses, mut starved) = (0, 0);
+    let mut resumes = 0u64;
+    let mut last_resume: Option<Result<(), MasterError>> = None;
     // Every buffer is made here: a cycle allocates nothing (the status snapshot of the
     // lateness, once a second, aside).
     let mut lateness: VecDeque<u32> = VecDeque::with_capacity(LATENESS_KEPT);
@@ -351,7 +396,11 @@ fn run_cycle(
             master.halt(Fault::Requested);
         }
         if requests.resume.swap(false, Ordering::SeqCst) {
-            let _ = master.resume(now_us);
+            last_resume = Some(master.resume(now_us));
+            resumes += 1;
+        }
+        if requests.shut_down.swap(false, Ordering::SeqCst) {
+            master.shut_down();
         }
         let streaming = master.ready() && master.halted_by().is_none();
         // The cycle never waits for the pipeline: with the shared state busy it goes on from
@@ -485,6 +534,9 @@ fn run_cycle(
             st.overruns = overruns;
             st.lock_misses = lock_misses;
             st.starved = starved;
+            st.resumes = resumes;
+            st.last_resume = last_resume;
+            st.off = master.is_off();
             if master.counters().cycles % 250 == 0 || s.lateness_us.is_empty() {
                 s.lateness_us.clone_from(&lateness);
                 if let (Some(a), Some(b)) =

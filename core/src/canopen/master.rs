@@ -1,24 +1,39 @@
 //! The CANopen master of the arm's drives as a pure state machine over timestamps: it takes
-//! the frames the bus delivered and the time, and gives the frames to send this cycle. It sets
-//! each drive up (SDO: CSP mode, heartbeat, interpolation period), starts them (NMT), walks
-//! them through CiA 402 to operation enabled, streams targets, and supervises them: an EMCY, a
-//! heartbeat silent past its timeout, a following error above its threshold, the statusword's
-//! fault bit or a drive leaving NMT operational halts every drive in quick stop in the same
-//! cycle. As an NMT master it sets a node up again whenever that node announces its boot-up,
-//! and a setup write left unanswered (a drive not powered yet) is sent again with a growing
-//! wait; a node is held to its heartbeat only once it was set up to produce one. What it
-//! decided on its own is queued as [`Event`]s for the log. The adapter owns the socket and the
-//! clock; the tests drive this with simulated time.
+//! the frames the bus delivered and the time, and gives the frames to send this cycle.
+//!
+//! - **Setup.** Each drive is written its setup over SDO ([`setup_writes`]: CSP mode, its
+//!   heartbeat, the interpolation period, the master's heartbeat to watch (0x1016) and what to
+//!   do when it stops (0x6007, 0x1029), the quick-stop option and ramp, the following-error
+//!   window and time, the software position limits), and every object is read back and
+//!   compared. Then NMT start, and each drive is walked through CiA 402 from the state it
+//!   reports to operation enabled (a fault reset is the rising edge of controlword bit 7).
+//! - **Master loss.** The master produces its own heartbeat every cycle it runs; a drive that
+//!   stops hearing it acts on its own, as 0x6007 says (quick stop).
+//! - **Supervision.** An EMCY, a heartbeat silent past its timeout, a following error above its
+//!   threshold, the statusword's fault bit or a drive leaving NMT operational halts every drive
+//!   in quick stop in the same cycle. The drives stay halted until [`Master::resume`], which is
+//!   refused while the cause is still there; whoever calls it decides (the adapter asks its
+//!   operator or its fault policy).
+//! - **NMT master.** A node's boot-up sets it up again; a setup write left unanswered (a drive
+//!   not powered yet) is sent again with a growing wait; a node is held to its heartbeat only
+//!   once it was set up to produce one.
+//! - **End.** [`Master::shut_down`] quick-stops and then disables every drive (disable voltage);
+//!   [`Master::is_off`] says when they all report it.
+//!
+//! What it decided on its own is queued as [`Event`]s for the log. The adapter owns the socket
+//! and the clock; the tests drive this with simulated time.
 
 use super::cia402::{
-    towards_enabled, Command, State, MODE_CSP, STATUS_FAULT, STATUS_FOLLOWING_ERROR,
+    towards_enabled, Command, QuickStopOption, State, MODE_CSP, STATUS_FAULT,
+    STATUS_FOLLOWING_ERROR,
 };
 use super::wire::{CanFrame, Message, NmtCommand, NmtState, NodeId, WireError};
 
 /// Drives one master handles (six joints and a gripper, and one to spare).
 pub const MAX_DRIVES: usize = 8;
-/// Frames one cycle may send: an NMT command, one SDO and one RPDO per drive, SYNC.
-pub const MAX_OUT: usize = 2 * MAX_DRIVES + 2;
+/// Frames one cycle may send: an NMT command, one SDO and one RPDO per drive, the master's
+/// heartbeat, SYNC.
+pub const MAX_OUT: usize = 2 * MAX_DRIVES + 3;
 
 /// Frames to send in one cycle.
 pub type Outbox = heapless::Vec<CanFrame, MAX_OUT>;
@@ -40,6 +55,21 @@ pub struct MasterConfig {
     /// Cycles a drive's reported position may lag the targets sent, 1 to [`MAX_TARGET_LAG`]:
     /// the following error is the position's distance to the nearest of that many targets.
     pub target_lag: u8,
+    /// The master's own node id (1–127, no drive's): its heartbeat's COB-ID is 0x700 + this.
+    pub node: u8,
+    /// The master's heartbeat period (ms).
+    pub master_heartbeat_ms: u16,
+    /// How long each drive waits for the master's heartbeat before it acts on its own (ms,
+    /// its consumer heartbeat time 0x1016:01); more than `master_heartbeat_ms`.
+    pub master_timeout_ms: u16,
+    /// How the drives end a quick stop (0x605A).
+    pub quick_stop: QuickStopOption,
+    /// What a drive does when it loses the master (0x6007: 0 nothing, 1 fault, 2 disable
+    /// voltage, 3 quick stop).
+    pub abort_connection: i16,
+    /// The NMT state a drive goes to on a communication error such as a lost master heartbeat
+    /// (0x1029:01: 0 pre-operational, 1 no change, 2 stopped).
+    pub comm_error: u8,
 }
 
 impl Default for MasterConfig {
@@ -50,9 +80,18 @@ impl Default for MasterConfig {
             heartbeat_timeout_us: 100_000,
             sdo_timeout_us: 200_000,
             target_lag: TARGET_LAG as u8,
+            node: 127,
+            master_heartbeat_ms: 20,
+            master_timeout_ms: 100,
+            quick_stop: QuickStopOption::DEFAULT,
+            abort_connection: ABORT_CONNECTION_QUICK_STOP,
+            comm_error: 0,
         }
     }
 }
+
+/// 0x6007's "quick stop" (CiA 402): what a drive that loses its master should do.
+pub const ABORT_CONNECTION_QUICK_STOP: i16 = 3;
 
 /// One drive as the master knows it.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -68,6 +107,13 @@ pub struct DriveConfig {
     /// running into the following error while the planned target closes on past the object
     /// (an object wider than it was seen). Less than `following_error`.
     pub grip_lead: u32,
+    /// How long the drive tolerates more than `following_error` before it reports it (ms,
+    /// 0x6066).
+    pub following_error_time_ms: u16,
+    /// Its software position limits, lowest and highest (counts, 0x607D).
+    pub position_limits: [i32; 2],
+    /// The deceleration of its quick stop (counts/s², 0x6085).
+    pub quick_stop_deceleration: u32,
 }
 
 /// Why the drives were halted.
@@ -117,11 +163,73 @@ pub enum Fault {
     Setup {
         /// The drive.
         node: u8,
-        /// Object written.
+        /// Object written or read back.
         index: u16,
+        /// Its sub-index.
+        sub: u8,
         /// The SDO abort code.
         abort: u32,
     },
+    /// A setup object read back is not what was written (the drive limited or ignored it).
+    SetupMismatch {
+        /// The drive.
+        node: u8,
+        /// Object.
+        index: u16,
+        /// Its sub-index.
+        sub: u8,
+        /// Written.
+        wrote: u32,
+        /// Read back.
+        read: u32,
+    },
+    /// A drive stays in fault after its fault resets.
+    ResetFailed {
+        /// The drive.
+        node: u8,
+        /// The statusword.
+        status: u16,
+    },
+}
+
+/// What kind of fault, for a policy that treats kinds differently (which may resume on their
+/// own, how often).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+#[cfg_attr(feature = "serde", serde(rename_all = "snake_case"))]
+pub enum FaultKind {
+    /// [`Fault::Requested`].
+    Requested,
+    /// [`Fault::Emcy`].
+    Emcy,
+    /// [`Fault::HeartbeatLost`].
+    HeartbeatLost,
+    /// [`Fault::FollowingError`].
+    FollowingError,
+    /// [`Fault::DriveFault`] and [`Fault::ResetFailed`].
+    DriveFault,
+    /// [`Fault::NotEnabled`].
+    NotEnabled,
+    /// [`Fault::LeftOperational`].
+    LeftOperational,
+    /// [`Fault::Setup`] and [`Fault::SetupMismatch`].
+    Setup,
+}
+
+impl Fault {
+    /// Its kind.
+    pub fn kind(&self) -> FaultKind {
+        match self {
+            Fault::Requested => FaultKind::Requested,
+            Fault::Emcy { .. } => FaultKind::Emcy,
+            Fault::HeartbeatLost { .. } => FaultKind::HeartbeatLost,
+            Fault::FollowingError { .. } => FaultKind::FollowingError,
+            Fault::DriveFault { .. } | Fault::ResetFailed { .. } => FaultKind::DriveFault,
+            Fault::NotEnabled { .. } => FaultKind::NotEnabled,
+            Fault::LeftOperational { .. } => FaultKind::LeftOperational,
+            Fault::Setup { .. } | Fault::SetupMismatch { .. } => FaultKind::Setup,
+        }
+    }
 }
 
 impl core::fmt::Display for Fault {
@@ -143,9 +251,28 @@ impl core::fmt::Display for Fault {
                 )
             }
             Fault::LeftOperational { node } => write!(f, "node {node}: left NMT operational"),
-            Fault::Setup { node, index, abort } => write!(
+            Fault::Setup {
+                node,
+                index,
+                sub,
+                abort,
+            } => write!(
                 f,
-                "node {node}: setup of 0x{index:04X} aborted (0x{abort:08X})"
+                "node {node}: setup of 0x{index:04X}:{sub:02X} aborted (0x{abort:08X})"
+            ),
+            Fault::SetupMismatch {
+                node,
+                index,
+                sub,
+                wrote,
+                read,
+            } => write!(
+                f,
+                "node {node}: 0x{index:04X}:{sub:02X} reads back 0x{read:X}, 0x{wrote:X} was written"
+            ),
+            Fault::ResetFailed { node, status } => write!(
+                f,
+                "node {node}: still in fault after {FAULT_RESETS} fault resets (statusword 0x{status:04X})"
             ),
         }
     }
@@ -214,7 +341,13 @@ pub enum Phase {
     Ready,
     /// Every drive held in quick stop until [`Master::resume`].
     Halted,
+    /// Ending ([`Master::shut_down`]): quick stop, then disable voltage, to every drive.
+    Stopping,
 }
+
+/// Rising edges of controlword bit 7 a drive in fault is sent while it is enabled before the
+/// master gives up on it ([`Fault::ResetFailed`]).
+pub const FAULT_RESETS: u8 = 3;
 
 /// Frames received and what became of them.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
@@ -258,12 +391,36 @@ pub fn interpolation_period(cycle_us: u32) -> Option<(u8, i8)> {
         })
 }
 
-/// The setup each drive gets over SDO: (index, sub, value, size in bytes). The configuration
-/// was checked by [`Master::new`]: a cycle [`interpolation_period`] cannot express is refused
-/// there.
-pub fn setup_writes(cfg: &MasterConfig) -> [(u16, u8, u32, u8); 4] {
+/// Objects one drive's setup writes at most.
+pub const MAX_SETUP: usize = 16;
+
+/// A drive's setup: (index, sub, value, size in bytes), in the order written.
+pub type SetupWrites = heapless::Vec<(u16, u8, u32, u8), MAX_SETUP>;
+
+/// The setup `drive` gets over SDO, each object written and then read back: (index, sub,
+/// value, size in bytes). The configuration was checked by [`Master::new`]: a cycle
+/// [`interpolation_period`] cannot express is refused there.
+///
+/// ```
+/// use gpmp_core::canopen::master::{setup_writes, DriveConfig, MasterConfig};
+/// use gpmp_core::canopen::wire::NodeId;
+/// let drive = DriveConfig {
+///     node: NodeId::new(1).unwrap(),
+///     following_error: 4000,
+///     grip_lead: 0,
+///     following_error_time_ms: 20,
+///     position_limits: [-500_000, 500_000],
+///     quick_stop_deceleration: 10_000_000,
+/// };
+/// let w = setup_writes(&MasterConfig::default(), &drive);
+/// // The master's heartbeat (node 127, 100 ms) is what the drive watches.
+/// assert!(w.contains(&(0x1016, 1, (127 << 16) | 100, 4)));
+/// // The software position limits, as the INTEGER32s' bits.
+/// assert!(w.contains(&(0x607D, 1, (-500_000i32) as u32, 4)));
+/// ```
+pub fn setup_writes(cfg: &MasterConfig, drive: &DriveConfig) -> SetupWrites {
     let (period, exponent) = interpolation_period(cfg.cycle_us).unwrap_or((1, -3));
-    [
+    let list = [
         // Mode of operation: cyclic synchronous position.
         (0x6060, 0, MODE_CSP as u8 as u32, 1),
         // Heartbeat producer time (ms).
@@ -271,7 +428,31 @@ pub fn setup_writes(cfg: &MasterConfig) -> [(u16, u8, u32, u8); 4] {
         // Interpolation time period: the SYNC period, value and exponent.
         (0x60C2, 1, period as u32, 1),
         (0x60C2, 2, exponent as u8 as u32, 1),
-    ]
+        // Consumer heartbeat time: the master's node id and how long it may be silent.
+        (
+            0x1016,
+            1,
+            ((cfg.node as u32) << 16) | cfg.master_timeout_ms as u32,
+            4,
+        ),
+        // Abort connection option code: what to do without the master.
+        (0x6007, 0, cfg.abort_connection as u16 as u32, 2),
+        // Error behaviour on a communication error.
+        (0x1029, 1, cfg.comm_error as u32, 1),
+        // Quick-stop option code and deceleration.
+        (0x605A, 0, cfg.quick_stop.code() as u16 as u32, 2),
+        (0x6085, 0, drive.quick_stop_deceleration, 4),
+        // Following-error window and time out.
+        (0x6065, 0, drive.following_error, 4),
+        (0x6066, 0, drive.following_error_time_ms as u32, 2),
+        // Software position limits.
+        (0x607D, 1, drive.position_limits[0] as u32, 4),
+        (0x607D, 2, drive.position_limits[1] as u32, 4),
+    ];
+    let mut v = SetupWrites::new();
+    // 13 entries, MAX_SETUP room.
+    let _ = v.extend_from_slice(&list);
+    v
 }
 
 /// Cycles a drive's reported position lags the targets sent on a bus that delivers in time
@@ -282,7 +463,7 @@ pub const TARGET_LAG: usize = 4;
 /// The largest [`MasterConfig::target_lag`].
 pub const MAX_TARGET_LAG: usize = 64;
 
-#[derive(Clone, Copy, Debug)]
+#[derive(Clone, Debug)]
 struct Drive {
     cfg: DriveConfig,
     status: Option<u16>,
@@ -295,17 +476,48 @@ struct Drive {
     answered: [i32; MAX_TARGET_LAG],
     last_heard: u64,
     nmt: Option<NmtState>,
-    /// Next setup write; `setup_writes().len()` when done.
+    /// Its setup ([`setup_writes`]).
+    writes: SetupWrites,
+    /// Next setup step: writes first, then each object read back; twice `writes.len()` when
+    /// done.
     setup: usize,
     /// When the outstanding SDO was sent.
     sdo_sent: Option<u64>,
     /// Attempts of the current setup write that went unanswered.
     unanswered: u32,
+    /// The last controlword sent (a fault reset needs bit 7 low before it).
+    control: u16,
+    /// Rising edges of bit 7 sent while enabling it.
+    resets: u8,
+    /// The position it reported the report before (for [`Phase::Stopping`]: at rest).
+    previous_actual: i32,
 }
 
 impl Drive {
     fn state(&self) -> Option<State> {
         self.status.and_then(State::from_status)
+    }
+
+    fn setup_done(&self) -> bool {
+        self.setup >= 2 * self.writes.len()
+    }
+
+    /// The SDO of the current setup step: a write, or a read back of the object written.
+    fn setup_step(&self) -> Option<(bool, (u16, u8, u32, u8))> {
+        let n = self.writes.len();
+        match self.setup {
+            i if i < n => Some((true, self.writes[i])),
+            i if i < 2 * n => Some((false, self.writes[i - n])),
+            _ => None,
+        }
+    }
+
+    /// Forgets what the drive was told (it booted, or is set up afresh).
+    fn restart_setup(&mut self) {
+        self.setup = 0;
+        self.sdo_sent = None;
+        self.unanswered = 0;
+        self.status = None;
     }
 }
 
@@ -321,6 +533,8 @@ pub struct Master {
     started: bool,
     counters: Counters,
     events: heapless::Deque<Event, MAX_EVENTS>,
+    /// When the master's heartbeat was last sent.
+    heartbeat_sent: Option<u64>,
 }
 
 /// Why a master cannot be made or a call cannot be honoured.
@@ -330,8 +544,15 @@ pub enum MasterError {
     DriveCount(usize),
     /// Two drives share a node id.
     DuplicateNode(u8),
-    /// A cycle, timeout or threshold of zero.
+    /// A cycle, timeout or threshold of zero, or a master heartbeat the drives would time out
+    /// on (their timeout not above its period).
     BadTiming,
+    /// The master's node id is out of 1–127 or a drive's.
+    BadMasterNode(u8),
+    /// An option code CiA 402 / 301 does not define: (object, value).
+    BadOption(u16, i16),
+    /// A drive's position limits are empty (lowest above highest).
+    BadLimits(u8),
     /// A cycle the drives' interpolation period (0x60C2) cannot give exactly (µs).
     CycleNotExpressible(u32),
     /// Targets given for a different number of drives.
@@ -343,6 +564,8 @@ pub enum MasterError {
     },
     /// Resume refused: the cause of the halt is still there.
     StillFaulted(Fault),
+    /// Resume refused: the master was shut down.
+    ShutDown,
 }
 
 impl core::fmt::Display for MasterError {
@@ -350,6 +573,19 @@ impl core::fmt::Display for MasterError {
         match self {
             MasterError::DriveCount(n) => write!(f, "{n} drives (1 to {MAX_DRIVES} supported)"),
             MasterError::DuplicateNode(n) => write!(f, "node id {n} is given to two drives"),
+            MasterError::BadMasterNode(n) => write!(
+                f,
+                "the master's node id {n} is not 1 to 127, or is a drive's"
+            ),
+            MasterError::BadOption(index, v) => {
+                write!(f, "{v} is no option code of object 0x{index:04X}")
+            }
+            MasterError::BadLimits(n) => {
+                write!(
+                    f,
+                    "node {n}: the lowest position limit is above the highest"
+                )
+            }
             MasterError::CycleNotExpressible(us) => write!(
                 f,
                 "a cycle of {us} µs is no whole number (1 to 255) of ms, 100 µs, 10 µs or µs, \
@@ -357,12 +593,14 @@ impl core::fmt::Display for MasterError {
             ),
             MasterError::BadTiming => write!(
                 f,
-                "cycle, timeouts and thresholds must be > 0, the target lag 1 to {MAX_TARGET_LAG}"
+                "cycle, timeouts and thresholds must be > 0, the target lag 1 to {MAX_TARGET_LAG}, \
+                 and the drives' timeout for the master's heartbeat above its period"
             ),
             MasterError::TargetCount { expected, got } => {
                 write!(f, "{got} targets for {expected} drives")
             }
             MasterError::StillFaulted(c) => write!(f, "cannot resume: {c}"),
+            MasterError::ShutDown => write!(f, "cannot resume: the master was shut down"),
         }
     }
 }
@@ -384,13 +622,27 @@ impl Master {
             || cfg.sdo_timeout_us == 0
             || !(1..=MAX_TARGET_LAG).contains(&(cfg.target_lag as usize))
             || drives.iter().any(|d| d.following_error == 0)
+            || cfg.master_heartbeat_ms == 0
+            || cfg.master_timeout_ms <= cfg.master_heartbeat_ms
         {
             return Err(MasterError::BadTiming);
+        }
+        if !(1..=127).contains(&cfg.node) || drives.iter().any(|d| d.node.get() == cfg.node) {
+            return Err(MasterError::BadMasterNode(cfg.node));
+        }
+        if !(0..=3).contains(&cfg.abort_connection) {
+            return Err(MasterError::BadOption(0x6007, cfg.abort_connection));
+        }
+        if cfg.comm_error > 2 {
+            return Err(MasterError::BadOption(0x1029, cfg.comm_error as i16));
         }
         let mut v = heapless::Vec::new();
         for (i, d) in drives.iter().enumerate() {
             if drives[..i].iter().any(|e| e.node == d.node) {
                 return Err(MasterError::DuplicateNode(d.node.get()));
+            }
+            if d.position_limits[0] > d.position_limits[1] {
+                return Err(MasterError::BadLimits(d.node.get()));
             }
             // drives.len() ≤ MAX_DRIVES was checked above.
             let _ = v.push(Drive {
@@ -401,9 +653,13 @@ impl Master {
                 answered: [0; MAX_TARGET_LAG],
                 last_heard: 0,
                 nmt: None,
+                writes: setup_writes(&cfg, d),
                 setup: 0,
                 sdo_sent: None,
                 unanswered: 0,
+                control: 0,
+                resets: 0,
+                previous_actual: 0,
             });
         }
         Ok(Self {
@@ -415,6 +671,7 @@ impl Master {
             started: false,
             counters: Counters::default(),
             events: heapless::Deque::new(),
+            heartbeat_sent: None,
         })
     }
 
@@ -468,10 +725,35 @@ impl Master {
         self.phase == Phase::Ready
     }
 
+    /// The quick-stop option the drives were set up with.
+    pub fn quick_stop_option(&self) -> QuickStopOption {
+        self.cfg.quick_stop
+    }
+
     /// Halts every drive in quick stop from the next cycle on (a signal, the adapter's own
     /// error).
     pub fn halt(&mut self, why: Fault) {
         self.pending.get_or_insert(why);
+    }
+
+    /// Ends: every drive is quick-stopped, and once it stands (in quick stop active at rest, or
+    /// already switch on disabled) it is sent disable voltage. Nothing it does afterwards
+    /// starts them again.
+    pub fn shut_down(&mut self) {
+        self.phase = Phase::Stopping;
+        self.pending = None;
+    }
+
+    /// Whether every drive that has reported is disabled (switch on disabled, or in fault),
+    /// after [`Master::shut_down`].
+    pub fn is_off(&self) -> bool {
+        self.phase == Phase::Stopping
+            && self.drives.iter().all(|d| {
+                matches!(
+                    d.state(),
+                    None | Some(State::SwitchOnDisabled | State::Fault | State::NotReadyToSwitchOn)
+                )
+            })
     }
 
     /// Takes in one received frame: a TPDO, heartbeat or EMCY of one of its drives, an SDO
@@ -495,7 +777,8 @@ impl Master {
             Message::Emcy { node, .. }
             | Message::Heartbeat { node, .. }
             | Message::Actual { node, .. }
-            | Message::SdoReply { node, .. } => node,
+            | Message::SdoReply { node, .. }
+            | Message::SdoUploaded { node, .. } => node,
             _ => {
                 self.counters.ignored += 1;
                 return;
@@ -503,7 +786,6 @@ impl Master {
         };
         let phase = self.phase;
         let lag = self.cfg.target_lag as usize;
-        let writes = setup_writes(&self.cfg);
         let Some(d) = self.drive_of(node) else {
             self.counters.ignored += 1;
             return;
@@ -527,15 +809,12 @@ impl Master {
                 // fault. Before, nothing moves yet: it is set up and started again.
                 d.nmt = Some(NmtState::BootUp);
                 d.last_heard = now;
-                d.setup = 0;
-                d.sdo_sent = None;
-                d.unanswered = 0;
-                d.status = None;
+                d.restart_setup();
                 self.counters.boot_ups += 1;
                 match phase {
                     Phase::Ready => fault = Some(Fault::LeftOperational { node: n }),
                     Phase::Enabling => self.phase = Phase::Configuring,
-                    Phase::Configuring | Phase::Halted => {}
+                    Phase::Configuring | Phase::Halted | Phase::Stopping => {}
                 }
                 self.record(Event::BootUp { node: n });
             }
@@ -555,9 +834,11 @@ impl Master {
             } => {
                 d.last_heard = now;
                 d.status = Some(status);
+                d.previous_actual = d.actual;
                 d.actual = position;
                 d.answered = d.recent;
-                if status & STATUS_FAULT != 0 {
+                // While enabling, a drive in fault is what the fault resets are for.
+                if status & STATUS_FAULT != 0 && phase != Phase::Enabling {
                     fault = Some(Fault::DriveFault { node: n, status });
                 } else if phase == Phase::Ready && status & STATUS_FOLLOWING_ERROR != 0 {
                     // The drive's own following-error window (0x6065) was exceeded.
@@ -574,11 +855,16 @@ impl Master {
             Message::SdoReply {
                 index, sub, abort, ..
             } => {
-                let Some(&(want, want_sub, _, _)) = writes.get(d.setup) else {
+                let Some((write, (want, want_sub, _, _))) = d.setup_step() else {
                     self.counters.ignored += 1;
                     return;
                 };
-                if d.sdo_sent.is_none() || index != want || sub != want_sub {
+                // A write's confirmation, or either step's abort.
+                if d.sdo_sent.is_none()
+                    || index != want
+                    || sub != want_sub
+                    || (abort.is_none() && !write)
+                {
                     self.counters.ignored += 1;
                     return;
                 }
@@ -591,9 +877,41 @@ impl Master {
                         fault = Some(Fault::Setup {
                             node: n,
                             index,
+                            sub,
                             abort: code,
                         })
                     }
+                }
+            }
+            Message::SdoUploaded {
+                index, sub, value, ..
+            } => {
+                let Some((false, (want, want_sub, wrote, size))) = d.setup_step() else {
+                    self.counters.ignored += 1;
+                    return;
+                };
+                if d.sdo_sent.is_none() || index != want || sub != want_sub {
+                    self.counters.ignored += 1;
+                    return;
+                }
+                d.last_heard = now;
+                d.sdo_sent = None;
+                d.unanswered = 0;
+                let mask = if size >= 4 {
+                    u32::MAX
+                } else {
+                    (1u32 << (8 * size)) - 1
+                };
+                if value & mask == wrote & mask {
+                    d.setup += 1;
+                } else {
+                    fault = Some(Fault::SetupMismatch {
+                        node: n,
+                        index,
+                        sub,
+                        wrote,
+                        read: value,
+                    });
                 }
             }
             _ => {}
@@ -636,6 +954,27 @@ impl Master {
                 },
             );
         }
+        let due = self.heartbeat_sent.is_none_or(|t| {
+            now_us.saturating_sub(t) + self.cfg.cycle_us as u64 / 2
+                >= self.cfg.master_heartbeat_ms as u64 * 1000
+        });
+        if due {
+            self.heartbeat_sent = Some(now_us);
+            if let Ok(node) = NodeId::new(self.cfg.node) {
+                push(
+                    out,
+                    Message::Heartbeat {
+                        node,
+                        state: NmtState::Operational,
+                    },
+                );
+            }
+        }
+        if self.phase == Phase::Stopping {
+            self.stop_drives(out);
+            push(out, Message::Sync { counter: None });
+            return Ok(());
+        }
         self.supervise(now_us);
         if let Some(f) = self.pending.take() {
             if self.phase != Phase::Halted {
@@ -659,30 +998,55 @@ impl Master {
                     d.answered = d.recent;
                 }
             }
+            Phase::Enabling => {
+                if let Some(f) = self.resets_exhausted() {
+                    self.halted_by = Some(f);
+                    self.phase = Phase::Halted;
+                }
+            }
             _ => {}
         }
+        let option = self.cfg.quick_stop;
         if matches!(self.phase, Phase::Enabling | Phase::Ready | Phase::Halted) {
             for (i, d) in self.drives.iter_mut().enumerate() {
                 // A drive that has not reported yet is sent nothing: there is no position to
                 // hold.
                 let Some(state) = d.state() else { continue };
-                let (control, position) = match self.phase {
+                let (command, position) = match self.phase {
                     Phase::Ready => (
-                        Command::EnableOperation.controlword(),
+                        Command::EnableOperation,
                         gripping(
                             targets.map_or(d.recent[0], |t| t[i]),
                             d.actual,
                             d.cfg.grip_lead,
                         ),
                     ),
-                    Phase::Halted => (Command::QuickStop.controlword(), d.actual),
+                    Phase::Halted => (Command::QuickStop, d.actual),
+                    // One step towards operation enabled from the state it reports; a drive
+                    // that is there, or on its way by itself, is held as it is.
                     _ => (
-                        towards_enabled(state, true)
-                            .unwrap_or(Command::EnableOperation)
-                            .controlword(),
+                        towards_enabled(state, true, option).unwrap_or(
+                            if state == State::OperationEnabled {
+                                Command::EnableOperation
+                            } else {
+                                Command::QuickStop
+                            },
+                        ),
                         d.actual,
                     ),
                 };
+                let control = if command == Command::FaultReset {
+                    // The reset is bit 7's rising edge: low first if it was high.
+                    if d.control & 0x80 != 0 {
+                        0x0000
+                    } else {
+                        d.resets = d.resets.saturating_add(1);
+                        command.controlword()
+                    }
+                } else {
+                    command.controlword()
+                };
+                d.control = control;
                 d.recent.copy_within(0..MAX_TARGET_LAG - 1, 1);
                 d.recent[0] = position;
                 push(
@@ -704,10 +1068,9 @@ impl Master {
     fn supervise(&mut self, now: u64) {
         let cfg = self.cfg;
         let lag = cfg.target_lag as usize;
-        let writes = setup_writes(&cfg).len();
         for d in &self.drives {
             let n = d.cfg.node.get();
-            let fault = if d.setup == writes
+            let fault = if d.setup_done()
                 && now.saturating_sub(d.last_heard) > cfg.heartbeat_timeout_us as u64
             {
                 Some(Fault::HeartbeatLost { node: n })
@@ -722,21 +1085,60 @@ impl Master {
         }
     }
 
-    /// Sends each drive its next setup write, or the same again when its answer is overdue
-    /// (each unanswered attempt doubles the wait, [`SETUP_BACKOFF_DOUBLINGS`] times at most);
-    /// all done: NMT start.
+    /// A drive still in fault after [`FAULT_RESETS`] resets, while enabling.
+    fn resets_exhausted(&self) -> Option<Fault> {
+        self.drives.iter().find_map(|d| {
+            let status = d.status?;
+            (d.state() == Some(State::Fault) && d.resets > FAULT_RESETS && d.control & 0x80 == 0)
+                .then_some(Fault::ResetFailed {
+                    node: d.cfg.node.get(),
+                    status,
+                })
+        })
+    }
+
+    /// One cycle of the end: quick stop to each drive until it stands (in quick stop active
+    /// and at rest, or already disabled), then disable voltage.
+    fn stop_drives(&mut self, out: &mut Outbox) {
+        for d in self.drives.iter_mut() {
+            let Some(state) = d.state() else { continue };
+            let stands = match state {
+                State::QuickStopActive => d.actual == d.previous_actual,
+                State::OperationEnabled => false,
+                _ => true,
+            };
+            let command = if stands {
+                Command::DisableVoltage
+            } else {
+                Command::QuickStop
+            };
+            d.control = command.controlword();
+            push(
+                out,
+                Message::Target {
+                    node: d.cfg.node,
+                    control: d.control,
+                    position: d.actual,
+                },
+            );
+        }
+    }
+
+    /// Sends each drive its next setup step (a write, or a read back of one), or the same
+    /// again when its answer is overdue (each unanswered attempt doubles the wait,
+    /// [`SETUP_BACKOFF_DOUBLINGS`] times at most); all done: NMT start.
     fn configure(&mut self, now: u64, out: &mut Outbox) {
-        let writes = setup_writes(&self.cfg);
         let timeout = self.cfg.sdo_timeout_us as u64;
         let wait = |unanswered: u32| timeout << unanswered.min(SETUP_BACKOFF_DOUBLINGS);
         let mut retries: heapless::Vec<Event, MAX_DRIVES> = heapless::Vec::new();
         for d in self.drives.iter_mut() {
+            let step = d.setup_step();
             if let Some(t) = d.sdo_sent {
                 if now.saturating_sub(t) <= wait(d.unanswered) {
                     continue;
                 }
                 d.unanswered += 1;
-                if let Some(&(index, ..)) = writes.get(d.setup) {
+                if let Some((_, (index, ..))) = step {
                     // One per drive at most, and there are at most MAX_DRIVES.
                     let _ = retries.push(Event::SetupRetry {
                         node: d.cfg.node.get(),
@@ -746,21 +1148,26 @@ impl Master {
                     });
                 }
             }
-            if let Some(&(index, sub, value, size)) = writes.get(d.setup) {
+            if let Some((write, (index, sub, value, size))) = step {
                 d.sdo_sent = Some(now);
+                let node = d.cfg.node;
                 push(
                     out,
-                    Message::SdoWrite {
-                        node: d.cfg.node,
-                        index,
-                        sub,
-                        value,
-                        size,
+                    if write {
+                        Message::SdoWrite {
+                            node,
+                            index,
+                            sub,
+                            value,
+                            size,
+                        }
+                    } else {
+                        Message::SdoRead { node, index, sub }
                     },
                 );
             }
         }
-        if self.drives.iter().all(|d| d.setup == writes.len()) {
+        if self.drives.iter().all(Drive::setup_done) {
             push(
                 out,
                 Message::Nmt {
@@ -771,6 +1178,7 @@ impl Master {
             // What they said before the start no longer tells.
             for d in self.drives.iter_mut() {
                 d.nmt = None;
+                d.resets = 0;
             }
             self.phase = Phase::Enabling;
             self.record(Event::Started);
@@ -781,21 +1189,23 @@ impl Master {
         }
     }
 
-    /// Leaves quick stop: the drives are walked back to operation enabled (fault reset where
-    /// needed), holding where they stand. Refused while a cause of the halt is still there (a
-    /// drive silent, in fault, or not operational).
+    /// Leaves the halt: the drives are walked back to operation enabled from the states they
+    /// report (fault reset where needed, [`FAULT_RESETS`] at most), holding where they stand.
+    /// Refused while a cause of the halt is still there (a drive silent, or set up but not
+    /// operational), and after [`Master::shut_down`].
     pub fn resume(&mut self, now_us: u64) -> Result<(), MasterError> {
-        if self.phase != Phase::Halted {
-            return Ok(());
+        match self.phase {
+            Phase::Halted => {}
+            Phase::Stopping => return Err(MasterError::ShutDown),
+            _ => return Ok(()),
         }
-        let writes = setup_writes(&self.cfg).len();
         for d in &self.drives {
             let n = d.cfg.node.get();
             if now_us.saturating_sub(d.last_heard) > self.cfg.heartbeat_timeout_us as u64 {
                 return Err(MasterError::StillFaulted(Fault::HeartbeatLost { node: n }));
             }
             // A node that booted again is set up and started by the resume itself.
-            if d.setup == writes && d.nmt.is_some_and(|s| s != NmtState::Operational) {
+            if d.setup_done() && d.nmt.is_some_and(|s| s != NmtState::Operational) {
                 return Err(MasterError::StillFaulted(Fault::LeftOperational {
                     node: n,
                 }));
@@ -803,11 +1213,7 @@ impl Master {
         }
         self.pending = None;
         self.halted_by = None;
-        let setup_done = self
-            .drives
-            .iter()
-            .all(|d| d.setup == setup_writes(&self.cfg).len());
-        self.phase = if setup_done {
+        self.phase = if self.drives.iter().all(Drive::setup_done) {
             Phase::Enabling
         } else {
             Phase::Configuring
@@ -817,6 +1223,7 @@ impl Master {
             d.answered = d.recent;
             d.sdo_sent = None;
             d.unanswered = 0;
+            d.resets = 0;
         }
         Ok(())
     }
@@ -852,11 +1259,22 @@ mod tests {
     use super::super::cia402::next_state;
     use super::*;
 
-    /// In-process drives answering the master: SDO confirmed, NMT followed, the state machine
-    /// stepped by each controlword, targets taken at once.
+    /// In-process drives answering the master: SDO writes kept and read back, NMT followed,
+    /// CiA 402's state machine stepped by each controlword as a strict drive does (refused
+    /// commands counted), a quick stop ended as the option says, targets taken at once.
     struct Bench {
         master: Master,
         status: [State; 2],
+        /// The last controlword each drive took.
+        control: [u16; 2],
+        /// Controlwords a drive refused (no transition from its state).
+        refused: u32,
+        /// Each drive's dictionary as written: (index, sub, value).
+        dictionary: [heapless::Vec<(u16, u8, u32), 16>; 2],
+        /// A drive that reads this object back as this value (it limited the write).
+        limits_write: Option<(usize, u16, u8, u32)>,
+        /// A fault no reset clears.
+        sticky_fault: [bool; 2],
         nmt: [NmtState; 2],
         position: [i32; 2],
         silent: [bool; 2],
@@ -878,7 +1296,15 @@ mod tests {
             grip_lead: 0,
             node: node(n),
             following_error: 1000,
+            following_error_time_ms: 20,
+            position_limits: [-100_000, 100_000],
+            quick_stop_deceleration: 1_000_000,
         })
+    }
+
+    /// The setup objects each of the bench's drives gets.
+    fn bench_setup_len() -> usize {
+        setup_writes(&MasterConfig::default(), &two_drives()[0]).len()
     }
 
     impl Bench {
@@ -886,6 +1312,11 @@ mod tests {
             Self {
                 master: Master::new(MasterConfig::default(), &two_drives()).unwrap(),
                 status: [State::SwitchOnDisabled; 2],
+                control: [0; 2],
+                refused: 0,
+                dictionary: [heapless::Vec::new(), heapless::Vec::new()],
+                limits_write: None,
+                sticky_fault: [false; 2],
                 nmt: [NmtState::PreOperational; 2],
                 position: [100, -50],
                 silent: [false; 2],
@@ -906,14 +1337,54 @@ mod tests {
                 self.sent.push(*f).unwrap();
                 match Message::parse(f).unwrap() {
                     Message::SdoWrite {
-                        node, index, sub, ..
+                        node,
+                        index,
+                        sub,
+                        value,
+                        ..
                     } => {
+                        let i = node.get() as usize - 1;
+                        let kept = match self.limits_write {
+                            Some((j, x, y, v)) if (j, x, y) == (i, index, sub) => v,
+                            _ => value,
+                        };
+                        let d = &mut self.dictionary[i];
+                        d.retain(|&(x, y, _)| (x, y) != (index, sub));
+                        d.push((index, sub, kept)).unwrap();
                         replies
                             .push(Message::SdoReply {
                                 node,
                                 index,
                                 sub,
                                 abort: None,
+                            })
+                            .unwrap();
+                    }
+                    Message::SdoRead { node, index, sub } => {
+                        let i = node.get() as usize - 1;
+                        let size = setup_writes(&MasterConfig::default(), &two_drives()[i])
+                            .iter()
+                            .find(|w| (w.0, w.1) == (index, sub))
+                            .map_or(4, |w| w.3);
+                        let value = self.dictionary[i]
+                            .iter()
+                            .find(|&&(x, y, _)| (x, y) == (index, sub))
+                            .map(|&(_, _, v)| v);
+                        replies
+                            .push(match value {
+                                Some(value) => Message::SdoUploaded {
+                                    node,
+                                    index,
+                                    sub,
+                                    value,
+                                    size,
+                                },
+                                None => Message::SdoReply {
+                                    node,
+                                    index,
+                                    sub,
+                                    abort: Some(0x0602_0000),
+                                },
                             })
                             .unwrap();
                     }
@@ -931,7 +1402,20 @@ mod tests {
                         position,
                     } => {
                         let i = node.get() as usize - 1;
-                        self.status[i] = next_state(self.status[i], control);
+                        let option = self.master.quick_stop_option();
+                        match next_state(self.status[i], self.control[i], control, option) {
+                            Ok(s) => self.status[i] = s,
+                            Err(_) => self.refused += 1,
+                        }
+                        if self.sticky_fault[i] {
+                            self.status[i] = State::Fault;
+                        }
+                        // These drives stand still in a quick stop: it ends at once.
+                        if self.status[i] == State::QuickStopActive && !option.stays_in_quick_stop()
+                        {
+                            self.status[i] = State::SwitchOnDisabled;
+                        }
+                        self.control[i] = control;
                         if self.status[i] == State::OperationEnabled && !self.stuck[i] {
                             self.position[i] = position.max(self.floor[i]);
                         }
@@ -963,7 +1447,8 @@ mod tests {
                 let n = match m {
                     Message::Actual { node, .. }
                     | Message::Heartbeat { node, .. }
-                    | Message::SdoReply { node, .. } => node.get() as usize - 1,
+                    | Message::SdoReply { node, .. }
+                    | Message::SdoUploaded { node, .. } => node.get() as usize - 1,
                     _ => 0,
                 };
                 if !self.silent[n] {
@@ -984,10 +1469,22 @@ mod tests {
         }
 
         fn ready(&mut self) {
-            for _ in 0..20 {
+            for _ in 0..40 {
                 self.step(None);
             }
             assert_eq!(self.master.phase(), Phase::Ready);
+            assert_eq!(self.refused, 0, "a drive refused a controlword");
+        }
+
+        /// The controlwords this cycle sent, by node.
+        fn controls(&self) -> heapless::Vec<(u8, u16), 8> {
+            self.sent
+                .iter()
+                .filter_map(|f| match Message::parse(f) {
+                    Ok(Message::Target { node, control, .. }) => Some((node.get(), control)),
+                    _ => None,
+                })
+                .collect()
         }
 
         /// Whether this cycle sent quick stop to every drive.
@@ -1035,7 +1532,7 @@ mod tests {
             };
             b.master.on_frame(b.now, &hb.emit());
         }
-        for _ in 0..20 {
+        for _ in 0..40 {
             b.step(None);
         }
         assert_eq!(b.master.halted_by(), None);
@@ -1276,9 +1773,183 @@ mod tests {
             b.step(None);
         }
         assert_eq!(b.master.phase(), Phase::Ready);
+        assert_eq!(b.refused, 0);
         assert_eq!(b.position, [100, -50]);
         b.step(Some(&[101, -49]));
         assert_eq!(b.position, [101, -49]);
+    }
+
+    /// After a halt the drives are walked up from the state they report: under the default
+    /// option (2) a quick stop ends in switch on disabled, and the way back is shutdown, switch
+    /// on, enable operation; under 5–8 they stay in quick stop active and enable operation
+    /// (transition 16) takes them back. No drive is ever sent a command it must refuse.
+    #[test]
+    fn resume_walks_each_drive_up_from_the_state_its_quick_stop_ended_in() {
+        for (option, walk) in [
+            (QuickStopOption::DEFAULT, &[0x0006u16, 0x0007, 0x000F][..]),
+            (QuickStopOption::new(6).unwrap(), &[0x000F][..]),
+        ] {
+            let mut b = Bench::new();
+            let cfg = MasterConfig {
+                quick_stop: option,
+                ..MasterConfig::default()
+            };
+            b.master = Master::new(cfg, &two_drives()).unwrap();
+            b.ready();
+            b.emcy(1, 0x2310);
+            b.emcy(1, 0x0000);
+            for _ in 0..5 {
+                b.step(None);
+            }
+            let stopped = if option.stays_in_quick_stop() {
+                State::QuickStopActive
+            } else {
+                State::SwitchOnDisabled
+            };
+            assert_eq!(b.status, [stopped; 2], "{option:?}");
+            b.master.resume(b.now).unwrap();
+            let mut sent: heapless::Vec<u16, 16> = heapless::Vec::new();
+            for _ in 0..10 {
+                b.step(None);
+                let c = b.controls()[0].1;
+                if sent.last() != Some(&c) {
+                    sent.push(c).unwrap();
+                }
+            }
+            assert_eq!(&sent[..], walk, "{option:?}");
+            assert_eq!(b.master.phase(), Phase::Ready);
+            assert_eq!(b.refused, 0, "{option:?}");
+        }
+    }
+
+    /// A drive in fault gets a fault reset as bit 7's rising edge — low again before each
+    /// new try — and one whose fault stays is given up on after [`FAULT_RESETS`] edges.
+    #[test]
+    fn a_fault_is_reset_on_the_rising_edge_and_one_that_stays_halts_again() {
+        let mut b = Bench::new();
+        b.ready();
+        b.status[1] = State::Fault;
+        b.step(None);
+        b.step(None);
+        assert!(matches!(
+            b.master.halted_by(),
+            Some(Fault::DriveFault { node: 2, .. })
+        ));
+        b.master.resume(b.now).unwrap();
+        for _ in 0..10 {
+            b.step(None);
+        }
+        assert_eq!(b.master.phase(), Phase::Ready, "{:?}", b.master.halted_by());
+        // Now one no reset clears.
+        b.sticky_fault[1] = true;
+        b.status[1] = State::Fault;
+        b.step(None);
+        b.step(None);
+        assert_eq!(b.master.phase(), Phase::Halted);
+        b.master.resume(b.now).unwrap();
+        let mut controls: heapless::Vec<u16, 64> = heapless::Vec::new();
+        for _ in 0..30 {
+            b.step(None);
+            if let Some(&(_, c)) = b.controls().iter().find(|(n, _)| *n == 2) {
+                controls.push(c).unwrap();
+            }
+            if b.master.phase() == Phase::Halted {
+                break;
+            }
+        }
+        assert!(matches!(
+            b.master.halted_by(),
+            Some(Fault::ResetFailed { node: 2, .. })
+        ));
+        let edges = controls
+            .windows(2)
+            .filter(|w| w[0] & 0x80 == 0 && w[1] & 0x80 != 0)
+            .count();
+        assert_eq!(edges, FAULT_RESETS as usize, "{controls:?}");
+        // Never held high for two cycles in a row.
+        assert!(controls.windows(2).all(|w| w[0] & w[1] & 0x80 == 0));
+    }
+
+    #[test]
+    fn every_setup_object_is_read_back_and_one_the_drive_limited_halts() {
+        let mut b = Bench::new();
+        b.ready();
+        let (cfg, drives) = (MasterConfig::default(), two_drives());
+        for (i, d) in drives.iter().enumerate() {
+            for &(index, sub, value, _) in &setup_writes(&cfg, d) {
+                assert!(
+                    b.dictionary[i].contains(&(index, sub, value)),
+                    "node {}: 0x{index:04X}:{sub}",
+                    i + 1
+                );
+            }
+        }
+        // A drive that keeps a narrower limit than written.
+        let mut b = Bench::new();
+        b.limits_write = Some((1, 0x607D, 2, 50_000));
+        for _ in 0..40 {
+            b.step(None);
+        }
+        assert_eq!(
+            b.master.halted_by(),
+            Some(Fault::SetupMismatch {
+                node: 2,
+                index: 0x607D,
+                sub: 2,
+                wrote: 100_000,
+                read: 50_000
+            })
+        );
+    }
+
+    #[test]
+    fn the_master_produces_its_heartbeat_every_period_from_its_first_cycle() {
+        let mut b = Bench::new();
+        let cfg = MasterConfig::default();
+        let mut at: heapless::Vec<u64, 32> = heapless::Vec::new();
+        for _ in 0..100 {
+            let now = b.now;
+            b.step(None);
+            let beat = b
+                .sent
+                .iter()
+                .any(|f| f.id() == 0x700 + cfg.node as u16 && f.data() == [0x05]);
+            if beat {
+                at.push(now).unwrap();
+            }
+        }
+        assert_eq!(at[0], 0);
+        assert!(at
+            .windows(2)
+            .all(|w| w[1] - w[0] == cfg.master_heartbeat_ms as u64 * 1000));
+        assert_eq!(at.len(), 20);
+    }
+
+    #[test]
+    fn shut_down_quick_stops_then_disables_every_drive_and_nothing_restarts_them() {
+        let mut b = Bench::new();
+        b.ready();
+        b.master.shut_down();
+        let mut seen: heapless::Vec<u16, 8> = heapless::Vec::new();
+        for _ in 0..10 {
+            b.step(Some(&[500, 500]));
+            let c = b.controls()[0].1;
+            if seen.last() != Some(&c) {
+                seen.push(c).unwrap();
+            }
+        }
+        assert_eq!(
+            &seen[..],
+            [
+                Command::QuickStop.controlword(),
+                Command::DisableVoltage.controlword()
+            ]
+        );
+        assert!(b.master.is_off());
+        assert_eq!(b.status, [State::SwitchOnDisabled; 2]);
+        assert_eq!(b.position, [100, -50]);
+        assert_eq!(b.master.resume(b.now), Err(MasterError::ShutDown));
+        assert_eq!(b.refused, 0);
     }
 
     /// The setup writes the last step sent to drive `n`.
@@ -1336,7 +2007,7 @@ mod tests {
         }
         assert_eq!(waits[..], [400_000, 800_000, 1_600_000]);
         boot(&mut b, 2);
-        for _ in 0..20 {
+        for _ in 0..40 {
             b.step(None);
         }
         assert_eq!(b.master.phase(), Phase::Ready);
@@ -1370,8 +2041,8 @@ mod tests {
             assert_eq!(setup_writes_to(&b, 2), 0);
         }
         b.master.resume(b.now).unwrap();
-        let writes = setup_writes_over(&mut b, 2, 20);
-        assert_eq!(writes, setup_writes(&MasterConfig::default()).len());
+        let writes = setup_writes_over(&mut b, 2, 40);
+        assert_eq!(writes, bench_setup_len());
         assert_eq!(b.master.phase(), Phase::Ready);
         assert_eq!(b.master.halted_by(), None);
     }
@@ -1381,7 +2052,7 @@ mod tests {
         let mut b = Bench::new();
         // Set up and started, not all enabled yet (the walk to operation enabled takes
         // cycles of its own).
-        for _ in 0..20 {
+        for _ in 0..40 {
             if b.master.phase() == Phase::Enabling {
                 break;
             }
@@ -1389,8 +2060,8 @@ mod tests {
         }
         assert_eq!(b.master.phase(), Phase::Enabling);
         boot(&mut b, 1);
-        let writes = setup_writes_over(&mut b, 1, 20);
-        assert_eq!(writes, setup_writes(&MasterConfig::default()).len());
+        let writes = setup_writes_over(&mut b, 1, 40);
+        assert_eq!(writes, bench_setup_len());
         assert_eq!(b.master.phase(), Phase::Ready);
         assert_eq!(b.master.halted_by(), None);
     }
@@ -1412,6 +2083,7 @@ mod tests {
             Some(Fault::Setup {
                 node: 2,
                 index: 0x6060,
+                sub: 0,
                 abort: 0x0609_0030
             })
         );
@@ -1440,11 +2112,7 @@ mod tests {
 
     #[test]
     fn bad_setups_are_refused() {
-        let d = DriveConfig {
-            node: node(1),
-            following_error: 10,
-            grip_lead: 0,
-        };
+        let d = two_drives()[0];
         let cfg = MasterConfig::default();
         assert_eq!(
             Master::new(cfg, &[]).err(),
@@ -1471,6 +2139,34 @@ mod tests {
             };
             assert_eq!(Master::new(c, &[d]).err(), Some(MasterError::BadTiming));
         }
+        let deaf = MasterConfig {
+            master_timeout_ms: cfg.master_heartbeat_ms,
+            ..cfg
+        };
+        assert_eq!(Master::new(deaf, &[d]).err(), Some(MasterError::BadTiming));
+        for n in [0, 128, 1] {
+            let c = MasterConfig { node: n, ..cfg };
+            assert_eq!(
+                Master::new(c, &[d]).err(),
+                Some(MasterError::BadMasterNode(n))
+            );
+        }
+        let c = MasterConfig {
+            abort_connection: 4,
+            ..cfg
+        };
+        assert_eq!(
+            Master::new(c, &[d]).err(),
+            Some(MasterError::BadOption(0x6007, 4))
+        );
+        let inverted = DriveConfig {
+            position_limits: [5, -5],
+            ..d
+        };
+        assert_eq!(
+            Master::new(cfg, &[inverted]).err(),
+            Some(MasterError::BadLimits(1))
+        );
         let mut m = Master::new(cfg, &[d]).unwrap();
         let mut out = Outbox::new();
         assert_eq!(

@@ -268,6 +268,30 @@ pub enum Message {
         /// `None`: download confirmed; `Some(code)`: aborted.
         abort: Option<u32>,
     },
+    /// Expedited SDO upload request (client → server, 0x600 + node): read object
+    /// `index`:`sub` of the node's dictionary.
+    SdoRead {
+        /// The server.
+        node: NodeId,
+        /// Object index.
+        index: u16,
+        /// Sub-index.
+        sub: u8,
+    },
+    /// The server's expedited upload response (0x580 + node): the object's `size` (1, 2 or 4)
+    /// bytes.
+    SdoUploaded {
+        /// The server.
+        node: NodeId,
+        /// Object index.
+        index: u16,
+        /// Sub-index.
+        sub: u8,
+        /// The value, little-endian in the frame; only its low `size` bytes may be set.
+        value: u32,
+        /// Bytes read: 1, 2 or 4.
+        size: u8,
+    },
 }
 
 const NMT: u16 = 0x000;
@@ -282,6 +306,24 @@ const SDO_RX: u16 = 0x600;
 const SDO_DOWNLOAD_CONFIRM: u8 = 0x60;
 /// SDO command specifier of an abort.
 const SDO_ABORT: u8 = 0x80;
+/// SDO command byte of an initiate-upload request.
+const SDO_UPLOAD_REQUEST: u8 = 0x40;
+
+/// The expedited initiate-upload response's command byte for `size` bytes (1, 2 or 4).
+fn sdo_upload_command(size: u8) -> u8 {
+    0x43 | ((4 - size.clamp(1, 4)) << 2)
+}
+
+/// The bytes an expedited command byte (download 0x2F/0x2B/0x23, upload response
+/// 0x4F/0x4B/0x43) says it carries; `None` for another command.
+fn expedited_size(command: u8, base: u8) -> Option<u8> {
+    match command.wrapping_sub(base) {
+        0x00 => Some(4),
+        0x08 => Some(2),
+        0x0C => Some(1),
+        _ => None,
+    }
+}
 
 /// The expedited initiate-download command byte for `size` bytes (1, 2 or 4).
 fn sdo_download_command(size: u8) -> u8 {
@@ -371,18 +413,35 @@ impl Message {
                 let index = u16::from_le_bytes([d[1], d[2]]);
                 let sub = d[3];
                 let value = u32::from_le_bytes([d[4], d[5], d[6], d[7]]);
+                let fits = |size: u8| size == 4 || value >> (8 * size) == 0;
                 if id >= SDO_RX {
-                    let size = match d[0] {
-                        0x23 => 4,
-                        0x2B => 2,
-                        0x2F => 1,
-                        c => return Err(WireError::BadCode(c)),
+                    let node = node(SDO_RX)?;
+                    if d[0] == SDO_UPLOAD_REQUEST {
+                        // The request's data bytes are reserved: zero.
+                        if value != 0 {
+                            return Err(WireError::BadCode(d[0]));
+                        }
+                        return Ok(Message::SdoRead { node, index, sub });
+                    }
+                    let size = match expedited_size(d[0], 0x23) {
+                        Some(size) if fits(size) => size,
+                        _ => return Err(WireError::BadCode(d[0])),
                     };
-                    if size < 4 && value >> (8 * size) != 0 {
+                    return Ok(Message::SdoWrite {
+                        node,
+                        index,
+                        sub,
+                        value,
+                        size,
+                    });
+                }
+                let node = node(SDO_TX)?;
+                if let Some(size) = expedited_size(d[0], 0x43) {
+                    if !fits(size) {
                         return Err(WireError::BadCode(d[0]));
                     }
-                    return Ok(Message::SdoWrite {
-                        node: node(SDO_RX)?,
+                    return Ok(Message::SdoUploaded {
+                        node,
                         index,
                         sub,
                         value,
@@ -395,7 +454,7 @@ impl Message {
                     c => return Err(WireError::BadCode(c)),
                 };
                 Ok(Message::SdoReply {
-                    node: node(SDO_TX)?,
+                    node,
                     index,
                     sub,
                     abort,
@@ -484,6 +543,28 @@ impl Message {
                     value,
                 )
             }
+            Message::SdoRead { node, index, sub } => sdo(
+                frame,
+                SDO_RX + node.get() as u16,
+                SDO_UPLOAD_REQUEST,
+                index,
+                sub,
+                0,
+            ),
+            Message::SdoUploaded {
+                node,
+                index,
+                sub,
+                value,
+                size,
+            } => sdo(
+                frame,
+                SDO_TX + node.get() as u16,
+                sdo_upload_command(size),
+                index,
+                sub,
+                value,
+            ),
         }
     }
 }
@@ -585,6 +666,29 @@ mod tests {
                     sub,
                     abort
                 }),
+            (node(), any::<u16>(), any::<u8>()).prop_map(|(node, index, sub)| Message::SdoRead {
+                node,
+                index,
+                sub
+            }),
+            (
+                node(),
+                any::<u16>(),
+                any::<u8>(),
+                any::<u32>(),
+                prop_oneof![Just(1u8), Just(2), Just(4)]
+            )
+                .prop_map(|(node, index, sub, value, size)| Message::SdoUploaded {
+                    node,
+                    index,
+                    sub,
+                    value: if size == 4 {
+                        value
+                    } else {
+                        value & ((1 << (8 * size)) - 1)
+                    },
+                    size,
+                }),
         ]
     }
 
@@ -659,6 +763,32 @@ mod tests {
         assert_eq!(
             Message::parse(&CanFrame::new(0x603, &[0x2F, 0x60, 0x60, 0, 8, 1, 0, 0]).unwrap()),
             Err(WireError::BadCode(0x2F))
+        );
+        // Reading it back (CiA 301 expedited upload): the request, and the answer of one byte.
+        let read = Message::SdoRead {
+            node: n,
+            index: 0x607D,
+            sub: 2,
+        }
+        .emit();
+        assert_eq!(
+            (read.id(), read.data()),
+            (0x603, &[0x40, 0x7D, 0x60, 0x02, 0, 0, 0, 0][..])
+        );
+        assert_eq!(
+            Message::parse(&CanFrame::new(0x583, &[0x4F, 0x60, 0x60, 0, 8, 0, 0, 0]).unwrap()),
+            Ok(Message::SdoUploaded {
+                node: n,
+                index: 0x6060,
+                sub: 0,
+                value: 8,
+                size: 1
+            })
+        );
+        // A segmented upload (0x41) is not this profile's.
+        assert_eq!(
+            Message::parse(&CanFrame::new(0x583, &[0x41, 0x60, 0x60, 0, 8, 0, 0, 0]).unwrap()),
+            Err(WireError::BadCode(0x41))
         );
         assert_eq!(
             Message::parse(&CanFrame::new(0x000, &[0x07, 1]).unwrap()),

@@ -47,6 +47,13 @@ pub struct Args {
     /// Give up after this many seconds.
     #[arg(long, default_value_t = 900.0)]
     timeout: f32,
+    /// The operator answers each halt the adapter leaves to it with `gpmp ctl resume` this
+    /// many seconds after it is reported, and again as long after each refusal.
+    #[arg(long, default_value_t = 1.0)]
+    operator_resume_after: f32,
+    /// No operator: a halt left to the operator stays.
+    #[arg(long)]
+    no_operator: bool,
 }
 
 impl Args {
@@ -63,6 +70,8 @@ impl Args {
             kill_after,
             drives_after,
             timeout,
+            operator_resume_after,
+            no_operator,
         } = self;
         {
             if !(timeout.is_finite() && timeout > 0.0) {
@@ -73,6 +82,9 @@ impl Args {
             }
             if drives_after.is_some_and(|k| !(k.is_finite() && k >= 0.0)) {
                 bail!("--drives-after: must be a number of seconds, at least 0");
+            }
+            if !(operator_resume_after.is_finite() && operator_resume_after >= 0.0) {
+                bail!("--operator-resume-after: must be a number of seconds, at least 0");
             }
             scene.load()?;
             for f in &drive_fault {
@@ -93,6 +105,7 @@ impl Args {
                 kill_after,
                 drives_after,
                 timeout,
+                operator_resume_after: (!no_operator).then_some(operator_resume_after),
             })?;
             print!("{}", gpmp_hil::rig::process_cell::timing_report(&s));
             println!(

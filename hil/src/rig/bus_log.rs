@@ -1,10 +1,13 @@
 //! A HIL run's CAN traffic read back from a `candump -L` log and checked against CiA 402: every
 //! drive started (NMT) and enabled before its first motion target, every target within the
-//! axis's limits, the SYNC period and its jitter, and each halt (every drive sent quick stop)
-//! with its cause — an EMCY, or a drive gone silent — and how fast it followed.
+//! axis's limits, every controlword a transition from the state the drive last reported (under
+//! the quick-stop option the log shows written to it), the SYNC period and its jitter, each
+//! halt (every drive sent quick stop) with its cause — an EMCY, or a drive gone silent — and
+//! how fast it followed, each end of a run (every drive sent disable voltage), and each drive's
+//! report of the master's heartbeat lost (EMCY 0x8130) and how long after the master's last.
 
 use anyhow::{bail, Result};
-use gpmp_core::canopen::cia402::{Command, State};
+use gpmp_core::canopen::cia402::{next_state, Command, QuickStopOption, State};
 use gpmp_core::canopen::wire::{CanFrame, Message};
 use serde::Serialize;
 
@@ -128,6 +131,21 @@ pub struct DriveTrace {
     pub out_of_limits: usize,
     /// Motion targets sent while it did not report operation enabled.
     pub moved_unenabled: usize,
+    /// Controlwords that are no transition from the state it last reported.
+    pub illegal_commands: usize,
+    /// The first of them: (s, statusword's state, controlword).
+    pub first_illegal: Option<(f64, String, u16)>,
+}
+
+/// A drive's report that it lost the master's heartbeat.
+#[derive(Clone, Debug, Serialize)]
+pub struct MasterLoss {
+    /// The drive.
+    pub node: u8,
+    /// When its EMCY 0x8130 came (s).
+    pub at: f64,
+    /// Since the master's last heartbeat before it (ms; NaN when the log has none).
+    pub after_ms: f64,
 }
 
 /// A halt: the first cycle in which every drive was sent quick stop.
@@ -164,8 +182,12 @@ pub struct BusReport {
     pub drives: Vec<DriveTrace>,
     /// EMCYs with an error code: (s, node, code).
     pub emcy: Vec<(f64, u8, u16)>,
-    /// Halts.
+    /// Halts (an end of a run not among them).
     pub halts: Vec<Halt>,
+    /// Ends of a run: the first cycle that sent every drive disable voltage (s).
+    pub ends: Vec<f64>,
+    /// Drives' reports of the master's heartbeat lost.
+    pub master_losses: Vec<MasterLoss>,
 }
 
 impl BusReport {
@@ -205,6 +227,12 @@ impl BusReport {
                     d.moved_unenabled
                 ));
             }
+            if let Some((t, state, cw)) = &d.first_illegal {
+                v.push(format!(
+                    "node {n}: {} controlwords no transition of CiA 402, the first 0x{cw:04X} in {state} at {t:.6}",
+                    d.illegal_commands
+                ));
+            }
         }
         v
     }
@@ -214,12 +242,13 @@ impl BusReport {
 const HOLD_COUNTS: i32 = 2;
 
 /// Checks the trace of `axes` (node ids and limits, axis order), SYNC every `cycle_ms`, drives
-/// lost after `heartbeat_timeout_ms` of silence.
+/// lost after `heartbeat_timeout_ms` of silence, the master's heartbeat on `master_node`.
 pub fn check(
     log: &BusLog,
     axes: &[AxisCheck],
     cycle_ms: f64,
     heartbeat_timeout_ms: f64,
+    master_node: u8,
 ) -> BusReport {
     let mut r = BusReport {
         frames: log.frames.len(),
@@ -245,6 +274,12 @@ pub fn check(
     let mut cycle_first: Option<f64> = None;
     let mut halted = false;
     let mut last_emcy: Option<(f64, u8, u16)> = None;
+    // Per drive: the quick-stop option written to it, the last controlword sent.
+    let mut option = vec![QuickStopOption::DEFAULT; axes.len()];
+    let mut last_cw: Vec<u16> = vec![0; axes.len()];
+    let mut cycle_disables: Vec<bool> = vec![false; axes.len()];
+    let mut ended = false;
+    let mut last_master_beat: Option<f64> = None;
     for l in &log.frames {
         let Ok(m) = Message::parse(&l.frame) else {
             r.unknown += 1;
@@ -266,7 +301,20 @@ pub fn check(
                     ));
                 }
                 halted = all;
+                let off = !axes.is_empty() && cycle_disables.iter().all(|&s| s);
+                if off && !ended {
+                    r.ends.push(l.t);
+                    // The quick stop that began this end is no halt.
+                    if r.halts
+                        .last()
+                        .is_some_and(|h| h.cause == "none seen" && l.t - h.at < 2.0)
+                    {
+                        r.halts.pop();
+                    }
+                }
+                ended = off;
                 cycle_stops.iter_mut().for_each(|s| *s = false);
+                cycle_disables.iter_mut().for_each(|s| *s = false);
                 cycle_first = None;
             }
             Message::Nmt { command, node } => {
@@ -292,7 +340,12 @@ pub fn check(
                     }
                 }
             }
-            Message::Heartbeat { node, .. } | Message::SdoReply { node, .. } => {
+            Message::Heartbeat { node, .. } if node.get() == master_node => {
+                last_master_beat = Some(l.t);
+            }
+            Message::Heartbeat { node, .. }
+            | Message::SdoReply { node, .. }
+            | Message::SdoUploaded { node, .. } => {
                 if let Some(i) = slot(node.get()) {
                     heard[i] = Some(l.t);
                 }
@@ -301,7 +354,13 @@ pub fn check(
                 if let Some(i) = slot(node.get()) {
                     heard[i] = Some(l.t);
                 }
-                if code != 0 {
+                if code == 0x8130 {
+                    r.master_losses.push(MasterLoss {
+                        node: node.get(),
+                        at: l.t,
+                        after_ms: last_master_beat.map_or(f64::NAN, |b| (l.t - b) * 1e3),
+                    });
+                } else if code != 0 {
                     r.emcy.push((l.t, node.get(), code));
                     last_emcy = Some((l.t, node.get(), code));
                 }
@@ -314,6 +373,17 @@ pub fn check(
                 let Some(i) = slot(node.get()) else { continue };
                 let d = &mut r.drives[i];
                 d.targets += 1;
+                if let Some(s) = state[i] {
+                    if next_state(s, last_cw[i], control, option[i]).is_err() {
+                        d.illegal_commands += 1;
+                        d.first_illegal
+                            .get_or_insert((l.t, format!("{s:?}"), control));
+                    }
+                }
+                last_cw[i] = control;
+                if control == Command::DisableVoltage.controlword() {
+                    cycle_disables[i] = true;
+                }
                 if position < axes[i].lo || position > axes[i].hi {
                     d.out_of_limits += 1;
                 }
@@ -330,7 +400,20 @@ pub fn check(
                     cycle_first.get_or_insert(l.t);
                 }
             }
-            Message::SdoWrite { .. } => {}
+            Message::SdoWrite {
+                node,
+                index: 0x605A,
+                sub: 0,
+                value,
+                ..
+            } => {
+                if let (Some(i), Some(o)) =
+                    (slot(node.get()), QuickStopOption::new(value as u16 as i16))
+                {
+                    option[i] = o;
+                }
+            }
+            Message::SdoWrite { .. } | Message::SdoRead { .. } => {}
         }
     }
     let mut dt: Vec<f64> = syncs.windows(2).map(|w| (w[1] - w[0]) * 1e3).collect();
@@ -407,7 +490,7 @@ mod tests {
 
     /// The trace checked for node 1 with targets allowed in 0..=`hi`.
     fn check_node_1(log: &BusLog, hi: i32) -> BusReport {
-        check(log, &[AxisCheck { node: 1, lo: 0, hi }], 4.0, 100.0)
+        check(log, &[AxisCheck { node: 1, lo: 0, hi }], 4.0, 100.0, 127)
     }
 
     /// A trace of one drive as the master writes it (each cycle: RPDOs, then SYNC): started,
@@ -507,6 +590,7 @@ mod tests {
             ],
             4.0,
             100.0,
+            127,
         );
         assert!(r.violations().is_empty(), "{:?}", r.violations());
         let unstarted: String = trace(true)
@@ -523,6 +607,7 @@ mod tests {
             }],
             4.0,
             100.0,
+            127,
         );
         assert!(
             r.violations().iter().any(|v| v.contains("no NMT start")),
@@ -577,15 +662,86 @@ mod tests {
         }
     }
 
+    /// An end of a run (quick stop, then disable voltage to every drive) is no halt; a
+    /// command no transition of CiA 402 is a violation; a drive's EMCY 0x8130 is timed from
+    /// the master's last heartbeat.
+    #[test]
+    fn ends_illegal_commands_and_master_losses_are_read_from_the_trace() {
+        let cw = |c: Command| Message::Target {
+            node: node(1),
+            control: c.controlword(),
+            position: 100,
+        };
+        let st = |state: State| Message::Actual {
+            node: node(1),
+            status: state.status(),
+            position: 100,
+        };
+        let sync = Message::Sync { counter: None };
+        let beat = Message::Heartbeat {
+            node: node(127),
+            state: gpmp_core::canopen::wire::NmtState::Operational,
+        };
+        let mut s = line(
+            0.0,
+            &Message::Nmt {
+                command: NmtCommand::Start,
+                node: None,
+            },
+        );
+        let mut t = 0.0;
+        let mut cycle = |s: &mut String, c: Command, after: State| {
+            t += 0.004;
+            *s += &line(t - 2e-4, &beat);
+            *s += &line(t - 1e-4, &cw(c));
+            *s += &line(t, &sync);
+            *s += &line(t + 1e-4, &st(after));
+            t
+        };
+        s += &line(0.001, &st(State::OperationEnabled));
+        cycle(&mut s, Command::EnableOperation, State::OperationEnabled);
+        cycle(&mut s, Command::QuickStop, State::SwitchOnDisabled);
+        let end = cycle(&mut s, Command::DisableVoltage, State::SwitchOnDisabled);
+        s += &line(
+            end + 0.1,
+            &Message::Emcy {
+                node: node(1),
+                code: 0x8130,
+                register: 0x10,
+                vendor: [0; 5],
+            },
+        );
+        let r = check_node_1(&parse(&s).unwrap(), 1000);
+        assert!(r.halts.is_empty(), "{:?}", r.halts);
+        assert_eq!(r.ends.len(), 1);
+        assert!(r.violations().is_empty(), "{:?}", r.violations());
+        assert_eq!(r.master_losses.len(), 1);
+        let after = r.master_losses[0].after_ms;
+        assert!((after - 100.2).abs() < 1e-6, "{after}");
+        // Enable operation to a drive in switch on disabled: no transition.
+        let mut t = end;
+        t += 0.004;
+        let bad = s.clone() + &line(t - 1e-4, &cw(Command::EnableOperation)) + &line(t, &sync);
+        let r = check_node_1(&parse(&bad).unwrap(), 1000);
+        assert_eq!(r.drives[0].illegal_commands, 1);
+        assert!(
+            r.violations()
+                .iter()
+                .any(|v| v.contains("SwitchOnDisabled")),
+            "{:?}",
+            r.violations()
+        );
+    }
+
     #[test]
     fn bad_lines_are_errors_naming_them() {
         let dropped = "DROPCOUNT: dropped 3 CAN frames on 'vcan0' socket (total drops 3)";
         let log = parse(dropped).unwrap();
         assert_eq!(log.dropped, 3);
-        let r = check(&log, &[], 4.0, 100.0);
+        let r = check(&log, &[], 4.0, 100.0, 127);
         assert!(r.violations()[0].contains("dropped 3"));
         // An empty log is no clean bus.
-        let r = check(&parse("").unwrap(), &[], 4.0, 100.0);
+        let r = check(&parse("").unwrap(), &[], 4.0, 100.0, 127);
         assert!(
             r.violations().iter().any(|v| v.contains("no SYNC")),
             "{:?}",

@@ -1,9 +1,22 @@
 //! Simulated CiA 402 drives: the arm's joints and the gripper as CANopen nodes on a
-//! [`CanPort`] — NMT, the SDO objects the adapter sets up, the CiA 402 state machine, cyclic
-//! synchronous position under a velocity and an acceleration bound (braking in time for the
-//! target, quick stop braking at the same rate), a TPDO per SYNC, heartbeats, and an EMCY on a
-//! target outside the drive's range. Faults are injected through [`Injected`]. The codec and
-//! the state machine's transitions are core's, the same the adapter's master uses.
+//! [`CanPort`], strict where the standards are:
+//!
+//! - CiA 301: NMT (a reset gives back the power-up values and a boot-up), expedited SDO
+//!   download and upload of the objects in [`Dictionary`] (a value out of an object's range is
+//!   aborted, an unknown object too), heartbeat production (0x1017), the consumer heartbeat
+//!   of the master (0x1016:01: watched from its first heartbeat; when it stops, EMCY 0x8130 and
+//!   the NMT state 0x1029:01 says).
+//! - CiA 402: the state machine of [`next_state`] — a controlword that is no transition from
+//!   the drive's state is refused (the drive stays, sets the warning bit and counts it), a
+//!   fault is left on bit 7's rising edge only, a quick stop ends as 0x605A says (braking at
+//!   0x6085), the master's loss acted on as 0x6007 says, targets held to the software position
+//!   limits 0x607D (statusword bit 11), the following error reported (bit 13) past the window
+//!   0x6065 for longer than 0x6066.
+//! - Cyclic synchronous position under a velocity and an acceleration bound (braking in time
+//!   for the target), a TPDO per SYNC, an EMCY on a target outside the drive's hardware range.
+//!
+//! Faults are injected through [`Injected`]. The codec and the state machine's transitions are
+//! core's.
 
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::{Arc, Mutex};
@@ -11,13 +24,129 @@ use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
 use gpmp_adapter::io::can_port::{CanPort, Received};
-use gpmp_core::canopen::cia402::{next_state, State, MODE_CSP};
+use gpmp_core::canopen::cia402::{
+    next_state, QuickStopOption, State, MODE_CSP, STATUS_FOLLOWING_ERROR, STATUS_WARNING,
+};
 use gpmp_core::canopen::wire::{CanFrame, Message, NmtCommand, NmtState, NodeId};
 
 /// CiA 402 EMCY code "position reference limit".
 pub const EMCY_REFERENCE_LIMIT: u16 = 0x8612;
-/// CiA 301 SDO abort "object does not exist".
+/// CiA 301 EMCY code "life guard error or heartbeat error" (the master's heartbeat lost).
+pub const EMCY_HEARTBEAT: u16 = 0x8130;
+/// CiA 301 SDO abort "object does not exist in the object dictionary".
 const ABORT_NO_OBJECT: u32 = 0x0602_0000;
+/// CiA 301 SDO abort "value range of parameter exceeded".
+const ABORT_RANGE: u32 = 0x0609_0030;
+/// CiA 301 SDO abort "data type does not match, length of service parameter does not match".
+const ABORT_LENGTH: u32 = 0x0607_0010;
+/// Statusword bit 11: internal limit active (a target held to 0x607D).
+const STATUS_INTERNAL_LIMIT: u16 = 1 << 11;
+
+/// The objects a drive's dictionary holds beyond the PDOs, at their power-up values.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Dictionary {
+    /// 0x6060 modes of operation.
+    pub mode: i8,
+    /// 0x1017 producer heartbeat time (ms; 0: none).
+    pub heartbeat_ms: u16,
+    /// 0x60C2:01 and :02, the interpolation time period.
+    pub interpolation: (u8, i8),
+    /// 0x1016:01: the consumer heartbeat's node (bits 16–23) and time (ms; 0: not watched).
+    pub consumer: u32,
+    /// 0x6007 abort connection option code.
+    pub abort_connection: i16,
+    /// 0x1029:01 error behaviour on a communication error.
+    pub comm_error: u8,
+    /// 0x605A quick-stop option code.
+    pub quick_stop: QuickStopOption,
+    /// 0x6085 quick-stop deceleration (counts/s²).
+    pub quick_stop_deceleration: u32,
+    /// 0x6065 following-error window (counts; 0xFFFFFFFF: off).
+    pub following_window: u32,
+    /// 0x6066 following-error time out (ms).
+    pub following_time_ms: u16,
+    /// 0x607D:01 and :02 software position limits (counts).
+    pub limits: [i32; 2],
+}
+
+impl Dictionary {
+    /// The power-up values (CiA 301 and 402's defaults where they give one) of a drive whose
+    /// hardware spans `spec`.
+    fn new(spec: &DriveSpec) -> Self {
+        Self {
+            mode: 0,
+            heartbeat_ms: 0,
+            interpolation: (1, -3),
+            consumer: 0,
+            // CiA 402's default: fault signal.
+            abort_connection: 1,
+            comm_error: 0,
+            quick_stop: QuickStopOption::DEFAULT,
+            quick_stop_deceleration: spec.quick_stop_deceleration as u32,
+            following_window: u32::MAX,
+            following_time_ms: 0,
+            limits: [spec.lower, spec.upper],
+        }
+    }
+
+    /// Object `index`:`sub` as (value, size in bytes), if it has it.
+    fn read(&self, index: u16, sub: u8) -> Option<(u32, u8)> {
+        Some(match (index, sub) {
+            (0x6060, 0) => (self.mode as u8 as u32, 1),
+            (0x1017, 0) => (self.heartbeat_ms as u32, 2),
+            (0x60C2, 1) => (self.interpolation.0 as u32, 1),
+            (0x60C2, 2) => (self.interpolation.1 as u8 as u32, 1),
+            (0x1016, 1) => (self.consumer, 4),
+            (0x6007, 0) => (self.abort_connection as u16 as u32, 2),
+            (0x1029, 1) => (self.comm_error as u32, 1),
+            (0x605A, 0) => (self.quick_stop.code() as u16 as u32, 2),
+            (0x6085, 0) => (self.quick_stop_deceleration, 4),
+            (0x6065, 0) => (self.following_window, 4),
+            (0x6066, 0) => (self.following_time_ms as u32, 2),
+            (0x607D, 1) => (self.limits[0] as u32, 4),
+            (0x607D, 2) => (self.limits[1] as u32, 4),
+            _ => return None,
+        })
+    }
+
+    /// Writes `value` (`size` bytes) to `index`:`sub`; the SDO abort code when refused.
+    fn write(&mut self, index: u16, sub: u8, value: u32, size: u8) -> Result<(), u32> {
+        let (_, want) = self.read(index, sub).ok_or(ABORT_NO_OBJECT)?;
+        if size != want {
+            return Err(ABORT_LENGTH);
+        }
+        match (index, sub) {
+            (0x6060, 0) => self.mode = value as u8 as i8,
+            (0x1017, 0) => self.heartbeat_ms = value as u16,
+            (0x60C2, 1) => self.interpolation.0 = value as u8,
+            (0x60C2, 2) => self.interpolation.1 = value as u8 as i8,
+            (0x1016, 1) => self.consumer = value,
+            (0x6007, 0) => {
+                let v = value as u16 as i16;
+                if !(0..=3).contains(&v) {
+                    return Err(ABORT_RANGE);
+                }
+                self.abort_connection = v;
+            }
+            (0x1029, 1) => {
+                if value > 2 {
+                    return Err(ABORT_RANGE);
+                }
+                self.comm_error = value as u8;
+            }
+            (0x605A, 0) => {
+                self.quick_stop = QuickStopOption::new(value as u16 as i16).ok_or(ABORT_RANGE)?
+            }
+            (0x6085, 0) => self.quick_stop_deceleration = value,
+            (0x6065, 0) => self.following_window = value,
+            (0x6066, 0) => self.following_time_ms = value as u16,
+            (0x607D, 1) => self.limits[0] = value as i32,
+            (0x607D, 2) => self.limits[1] = value as i32,
+            _ => return Err(ABORT_NO_OBJECT),
+        }
+        Ok(())
+    }
+}
 
 /// What one simulated drive is.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -67,10 +196,29 @@ pub struct SimDrive {
     pub position: f32,
     /// Velocity (counts/s).
     pub velocity: f32,
-    mode: i8,
-    heartbeat_ms: u16,
+    /// Its objects.
+    pub dictionary: Dictionary,
     last_heartbeat: Option<Instant>,
+    /// When the master's heartbeat was last heard (watched from the first one on).
+    master_heard: Option<Instant>,
+    /// The controlword last received, and the one the last SYNC acted on (a fault reset is
+    /// bit 7's edge between them).
     control: u16,
+    previous_control: u16,
+    /// Controlwords it refused (no transition from its state).
+    pub refused: u64,
+    /// Times it acted on a lost master heartbeat.
+    pub master_losses: u64,
+    /// The last controlword was refused: the statusword's warning bit.
+    warning: bool,
+    /// The last target was held to the software limits: statusword bit 11.
+    limited: bool,
+    /// Since when its following error is past the window.
+    following_since: Option<f32>,
+    /// Seconds of SYNC cycles it has run (the following-error clock).
+    clock: f32,
+    /// When the last SYNC came: without SYNC the drive brakes a quick stop on its own clock.
+    last_sync: Option<Instant>,
     target: i32,
     /// The target of the cycle before.
     last_target: i32,
@@ -89,10 +237,18 @@ impl SimDrive {
             state: State::SwitchOnDisabled,
             position: spec.start as f32,
             velocity: 0.0,
-            mode: 0,
-            heartbeat_ms: 0,
+            dictionary: Dictionary::new(&spec),
             last_heartbeat: None,
+            master_heard: None,
             control: 0,
+            previous_control: 0,
+            refused: 0,
+            master_losses: 0,
+            warning: false,
+            limited: false,
+            following_since: None,
+            clock: 0.0,
+            last_sync: None,
             target: spec.start,
             last_target: spec.start,
             still_cycles: 0,
@@ -143,25 +299,96 @@ impl SimDrive {
     }
 
     fn tpdo(&self) -> Message {
+        let mut status = self.state.status();
+        if self.warning {
+            status |= STATUS_WARNING;
+        }
+        if self.limited {
+            status |= STATUS_INTERNAL_LIMIT;
+        }
+        let window = self.dictionary.following_window;
+        let late = self
+            .following_since
+            .is_some_and(|t| self.clock - t >= self.dictionary.following_time_ms as f32 / 1000.0);
+        if window != u32::MAX && late {
+            status |= STATUS_FOLLOWING_ERROR;
+        }
         Message::Actual {
             node: self.spec.node,
-            status: self.state.status(),
+            status,
             position: self.position.round() as i32,
         }
     }
 
     /// Powered up again where it stands: [`SimDrive::new`] at its position, and the boot-up
-    /// message.
+    /// message (what NMT reset node does too).
     fn power_up(&mut self, out: &mut Vec<Message>) {
         let spec = DriveSpec {
             start: self.position.round() as i32,
             ..self.spec
         };
+        let (refused, losses) = (self.refused, self.master_losses);
         *self = SimDrive::new(spec);
+        (self.refused, self.master_losses) = (refused, losses);
         out.push(Message::Heartbeat {
             node: spec.node,
             state: NmtState::BootUp,
         });
+    }
+
+    /// NMT reset communication: the communication objects (0x1000–0x1FFF) back to their
+    /// power-up values, and the boot-up message; the drive's own state stays.
+    fn reset_communication(&mut self, out: &mut Vec<Message>) {
+        let fresh = Dictionary::new(&self.spec);
+        self.dictionary.heartbeat_ms = fresh.heartbeat_ms;
+        self.dictionary.consumer = fresh.consumer;
+        self.dictionary.comm_error = fresh.comm_error;
+        self.last_heartbeat = None;
+        self.master_heard = None;
+        self.nmt = NmtState::PreOperational;
+        out.push(Message::Heartbeat {
+            node: self.spec.node,
+            state: NmtState::BootUp,
+        });
+    }
+
+    /// The consumer heartbeat: the node and time (ms) of 0x1016:01, when set.
+    fn watched(&self) -> Option<(u8, u64)> {
+        let c = self.dictionary.consumer;
+        let (node, ms) = (((c >> 16) & 0x7F) as u8, (c & 0xFFFF) as u64);
+        (node != 0 && ms != 0).then_some((node, ms))
+    }
+
+    /// The master's heartbeat was not heard in time: EMCY 0x8130, the NMT state 0x1029:01
+    /// says, the drive what 0x6007 says (CiA 301 7.2.8.3.2.2, CiA 402 0x6007).
+    fn master_lost(&mut self, out: &mut Vec<Message>) {
+        self.master_heard = None;
+        self.master_losses += 1;
+        out.push(Message::Emcy {
+            node: self.spec.node,
+            code: EMCY_HEARTBEAT,
+            register: 0x10,
+            vendor: [0; 5],
+        });
+        let quick_stop = gpmp_core::canopen::cia402::Command::QuickStop.controlword();
+        match self.dictionary.abort_connection {
+            1 => self.state = State::Fault,
+            2 => self.state = State::SwitchOnDisabled,
+            3 => {
+                let option = self.dictionary.quick_stop;
+                self.state = next_state(self.state, self.previous_control, quick_stop, option)
+                    .unwrap_or(self.state);
+                // The controlword in force is the master's no longer.
+                self.control = quick_stop;
+                self.previous_control = quick_stop;
+            }
+            _ => {}
+        }
+        match self.dictionary.comm_error {
+            0 if self.nmt == NmtState::Operational => self.nmt = NmtState::PreOperational,
+            2 => self.nmt = NmtState::Stopped,
+            _ => {}
+        }
     }
 
     fn fault(&mut self, code: u16, out: &mut Vec<Message>) {
@@ -174,48 +401,61 @@ impl SimDrive {
         });
     }
 
-    /// Takes one message off the bus; the answers go to `out`.
-    pub fn on_message(&mut self, m: &Message, inj: &Injected, cycle: f32, out: &mut Vec<Message>) {
+    /// Takes one message off the bus at `now`; the answers go to `out`.
+    pub fn on_message(
+        &mut self,
+        now: Instant,
+        m: &Message,
+        inj: &Injected,
+        cycle: f32,
+        out: &mut Vec<Message>,
+    ) {
         let me = self.spec.node;
         match *m {
-            Message::Nmt { command, node } if node.is_none() || node == Some(me) => {
-                self.nmt = match command {
-                    NmtCommand::Start => NmtState::Operational,
-                    NmtCommand::Stop => NmtState::Stopped,
-                    NmtCommand::EnterPreOperational => NmtState::PreOperational,
-                    NmtCommand::ResetNode | NmtCommand::ResetCommunication => {
-                        out.push(Message::Heartbeat {
-                            node: me,
-                            state: NmtState::BootUp,
-                        });
-                        NmtState::PreOperational
-                    }
-                };
+            Message::Nmt { command, node } if node.is_none() || node == Some(me) => match command {
+                NmtCommand::Start => self.nmt = NmtState::Operational,
+                NmtCommand::Stop => self.nmt = NmtState::Stopped,
+                NmtCommand::EnterPreOperational => self.nmt = NmtState::PreOperational,
+                NmtCommand::ResetNode => self.power_up(out),
+                NmtCommand::ResetCommunication => self.reset_communication(out),
+            },
+            Message::Heartbeat { node, .. }
+                if self.watched().is_some_and(|(n, _)| n == node.get()) =>
+            {
+                self.master_heard = Some(now);
             }
             Message::SdoWrite {
                 node,
                 index,
                 sub,
                 value,
-                ..
+                size,
             } if node == me && self.nmt != NmtState::Stopped => {
-                let ok = match (index, sub) {
-                    (0x6060, 0) => {
-                        self.mode = value as u8 as i8;
-                        true
-                    }
-                    (0x1017, 0) => {
-                        self.heartbeat_ms = value as u16;
-                        true
-                    }
-                    (0x60C2, 1) | (0x60C2, 2) => true,
-                    _ => false,
-                };
+                let abort = self.dictionary.write(index, sub, value, size).err();
                 out.push(Message::SdoReply {
                     node: me,
                     index,
                     sub,
-                    abort: (!ok).then_some(ABORT_NO_OBJECT),
+                    abort,
+                });
+            }
+            Message::SdoRead { node, index, sub }
+                if node == me && self.nmt != NmtState::Stopped =>
+            {
+                out.push(match self.dictionary.read(index, sub) {
+                    Some((value, size)) => Message::SdoUploaded {
+                        node: me,
+                        index,
+                        sub,
+                        value,
+                        size,
+                    },
+                    None => Message::SdoReply {
+                        node: me,
+                        index,
+                        sub,
+                        abort: Some(ABORT_NO_OBJECT),
+                    },
                 });
             }
             Message::Target {
@@ -223,13 +463,32 @@ impl SimDrive {
                 control,
                 position,
             } if node == me && self.nmt == NmtState::Operational => {
+                // Both take effect at the next SYNC (a synchronous RPDO).
                 self.control = control;
-                self.target = position;
+                let [lo, hi] = self.dictionary.limits;
+                self.limited = position < lo || position > hi;
+                self.target = position.clamp(lo, hi.max(lo));
             }
             Message::Sync { .. } if self.nmt == NmtState::Operational => {
-                self.state = next_state(self.state, self.control);
-                let following =
-                    self.state == State::OperationEnabled && self.mode == MODE_CSP && !inj.stuck;
+                self.last_sync = Some(now);
+                self.clock += cycle;
+                let option = self.dictionary.quick_stop;
+                match next_state(self.state, self.previous_control, self.control, option) {
+                    Ok(s) => {
+                        self.state = s;
+                        self.warning = false;
+                    }
+                    Err(_) => {
+                        if !self.warning {
+                            self.refused += 1;
+                        }
+                        self.warning = true;
+                    }
+                }
+                self.previous_control = self.control;
+                let following = self.state == State::OperationEnabled
+                    && self.dictionary.mode == MODE_CSP
+                    && !inj.stuck;
                 if following && (self.target < self.spec.lower || self.target > self.spec.upper) {
                     self.fault(EMCY_REFERENCE_LIMIT, out);
                     self.velocity = 0.0;
@@ -237,14 +496,17 @@ impl SimDrive {
                     self.follow(self.target as f32, cycle, inj.stop_below);
                     self.targets_taken += 1;
                 } else if self.state == State::QuickStopActive {
-                    // Brakes to a stop where it is going.
-                    let v = self.velocity;
-                    let dv = self.spec.quick_stop_deceleration * cycle;
-                    self.velocity = v.signum() * (v.abs() - dv).max(0.0);
-                    self.position += self.velocity * cycle;
+                    self.brake(cycle);
                 } else {
                     // Disabled or in fault: the brake holds it.
                     self.velocity = 0.0;
+                }
+                let error = (self.target as f32 - self.position).abs();
+                let enabled = self.state == State::OperationEnabled;
+                if enabled && error > self.dictionary.following_window as f32 {
+                    self.following_since.get_or_insert(self.clock);
+                } else {
+                    self.following_since = None;
                 }
                 out.push(self.tpdo());
             }
@@ -252,14 +514,46 @@ impl SimDrive {
         }
     }
 
-    /// Heartbeat due at `now`, if any.
-    pub fn tick(&mut self, now: Instant, out: &mut Vec<Message>) {
-        if self.heartbeat_ms == 0 {
+    /// One cycle of a quick stop: brakes to a stop where it is going, at 0x6085 (option 0: no
+    /// braking, the drive function is off at once); transition 12 under options 0–4 once
+    /// stopped.
+    fn brake(&mut self, cycle: f32) {
+        let option = self.dictionary.quick_stop;
+        let v = self.velocity;
+        let dv = self.dictionary.quick_stop_deceleration as f32 * cycle;
+        self.velocity = if option.brakes() {
+            v.signum() * (v.abs() - dv).max(0.0)
+        } else {
+            0.0
+        };
+        self.position += self.velocity * cycle;
+        if self.velocity == 0.0 && !option.stays_in_quick_stop() {
+            self.state = State::SwitchOnDisabled;
+        }
+    }
+
+    /// What is due at `now` (`cycle` the SYNC period): the master's heartbeat overdue, a quick
+    /// stop braked on the drive's own clock while no SYNC comes, its own heartbeat.
+    pub fn tick(&mut self, now: Instant, cycle: f32, out: &mut Vec<Message>) {
+        if let (Some((_, ms)), Some(t)) = (self.watched(), self.master_heard) {
+            if now - t > Duration::from_millis(ms) {
+                self.master_lost(out);
+            }
+        }
+        let period = Duration::from_secs_f32(cycle);
+        if self.state == State::QuickStopActive
+            && self.last_sync.is_none_or(|t| now - t > 2 * period)
+        {
+            self.last_sync = Some(now);
+            self.brake(cycle);
+        }
+        let hb = self.dictionary.heartbeat_ms;
+        if hb == 0 {
             return;
         }
         let due = self
             .last_heartbeat
-            .is_none_or(|t| now - t >= Duration::from_millis(self.heartbeat_ms as u64));
+            .is_none_or(|t| now - t >= Duration::from_millis(hb as u64));
         if due {
             self.last_heartbeat = Some(now);
             out.push(Message::Heartbeat {
@@ -371,9 +665,10 @@ impl Rack {
                             fo.fetch_add(1, Ordering::Relaxed);
                             continue;
                         };
+                        let now = Instant::now();
                         for (dr, i) in local.iter_mut().zip(&injs) {
                             let mut o = Vec::new();
-                            dr.on_message(&m, i, cycle, &mut o);
+                            dr.on_message(now, &m, i, cycle, &mut o);
                             if !i.silent {
                                 out.extend(o);
                             }
@@ -388,7 +683,7 @@ impl Rack {
                         if let Some(code) = i.emcy.take() {
                             dr.fault(code, &mut o);
                         }
-                        dr.tick(now, &mut o);
+                        dr.tick(now, cycle, &mut o);
                         if !i.silent {
                             out.extend(o);
                         }
@@ -427,6 +722,15 @@ impl Rack {
         {
             f(x);
         }
+    }
+
+    /// Controlwords drive `i` refused so far (no transition from its state).
+    pub fn refused(&self, i: usize) -> Option<u64> {
+        self.drives
+            .lock()
+            .unwrap_or_else(|p| p.into_inner())
+            .get(i)
+            .map(|d| d.refused)
     }
 
     /// Drive `i`'s state and position (counts).
@@ -498,7 +802,7 @@ mod tests {
         });
         d.nmt = NmtState::Operational;
         d.state = State::OperationEnabled;
-        d.mode = MODE_CSP;
+        d.dictionary.mode = MODE_CSP;
         d.control = Command::EnableOperation.controlword();
         d
     }
@@ -513,9 +817,137 @@ mod tests {
             control: control.controlword(),
             position: target,
         };
-        d.on_message(&t, &inj, CYCLE, &mut out);
-        d.on_message(&Message::Sync { counter: None }, &inj, CYCLE, &mut out);
+        let now = Instant::now();
+        d.on_message(now, &t, &inj, CYCLE, &mut out);
+        d.on_message(now, &Message::Sync { counter: None }, &inj, CYCLE, &mut out);
         d.position
+    }
+
+    /// The master's heartbeat watched (0x1016) from its first beat: when it stops for longer
+    /// than the consumer time, the drive reports EMCY 0x8130, quick-stops as 0x6007 = 3 says,
+    /// brakes on its own clock without SYNC, ends disabled (0x605A = 2) and goes
+    /// pre-operational (0x1029 = 0).
+    #[test]
+    fn a_drive_that_loses_the_masters_heartbeat_quick_stops_by_itself() {
+        let mut d = enabled();
+        let (mut out, inj) = (Vec::new(), Injected::default());
+        let t0 = Instant::now();
+        let node = d.spec.node;
+        let sdo = |d: &mut SimDrive, index: u16, sub: u8, value: u32, size: u8| {
+            let mut o = Vec::new();
+            let w = Message::SdoWrite {
+                node,
+                index,
+                sub,
+                value,
+                size,
+            };
+            d.on_message(t0, &w, &inj, CYCLE, &mut o);
+            assert_eq!(
+                o,
+                [Message::SdoReply {
+                    node,
+                    index,
+                    sub,
+                    abort: None
+                }]
+            );
+        };
+        sdo(&mut d, 0x1016, 1, (127 << 16) | 100, 4);
+        sdo(&mut d, 0x6007, 0, 3, 2);
+        // A value out of 0x605A's range is refused; an unknown object too.
+        let mut o = Vec::new();
+        let bad = Message::SdoWrite {
+            node,
+            index: 0x605A,
+            sub: 0,
+            value: 9,
+            size: 2,
+        };
+        d.on_message(t0, &bad, &inj, CYCLE, &mut o);
+        assert!(matches!(
+            o[..],
+            [Message::SdoReply {
+                abort: Some(ABORT_RANGE),
+                ..
+            }]
+        ));
+        // Not watched before the first heartbeat.
+        d.tick(t0 + Duration::from_secs(1), CYCLE, &mut out);
+        assert!(out.is_empty() && d.state == State::OperationEnabled);
+        let beat = Message::Heartbeat {
+            node: NodeId::new(127).unwrap(),
+            state: NmtState::Operational,
+        };
+        d.velocity = 0.5 * VMAX;
+        d.on_message(t0, &beat, &inj, CYCLE, &mut out);
+        d.tick(t0 + Duration::from_millis(90), CYCLE, &mut out);
+        assert!(out.is_empty());
+        d.tick(t0 + Duration::from_millis(101), CYCLE, &mut out);
+        assert!(out.iter().any(|m| matches!(
+            m,
+            Message::Emcy {
+                code: EMCY_HEARTBEAT,
+                ..
+            }
+        )));
+        assert_eq!(d.state, State::QuickStopActive);
+        assert_eq!(d.nmt, NmtState::PreOperational);
+        assert_eq!(d.master_losses, 1);
+        // No SYNC comes: it brakes on its own clock and ends in switch on disabled.
+        let mut t = t0 + Duration::from_millis(101);
+        for _ in 0..200 {
+            t += Duration::from_millis(4);
+            d.tick(t, CYCLE, &mut out);
+        }
+        assert_eq!(d.velocity, 0.0);
+        assert_eq!(d.state, State::SwitchOnDisabled);
+        // Once: the watch starts again only with the next heartbeat.
+        assert_eq!(d.master_losses, 1);
+    }
+
+    #[test]
+    fn commands_the_state_machine_refuses_are_counted_and_a_fault_resets_on_the_edge_only() {
+        let mut d = enabled();
+        d.state = State::SwitchOnDisabled;
+        let pos = d.position as i32;
+        cycle(&mut d, pos, Command::EnableOperation);
+        assert_eq!((d.state, d.refused), (State::SwitchOnDisabled, 1));
+        // The warning bit is set while it refuses.
+        assert_ne!(
+            match d.tpdo() {
+                Message::Actual { status, .. } => status & STATUS_WARNING,
+                _ => 0,
+            },
+            0
+        );
+        d.state = State::Fault;
+        cycle(&mut d, pos, Command::FaultReset);
+        assert_eq!(d.state, State::SwitchOnDisabled);
+        d.state = State::Fault;
+        // Held high: no new edge.
+        cycle(&mut d, pos, Command::FaultReset);
+        assert_eq!(d.state, State::Fault);
+        cycle(&mut d, pos, Command::DisableVoltage);
+        cycle(&mut d, pos, Command::FaultReset);
+        assert_eq!(d.state, State::SwitchOnDisabled);
+        // Targets beyond the software limits are held to them (statusword bit 11).
+        d.dictionary.limits = [-1000, 1000];
+        for c in [
+            Command::Shutdown,
+            Command::SwitchOn,
+            Command::EnableOperation,
+        ] {
+            cycle(&mut d, 0, c);
+        }
+        assert_eq!(d.state, State::OperationEnabled);
+        for _ in 0..200 {
+            cycle(&mut d, 5000, Command::EnableOperation);
+        }
+        assert_eq!(d.position, 1000.0);
+        assert!(
+            matches!(d.tpdo(), Message::Actual { status, .. } if status & STATUS_INTERNAL_LIMIT != 0)
+        );
     }
 
     #[test]
@@ -570,7 +1002,9 @@ mod tests {
             speeds.push((p - last) / CYCLE);
             last = p;
         }
-        assert_eq!(d.state, State::QuickStopActive);
+        // Under the default option (2) the stopped drive ends in switch on disabled.
+        assert_eq!(d.state, State::SwitchOnDisabled);
+        assert_eq!(d.refused, 0);
         let tol = 1e-4 * VMAX;
         assert!(speeds
             .windows(2)

@@ -2,8 +2,10 @@
 //! drives` (the simulated CiA 402 drives and the world), `gpmp-hil camera` (frames over
 //! iceoryx2), `candump -L` recording the bus, and the real adapter `gpmp run` — until the
 //! adapter ends or a time limit. It can kill the adapter mid-task and start it again (it
-//! resumes from its checkpoint). Everything lands in one folder: the config used, each
-//! process's log, the candump log, the world's report, the bus's check and a summary.
+//! resumes from its checkpoint). It plays the operator: each halt the adapter leaves to the
+//! operator is answered with `gpmp ctl resume` after a wait, again while it is refused.
+//! Everything lands in one folder: the config used, each process's log, the candump log, the
+//! world's report, the bus's check and a summary.
 
 use std::io::{BufRead, BufReader, Write};
 use std::path::{Path, PathBuf};
@@ -44,6 +46,22 @@ pub struct CellOptions {
     pub drives_after: Option<f32>,
     /// Give up after this long (s).
     pub timeout: f32,
+    /// The operator answers a halt left to it with `gpmp ctl resume` this long after the
+    /// adapter reports it, and again as long after each refusal (`None`: no operator).
+    pub operator_resume_after: Option<f32>,
+}
+
+/// One request of the harness's operator and its answer.
+#[derive(Clone, Debug, Serialize)]
+pub struct OperatorAction {
+    /// Seconds into the run.
+    pub at: f64,
+    /// `gpmp ctl …`.
+    pub command: String,
+    /// `done`, `refused` or `failed` (no answer, no run).
+    pub outcome: String,
+    /// What `gpmp ctl` printed.
+    pub text: String,
 }
 
 /// One run of the adapter.
@@ -74,6 +92,8 @@ pub struct CellSummary {
     pub emulated: bool,
     /// The run's heartbeat timeout (ms): how long the adapter lets a drive be silent.
     pub heartbeat_timeout_ms: f64,
+    /// How long the drives let the adapter's heartbeat be silent (ms, their 0x1016).
+    pub master_timeout_ms: f64,
     /// Frame in → first target out of each action (ms), from the adapter's log.
     pub frame_to_target_ms: Vec<f64>,
     /// The bus, checked.
@@ -82,6 +102,8 @@ pub struct CellSummary {
     pub violations: Vec<String>,
     /// The world at the end, as the drives process reported it.
     pub world: Option<WorldCheck>,
+    /// What the harness's operator asked, in order.
+    pub operator: Vec<OperatorAction>,
 }
 
 /// The true world at the end of a run.
@@ -185,6 +207,11 @@ fn write_config(o: &CellOptions) -> Result<(PathBuf, Setup)> {
         // the master 140 ms after its kernel stamp, judged against targets sent since. The
         // master takes a report as answering any of the last 40 targets (160 ms) here.
         can.insert("target_lag_cycles".into(), toml::Value::Integer(40));
+        // The drives watch the adapter's heartbeat through the same stops.
+        can.insert(
+            "master_timeout_ms".into(),
+            toml::Value::Integer(EMULATED_HEARTBEAT_TIMEOUT_MS),
+        );
     }
     let mut task = table(&mut doc, "task")?;
     task.insert(
@@ -327,6 +354,41 @@ fn start_adapter(
     Ok(child)
 }
 
+/// `gpmp ctl resume` on `config`'s run, in a thread: its outcome comes on the channel.
+fn operator_resume(bin: &Path, config: &Path, t0: Instant, tx: mpsc::Sender<OperatorAction>) {
+    let mut cmd = Command::new(bin.join("gpmp"));
+    cmd.args(["ctl", "resume", "--timeout", "30", "--config"])
+        .arg(config);
+    std::thread::spawn(move || {
+        let at = t0.elapsed().as_secs_f64();
+        let (outcome, text) = match cmd.output() {
+            Ok(o) => {
+                let text = String::from_utf8_lossy(&o.stdout).trim().to_string()
+                    + String::from_utf8_lossy(&o.stderr).trim();
+                let outcome = if o.status.success() {
+                    "done"
+                } else if text.contains("refused") {
+                    "refused"
+                } else {
+                    "failed"
+                };
+                (outcome.to_string(), text)
+            }
+            Err(e) => ("failed".to_string(), format!("gpmp ctl: {e}")),
+        };
+        println!("cell: operator: gpmp ctl resume → {outcome}: {text}");
+        let _ = tx.send(OperatorAction {
+            at,
+            command: "resume".into(),
+            outcome,
+            text,
+        });
+    });
+}
+
+/// Tries the harness's operator makes on one halt at most.
+const OPERATOR_TRIES: usize = 30;
+
 /// Runs the cell; the summary is also written to `out/summary.json`.
 pub fn run(o: &CellOptions) -> Result<CellSummary> {
     // Long by design: the processes' lives in order (drives, camera, recorder, the adapter and
@@ -422,6 +484,12 @@ pub fn run(o: &CellOptions) -> Result<CellSummary> {
     let mut frame_to_target = Vec::new();
     let mut ended: Option<String> = None;
     let mut timed_out = false;
+    // The operator: when it next asks, how often it asked about this halt, what it got.
+    let (op_tx, op_rx) = mpsc::channel::<OperatorAction>();
+    let mut operator_at: Option<Instant> = None;
+    let mut operator_busy = false;
+    let mut operator_tries = 0;
+    let mut operator = Vec::new();
     // Until the (last) adapter run ends by itself or is stopped at the time limit.
     let exit = loop {
         if drives.is_none() && drives_at.is_some_and(|t| Instant::now() >= t) {
@@ -439,7 +507,28 @@ pub fn run(o: &CellOptions) -> Result<CellSummary> {
                     .kill_after
                     .map(|s| Instant::now() + Duration::from_secs_f32(s));
             }
+            if let Some(s) = o.operator_resume_after {
+                if line.contains("until the operator decides") {
+                    operator_at = Some(Instant::now() + Duration::from_secs_f32(s));
+                    operator_tries = 0;
+                }
+            }
             read_line(&line, &mut ended, &mut frame_to_target);
+        }
+        while let Ok(a) = op_rx.try_recv() {
+            operator_busy = false;
+            if a.outcome != "done" && operator_tries < OPERATOR_TRIES {
+                operator_at = o
+                    .operator_resume_after
+                    .map(|s| Instant::now() + Duration::from_secs_f32(s));
+            }
+            operator.push(a);
+        }
+        if !operator_busy && operator_at.is_some_and(|t| Instant::now() >= t) {
+            operator_at = None;
+            operator_busy = true;
+            operator_tries += 1;
+            operator_resume(&bin, &config, t0, op_tx.clone());
         }
         if let Ok(Some(st)) = adapter.try_wait() {
             break st.code();
@@ -516,7 +605,11 @@ pub fn run(o: &CellOptions) -> Result<CellSummary> {
         &axes,
         setup.master.cycle_us as f64 * 1e-3,
         setup.master.heartbeat_timeout_us as f64 * 1e-3,
+        setup.master.node,
     );
+    while let Ok(a) = op_rx.try_recv() {
+        operator.push(a);
+    }
     let last = runs.last().and_then(|r| r.ended.clone());
     let actions = last.as_deref().and_then(|e| {
         e.split(|c: char| !c.is_ascii_digit())
@@ -535,9 +628,11 @@ pub fn run(o: &CellOptions) -> Result<CellSummary> {
         seconds: t0.elapsed().as_secs_f64(),
         emulated: o.emulated,
         heartbeat_timeout_ms: setup.master.heartbeat_timeout_us as f64 * 1e-3,
+        master_timeout_ms: setup.master.master_timeout_ms as f64,
         frame_to_target_ms: frame_to_target,
         violations: bus.violations(),
         bus,
+        operator,
     };
     std::fs::write(
         o.out.join("summary.json"),
