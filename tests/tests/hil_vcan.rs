@@ -446,9 +446,10 @@ fn a_camera_that_stalls_drops_and_corrupts_frames_is_waited_out() {
     r.assert_completed_clean_and_singulated("camera");
 }
 
-/// Scenario 3: the adapter SIGKILLed 4 s into its first pick-and-place and started again
-/// resumes from its checkpoint (back to home along the interrupted path) and completes the
-/// task.
+/// Scenario 3: the adapter SIGKILLed 4 s into its first pick-and-place: every drive stops by
+/// itself within its consumer heartbeat time of the adapter's last heartbeat (measured on the
+/// candump log); the adapter started again resumes from its checkpoint (back to home along
+/// the interrupted path) and completes the task.
 #[test]
 fn the_adapter_killed_mid_task_resumes_from_its_checkpoint_and_completes() {
     let _one = serial();

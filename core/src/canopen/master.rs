@@ -1190,9 +1190,10 @@ impl Master {
     }
 
     /// Leaves the halt: the drives are walked back to operation enabled from the states they
-    /// report (fault reset where needed, [`FAULT_RESETS`] at most), holding where they stand.
-    /// Refused while a cause of the halt is still there (a drive silent, or set up but not
-    /// operational), and after [`Master::shut_down`].
+    /// report (fault reset where needed, [`FAULT_RESETS`] at most), holding where they stand;
+    /// a node no longer NMT operational (it booted, or went pre-operational on a
+    /// communication error as its 0x1029 says) is set up and started again first. Refused
+    /// while a drive is silent, and after [`Master::shut_down`].
     pub fn resume(&mut self, now_us: u64) -> Result<(), MasterError> {
         match self.phase {
             Phase::Halted => {}
@@ -1204,11 +1205,10 @@ impl Master {
             if now_us.saturating_sub(d.last_heard) > self.cfg.heartbeat_timeout_us as u64 {
                 return Err(MasterError::StillFaulted(Fault::HeartbeatLost { node: n }));
             }
-            // A node that booted again is set up and started by the resume itself.
+        }
+        for d in self.drives.iter_mut() {
             if d.setup_done() && d.nmt.is_some_and(|s| s != NmtState::Operational) {
-                return Err(MasterError::StillFaulted(Fault::LeftOperational {
-                    node: n,
-                }));
+                d.restart_setup();
             }
         }
         self.pending = None;
@@ -1402,6 +1402,10 @@ mod tests {
                         position,
                     } => {
                         let i = node.get() as usize - 1;
+                        // RPDOs are taken only in NMT operational.
+                        if self.nmt[i] != NmtState::Operational {
+                            continue;
+                        }
                         let option = self.master.quick_stop_option();
                         match next_state(self.status[i], self.control[i], control, option) {
                             Ok(s) => self.status[i] = s,
@@ -2045,6 +2049,28 @@ mod tests {
         assert_eq!(writes, bench_setup_len());
         assert_eq!(b.master.phase(), Phase::Ready);
         assert_eq!(b.master.halted_by(), None);
+    }
+
+    /// A drive that went pre-operational by itself (a communication error, 0x1029 = 0) is set
+    /// up and started again by the resume, not refused.
+    #[test]
+    fn a_drive_that_left_operational_is_set_up_and_started_again_on_resume() {
+        let mut b = Bench::new();
+        b.ready();
+        b.nmt[1] = NmtState::PreOperational;
+        b.status[1] = State::SwitchOnDisabled;
+        b.step(None);
+        b.step(None);
+        assert_eq!(
+            b.master.halted_by(),
+            Some(Fault::LeftOperational { node: 2 })
+        );
+        b.master.resume(b.now).unwrap();
+        let writes = setup_writes_over(&mut b, 2, 40);
+        assert_eq!(writes, bench_setup_len());
+        assert_eq!(b.master.phase(), Phase::Ready);
+        assert_eq!(b.nmt, [NmtState::Operational; 2]);
+        assert_eq!(b.refused, 0);
     }
 
     #[test]

@@ -950,6 +950,40 @@ mod tests {
         );
     }
 
+    /// A drive whose target runs away from it (a blocked joint) reports the following error
+    /// (statusword bit 13) once it has been past 0x6065 for 0x6066, not before.
+    #[test]
+    fn a_following_error_is_reported_past_the_window_for_longer_than_the_time() {
+        let mut d = enabled();
+        d.dictionary.following_window = 1000;
+        d.dictionary.following_time_ms = 20;
+        let inj = Injected {
+            stuck: true,
+            ..Injected::default()
+        };
+        let (node, now) = (d.spec.node, Instant::now());
+        let bit = |d: &SimDrive| match d.tpdo() {
+            Message::Actual { status, .. } => status & STATUS_FOLLOWING_ERROR != 0,
+            _ => false,
+        };
+        let mut reported_at = None;
+        for k in 0..20 {
+            let mut out = Vec::new();
+            let t = Message::Target {
+                node,
+                control: Command::EnableOperation.controlword(),
+                position: 600 * k,
+            };
+            d.on_message(now, &t, &inj, CYCLE, &mut out);
+            d.on_message(now, &Message::Sync { counter: None }, &inj, CYCLE, &mut out);
+            if bit(&d) && reported_at.is_none() {
+                reported_at = Some(k);
+            }
+        }
+        // Past 1000 counts from cycle 2 on (1200), 20 ms = 5 cycles later.
+        assert_eq!(reported_at, Some(7));
+    }
+
     #[test]
     fn a_step_is_followed_within_the_speed_and_acceleration_limits_without_overshoot() {
         let mut d = enabled();

@@ -60,18 +60,24 @@ impl Recorder {
         let seen = Arc::new(Mutex::new(Vec::new()));
         let stop = Arc::new(AtomicBool::new(false));
         let (st, sn, mut listen) = (stop.clone(), seen.clone(), bus.port());
-        let thread = std::thread::spawn(move || {
-            while !st.load(Ordering::SeqCst) {
-                while let Ok(Some(Received::Frame(f))) = listen.recv() {
+        let thread = std::thread::spawn(move || loop {
+            // Read before the drain: a stop asked meanwhile still gets every frame sent
+            // before it.
+            let stopping = st.load(Ordering::SeqCst);
+            while let Ok(Some(r)) = listen.recv() {
+                if let Received::Frame(f) = r {
                     sn.lock().unwrap().push(f);
                 }
-                std::thread::sleep(Duration::from_micros(300));
             }
+            if stopping {
+                break;
+            }
+            std::thread::sleep(Duration::from_micros(300));
         });
         Recorder { seen, stop, thread }
     }
 
-    /// Stops listening; every frame taken.
+    /// Stops listening; every frame sent on the bus before this call.
     pub fn finish(self) -> Vec<CanFrame> {
         self.stop.store(true, Ordering::SeqCst);
         self.thread.join().unwrap();
