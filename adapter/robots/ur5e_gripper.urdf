@@ -6,14 +6,56 @@
      0.15 m past it, z pointing out of the gripper. Limits: +-2 pi; 180 deg/s for the first three
      joints, 360 deg/s for the wrists (UR5e data sheet). -->
 <robot name="ur5e_gripper">
-  <link name="base_link"/>
-  <link name="shoulder_link"/>
-  <link name="upper_arm_link"/>
-  <link name="forearm_link"/>
-  <link name="wrist_1_link"/>
-  <link name="wrist_2_link"/>
-  <link name="wrist_3_link"/>
-  <link name="tool0"/>
+  <link name="base_link">
+    <!-- The collision model: one cylinder (a sphere at the base) per link, between its joint and the next; the planner fits its capsules to them (7.5 cm base and shoulder, 6 cm upper arm, 5 cm forearm and wrists, a 6 cm gripper body). -->
+    <collision>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <geometry><sphere radius="0.075"/></geometry>
+    </collision>
+  </link>
+  <link name="shoulder_link">
+    <collision>
+      <origin xyz="0 0 0.08125" rpy="0 0 0"/>
+      <geometry><cylinder radius="0.075" length="0.1625"/></geometry>
+    </collision>
+  </link>
+  <link name="upper_arm_link">
+    <collision>
+      <origin xyz="-0.2125 0 0" rpy="0 1.5707963267948966 0"/>
+      <geometry><cylinder radius="0.06" length="0.425"/></geometry>
+    </collision>
+  </link>
+  <link name="forearm_link">
+    <collision>
+      <origin xyz="-0.1961 0 0" rpy="0 1.5707963267948966 0"/>
+      <geometry><cylinder radius="0.05" length="0.3922"/></geometry>
+    </collision>
+  </link>
+  <link name="wrist_1_link">
+    <collision>
+      <origin xyz="0 0 0.06665" rpy="0 0 0"/>
+      <geometry><cylinder radius="0.05" length="0.1333"/></geometry>
+    </collision>
+  </link>
+  <link name="wrist_2_link">
+    <collision>
+      <origin xyz="0 0 0.04985" rpy="0 0 0"/>
+      <geometry><cylinder radius="0.05" length="0.0997"/></geometry>
+    </collision>
+  </link>
+  <link name="wrist_3_link">
+    <collision>
+      <origin xyz="0 0 0.0498" rpy="0 0 0"/>
+      <geometry><cylinder radius="0.05" length="0.0996"/></geometry>
+    </collision>
+  </link>
+  <link name="tool0">
+    <!-- The gripper body, from the flange to where the fingers begin (6 cm short of tcp). -->
+    <collision>
+      <origin xyz="0 0 0.045" rpy="0 0 0"/>
+      <geometry><cylinder radius="0.06" length="0.09"/></geometry>
+    </collision>
+  </link>
   <link name="tcp"/>
   <joint name="shoulder_pan_joint" type="revolute">
     <parent link="base_link"/>

@@ -151,6 +151,8 @@ fn ctl(command: &str, config: Option<&std::path::Path>, timeout: f64) -> Result<
         None => SERVICE_NAME.to_string(),
     };
     let c = Command::parse(command).ok_or_else(|| anyhow!("no command '{command}'"))?;
+    // Only iceoryx2's errors: its notes (no config file, defaults used) are no answer.
+    iceoryx2::prelude::set_log_level_from_env_or(iceoryx2::prelude::LogLevel::Error);
     if !(timeout.is_finite() && timeout > 0.0) {
         return Err(anyhow!("--timeout must be > 0 s"));
     }

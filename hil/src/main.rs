@@ -57,6 +57,10 @@ enum Cmd {
     ArmPictures(cmd::arm_pictures::Args),
     /// Write one of the study's scenes as a TOML scene file (a template for your own).
     Scene(cmd::scene::Args),
+    /// The adapter's CAN cycle alone against the drives on a CAN interface (an independent
+    /// stack's, a real cell's): setup, enabling, a short motion of every axis, the end of a
+    /// run (or, with --abandon, a cycle that simply stops). Writes what it saw as JSON.
+    MasterCheck(cmd::master_check::Args),
 }
 
 fn main() -> ExitCode {
@@ -82,5 +86,6 @@ fn run(cli: Cli) -> Result<()> {
         Cmd::Render(a) => a.run(),
         Cmd::ArmPictures(a) => a.run(),
         Cmd::Scene(a) => a.run(),
+        Cmd::MasterCheck(a) => a.run(),
     }
 }

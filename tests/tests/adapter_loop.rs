@@ -358,7 +358,7 @@ fn a_stopped_adapter_checkpoints_and_a_restarted_one_resumes_the_task() {
     let ended = h.join().unwrap().unwrap();
     assert_eq!(ended, Ended::Stopped { actions: 1 });
     assert!(all_quick_stopped(&l, None).is_some());
-    let ck = gpmp_adapter::formats::checkpoint::Checkpoint::new(&s.checkpoint)
+    let ck = gpmp_adapter::formats::checkpoint::Checkpoint::new(&s)
         .load()
         .unwrap();
     assert_eq!(ck.state.actions, 1);

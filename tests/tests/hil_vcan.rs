@@ -395,7 +395,24 @@ fn a_burst_of_garbage_frames_is_counted_and_ignored() {
     let r = cell("garbage", &["--drive-fault", "garbage@2:500"]);
     assert!(r.halts().is_empty(), "{:?}", r.halts());
     assert_eq!(r.summary["world"]["garbage_sent"].as_u64(), Some(500));
-    assert!(r.summary["bus"]["unknown"].as_u64().unwrap() > 0);
+    // Every garbage frame is in a counter, on the recorded bus and in the adapter: an id of
+    // no profile or a frame that does not parse (unknown, malformed), or a well-formed frame
+    // of a node not on the bus (another node's, ignored).
+    let bus = &r.summary["bus"];
+    let on_bus = bus["unknown"].as_u64().unwrap() + bus["other_nodes"].as_u64().unwrap();
+    assert_eq!(on_bus, 500, "{bus}");
+    let end = r
+        .adapter_log
+        .lines()
+        .rfind(|l| l.contains("CAN cycle at the end of the run"))
+        .unwrap_or_else(|| panic!("no end-of-run counters: {}", r.adapter_log));
+    let count = |k: &str| -> u64 {
+        end.split_whitespace()
+            .find_map(|w| w.strip_prefix(k)?.strip_prefix('=')?.parse().ok())
+            .unwrap_or_else(|| panic!("no {k} in {end}"))
+    };
+    let counted = count("can_unknown") + count("can_malformed") + count("can_ignored");
+    assert!(counted >= 500, "{end}");
     let counted = r
         .adapter_log
         .lines()
@@ -526,4 +543,123 @@ fn a_drive_power_cycled_mid_motion_is_set_up_again_and_the_task_completes() {
     );
     assert!(!r.halts().is_empty(), "the drives were halted");
     r.assert_completed_clean_and_singulated("power-cycle");
+}
+
+/// The setup value `setup_writes` gives as the drive's object holds it: the bits of an
+/// INTEGER8/16/32 sign-extended (as python-canopen decodes them).
+fn as_stored(index: u16, sub: u8, value: u32, size: u8) -> i64 {
+    let signed = matches!(
+        (index, sub),
+        (0x6060, 0) | (0x60C2, 2) | (0x6007, 0) | (0x605A, 0) | (0x607D, _)
+    );
+    match (signed, size) {
+        (true, 1) => value as u8 as i8 as i64,
+        (true, 2) => value as u16 as i16 as i64,
+        (true, _) => value as i32 as i64,
+        (false, _) => value as i64,
+    }
+}
+
+/// Scenario 6, an independent stack: the master against drives built on python-canopen (its
+/// SDO server and NMT slave on gpmp's EDS, the CiA 402 state machine and the consumer
+/// heartbeat written in the script from the standards). Every setup object is taken and
+/// stored as written, no controlword is refused, every axis moves and the run ends with every
+/// drive disabled; a master that then stops as a killed one would is noticed by every drive
+/// within its consumer time, and each goes pre-operational. Needs Python with canopen and
+/// python-can (hil/python/requirements.txt; `GPMP_PYTHON`, else python3); CI installs them and
+/// sets `GPMP_REQUIRE_PYTHON=1`, so there a missing package fails the test.
+#[test]
+fn the_master_sets_up_enables_and_ends_drives_built_on_python_canopen() {
+    let python = std::env::var("GPMP_PYTHON").unwrap_or_else(|_| "python3".into());
+    let has = Command::new(&python)
+        .args(["-c", "import canopen, can"])
+        .status()
+        .is_ok_and(|s| s.success());
+    if !has {
+        assert!(
+            std::env::var("GPMP_REQUIRE_PYTHON").is_err(),
+            "{python} has no canopen: pip install -r hil/python/requirements.txt"
+        );
+        eprintln!("skipped: {python} has no canopen (pip install -r hil/python/requirements.txt)");
+        return;
+    }
+    let _one = serial();
+    build_once();
+    let out = repo().join("target/hil/test-canopen-peer");
+    let _ = std::fs::remove_dir_all(&out);
+    let script = repo().join("hil/python/check-master.sh");
+    let emulated = !native_vcan();
+    let mut cmd = if emulated {
+        let mut c = Command::new(repo().join("hil/vm/gpmp-vm"));
+        c.arg("--").arg("bash").arg(&script);
+        c
+    } else {
+        let mut c = Command::new("bash");
+        c.arg(&script);
+        c
+    };
+    let output = cmd
+        .arg(&out)
+        .env("GPMP_PYTHON", &python)
+        .current_dir(repo())
+        .output()
+        .expect("running check-master.sh");
+    let said = String::from_utf8_lossy(&output.stdout).to_string()
+        + &String::from_utf8_lossy(&output.stderr);
+    assert!(output.status.success(), "{said}");
+    let read = |f: &str| -> Value {
+        let text =
+            std::fs::read_to_string(out.join(f)).unwrap_or_else(|e| panic!("no {f} ({e}): {said}"));
+        serde_json::from_str(&text).unwrap()
+    };
+    let (first, abandoned, drives) = (
+        read("first.json"),
+        read("abandoned.json"),
+        read("drives.json"),
+    );
+    for c in [&first, &abandoned] {
+        assert_eq!(c["ready"].as_bool(), Some(true), "{c}");
+        assert!(c["halted_by"].is_null(), "{c}");
+        assert_eq!(c["streamed"], c["samples"], "{c}");
+        assert_eq!(c["malformed"].as_u64(), Some(0), "{c}");
+    }
+    assert_eq!(first["off"].as_bool(), Some(true), "{first}");
+    let setup =
+        gpmp_adapter::formats::config::Setup::read(&repo().join("adapter/robot.toml")).unwrap();
+    let timeout = setup.master.master_timeout_ms as f64;
+    // The script polls every 2 ms; emulated, it may also wake a stop of the machine late.
+    let slack = if emulated { 150.0 } else { 20.0 };
+    let drives = drives["drives"].as_array().unwrap();
+    assert_eq!(drives.len(), setup.drives.len());
+    for (d, cfg) in drives.iter().zip(&setup.drives) {
+        assert_eq!(d["node"].as_u64(), Some(cfg.node.get() as u64));
+        assert_eq!(d["refused"].as_array().map(Vec::len), Some(0), "{d}");
+        let visited: Vec<&str> = d["visited"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .filter_map(Value::as_str)
+            .collect();
+        assert!(visited.contains(&"operation_enabled"), "{d}");
+        assert_eq!(d["state"].as_str(), Some("switch_on_disabled"), "{d}");
+        assert_eq!(d["nmt"].as_str(), Some("PRE-OPERATIONAL"), "{d}");
+        for (index, sub, value, size) in
+            gpmp_core::canopen::master::setup_writes(&setup.master, cfg)
+        {
+            let key = format!("{index:04X}:{sub:02X}");
+            assert_eq!(
+                d["objects"][&key].as_i64(),
+                Some(as_stored(index, sub, value, size)),
+                "node {}: {key}",
+                cfg.node.get()
+            );
+        }
+        // After each master's end: the orderly one and the abandoned one.
+        let losses = d["master_losses_after_ms"].as_array().unwrap();
+        assert_eq!(losses.len(), 2, "{d}");
+        for l in losses {
+            let after = l.as_f64().unwrap();
+            assert!(after > timeout && after <= timeout + slack, "{d}");
+        }
+    }
 }

@@ -222,7 +222,7 @@ pub fn run(setup: &Setup, port: Box<dyn CanPort>, opts: &RunOptions) -> Result<E
             setup.file.can.realtime_priority,
         ),
         pipe: Pipeline::new(setup)?,
-        ckpt: Checkpoint::new(&setup.checkpoint),
+        ckpt: Checkpoint::new(setup),
         jaws: Jaws {
             speed: g.speed,
             squeeze: g.squeeze,
@@ -249,6 +249,10 @@ pub fn run(setup: &Setup, port: Box<dyn CanPort>, opts: &RunOptions) -> Result<E
         late_us_median = c.cycle_late_us[0],
         late_us_p99 = c.cycle_late_us[1],
         late_us_max = c.cycle_late_us[2],
+        can_unknown = c.can_unknown,
+        can_malformed = c.can_malformed,
+        can_ignored = c.can_ignored,
+        can_foreign = c.can_foreign,
         "CAN cycle at the end of the run"
     );
     emit(opts, Event::Counters(c));
@@ -513,7 +517,7 @@ impl Runner<'_> {
             };
             info!(
                 frame_to_target_ms = format_args!("{frame_to_target_ms:.1}"),
-                "{what} ({:.3}, {:.3}) m; reward {:.1}; select {:.1} ms, motion {:.1} ms ({} tried); {} objects, {} occluded voxels; frames {} taken {} rejected; CAN {} unknown {} malformed {} foreign, {} clamped",
+                "{what} ({:.3}, {:.3}) m; reward {:.1}; select {:.1} ms, motion {:.1} ms ({} tried); {} objects, {} occluded voxels; frames {} taken {} rejected; CAN {} unknown {} malformed {} ignored {} foreign, {} clamped",
                 a.translation.x,
                 a.translation.y,
                 planned.reward,
@@ -526,6 +530,7 @@ impl Runner<'_> {
                 self.cam.counters.rejected,
                 bus.counters.unknown,
                 bus.counters.malformed,
+                bus.counters.ignored,
                 bus.foreign,
                 bus.clamped,
             );
@@ -770,7 +775,7 @@ impl Runner<'_> {
             if reply.outcome == crate::io::control_ipc::Outcome::Done {
                 acted = Some(c);
             }
-            info!(command = c.name(), outcome = ?reply.outcome, answer = %reply.text, "operator");
+            info!(command = %c.name(), outcome = ?reply.outcome, answer = %reply.text, "operator");
             reply
         });
         self.home_requested |= home;
@@ -918,11 +923,21 @@ pub fn retrace_from<P: AsRef<[f32]>>(
     q: &[f32],
     max_step: &[f32],
 ) -> Option<Vec<Sample>> {
+    // A sample of another length, or not finite, is on no path of this arm.
     let dist = |p: &[f32]| {
+        if p.len() != q.len() {
+            return f32::INFINITY;
+        }
         p.iter()
             .zip(q)
             .map(|(a, b)| (a - b).abs())
-            .fold(0.0f32, f32::max)
+            .fold(0.0f32, |m, d| {
+                if d.is_finite() {
+                    m.max(d)
+                } else {
+                    f32::INFINITY
+                }
+            })
     };
     let (i, d) = path
         .iter()
@@ -1051,6 +1066,9 @@ mod tests {
         assert!(retrace_from(&path, &q, &[0.0, 0.001]).is_none());
         assert!(retrace_from(&path, &q, &[0.001]).is_none());
         assert!(retrace_from::<Vec<f32>>(&[], &q, &max).is_none());
+        // A path of short or broken samples is no path to go back along.
+        assert!(retrace_from(&[vec![q[0]]], &q, &max).is_none());
+        assert!(retrace_from(&[vec![q[0], f32::NAN]], &q, &max).is_none());
     }
 
     #[test]

@@ -3,6 +3,12 @@
 //! frame the belief was last updated with. Written atomically: the frame and the state go to
 //! temporary files that are synced and renamed into place, the state last, so a crash at any
 //! point leaves the previous checkpoint or the new one, never a mix.
+//!
+//! A checkpoint names what it was computed for ([`ComputedFor`]: the axes and their limits,
+//! home, the workspace's grid, the camera, the task) and is loaded only by a run configured
+//! the same, with the first difference named; the path of the action in flight is checked
+//! against the axes (one finite value per axis per sample, within its limits) — nothing is
+//! commanded that was not computed for this robot.
 
 use std::cell::Cell;
 use std::fs::{self, File};
@@ -12,13 +18,143 @@ use std::path::{Path, PathBuf};
 use anyhow::{bail, Context, Result};
 use gpmp_core::belief::grid::GridSpec;
 use gpmp_core::belief::Belief;
+use gpmp_core::canopen::joint_guard::JointLimit;
 use gpmp_core::geometry::object::{Object, ObjectSet};
 use serde::{Deserialize, Serialize};
 
 use gpmp_core::capacity::CELLS;
 
 /// Format version of `state.json`.
-pub const VERSION: u32 = 1;
+pub const VERSION: u32 = 2;
+
+/// What a checkpoint was computed for: a run resumes it only when its config gives the same.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ComputedFor {
+    /// Each axis's limits, as (lower, upper, speed), axis order (the arm's joints, then the
+    /// gripper).
+    pub axes: Vec<[f32; 3]>,
+    /// Home (rad, one per joint).
+    pub home: Vec<f32>,
+    /// The belief's grid.
+    pub grid: GridSpec,
+    /// The camera: width, height, fx, fy, cx, cy; then its pose x, y, z, qx, qy, qz, qw.
+    pub camera: [f32; 13],
+    /// The task: kind, e_s, fit margin, β, V_max_unknown.
+    pub task: (String, f32, f32, f32, u32),
+}
+
+impl ComputedFor {
+    /// What a run of `setup` computes for.
+    pub fn of(setup: &crate::formats::config::Setup) -> Self {
+        let k = setup.camera.intrinsics;
+        let p = setup.file.camera.pose;
+        let t = &setup.file.task;
+        Self {
+            axes: setup
+                .axes
+                .iter()
+                .map(|a| [a.limit.lower, a.limit.upper, a.limit.velocity])
+                .collect(),
+            home: setup.arm.home[..setup.arm.chain.dof()].to_vec(),
+            grid: setup.grid,
+            camera: [
+                k.width as f32,
+                k.height as f32,
+                k.fx,
+                k.fy,
+                k.cx,
+                k.cy,
+                p[0],
+                p[1],
+                p[2],
+                p[3],
+                p[4],
+                p[5],
+                p[6],
+            ],
+            task: (
+                t.kind.clone(),
+                t.separation,
+                t.fit_margin,
+                t.beta,
+                t.max_unknown,
+            ),
+        }
+    }
+
+    /// The first way `other` (this run's) differs from this (the checkpoint's), named.
+    pub fn check(&self, other: &ComputedFor) -> Result<()> {
+        if self.axes.len() != other.axes.len() {
+            bail!(
+                "it was computed for {} axes, this robot has {}",
+                self.axes.len(),
+                other.axes.len()
+            );
+        }
+        for (i, (a, b)) in self.axes.iter().zip(&other.axes).enumerate() {
+            if a != b {
+                bail!(
+                    "axis {i}: it was computed for limits {:?} (lower, upper, speed), this robot's are {:?}",
+                    a,
+                    b
+                );
+            }
+        }
+        if self.home != other.home {
+            bail!(
+                "it was computed for home {:?}, this robot's is {:?}",
+                self.home,
+                other.home
+            );
+        }
+        if self.grid != other.grid {
+            bail!(
+                "it was computed for the grid {:?}, this workspace's is {:?}",
+                self.grid,
+                other.grid
+            );
+        }
+        if self.camera != other.camera {
+            bail!(
+                "it was computed for the camera {:?} (size, intrinsics, pose), this one is {:?}",
+                self.camera,
+                other.camera
+            );
+        }
+        if self.task != other.task {
+            bail!(
+                "it was computed for the task {:?}, this run's is {:?}",
+                self.task,
+                other.task
+            );
+        }
+        Ok(())
+    }
+}
+
+/// A path's samples against the axes: one finite value per axis, within its limits (to
+/// `slack`); the first sample that is not, named.
+pub fn check_path(path: &[Vec<f32>], axes: &[JointLimit], slack: f32) -> Result<()> {
+    for (k, row) in path.iter().enumerate() {
+        if row.len() != axes.len() {
+            bail!(
+                "sample {k} of the path in flight has {} values for {} axes",
+                row.len(),
+                axes.len()
+            );
+        }
+        for (i, (&v, l)) in row.iter().zip(axes).enumerate() {
+            if !(v.is_finite() && v >= l.lower - slack && v <= l.upper + slack) {
+                bail!(
+                    "sample {k} of the path in flight: axis {i} at {v}, outside {}..{}",
+                    l.lower,
+                    l.upper
+                );
+            }
+        }
+    }
+    Ok(())
+}
 
 /// The action being carried out when the checkpoint was written.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -57,6 +193,8 @@ pub struct State {
     pub height: u32,
     /// Metres per depth unit.
     pub depth_scale: f32,
+    /// What it was computed for.
+    pub computed_for: ComputedFor,
 }
 
 /// Run-length codes labels.
@@ -94,6 +232,10 @@ fn write_synced(path: &Path, bytes: &[u8]) -> Result<()> {
 /// The checkpoint directory.
 pub struct Checkpoint {
     dir: PathBuf,
+    /// What this run computes for: saved with the state, required of a state loaded.
+    computed_for: ComputedFor,
+    /// This run's axes, which a path in flight must fit.
+    axes: Vec<JointLimit>,
     /// The frame this process last wrote, by its sequence number: a step saves its state
     /// several times with the same frame, which is written once.
     written: Cell<Option<u64>>,
@@ -128,10 +270,21 @@ pub struct SavedFrame<'a> {
 }
 
 impl Checkpoint {
-    /// The checkpoint in `dir` (created on first save).
-    pub fn new(dir: &Path) -> Self {
+    /// The checkpoint of `setup`'s run (its directory created on first save).
+    pub fn new(setup: &crate::formats::config::Setup) -> Self {
+        Self::at(
+            &setup.checkpoint,
+            ComputedFor::of(setup),
+            setup.axes.iter().map(|a| a.limit).collect(),
+        )
+    }
+
+    /// The checkpoint in `dir` of a run computing for `computed_for` on `axes`.
+    pub fn at(dir: &Path, computed_for: ComputedFor, axes: Vec<JointLimit>) -> Self {
         Self {
             dir: dir.to_path_buf(),
+            computed_for,
+            axes,
             written: Cell::new(None),
             session: crate::io::frame_ipc::now_ns(),
         }
@@ -194,6 +347,7 @@ impl Checkpoint {
             width,
             height,
             depth_scale,
+            computed_for: self.computed_for.clone(),
         };
         let json = serde_json::to_vec(&state).context("checkpoint state")?;
         let tmp = self.dir.join("state.json.tmp");
@@ -227,6 +381,21 @@ impl Checkpoint {
                 path.display(),
                 state.version
             );
+        }
+        state
+            .computed_for
+            .check(&self.computed_for)
+            .with_context(|| format!("{}: not this robot's checkpoint", path.display()))?;
+        if let Some(f) = &state.in_flight {
+            check_path(&f.path, &self.axes, 1e-3).with_context(|| format!("{}", path.display()))?;
+            if f.object >= state.known.len() {
+                bail!(
+                    "{}: the action in flight picks object {} of {}",
+                    path.display(),
+                    f.object,
+                    state.known.len()
+                );
+            }
         }
         let labels = decode_labels(&state.labels, CELLS)?;
         let belief = Belief::<CELLS>::from_labels(state.grid, &labels, state.known.len())
@@ -294,7 +463,28 @@ mod tests {
         known.push(o.clone()).unwrap();
         belief.stamp(0, &o);
         let depth: Vec<u16> = (0..12).map(|i| i * 100).collect();
-        let c = Checkpoint::new(&dir);
+        let computed_for = ComputedFor {
+            axes: vec![[-1.0, 1.0, 1.0], [0.0, 0.14, 0.1]],
+            home: vec![0.0],
+            grid,
+            camera: [
+                4.0, 3.0, 2.0, 2.0, 1.5, 1.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0,
+            ],
+            task: ("singulation".into(), 0.05, 0.01, 1.0, 5),
+        };
+        let axes = vec![
+            JointLimit {
+                lower: -1.0,
+                upper: 1.0,
+                velocity: 1.0,
+            },
+            JointLimit {
+                lower: 0.0,
+                upper: 0.14,
+                velocity: 0.1,
+            },
+        ];
+        let c = Checkpoint::at(&dir, computed_for.clone(), axes.clone());
         assert!(!c.exists());
         let flight = Some(InFlight {
             object: 0,
@@ -331,6 +521,52 @@ mod tests {
             })
             .count();
         assert_eq!(frames, 1);
+        // Another robot, camera or task does not load it: the difference is named.
+        let mut other = computed_for.clone();
+        other.axes[0][1] = 2.0;
+        let e = format!(
+            "{:#}",
+            Checkpoint::at(&dir, other, axes.clone())
+                .load()
+                .err()
+                .unwrap()
+        );
+        assert!(
+            e.contains("not this robot's") && e.contains("axis 0"),
+            "{e}"
+        );
+        let mut other = computed_for.clone();
+        other.task.1 = 0.06;
+        let e = format!(
+            "{:#}",
+            Checkpoint::at(&dir, other, axes.clone())
+                .load()
+                .err()
+                .unwrap()
+        );
+        assert!(e.contains("task"), "{e}");
+        // A path in flight with a short row, or outside the limits, is refused.
+        for path in [
+            vec![vec![0.0]],
+            vec![vec![0.0, 0.5]],
+            vec![vec![f32::NAN, 0.1]],
+        ] {
+            let nan = path[0][0].is_nan();
+            let bad = Some(InFlight {
+                path,
+                ..flight.clone().unwrap()
+            });
+            c.save(5, &belief, &known, bad, &frame(3)).unwrap();
+            let e = format!("{:#}", c.load().err().unwrap());
+            // JSON has no NaN: it is written null, which no number parses from.
+            let why = if nan {
+                "not a gpmp checkpoint"
+            } else {
+                "path in flight"
+            };
+            assert!(e.contains(why), "{e}");
+        }
+        assert!(check_path(&[vec![f32::NAN, 0.1]], &axes, 1e-3).is_err());
         // A damaged state is refused with a reason, not half-loaded.
         fs::write(dir.join("state.json"), b"{\"version\": 1, \"actions\": ").unwrap();
         let e = c.load().err().unwrap().to_string();

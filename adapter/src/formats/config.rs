@@ -543,7 +543,7 @@ impl Setup {
         let (camera, planner_camera) = check_camera(&file.camera, &resolve, &mut p);
         let grid = check_workspace(&file.workspace, planner_camera, &mut p);
         let task = check_task(&file.task, &mut p);
-        let (chain, names, home) = check_robot(&file.robot, &resolve, &mut p);
+        let (chain, names, home, radii) = check_robot(&file.robot, &resolve, &mut p);
         check_can(&file.can, chain.as_ref(), &names, &mut p);
         check_faults(&file.faults, &mut p);
         if file.run.control_service.is_empty() {
@@ -606,6 +606,10 @@ impl Setup {
         });
         let mut arm = ArmSetup::new(chain, home, grid.aabb().min.z);
         arm.grasp.max_opening = r.max_opening;
+        // One capsule per link and the gripper body: the URDF's, in place of the default.
+        let n = radii.len().min(arm.shape.radii.len());
+        arm.shape.radii = [0.0; MAX_JOINTS + 1];
+        arm.shape.radii[..n].copy_from_slice(&radii[..n]);
         let master = MasterConfig {
             cycle_us: (can.cycle_ms * 1000.0).round() as u32,
             heartbeat_ms: can.heartbeat_ms,
@@ -788,12 +792,17 @@ fn check_task(t: &TaskSection, p: &mut Vec<Problem>) -> Singulation {
     }
 }
 
-/// `[robot]`: the arm's chain from the URDF, its joint names, and home within its limits.
+/// The arm as the URDF gives it: its chain, its actuated joints' names, home (checked against
+/// the chain's limits) and the capsule radii of its collision model.
+type RobotChecked = (Option<Chain>, Vec<String>, [f32; MAX_JOINTS], Vec<f32>);
+
+/// `[robot]`: the arm's chain from the URDF, its joint names, home within its limits, and its
+/// collision capsules from the URDF's `<collision>` geometry.
 fn check_robot(
     r: &RobotSection,
     resolve: &impl Fn(&Path) -> PathBuf,
     p: &mut Vec<Problem>,
-) -> (Option<Chain>, Vec<String>, [f32; MAX_JOINTS]) {
+) -> RobotChecked {
     let base_pose = pose_of("robot.base_pose", &r.base_pose, p);
     let (chain, names) = match crate::formats::urdf::read(
         &resolve(&r.urdf),
@@ -806,6 +815,18 @@ fn check_robot(
             p.push(problem("robot.urdf", &format!("{e:#}")));
             (None, Vec::new())
         }
+    };
+    let radii = match &chain {
+        Some(_) => crate::formats::urdf::read_capsule_radii(
+            &resolve(&r.urdf),
+            r.base_link.as_deref(),
+            &r.tool_link,
+        )
+        .unwrap_or_else(|e| {
+            p.push(problem("robot.urdf", &format!("collision model: {e:#}")));
+            Vec::new()
+        }),
+        None => Vec::new(),
     };
     if !(r.max_opening.is_finite() && r.max_opening > 0.0) {
         p.push(problem("robot.max_opening", "must be a positive width (m)"));
@@ -832,7 +853,7 @@ fn check_robot(
             }
         }
     }
-    (chain, names, home)
+    (chain, names, home, radii)
 }
 
 /// `[can]`: the bus, the cycle and its load, and one drive per joint of `chain` (named as

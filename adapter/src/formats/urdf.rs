@@ -1,11 +1,14 @@
 //! The arm from a URDF (parsed with `urdf-rs`) as core's fixed-size kinematic chain: the joints
 //! on the path from the base link to the tool link, fixed joints folded into the next
-//! actuated joint's origin (or into the tool transform after the last one).
+//! actuated joint's origin (or into the tool transform after the last one). Its collision
+//! model comes from the links' `<collision>` geometry ([`capsule_radii`]): one capsule per
+//! link between successive joint frames, as the planner checks them, with the radius that
+//! holds every box, cylinder, capsule and sphere of the links it moves.
 
 use std::collections::{HashMap, HashSet};
 
 use anyhow::{bail, Context, Result};
-use gpmp_core::geometry::math::{Pose, Vec3};
+use gpmp_core::geometry::math::{Point3, Pose, Vec3};
 use gpmp_core::motion::kinematics::{Chain, Joint, JointKind, MAX_JOINTS};
 use nalgebra::{Translation3, UnitQuaternion};
 
@@ -36,6 +39,67 @@ pub fn named_chain_from_urdf(
     world_from_base: Pose,
 ) -> Result<(Chain, Vec<String>)> {
     let robot = urdf_rs::read_from_string(text).context("URDF")?;
+    let path = chain_path(&robot, base, tip)?;
+    let mut joints: Vec<Joint> = Vec::new();
+    let mut names: Vec<String> = Vec::new();
+    let mut pending = Pose::identity();
+    for j in path {
+        let origin = pending * pose_of(&j.origin);
+        let kind = match j.joint_type {
+            urdf_rs::JointType::Fixed => {
+                pending = origin;
+                continue;
+            }
+            urdf_rs::JointType::Revolute | urdf_rs::JointType::Continuous => JointKind::Revolute,
+            urdf_rs::JointType::Prismatic => JointKind::Prismatic,
+            ref other => bail!(
+                "URDF joint '{}': type {other:?} is not supported in an arm chain",
+                j.name
+            ),
+        };
+
+        let l = &j.limit;
+        let continuous = j.joint_type == urdf_rs::JointType::Continuous;
+        if !(l.velocity > 0.0) {
+            bail!("URDF joint '{}': no <limit> with a velocity", j.name);
+        }
+        if !continuous && !(l.lower < l.upper) {
+            bail!("URDF joint '{}': <limit> needs lower < upper", j.name);
+        }
+        let (lower, upper) = if continuous {
+            (-std::f32::consts::TAU, std::f32::consts::TAU)
+        } else {
+            (l.lower as f32, l.upper as f32)
+        };
+        let a = j.axis.xyz.0;
+        names.push(j.name.clone());
+        joints.push(Joint {
+            kind,
+            origin,
+            axis: Vec3::new(a[0] as f32, a[1] as f32, a[2] as f32),
+            lower,
+            upper,
+            max_velocity: l.velocity as f32,
+        });
+        pending = Pose::identity();
+    }
+    if joints.len() > MAX_JOINTS {
+        bail!("URDF: {} actuated joints from base to '{tip}', more than core's capacity of {MAX_JOINTS}", joints.len());
+    }
+    let chain = Chain::new(world_from_base, &joints, pending).context("URDF")?;
+    // A UR5e gets its closed-form IK; any other chain is solved numerically.
+    Ok((
+        gpmp_core::motion::kinematics::with_ur5e_closed_form(chain),
+        names,
+    ))
+}
+
+/// The joints from `base` (default: the tree's root) down to `tip`, in order.
+fn chain_path<'a>(
+    robot: &'a urdf_rs::Robot,
+    base: Option<&str>,
+    tip: &str,
+) -> Result<Vec<&'a urdf_rs::Joint>> {
     let links: HashSet<&str> = robot.links.iter().map(|l| l.name.as_str()).collect();
     let mut parent_of: HashMap<&str, &urdf_rs::Joint> = HashMap::new();
     for j in &robot.joints {
@@ -75,57 +139,123 @@ pub fn named_chain_from_urdf(
         link = j.parent.link.as_str();
     }
     path.reverse();
-    let mut joints: Vec<Joint> = Vec::new();
-    let mut names: Vec<String> = Vec::new();
+    Ok(path)
+}
+
+/// Points of a collision geometry in its link's frame, each with how far the geometry
+/// reaches beyond it (a sphere's radius); cylinders' rims sampled, their radius grown so the
+/// samples' polygon holds the circle.
+fn geometry_points(
+    c: &urdf_rs::Collision,
+    link: &str,
+    at: &Pose,
+    out: &mut Vec<(Point3, f32)>,
+) -> Result<()> {
+    let pose = *at * pose_of(&c.origin);
+    let mut put =
+        |x: f32, y: f32, z: f32, reach: f32| out.push((pose * Point3::new(x, y, z), reach));
+    match c.geometry {
+        urdf_rs::Geometry::Box { size } => {
+            let h = size.0.map(|v| 0.5 * v as f32);
+            for k in 0..8 {
+                let sign = |b: usize| if k >> b & 1 == 0 { -1.0 } else { 1.0 };
+                put(sign(0) * h[0], sign(1) * h[1], sign(2) * h[2], 0.0);
+            }
+        }
+        urdf_rs::Geometry::Cylinder { radius, length } => {
+            const N: usize = 64;
+            let r = radius as f32 / (std::f32::consts::PI / N as f32).cos();
+            for k in 0..N {
+                let a = std::f32::consts::TAU * k as f32 / N as f32;
+                for z in [-0.5, 0.5] {
+                    put(r * a.cos(), r * a.sin(), z * length as f32, 0.0);
+                }
+            }
+        }
+        urdf_rs::Geometry::Capsule { radius, length } => {
+            for z in [-0.5, 0.5] {
+                put(0.0, 0.0, z * length as f32, radius as f32);
+            }
+        }
+        urdf_rs::Geometry::Sphere { radius } => put(0.0, 0.0, 0.0, radius as f32),
+        urdf_rs::Geometry::Mesh { ref filename, .. } => bail!(
+            "URDF link '{link}': a collision mesh ('{filename}'); give it a box, cylinder, capsule or sphere that holds the mesh (gpmp fits its capsules to those)"
+        ),
+    }
+    Ok(())
+}
+
+/// Distance from `p` to the segment from the origin to `end`.
+fn to_segment(p: &Point3, end: &Vec3) -> f32 {
+    let l2 = end.norm_squared();
+    let t = if l2 > 0.0 {
+        (p.coords.dot(end) / l2).clamp(0.0, 1.0)
+    } else {
+        0.0
+    };
+    (p.coords - end * t).norm()
+}
+
+/// The radius of each capsule the planner puts on the arm of [`named_chain_from_urdf`] (base
+/// first: the base link to the first joint, each link from its joint to the next, the last
+/// from its joint to the tool), from the `<collision>` geometry of the links each moves with
+/// (fixed joints folded in): the least radius about that segment that holds every box,
+/// cylinder, capsule and sphere. A link without geometry gives 0 (its segment alone is
+/// checked); a mesh is refused with its name, and so is a URDF with no geometry at all.
+pub fn capsule_radii(text: &str, base: Option<&str>, tip: &str) -> Result<Vec<f32>> {
+    let robot = urdf_rs::read_from_string(text).context("URDF")?;
+    let path = chain_path(&robot, base, tip)?;
+    let link = |name: &str| robot.links.iter().find(|l| l.name == name);
+    let mut points: Vec<(Point3, f32)> = Vec::new();
+    let add = |name: &str, at: &Pose, points: &mut Vec<(Point3, f32)>| -> Result<()> {
+        if let Some(l) = link(name) {
+            for c in &l.collision {
+                geometry_points(c, name, at, points)?;
+            }
+        }
+        Ok(())
+    };
+    let root = path.first().map(|j| j.parent.link.as_str()).unwrap_or(tip);
+    add(root, &Pose::identity(), &mut points)?;
     let mut pending = Pose::identity();
+    let mut radii = Vec::new();
+    let mut any = !points.is_empty();
+    let radius = |points: &[(Point3, f32)], end: &Vec3| {
+        points
+            .iter()
+            .map(|(p, reach)| to_segment(p, end) + reach)
+            .fold(0.0f32, f32::max)
+    };
     for j in path {
         let origin = pending * pose_of(&j.origin);
-        let kind = match j.joint_type {
-            urdf_rs::JointType::Fixed => {
-                pending = origin;
-                continue;
-            }
-            urdf_rs::JointType::Revolute | urdf_rs::JointType::Continuous => JointKind::Revolute,
-            urdf_rs::JointType::Prismatic => JointKind::Prismatic,
-            ref other => bail!(
-                "URDF joint '{}': type {other:?} is not supported in an arm chain",
-                j.name
-            ),
-        };
-        let l = &j.limit;
-        let continuous = j.joint_type == urdf_rs::JointType::Continuous;
-        if !(l.velocity > 0.0) {
-            bail!("URDF joint '{}': no <limit> with a velocity", j.name);
-        }
-        if !continuous && !(l.lower < l.upper) {
-            bail!("URDF joint '{}': <limit> needs lower < upper", j.name);
-        }
-        let (lower, upper) = if continuous {
-            (-std::f32::consts::TAU, std::f32::consts::TAU)
+        if j.joint_type == urdf_rs::JointType::Fixed {
+            pending = origin;
+            add(&j.child.link, &pending, &mut points)?;
         } else {
-            (l.lower as f32, l.upper as f32)
-        };
-        let a = j.axis.xyz.0;
-        names.push(j.name.clone());
-        joints.push(Joint {
-            kind,
-            origin,
-            axis: Vec3::new(a[0] as f32, a[1] as f32, a[2] as f32),
-            lower,
-            upper,
-            max_velocity: l.velocity as f32,
-        });
-        pending = Pose::identity();
+            radii.push(radius(&points, &origin.translation.vector));
+            any |= !points.is_empty();
+            points.clear();
+            pending = Pose::identity();
+            add(&j.child.link, &pending, &mut points)?;
+        }
     }
-    if joints.len() > MAX_JOINTS {
-        bail!("URDF: {} actuated joints from base to '{tip}', more than core's capacity of {MAX_JOINTS}", joints.len());
+    any |= !points.is_empty();
+    radii.push(radius(&points, &pending.translation.vector));
+    if !any {
+        bail!("URDF: no link from the base to '{tip}' has <collision> geometry: the arm would be checked as bare lines");
     }
-    let chain = Chain::new(world_from_base, &joints, pending).context("URDF")?;
-    // A UR5e gets its closed-form IK; any other chain is solved numerically.
-    Ok((
-        gpmp_core::motion::kinematics::with_ur5e_closed_form(chain),
-        names,
-    ))
+    Ok(radii)
+}
+
+/// Reads a URDF file's capsule radii ([`capsule_radii`]).
+pub fn read_capsule_radii(
+    path: &std::path::Path,
+    base: Option<&str>,
+    tip: &str,
+) -> Result<Vec<f32>> {
+    let text =
+        std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+    capsule_radii(&text, base, tip).with_context(|| format!("in {}", path.display()))
 }
 
 /// Reads a URDF file into a chain and its actuated joints' names.
@@ -174,10 +304,48 @@ mod tests {
         }
     }
 
+    /// The shipped URDF's cylinders give the planner's reference UR5e capsules
+    /// (`ArmShape::ur5e`) to a fraction of a millimetre (the rims' sampling).
+    #[test]
+    fn the_collision_model_of_the_shipped_urdf_is_the_reference_ur5e() {
+        let radii = capsule_radii(UR5E, None, "tcp").unwrap();
+        let want = gpmp_core::motion::collision::ArmShape::ur5e().radii;
+        assert_eq!(radii.len(), 7);
+        for (i, r) in radii.iter().enumerate() {
+            assert!(
+                r >= &want[i] && r - want[i] < 2e-4,
+                "capsule {i}: {r} for {}",
+                want[i]
+            );
+        }
+        // A box is held by its corners; a sphere off the axis by its distance and radius.
+        let boxed = UR5E.replacen(
+            "<cylinder radius=\"0.06\" length=\"0.425\"/>",
+            "<box size=\"0.1 0.08 0.425\"/>",
+            1,
+        );
+        let r = capsule_radii(&boxed, None, "tcp").unwrap();
+        assert!((r[2] - (0.05f32.hypot(0.04))).abs() < 1e-5, "{r:?}");
+        // A mesh is refused with its name; a URDF with no geometry at all too.
+        let meshed = UR5E.replacen(
+            "<cylinder radius=\"0.05\" length=\"0.1333\"/>",
+            "<mesh filename=\"package://ur/wrist1.stl\"/>",
+            1,
+        );
+        let e = format!("{:#}", capsule_radii(&meshed, None, "tcp").unwrap_err());
+        assert!(
+            e.contains("wrist_1_link") && e.contains("wrist1.stl"),
+            "{e}"
+        );
+        let bare = "<robot name=\"bare\"><link name=\"a\"/><link name=\"b\"/><joint name=\"j\" type=\"revolute\"><parent link=\"a\"/><child link=\"b\"/><axis xyz=\"0 0 1\"/><limit lower=\"-1\" upper=\"1\" effort=\"1\" velocity=\"1\"/></joint></robot>";
+        let e = format!("{:#}", capsule_radii(bare, None, "b").unwrap_err());
+        assert!(e.contains("no link"), "{e}");
+    }
+
     #[test]
     fn bad_urdfs_are_refused_with_a_reason() {
         let cases = [
-            (UR5E.replace("<link name=\"forearm_link\"/>", ""), "forearm_link"),
+            (UR5E.replace("<link name=\"forearm_link\">", "<link name=\"forearm\">"), "forearm_link"),
             (UR5E.replacen("<limit lower=\"-6.283185\" upper=\"6.283185\" effort=\"150\" velocity=\"3.141593\"/>", "", 1), "limit"),
             (UR5E.replace("<parent link=\"base_link\"/>", "<parent link=\"wrist_3_link\"/>"), "loop"),
         ];

@@ -1193,7 +1193,8 @@ impl Master {
     /// report (fault reset where needed, [`FAULT_RESETS`] at most), holding where they stand;
     /// a node no longer NMT operational (it booted, or went pre-operational on a
     /// communication error as its 0x1029 says) is set up and started again first. Refused
-    /// while a drive is silent, and after [`Master::shut_down`].
+    /// while a drive that was set up is silent (one that booted since produces no heartbeat
+    /// until its setup tells it to), and after [`Master::shut_down`].
     pub fn resume(&mut self, now_us: u64) -> Result<(), MasterError> {
         match self.phase {
             Phase::Halted => {}
@@ -1202,7 +1203,9 @@ impl Master {
         }
         for d in &self.drives {
             let n = d.cfg.node.get();
-            if now_us.saturating_sub(d.last_heard) > self.cfg.heartbeat_timeout_us as u64 {
+            if d.setup_done()
+                && now_us.saturating_sub(d.last_heard) > self.cfg.heartbeat_timeout_us as u64
+            {
                 return Err(MasterError::StillFaulted(Fault::HeartbeatLost { node: n }));
             }
         }
@@ -2039,11 +2042,15 @@ mod tests {
                 })
                 .collect::<heapless::Vec<(u8, u16), 8>>()
         };
-        for _ in 0..10 {
+        // Rebooted, the drive produces no heartbeat until it is set up: the operator's resume,
+        // long past the heartbeat timeout, is not refused for that.
+        b.silent[1] = true;
+        for _ in 0..100 {
             b.step(None);
             assert_eq!(targets(&b)[..], [(1, Command::QuickStop.controlword())]);
             assert_eq!(setup_writes_to(&b, 2), 0);
         }
+        b.silent[1] = false;
         b.master.resume(b.now).unwrap();
         let writes = setup_writes_over(&mut b, 2, 40);
         assert_eq!(writes, bench_setup_len());

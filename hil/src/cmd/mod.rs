@@ -8,6 +8,7 @@ pub mod cell;
 pub mod drives;
 pub mod experiment;
 pub mod groceries;
+pub mod master_check;
 pub mod motion_report;
 pub mod perception_report;
 pub mod render;

@@ -174,6 +174,9 @@ pub struct BusReport {
     pub foreign: usize,
     /// Frames the profile does not know (garbage).
     pub unknown: usize,
+    /// Well-formed frames of nodes that are neither a drive of the run nor its master (another
+    /// node's TPDO, heartbeat, EMCY, SDO answer; RPDOs to a node not the run's).
+    pub other_nodes: usize,
     /// Frames the recorder dropped (the checks below cannot see them).
     pub dropped: u64,
     /// The SYNC timing.
@@ -331,6 +334,9 @@ pub fn check(
                 status,
                 position,
             } => {
+                if slot(node.get()).is_none() {
+                    r.other_nodes += 1;
+                }
                 if let Some(i) = slot(node.get()) {
                     state[i] = State::from_status(status);
                     actual[i] = Some(position);
@@ -345,14 +351,14 @@ pub fn check(
             }
             Message::Heartbeat { node, .. }
             | Message::SdoReply { node, .. }
-            | Message::SdoUploaded { node, .. } => {
-                if let Some(i) = slot(node.get()) {
-                    heard[i] = Some(l.t);
-                }
-            }
+            | Message::SdoUploaded { node, .. } => match slot(node.get()) {
+                Some(i) => heard[i] = Some(l.t),
+                None => r.other_nodes += 1,
+            },
             Message::Emcy { node, code, .. } => {
-                if let Some(i) = slot(node.get()) {
-                    heard[i] = Some(l.t);
+                match slot(node.get()) {
+                    Some(i) => heard[i] = Some(l.t),
+                    None => r.other_nodes += 1,
                 }
                 if code == 0x8130 {
                     r.master_losses.push(MasterLoss {
@@ -370,7 +376,10 @@ pub fn check(
                 control,
                 position,
             } => {
-                let Some(i) = slot(node.get()) else { continue };
+                let Some(i) = slot(node.get()) else {
+                    r.other_nodes += 1;
+                    continue;
+                };
                 let d = &mut r.drives[i];
                 d.targets += 1;
                 if let Some(s) = state[i] {

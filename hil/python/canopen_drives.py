@@ -1,0 +1,252 @@
+#!/usr/bin/env python3
+"""CiA 402 drives on python-canopen: a CANopen stack that is not gpmp's, to run gpmp's master
+against.
+
+Each node is a `canopen.LocalNode` whose object dictionary is loaded from gpmp's EDS
+(`adapter/robots/gpmp_cia402_drive.eds`): python-canopen's SDO server answers the master's
+writes and read-backs (and refuses what the EDS does not declare, or declares with another
+size), its NMT slave follows NMT commands and produces the heartbeat 0x1017 asks for. What
+python-canopen leaves to the application is written here from the standards, not from gpmp's
+code:
+
+- the CiA 402 state machine (CiA 402-2 figure 10, table 4): the controlword of RPDO1 (0x200 +
+  node) is acted on at each SYNC; a command that is no transition from the present state is
+  refused (the drive stays, and the refusal is recorded); a fault is left on the rising edge
+  of bit 7 only; quick stop ends in switch on disabled under 0x605A 0-4, stays under 5-8;
+- TPDO1 (0x180 + node) on each SYNC while NMT operational: the statusword with the bits
+  CiA 402 gives each state (and no others) and the position, targets held to 0x607D;
+- the consumer heartbeat of 0x1016:01 (watched from the first heartbeat heard): when it stops,
+  EMCY 0x8130, the reaction 0x6007 asks for (1 fault, 2 disable voltage, 3 quick stop) and the
+  NMT state 0x1029:01 asks for (0 pre-operational, 2 stopped).
+
+Runs until SIGTERM or --seconds, then writes a JSON report: per node the refusals, the states
+it went through, the objects the master wrote (as the SDO server stored them), the losses of
+the master's heartbeat (and how long after its last), its last state.
+"""
+
+import argparse
+import json
+import signal
+import struct
+import threading
+import time
+
+import canopen
+
+# Statusword patterns of CiA 402-2 table 30 (bits 0-3, 5, 6), nothing else set.
+STATUS = {
+    "not_ready": 0x0000,
+    "switch_on_disabled": 0x0040,
+    "ready_to_switch_on": 0x0021,
+    "switched_on": 0x0023,
+    "operation_enabled": 0x0027,
+    "quick_stop_active": 0x0007,
+    "fault_reaction_active": 0x000F,
+    "fault": 0x0008,
+}
+
+
+def command(cw):
+    """The command of a controlword's bits 0-3 (CiA 402-2 table 4)."""
+    b = cw & 0x0F
+    if b & 0b0010 == 0:
+        return "disable_voltage"  # x x 0 x
+    if b & 0b0100 == 0:
+        return "quick_stop"  # x 0 1 x
+    if b & 0b0001 == 0:
+        return "shutdown"  # x 1 1 0
+    if b & 0b1000 == 0:
+        return "switch_on"  # 0 1 1 1 (also disable operation)
+    return "enable_operation"  # 1 1 1 1
+
+
+# (state, command) -> next state, as figure 10 numbers the transitions. Anything absent is no
+# transition: refused.
+TABLE = {
+    ("switch_on_disabled", "shutdown"): "ready_to_switch_on",  # 2
+    ("switch_on_disabled", "disable_voltage"): "switch_on_disabled",
+    ("switch_on_disabled", "quick_stop"): "switch_on_disabled",
+    ("ready_to_switch_on", "switch_on"): "switched_on",  # 3
+    ("ready_to_switch_on", "enable_operation"): "operation_enabled",  # 3 + 4
+    ("ready_to_switch_on", "shutdown"): "ready_to_switch_on",
+    ("ready_to_switch_on", "disable_voltage"): "switch_on_disabled",  # 7
+    ("ready_to_switch_on", "quick_stop"): "switch_on_disabled",  # 7
+    ("switched_on", "enable_operation"): "operation_enabled",  # 4
+    ("switched_on", "switch_on"): "switched_on",
+    ("switched_on", "shutdown"): "ready_to_switch_on",  # 6
+    ("switched_on", "disable_voltage"): "switch_on_disabled",  # 10
+    ("switched_on", "quick_stop"): "switch_on_disabled",  # 10
+    ("operation_enabled", "switch_on"): "switched_on",  # 5
+    ("operation_enabled", "shutdown"): "ready_to_switch_on",  # 8
+    ("operation_enabled", "disable_voltage"): "switch_on_disabled",  # 9
+    ("operation_enabled", "quick_stop"): "quick_stop_active",  # 11
+    ("operation_enabled", "enable_operation"): "operation_enabled",
+    ("quick_stop_active", "disable_voltage"): "switch_on_disabled",  # 12
+    ("quick_stop_active", "quick_stop"): "quick_stop_active",
+}
+
+
+class Drive:
+    def __init__(self, network, node_id, eds, master_node):
+        self.node = canopen.LocalNode(node_id, eds)
+        network.add_node(self.node)
+        self.network = network
+        self.id = node_id
+        self.master_node = master_node
+        self.lock = threading.Lock()
+        self.state = "switch_on_disabled"
+        self.control = 0
+        self.applied = 0
+        self.target = 0
+        self.position = 0
+        self.refused = []
+        self.visited = ["switch_on_disabled"]
+        self.master_heard = None
+        self.losses = []
+        network.subscribe(0x200 + node_id, self.on_rpdo)
+        # Boot: reset (boot-up message), then pre-operational (starts the heartbeat of 0x1017).
+        self.node.nmt.send_command(0x81)
+        self.node.nmt.send_command(0x80)
+
+    def value(self, index, sub, fmt):
+        try:
+            data = self.node.get_data(index, sub)
+        except canopen.SdoAbortedError:
+            return None
+        return struct.unpack_from(fmt, data)[0]
+
+    def on_rpdo(self, can_id, data, timestamp):
+        if len(data) != 6 or self.node.nmt.state != "OPERATIONAL":
+            return
+        cw, target = struct.unpack_from("<Hi", data)
+        with self.lock:
+            self.control, self.target = cw, target
+
+    def on_master_heartbeat(self, can_id, data, timestamp):
+        with self.lock:
+            self.master_heard = time.monotonic()
+
+    def go(self, state):
+        self.state = state
+        if self.visited[-1] != state:
+            self.visited.append(state)
+
+    def on_sync(self):
+        with self.lock:
+            cw, previous = self.control, self.applied
+            self.applied = cw
+            if self.node.nmt.state != "OPERATIONAL":
+                return
+            option = self.value(0x605A, 0, "<h")
+            stays = option is not None and 5 <= option <= 8
+            if self.state == "fault":
+                if cw & 0x80 and not previous & 0x80:
+                    self.go("switch_on_disabled")  # 15
+            else:
+                nxt = TABLE.get((self.state, command(cw)))
+                if self.state == "quick_stop_active" and command(cw) == "enable_operation" and stays:
+                    nxt = "operation_enabled"  # 16
+                if nxt is None:
+                    if not self.refused or self.refused[-1][1:] != [self.state, cw]:
+                        self.refused.append([time.monotonic(), self.state, cw])
+                else:
+                    self.go(nxt)
+            if self.state == "quick_stop_active" and not stays:
+                # Stopped at once (these drives have no inertia): transition 12.
+                self.go("switch_on_disabled")
+            if self.state == "operation_enabled":
+                lo = self.value(0x607D, 1, "<i")
+                hi = self.value(0x607D, 2, "<i")
+                self.position = min(max(self.target, lo), hi)
+            status = STATUS[self.state]
+            position = self.position
+        self.network.send_message(0x180 + self.id, struct.pack("<Hi", status, position))
+
+    def watch(self):
+        """The consumer heartbeat (0x1016:01): acted on once per silence."""
+        consumer = self.value(0x1016, 1, "<I") or 0
+        node, ms = (consumer >> 16) & 0x7F, consumer & 0xFFFF
+        if node == 0 or ms == 0:
+            return
+        with self.lock:
+            heard = self.master_heard
+            if heard is None or time.monotonic() - heard <= ms / 1000.0:
+                return
+            self.master_heard = None
+            self.losses.append([time.monotonic(), (time.monotonic() - heard) * 1e3])
+            reaction = self.value(0x6007, 0, "<h")
+            if reaction == 1:
+                self.go("fault")
+            elif reaction == 2:
+                self.go("switch_on_disabled")
+            elif reaction == 3:
+                nxt = TABLE.get((self.state, "quick_stop"), self.state)
+                self.go(nxt)
+                self.control = self.applied = 0x0002
+            behaviour = self.value(0x1029, 1, "<B")
+        self.node.emcy.send(0x8130, 0x10)
+        if behaviour == 0 and self.node.nmt.state == "OPERATIONAL":
+            self.node.nmt.send_command(0x80)
+        elif behaviour == 2:
+            self.node.nmt.send_command(0x02)
+
+    def report(self):
+        objects = {}
+        for index, sub, fmt in [
+            (0x6060, 0, "<b"),
+            (0x1017, 0, "<H"),
+            (0x60C2, 1, "<B"),
+            (0x60C2, 2, "<b"),
+            (0x1016, 1, "<I"),
+            (0x6007, 0, "<h"),
+            (0x1029, 1, "<B"),
+            (0x605A, 0, "<h"),
+            (0x6085, 0, "<I"),
+            (0x6065, 0, "<I"),
+            (0x6066, 0, "<H"),
+            (0x607D, 1, "<i"),
+            (0x607D, 2, "<i"),
+        ]:
+            objects[f"{index:04X}:{sub:02X}"] = self.value(index, sub, fmt)
+        return {
+            "node": self.id,
+            "state": self.state,
+            "nmt": self.node.nmt.state,
+            "visited": self.visited,
+            "refused": self.refused,
+            "objects": objects,
+            "master_losses_after_ms": [after for _, after in self.losses],
+            "stored": sorted(f"{i:04X}:{s:02X}" for i in self.node.data_store for s in self.node.data_store[i]),
+        }
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--channel", default="vcan0")
+    ap.add_argument("--eds", required=True)
+    ap.add_argument("--nodes", default="1,2,3,4,5,6,7")
+    ap.add_argument("--master-node", type=int, default=127)
+    ap.add_argument("--report", required=True)
+    ap.add_argument("--seconds", type=float, default=600.0)
+    a = ap.parse_args()
+    network = canopen.Network()
+    network.connect(interface="socketcan", channel=a.channel)
+    drives = [Drive(network, int(n), a.eds, a.master_node) for n in a.nodes.split(",")]
+    network.subscribe(0x080, lambda *_: [d.on_sync() for d in drives])
+    network.subscribe(0x700 + a.master_node, lambda *args: [d.on_master_heartbeat(*args) for d in drives])
+    done = threading.Event()
+    signal.signal(signal.SIGTERM, lambda *_: done.set())
+    signal.signal(signal.SIGINT, lambda *_: done.set())
+    print(f"canopen drives {a.nodes} on {a.channel} (python-canopen {canopen.__version__})", flush=True)
+    t0 = time.monotonic()
+    while not done.is_set() and time.monotonic() - t0 < a.seconds:
+        for d in drives:
+            d.watch()
+        done.wait(0.002)
+    with open(a.report, "w") as f:
+        json.dump({"canopen": canopen.__version__, "drives": [d.report() for d in drives]}, f, indent=1)
+    network.disconnect()
+
+
+if __name__ == "__main__":
+    main()

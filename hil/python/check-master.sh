@@ -1,0 +1,34 @@
+#!/usr/bin/env bash
+# check-master.sh OUT [CONFIG]
+#
+# gpmp's CANopen master against drives built on python-canopen (hil/python/canopen_drives.py),
+# on vcan0 (run it in hil/vm/gpmp-vm where the kernel has no CAN): the drives start, then
+# `gpmp-hil master-check` sets them up, enables them, moves every axis and ends the run (quick
+# stop, disable); a second master-check does the same and then stops as a killed adapter
+# would. The drives' report (OUT/drives.json) and each check's (OUT/first.json,
+# OUT/abandoned.json) are left for the test to read. Python: GPMP_PYTHON (with canopen and
+# python-can), else python3.
+set -euo pipefail
+here=$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)
+repo=$(cd "$here/../.." && pwd)
+out=${1:?usage: check-master.sh OUT [CONFIG]}
+config=${2:-$repo/adapter/robot.toml}
+python=${GPMP_PYTHON:-python3}
+hil=$repo/target/release/gpmp-hil
+mkdir -p "$out"
+ip link show vcan0 >/dev/null 2>&1 || { ip link add dev vcan0 type vcan && ip link set up vcan0; }
+"$python" "$here/canopen_drives.py" --channel vcan0 \
+    --eds "$repo/adapter/robots/gpmp_cia402_drive.eds" --report "$out/drives.json" \
+    >"$out/drives.log" 2>&1 &
+drives=$!
+trap 'kill $drives 2>/dev/null || true' EXIT
+sleep 2
+"$hil" master-check --config "$config" --can vcan0 --out "$out/first.json"
+sleep 1
+"$hil" master-check --config "$config" --can vcan0 --out "$out/abandoned.json" --abandon
+# Long enough for the drives to notice the master gone (their consumer time, 100 ms).
+sleep 2
+kill -TERM $drives
+wait $drives || true
+trap - EXIT
+echo "check-master: reports in $out"
