@@ -183,6 +183,10 @@ class Drive:
                 nxt = TABLE.get((self.state, "quick_stop"), self.state)
                 self.go(nxt)
                 self.control = self.applied = 0x0002
+                option = self.value(0x605A, 0, "<h")
+                if nxt == "quick_stop_active" and not (option is not None and 5 <= option <= 8):
+                    # Stopped at once, no SYNC needed: transition 12.
+                    self.go("switch_on_disabled")
             behaviour = self.value(0x1029, 1, "<B")
         self.node.emcy.send(0x8130, 0x10)
         if behaviour == 0 and self.node.nmt.state == "OPERATIONAL":

@@ -1,18 +1,25 @@
 #!/usr/bin/env bash
-# check-master.sh OUT [CONFIG]
+# check-master.sh OUT [--emulated] [CONFIG]
 #
 # gpmp's CANopen master against drives built on python-canopen (hil/python/canopen_drives.py),
 # on vcan0 (run it in hil/vm/gpmp-vm where the kernel has no CAN): the drives start, then
 # `gpmp-hil master-check` sets them up, enables them, moves every axis and ends the run (quick
 # stop, disable); a second master-check does the same and then stops as a killed adapter
 # would. The drives' report (OUT/drives.json) and each check's (OUT/first.json,
-# OUT/abandoned.json) are left for the test to read. Python: GPMP_PYTHON (with canopen and
+# OUT/abandoned.json) are left for the test to read. --emulated: the timeouts of an emulated
+# machine (`gpmp-hil master-check --emulated`). Python: GPMP_PYTHON (with canopen and
 # python-can), else python3.
 set -euo pipefail
 here=$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)
 repo=$(cd "$here/../.." && pwd)
-out=${1:?usage: check-master.sh OUT [CONFIG]}
-config=${2:-$repo/adapter/robot.toml}
+out=${1:?usage: check-master.sh OUT [--emulated] [CONFIG]}
+shift
+emulated=()
+if [ "${1:-}" = "--emulated" ]; then
+    emulated=(--emulated)
+    shift
+fi
+config=${1:-$repo/adapter/robot.toml}
 python=${GPMP_PYTHON:-python3}
 hil=$repo/target/release/gpmp-hil
 mkdir -p "$out"
@@ -23,9 +30,14 @@ ip link show vcan0 >/dev/null 2>&1 || { ip link add dev vcan0 type vcan && ip li
 drives=$!
 trap 'kill $drives 2>/dev/null || true' EXIT
 sleep 2
-"$hil" master-check --config "$config" --can vcan0 --out "$out/first.json"
+if ! kill -0 $drives 2>/dev/null; then
+    echo "check-master: the python-canopen drives did not start:" >&2
+    cat "$out/drives.log" >&2
+    exit 1
+fi
+"$hil" master-check --config "$config" --can vcan0 --out "$out/first.json" "${emulated[@]}"
 sleep 1
-"$hil" master-check --config "$config" --can vcan0 --out "$out/abandoned.json" --abandon
+"$hil" master-check --config "$config" --can vcan0 --out "$out/abandoned.json" --abandon "${emulated[@]}"
 # Long enough for the drives to notice the master gone (their consumer time, 100 ms).
 sleep 2
 kill -TERM $drives

@@ -10,7 +10,7 @@ use anyhow::{bail, Context, Result};
 use gpmp_adapter::formats::config::Setup;
 use gpmp_adapter::io::bus_cycle::{Bus, Sample};
 use gpmp_adapter::io::can_port::SocketCanPort;
-use gpmp_core::canopen::master::{Master, Phase, MAX_DRIVES};
+use gpmp_core::canopen::master::{setup_writes, Master, Phase, MAX_DRIVES};
 use serde::Serialize;
 
 #[derive(clap::Args)]
@@ -30,6 +30,13 @@ pub struct Args {
     /// End without the quick stop and disable: stop the cycle as a killed process would.
     #[arg(long)]
     abandon: bool,
+    /// Under emulation (the CAN VM): the timeouts `gpmp-hil cell --emulated` uses (the drives'
+    /// and the master's heartbeat watched over 300 ms, a report answering any of the last 40
+    /// targets), since the emulated machine stops whole for up to 100 ms at a time; and a
+    /// 20 ms cycle with a 1 s SDO timeout, which drives in an interpreted language keep up with
+    /// there.
+    #[arg(long)]
+    emulated: bool,
 }
 
 /// What `master-check` writes.
@@ -44,6 +51,10 @@ struct Checked {
     samples: usize,
     /// Every drive reported disabled at the end (not asked with --abandon).
     off: Option<bool>,
+    /// The time the drives were told to wait for the master's heartbeat (ms, 0x1016).
+    master_timeout_ms: u16,
+    /// What each drive was written: (node, index, sub, value, size in bytes).
+    setup: Vec<(u8, u16, u8, u32, u8)>,
     io_errors: u64,
     setup_retries: u64,
     malformed: u64,
@@ -55,7 +66,15 @@ impl Args {
         if !(self.timeout.is_finite() && self.timeout > 0.0) {
             bail!("--timeout: must be a positive number of seconds");
         }
-        let setup = Setup::read(&self.config)?;
+        let mut setup = Setup::read(&self.config)?;
+        if self.emulated {
+            let ms = gpmp_hil::rig::process_cell::EMULATED_HEARTBEAT_TIMEOUT_MS as u32;
+            setup.master.heartbeat_timeout_us = ms * 1000;
+            setup.master.master_timeout_ms = ms as u16;
+            setup.master.target_lag = 40;
+            setup.master.cycle_us = 20_000;
+            setup.master.sdo_timeout_us = 1_000_000;
+        }
         let port =
             SocketCanPort::open(&self.can).with_context(|| format!("opening {}", self.can))?;
         let master = Master::new(setup.master, &setup.drives).context("CAN")?;
@@ -67,9 +86,9 @@ impl Args {
         let ready_after_s = t0.elapsed().as_secs_f64();
         let mut samples = Vec::new();
         if let (true, Some(at)) = (ready, st.actual.clone()) {
-            // Every axis 2 % of its range towards its middle over 1 s, and back.
+            // Every axis 2 % of its range towards its middle over 2 s, and back.
             let n = setup.axes.len();
-            let steps = (1.0 / bus.period.as_secs_f64()).round() as usize;
+            let steps = (2.0 / bus.period.as_secs_f64()).round() as usize;
             for k in (0..=steps).chain((0..steps).rev()) {
                 let mut q = [0.0f32; MAX_DRIVES];
                 for (i, a) in setup.axes.iter().enumerate().take(n) {
@@ -94,6 +113,16 @@ impl Args {
             streamed: st.streamed,
             samples: samples.len(),
             off: None,
+            master_timeout_ms: setup.master.master_timeout_ms,
+            setup: setup
+                .drives
+                .iter()
+                .flat_map(|d| {
+                    setup_writes(&setup.master, d)
+                        .into_iter()
+                        .map(|(i, s, v, n)| (d.node.get(), i, s, v, n))
+                })
+                .collect(),
             io_errors: st.io_errors,
             setup_retries: st.counters.setup_retries,
             malformed: st.counters.malformed,
