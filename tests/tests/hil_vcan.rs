@@ -630,8 +630,11 @@ fn the_master_sets_up_enables_and_ends_drives_built_on_python_canopen() {
     let setup =
         gpmp_adapter::formats::config::Setup::read(&repo().join("adapter/robot.toml")).unwrap();
     let timeout = first["master_timeout_ms"].as_f64().unwrap();
-    // The script polls every 2 ms; emulated, it may also wake a stop of the machine late.
-    let slack = if emulated { 150.0 } else { 20.0 };
+    // The script polls every 2 ms natively. Emulated, the interpreter's own loop is what is
+    // slow (it woke 144 ms late once, on top of the 300 ms): this checks that each drive was
+    // told to watch the master and noticed it gone; the timing of the drives' reaction is
+    // scenario 3's, on the rig's own drives.
+    let slack = if emulated { 500.0 } else { 20.0 };
     let drives = drives["drives"].as_array().unwrap();
     assert_eq!(drives.len(), setup.drives.len());
     for (d, cfg) in drives.iter().zip(&setup.drives) {
