@@ -351,8 +351,14 @@ fn an_emcy_mid_motion_quick_stops_every_drive_within_a_cycle_and_holds_until_the
         "{}",
         r.adapter_log
     );
-    // The task went on only after the operator's resume, which was answered done.
+    // The operator's status named nothing halted; the task went on only after its resume,
+    // which was answered done.
     let ops = r.operator();
+    assert!(
+        ops.iter()
+            .any(|(o, t)| o == "done" && t.contains("no fault")),
+        "{ops:?}"
+    );
     assert_eq!(ops.last().map(|o| o.0.as_str()), Some("done"), "{ops:?}");
     let asked = r.adapter_log.find("command=resume outcome=Done").unwrap();
     let cleared = r.adapter_log.find("fault cleared").unwrap();
@@ -360,14 +366,15 @@ fn an_emcy_mid_motion_quick_stops_every_drive_within_a_cycle_and_holds_until_the
     r.assert_completed_clean_and_singulated("emcy");
 }
 
-/// Scenario 2, silence: a drive stops talking mid-trajectory for 4 s; the adapter halts every
+/// Scenario 2, silence: a drive stops talking mid-trajectory for 12 s; the adapter halts every
 /// drive once the heartbeat timeout (100 ms; 300 ms emulated) has passed; the operator's
-/// resume, a second after the halt, is refused while the drive is silent and done once it
-/// talks again.
+/// resume, asked a second after the halt, is refused while the drive is silent and done once
+/// it talks again. (In the VM a `gpmp ctl` takes 1–5 s from its start to its answer: the
+/// silence outlasts that, so that the first resume meets it.)
 #[test]
 fn a_drive_gone_silent_mid_motion_halts_all_drives_and_a_resume_waits_for_it() {
     let _one = serial();
-    let r = cell("silent", &["--drive-fault", "silent:4@2+4"]);
+    let r = cell("silent", &["--drive-fault", "silent:4@2+12"]);
     let ops = r.operator();
     assert!(
         ops.iter()

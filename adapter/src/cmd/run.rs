@@ -662,7 +662,11 @@ impl Runner<'_> {
                     if auto_at.is_some_and(|t| Instant::now() >= t) {
                         auto_at = None;
                         match self.bus.resume(Duration::from_secs(1)) {
-                            Ok(()) => info!(fault = %f, "resumed by the fault policy"),
+                            Ok(()) => {
+                                info!(fault = %f, "resumed by the fault policy");
+                                // A halt from here on is a new one, the same fault too.
+                                decided = None;
+                            }
                             Err(why) => {
                                 warn!(fault = %f, reason = %why, "the fault policy's resume was refused");
                                 // Decided again: another try if the kind has one left.

@@ -354,10 +354,16 @@ fn start_adapter(
     Ok(child)
 }
 
-/// `gpmp ctl resume` on `config`'s run, in a thread: its outcome comes on the channel.
-fn operator_resume(bin: &Path, config: &Path, t0: Instant, tx: mpsc::Sender<OperatorAction>) {
+/// `gpmp ctl <command>` on `config`'s run, in a thread: its outcome comes on the channel.
+fn operator_ctl(
+    bin: &Path,
+    config: &Path,
+    command: &'static str,
+    t0: Instant,
+    tx: mpsc::Sender<OperatorAction>,
+) {
     let mut cmd = Command::new(bin.join("gpmp"));
-    cmd.args(["ctl", "resume", "--timeout", "30", "--config"])
+    cmd.args(["ctl", command, "--timeout", "30", "--config"])
         .arg(config);
     std::thread::spawn(move || {
         let at = t0.elapsed().as_secs_f64();
@@ -376,10 +382,10 @@ fn operator_resume(bin: &Path, config: &Path, t0: Instant, tx: mpsc::Sender<Oper
             }
             Err(e) => ("failed".to_string(), format!("gpmp ctl: {e}")),
         };
-        println!("cell: operator: gpmp ctl resume → {outcome}: {text}");
+        println!("cell: operator: gpmp ctl {command} → {outcome}: {text}");
         let _ = tx.send(OperatorAction {
             at,
-            command: "resume".into(),
+            command: command.into(),
             outcome,
             text,
         });
@@ -490,6 +496,7 @@ pub fn run(o: &CellOptions) -> Result<CellSummary> {
     let mut operator_busy = false;
     let mut operator_tries = 0;
     let mut operator = Vec::new();
+    let mut asked_status = false;
     // Until the (last) adapter run ends by itself or is stopped at the time limit.
     let exit = loop {
         if drives.is_none() && drives_at.is_some_and(|t| Instant::now() >= t) {
@@ -512,10 +519,20 @@ pub fn run(o: &CellOptions) -> Result<CellSummary> {
                     operator_at = Some(Instant::now() + Duration::from_secs_f32(s));
                     operator_tries = 0;
                 }
+                // The operator looks once the drives are up: `status` answered, and the
+                // client's first start (slow in the VM) behind it.
+                if line.contains("drives enabled") && !asked_status {
+                    asked_status = true;
+                    operator_ctl(&bin, &config, "status", t0, op_tx.clone());
+                }
             }
             read_line(&line, &mut ended, &mut frame_to_target);
         }
         while let Ok(a) = op_rx.try_recv() {
+            if a.command == "status" {
+                operator.push(a);
+                continue;
+            }
             operator_busy = false;
             if a.outcome != "done" && operator_tries < OPERATOR_TRIES {
                 operator_at = o
@@ -528,7 +545,7 @@ pub fn run(o: &CellOptions) -> Result<CellSummary> {
             operator_at = None;
             operator_busy = true;
             operator_tries += 1;
-            operator_resume(&bin, &config, t0, op_tx.clone());
+            operator_ctl(&bin, &config, "resume", t0, op_tx.clone());
         }
         if let Ok(Some(st)) = adapter.try_wait() {
             break st.code();
