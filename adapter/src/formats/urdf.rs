@@ -142,13 +142,57 @@ fn chain_path<'a>(
     Ok(path)
 }
 
+/// The vertices of an STL file (binary or ASCII), scaled.
+fn stl_vertices(path: &std::path::Path, scale: [f32; 3]) -> Result<Vec<Point3>> {
+    let bytes = std::fs::read(path).with_context(|| format!("reading {}", path.display()))?;
+    let scaled = |x: f32, y: f32, z: f32| Point3::new(x * scale[0], y * scale[1], z * scale[2]);
+    let mut out = Vec::new();
+    // Binary: an 80-byte header, a u32 count, 50 bytes a triangle (normal, three vertices,
+    // attribute) — exactly that long; anything else is read as ASCII.
+    let count = bytes
+        .get(80..84)
+        .map(|b| u32::from_le_bytes([b[0], b[1], b[2], b[3]]) as usize);
+    if let Some(n) = count.filter(|n| 84 + 50 * n == bytes.len()) {
+        let f = |o: usize| f32::from_le_bytes([bytes[o], bytes[o + 1], bytes[o + 2], bytes[o + 3]]);
+        for t in 0..n {
+            for v in 0..3 {
+                let o = 84 + 50 * t + 12 + 12 * v;
+                out.push(scaled(f(o), f(o + 4), f(o + 8)));
+            }
+        }
+    } else {
+        let text = std::str::from_utf8(&bytes)
+            .map_err(|_| anyhow::anyhow!("{}: neither binary nor ASCII STL", path.display()))?;
+        for line in text.lines() {
+            let mut w = line.split_whitespace();
+            if w.next() != Some("vertex") {
+                continue;
+            }
+            let v: Vec<f32> = w.filter_map(|x| x.parse().ok()).collect();
+            if v.len() != 3 {
+                bail!(
+                    "{}: a vertex line without three numbers: {line:?}",
+                    path.display()
+                );
+            }
+            out.push(scaled(v[0], v[1], v[2]));
+        }
+    }
+    if out.is_empty() || out.iter().any(|p| !p.coords.iter().all(|c| c.is_finite())) {
+        bail!("{}: no vertices, or one not finite", path.display());
+    }
+    Ok(out)
+}
+
 /// Points of a collision geometry in its link's frame, each with how far the geometry
 /// reaches beyond it (a sphere's radius); cylinders' rims sampled, their radius grown so the
-/// samples' polygon holds the circle.
+/// samples' polygon holds the circle; a mesh's vertices (an STL file, its name relative to
+/// `dir`).
 fn geometry_points(
     c: &urdf_rs::Collision,
     link: &str,
     at: &Pose,
+    dir: Option<&std::path::Path>,
     out: &mut Vec<(Point3, f32)>,
 ) -> Result<()> {
     let pose = *at * pose_of(&c.origin);
@@ -178,9 +222,26 @@ fn geometry_points(
             }
         }
         urdf_rs::Geometry::Sphere { radius } => put(0.0, 0.0, 0.0, radius as f32),
-        urdf_rs::Geometry::Mesh { ref filename, .. } => bail!(
-            "URDF link '{link}': a collision mesh ('{filename}'); give it a box, cylinder, capsule or sphere that holds the mesh (gpmp fits its capsules to those)"
-        ),
+        urdf_rs::Geometry::Mesh {
+            ref filename,
+            scale,
+        } => {
+            let file = filename.strip_prefix("file://").unwrap_or(filename);
+            let (Some(dir), false) = (dir, file.contains("://")) else {
+                bail!(
+                    "URDF link '{link}': collision mesh '{filename}': only a file path (relative to the URDF) is read, an STL"
+                );
+            };
+            if !file.to_ascii_lowercase().ends_with(".stl") {
+                bail!("URDF link '{link}': collision mesh '{filename}' is no STL file");
+            }
+            let s = scale.map_or([1.0; 3], |v| v.0.map(|x| x as f32));
+            let vertices =
+                stl_vertices(&dir.join(file), s).with_context(|| format!("URDF link '{link}'"))?;
+            for v in vertices {
+                out.push((pose * v, 0.0));
+            }
+        }
     }
     Ok(())
 }
@@ -200,9 +261,16 @@ fn to_segment(p: &Point3, end: &Vec3) -> f32 {
 /// first: the base link to the first joint, each link from its joint to the next, the last
 /// from its joint to the tool), from the `<collision>` geometry of the links each moves with
 /// (fixed joints folded in): the least radius about that segment that holds every box,
-/// cylinder, capsule and sphere. A link without geometry gives 0 (its segment alone is
-/// checked); a mesh is refused with its name, and so is a URDF with no geometry at all.
-pub fn capsule_radii(text: &str, base: Option<&str>, tip: &str) -> Result<Vec<f32>> {
+/// cylinder, capsule and sphere, and every vertex of a mesh (an STL file named relative to
+/// `dir`, the URDF's folder; a `package://` name is refused, there being no ROS to resolve
+/// it). A link without geometry gives 0 (its segment alone is checked); a URDF with no
+/// geometry at all is refused.
+pub fn capsule_radii(
+    text: &str,
+    base: Option<&str>,
+    tip: &str,
+    dir: Option<&std::path::Path>,
+) -> Result<Vec<f32>> {
     let robot = urdf_rs::read_from_string(text).context("URDF")?;
     let path = chain_path(&robot, base, tip)?;
     let link = |name: &str| robot.links.iter().find(|l| l.name == name);
@@ -210,7 +278,7 @@ pub fn capsule_radii(text: &str, base: Option<&str>, tip: &str) -> Result<Vec<f3
     let add = |name: &str, at: &Pose, points: &mut Vec<(Point3, f32)>| -> Result<()> {
         if let Some(l) = link(name) {
             for c in &l.collision {
-                geometry_points(c, name, at, points)?;
+                geometry_points(c, name, at, dir, points)?;
             }
         }
         Ok(())
@@ -255,7 +323,7 @@ pub fn read_capsule_radii(
 ) -> Result<Vec<f32>> {
     let text =
         std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
-    capsule_radii(&text, base, tip).with_context(|| format!("in {}", path.display()))
+    capsule_radii(&text, base, tip, path.parent()).with_context(|| format!("in {}", path.display()))
 }
 
 /// Reads a URDF file into a chain and its actuated joints' names.
@@ -308,7 +376,7 @@ mod tests {
     /// (`ArmShape::ur5e`) to a fraction of a millimetre (the rims' sampling).
     #[test]
     fn the_collision_model_of_the_shipped_urdf_is_the_reference_ur5e() {
-        let radii = capsule_radii(UR5E, None, "tcp").unwrap();
+        let radii = capsule_radii(UR5E, None, "tcp", None).unwrap();
         let want = gpmp_core::motion::collision::ArmShape::ur5e().radii;
         assert_eq!(radii.len(), 7);
         for (i, r) in radii.iter().enumerate() {
@@ -324,21 +392,64 @@ mod tests {
             "<box size=\"0.1 0.08 0.425\"/>",
             1,
         );
-        let r = capsule_radii(&boxed, None, "tcp").unwrap();
+        let r = capsule_radii(&boxed, None, "tcp", None).unwrap();
         assert!((r[2] - (0.05f32.hypot(0.04))).abs() < 1e-5, "{r:?}");
-        // A mesh is refused with its name; a URDF with no geometry at all too.
+        // A mesh: every vertex of its STL, binary or ASCII, scaled. The forearm as a box of
+        // 0.1 × 0.1 m cross-section over its length, in millimetres.
+        let dir = std::env::temp_dir().join(format!("gpmp-urdf-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let corners: Vec<[f32; 3]> = (0..8)
+            .map(|k| {
+                let s = |b: usize, h: f32| if k >> b & 1 == 0 { -h } else { h };
+                [s(0, 50.0), s(1, 50.0), s(2, 196.1)]
+            })
+            .collect();
+        let mut bin = vec![0u8; 80];
+        bin.extend_from_slice(&3u32.to_le_bytes());
+        for t in 0..3 {
+            bin.extend_from_slice(&[0u8; 12]);
+            for v in 0..3 {
+                for c in corners[(3 * t + v) % 8] {
+                    bin.extend_from_slice(&c.to_le_bytes());
+                }
+            }
+            bin.extend_from_slice(&[0u8; 2]);
+        }
+        std::fs::write(dir.join("forearm.stl"), &bin).unwrap();
+        let ascii: String = corners
+            .iter()
+            .map(|c| format!("vertex {} {} {}\n", c[0], c[1], c[2]))
+            .collect();
+        let solid = format!(
+            "solid f\nfacet normal 0 0 1\nouter loop\n{ascii}endloop\nendfacet\nendsolid f\n"
+        );
+        std::fs::write(dir.join("forearm_ascii.stl"), solid).unwrap();
+        for file in ["forearm.stl", "forearm_ascii.stl"] {
+            let meshed = UR5E.replacen(
+                "<cylinder radius=\"0.05\" length=\"0.3922\"/>",
+                &format!("<mesh filename=\"{file}\" scale=\"0.001 0.001 0.001\"/>"),
+                1,
+            );
+            let r = capsule_radii(&meshed, None, "tcp", Some(&dir)).unwrap();
+            assert!((r[3] - 0.05f32.hypot(0.05)).abs() < 1e-5, "{file}: {r:?}");
+        }
+        let _ = std::fs::remove_dir_all(&dir);
+        // A mesh only ROS could find is refused with its name; a URDF with no geometry too.
         let meshed = UR5E.replacen(
             "<cylinder radius=\"0.05\" length=\"0.1333\"/>",
             "<mesh filename=\"package://ur/wrist1.stl\"/>",
             1,
         );
-        let e = format!("{:#}", capsule_radii(&meshed, None, "tcp").unwrap_err());
+        let e = format!(
+            "{:#}",
+            capsule_radii(&meshed, None, "tcp", None).unwrap_err()
+        );
         assert!(
             e.contains("wrist_1_link") && e.contains("wrist1.stl"),
             "{e}"
         );
         let bare = "<robot name=\"bare\"><link name=\"a\"/><link name=\"b\"/><joint name=\"j\" type=\"revolute\"><parent link=\"a\"/><child link=\"b\"/><axis xyz=\"0 0 1\"/><limit lower=\"-1\" upper=\"1\" effort=\"1\" velocity=\"1\"/></joint></robot>";
-        let e = format!("{:#}", capsule_radii(bare, None, "b").unwrap_err());
+        let e = format!("{:#}", capsule_radii(bare, None, "b", None).unwrap_err());
         assert!(e.contains("no link"), "{e}");
     }
 
