@@ -595,6 +595,26 @@ mod tests {
         (1u8..=127).prop_map(|n| NodeId::new(n).unwrap())
     }
 
+    /// An expedited transfer's node, object, value and size (1, 2 or 4 bytes, the value
+    /// within them).
+    fn expedited() -> impl Strategy<Value = (NodeId, u16, u8, u32, u8)> {
+        (
+            node(),
+            any::<u16>(),
+            any::<u8>(),
+            any::<u32>(),
+            prop_oneof![Just(1u8), Just(2), Just(4)],
+        )
+            .prop_map(|(node, index, sub, value, size)| {
+                let value = if size == 4 {
+                    value
+                } else {
+                    value & ((1 << (8 * size)) - 1)
+                };
+                (node, index, sub, value, size)
+            })
+    }
+
     fn message() -> impl Strategy<Value = Message> {
         let nmt = prop_oneof![
             Just(NmtCommand::Start),
@@ -636,24 +656,13 @@ mod tests {
                     position,
                 }
             }),
-            (
-                node(),
-                any::<u16>(),
-                any::<u8>(),
-                any::<u32>(),
-                prop_oneof![Just(1u8), Just(2), Just(4)]
-            )
-                .prop_map(|(node, index, sub, value, size)| Message::SdoWrite {
-                    node,
-                    index,
-                    sub,
-                    value: if size == 4 {
-                        value
-                    } else {
-                        value & ((1 << (8 * size)) - 1)
-                    },
-                    size,
-                }),
+            expedited().prop_map(|(node, index, sub, value, size)| Message::SdoWrite {
+                node,
+                index,
+                sub,
+                value,
+                size,
+            }),
             (
                 node(),
                 any::<u16>(),
@@ -671,24 +680,13 @@ mod tests {
                 index,
                 sub
             }),
-            (
-                node(),
-                any::<u16>(),
-                any::<u8>(),
-                any::<u32>(),
-                prop_oneof![Just(1u8), Just(2), Just(4)]
-            )
-                .prop_map(|(node, index, sub, value, size)| Message::SdoUploaded {
-                    node,
-                    index,
-                    sub,
-                    value: if size == 4 {
-                        value
-                    } else {
-                        value & ((1 << (8 * size)) - 1)
-                    },
-                    size,
-                }),
+            expedited().prop_map(|(node, index, sub, value, size)| Message::SdoUploaded {
+                node,
+                index,
+                sub,
+                value,
+                size,
+            }),
         ]
     }
 
