@@ -735,6 +735,9 @@ impl Runner<'_> {
     /// resume and the answer waits for every drive enabled (or the halt that came instead).
     /// The last command acted on.
     fn serve_control(&mut self, halted: bool) -> Option<Control> {
+        if !self.control.has_requests() {
+            return None;
+        }
         let status = self.status_text();
         let (bus, stop) = (&self.bus, &self.opts.stop);
         let mut acted = None;

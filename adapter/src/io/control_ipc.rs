@@ -229,6 +229,11 @@ impl ControlServer {
         })
     }
 
+    /// Whether a request is waiting (cheap: the run asks before it builds its status).
+    pub fn has_requests(&self) -> bool {
+        self.server.has_requests().unwrap_or(false)
+    }
+
     /// Answers every request waiting, each with what `answer` gives for its command (a code
     /// no command has is answered [`Outcome::Unknown`] without asking); how many were
     /// answered. A response that cannot be sent (the client gone) is dropped.
