@@ -334,16 +334,15 @@ pub fn check(
                 status,
                 position,
             } => {
-                if slot(node.get()).is_none() {
+                let Some(i) = slot(node.get()) else {
                     r.other_nodes += 1;
-                }
-                if let Some(i) = slot(node.get()) {
-                    state[i] = State::from_status(status);
-                    actual[i] = Some(position);
-                    heard[i] = Some(l.t);
-                    if state[i] == Some(State::OperationEnabled) {
-                        r.drives[i].enabled_at.get_or_insert(l.t);
-                    }
+                    continue;
+                };
+                state[i] = State::from_status(status);
+                actual[i] = Some(position);
+                heard[i] = Some(l.t);
+                if state[i] == Some(State::OperationEnabled) {
+                    r.drives[i].enabled_at.get_or_insert(l.t);
                 }
             }
             Message::Heartbeat { node, .. } if node.get() == master_node => {
