@@ -102,7 +102,7 @@ fn a_one_repetition_study_writes_its_outputs() {
     let mut lines = csv.lines();
     assert_eq!(
         lines.next(),
-        Some("size,objects,scene,rep,method,actions,solved,select_ms_mean,kinematics,plan_ms_mean,collisions,perception,phantom_picks,placed_on_objects,placed_in_occluded,cause")
+        Some("size,objects,scene,rep,method,actions,solved,select_ms_mean,kinematics,plan_ms_mean,collisions,jaw_contacts,perception,phantom_picks,placed_on_objects,placed_in_occluded,cause")
     );
     assert_eq!(lines.count(), runs.len());
     for f in [

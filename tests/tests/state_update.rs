@@ -715,3 +715,59 @@ fn an_object_put_down_off_its_planned_place_is_known_where_it_stands() {
         labels_name_known_objects(&belief, &known);
     }
 }
+
+/// An object whose first fit was of the wrong type (a can's front taken for a thin box) takes
+/// the type it is seen to have where the robot put it down: its shape as known explains the
+/// new frame worse than that fit.
+#[test]
+fn an_object_fitted_as_the_wrong_shape_takes_its_own_where_it_is_put_down() {
+    use gpmp_core::perception::update::phi_distance;
+    for index in 0..3 {
+        let (scene, truth, before, mut bufs, mut known, mut belief) = start(index);
+        let (k, d) = mover(&scene, &truth, &before);
+        let centre = truth.get(k).pose.translation.vector;
+        let id = nearest(&known, &centre);
+        // The wrong type, about where the object stands: a sphere for a box, a thin box the
+        // object's height for a cylinder or a sphere.
+        let fit = known.get(id).primitive(0);
+        let bb = fit.aabb();
+        let h = bb.max.z - bb.min.z;
+        let wrong = match fit.shape {
+            Shape::Box { size } => Primitive::new(
+                Shape::Sphere {
+                    radius: 0.5 * size[0].min(size[1]).min(size[2]),
+                },
+                fit.pose,
+            ),
+            _ => Primitive::new(
+                Shape::Box {
+                    size: [0.03, 0.5 * (bb.max.x - bb.min.x), h],
+                },
+                Pose::translation(centre.x, centre.y, bb.min.z + 0.5 * h),
+            ),
+        };
+        belief.clear(id, known.get(id));
+        *known.get_mut(id) = Object::single(wrong);
+        belief.stamp(id, known.get(id));
+        let mut after_truth = truth.clone();
+        after_truth.get_mut(k).pose.translation.vector += d;
+        let after = shoot(&scene, &after_truth);
+        let acted = Acted {
+            object: id,
+            placed: known.get(id).translated(&d),
+            held: true,
+        };
+        let track = known.track(id);
+        let report = update_after(&mut bufs, &before, &after, &mut known, &mut belief, &acted);
+        let at = known.find_track(track).expect("still known");
+        let now = known.get(at).primitive(0);
+        let true_shape = after_truth.get(k).primitive(0);
+        assert!(
+            phi_distance(&now, &true_shape).is_some_and(|e| e < 0.02),
+            "scene {index}: known as {:?}, is {:?} ({report:?})",
+            now.shape,
+            true_shape.shape
+        );
+        labels_name_known_objects(&belief, &known);
+    }
+}

@@ -69,8 +69,9 @@ impl ArmSetup {
 }
 
 /// How much wider than the object the jaws open for the approach (m), at most to the
-/// gripper's maximum.
-pub const JAW_CLEARANCE: f32 = 0.02;
+/// gripper's maximum: 2 cm each side, more than a fit to a depth frame is usually off its
+/// object (a few millimetres, up to 1–2 cm for a partly seen one).
+pub const JAW_CLEARANCE: f32 = 0.04;
 
 /// The least room kept between a lifted object and what stands beside it (m).
 pub const MIN_LIFT_MARGIN: f32 = 0.001;

@@ -422,9 +422,11 @@ pub fn update_state<const N: usize>(
             let _ = new.push(f.primitive);
         }
     }
-    // The object put down, first: a fit of its type where it was put is it — or, if its shape
-    // as known, put where it was put, explains the frame better than any such fit (a fit of a
-    // partly seen side is smaller than the object), it is there as known.
+    // The object put down, first: a fit where it was put is it — or, if its shape as known,
+    // put where it was put, explains the frame better than any such fit (a fit of a partly
+    // seen side is smaller than the object), it is there as known. A fit of another type than
+    // the known shape must explain the frame strictly better: seen from its new place, an
+    // object first fitted as the wrong shape (a can's front as a thin box) gets its own.
     let mut pairs: heapless::Vec<(ObjectId, usize), MAX_OBJECTS> = heapless::Vec::new();
     let mut used: u64 = 0;
     let mut known_shape_at_place = false;
@@ -435,12 +437,14 @@ pub fn update_state<const N: usize>(
         let old = objects.get(a.object);
         let fit = |o: &Object| agreement(o, cur, cfg.hidden_tolerance);
         let candidates = fits_at_place(old, &a.placed, &new, cfg);
+        let known = fit(placed);
+        let same_type = |j: usize| phi_distance(&old.primitive(0), &new[j]).is_some();
         let best = (0..new.len().min(64))
             .filter(|j| candidates & (1 << j) != 0)
             .map(|j| (j, fit(&moved_with(old, &new[j]))))
-            .max_by_key(|&(_, score)| score);
+            .max_by_key(|&(j, score)| (score, same_type(j)));
         match best {
-            Some((j, score)) if score >= fit(placed) => {
+            Some((j, score)) if score > known || (score == known && same_type(j)) => {
                 // One pair per known object at most (MAX_OBJECTS).
                 let _ = pairs.push((a.object, j));
                 used |= 1 << j;
@@ -647,15 +651,23 @@ pub fn update_state<const N: usize>(
     Ok(report)
 }
 
-/// The fits of `new` (as bits) that may be `old` put down at `placed`: of its first
-/// primitive's type, within `place_tolerance` of where it was put (nothing else known is
-/// there: the placement kept clear of everything known), whatever their dimensions — a fit of
-/// a partly seen side is smaller than the object, and the old fit may be the poorer one.
+/// The fits of `new` (as bits) that may be `old` put down at `placed`: within
+/// `place_tolerance` of where it was put (nothing else known is there: the placement kept
+/// clear of everything known), whatever their dimensions — a fit of a partly seen side is
+/// smaller than the object, and the old fit may be the poorer one. For an object of one
+/// primitive, of any type no thinner than `min_thickness`; for one of several, of its first
+/// primitive's type (the others keep their place on it).
 fn fits_at_place(old: &Object, placed: &Object, new: &[Primitive], cfg: &UpdateConfig) -> u64 {
     let (first, at) = (old.primitive(0), placed.primitive(0));
+    let any_type = old.part_count() == 1;
     let mut out = 0;
     for (j, f) in new.iter().enumerate().take(64) {
-        if phi_distance(&first, f).is_some() && gjk_distance(&at, f) <= cfg.place_tolerance {
+        let kind = if any_type {
+            thickness(&f.shape) >= cfg.min_thickness
+        } else {
+            phi_distance(&first, f).is_some()
+        };
+        if kind && gjk_distance(&at, f) <= cfg.place_tolerance {
             out |= 1 << j;
         }
     }

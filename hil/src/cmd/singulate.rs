@@ -134,6 +134,19 @@ fn singulate(
             if let Some(c) = &m.first_contact {
                 println!("     first contact: {c}");
             }
+            if let Some(c) = &m.first_jaw_contact {
+                println!(
+                    "     open jaws met the object they went for in {} samples, first: {c}",
+                    m.jaw_contacts
+                );
+            }
+            if let Some([planned, measured]) = m.jaws {
+                println!(
+                    "     jaws: closed on {:.1} cm (planned for {:.1} cm)",
+                    measured * 100.0,
+                    planned * 100.0
+                );
+            }
             if m.tried > 1 {
                 println!("     refused: {}", refusals(m));
             }
@@ -182,8 +195,8 @@ fn singulate(
     }
     if cfg.kinematics {
         println!(
-            "arm: {} trajectory samples met a true object",
-            outcome.collisions
+            "arm: {} trajectory samples met a true object; in {} the open jaws met the object they went for",
+            outcome.collisions, outcome.jaw_contacts
         );
     }
     if let Some(s) = &outcome.safety {

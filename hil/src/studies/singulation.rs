@@ -113,6 +113,9 @@ pub struct Run {
     /// With kinematics: trajectory samples in which the arm or what it carried met a true
     /// object.
     pub collisions: usize,
+    /// With kinematics: trajectory samples in which the open jaws met the object they went
+    /// for, or had let go of (not among `collisions`).
+    pub jaw_contacts: usize,
     /// Whether it saw the world through the camera (`depth`) or from the true objects.
     pub perception: bool,
     /// With perception: what must never happen, counted.
@@ -221,6 +224,7 @@ pub fn run_study(cfg: &StudyConfig) -> Result<Vec<Run>> {
                         }
                     },
                     collisions: o.collisions,
+                    jaw_contacts: o.jaw_contacts,
                     perception: seen,
                     safety: o.safety,
                     cause: cause_of(&o),
@@ -245,7 +249,7 @@ pub fn run_study(cfg: &StudyConfig) -> Result<Vec<Run>> {
 
 fn write_csv(runs: &[Run], kinematics: bool, path: &Path) -> Result<()> {
     let mut s = String::from(
-        "size,objects,scene,rep,method,actions,solved,select_ms_mean,kinematics,plan_ms_mean,collisions,perception,phantom_picks,placed_on_objects,placed_in_occluded,cause\n",
+        "size,objects,scene,rep,method,actions,solved,select_ms_mean,kinematics,plan_ms_mean,collisions,jaw_contacts,perception,phantom_picks,placed_on_objects,placed_in_occluded,cause\n",
     );
     for r in runs {
         let ms = if r.select_ms_mean.is_nan() {
@@ -261,7 +265,7 @@ fn write_csv(runs: &[Run], kinematics: bool, path: &Path) -> Result<()> {
         let sf = r.safety.unwrap_or_default();
         let _ = writeln!(
             s,
-            "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
+            "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
             r.size.name(),
             r.objects,
             r.scene,
@@ -273,6 +277,7 @@ fn write_csv(runs: &[Run], kinematics: bool, path: &Path) -> Result<()> {
             if kinematics { "on" } else { "off" },
             plan,
             r.collisions,
+            r.jaw_contacts,
             if r.perception { "depth" } else { "truth" },
             sf.phantom_picks,
             sf.placed_on_objects,
@@ -584,11 +589,39 @@ fn arm_section(s: &mut String, runs: &[Run]) {
         "\n## The arm (kinematics on)\n\nEvery action planned with the reference arm (grasp, IK, RRT-connect, smoothing) and executed at the 4 ms drive cycle against the true objects.\n"
     );
     let total: usize = runs.iter().map(|r| r.collisions).sum();
+    let jaws: usize = runs.iter().map(|r| r.jaw_contacts).sum();
     let _ = writeln!(
         s,
-        "- trajectory samples in collision with a true object, over all {} runs: **{total}**",
+        "- trajectory samples in collision with a true object, over all {} runs: **{total}**; samples in which the open jaws met the object they went for (or had let go of), a fit narrower than its object or off it by more than the jaws' clearance: **{jaws}**",
         runs.len()
     );
+    for m in METHODS {
+        let hit: Vec<&Run> = runs
+            .iter()
+            .filter(|r| r.method == m && r.collisions + r.jaw_contacts > 0)
+            .collect();
+        if !hit.is_empty() {
+            let _ = writeln!(
+                s,
+                "- {}: {} and {} samples in {} runs ({})",
+                m.name(),
+                hit.iter().map(|r| r.collisions).sum::<usize>(),
+                hit.iter().map(|r| r.jaw_contacts).sum::<usize>(),
+                hit.len(),
+                hit.iter()
+                    .map(|r| format!(
+                        "{} N={} scene {} rep {}{}",
+                        r.size.name(),
+                        r.objects,
+                        r.scene,
+                        r.rep,
+                        if r.perception { " camera" } else { "" }
+                    ))
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            );
+        }
+    }
     for m in METHODS {
         let ms: Vec<f64> = runs
             .iter()

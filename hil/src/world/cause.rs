@@ -132,6 +132,7 @@ mod tests {
             select_ms: Vec::new(),
             steps,
             collisions: 0,
+            jaw_contacts: 0,
             safety: None,
             refused,
         }

@@ -95,6 +95,12 @@ pub struct Executed {
     pub collisions: usize,
     /// The first such contact: which segment, which body, which object.
     pub first_contact: Option<String>,
+    /// Trajectory samples in which the open jaws met the true object they went for, or had
+    /// let go of (its fit narrower than it, or off it by more than the jaws' clearance):
+    /// apart from `collisions`, which are contacts with the objects the arm does not handle.
+    pub jaw_contacts: usize,
+    /// The first of them, as `first_contact`.
+    pub first_jaw_contact: Option<String>,
     /// Actions refused before the one planned: the object not graspable (by the stage its best
     /// candidate failed at: pre-grasp pose, grasp pose, approach, lift, path from home), or no
     /// way to put it down at the placement.
@@ -103,6 +109,12 @@ pub struct Executed {
     pub no_placement: usize,
     /// Where the objects found not graspable stood (their origins in the belief planned on).
     pub ungraspable: Vec<Point3>,
+    /// The width across the jaws the grasp was planned for, and the true object's width
+    /// between them where they closed (what the gripper reports; 0 with nothing between
+    /// them) (m).
+    pub jaws: Option<[f32; 2]>,
+    /// How far the closing jaws slid the true object to centre it between them (m, world).
+    pub slid: gpmp_core::geometry::math::Vec3,
 }
 
 impl ArmRig {
@@ -151,9 +163,12 @@ impl ArmRig {
     }
 
     /// Samples the plan's trajectory and checks each sample against the true objects: the arm
-    /// against all but the one it handles, the object in the gripper against the others. With
-    /// no true object handled (a pick of nothing, seen through the camera) the arm is checked
-    /// against them all and carries nothing.
+    /// against all but the one it handles, the object in the gripper against the others
+    /// (`ex.collisions`); and while the jaws are open, the arm against the object it goes for
+    /// where it stands, and after the release where it was put (`ex.jaw_contacts`). With no
+    /// true object handled (a pick of nothing, seen through the camera) the arm carries
+    /// nothing. Where the jaws close, the width of the true object between them is recorded in
+    /// `ex.jaws`, and the object slides across them until it is centred (`ex.slid`).
     pub fn execute(
         &mut self,
         plan: &PickPlacePlan,
@@ -165,10 +180,15 @@ impl ArmRig {
         let chain = &self.arm.chain;
         let dof = chain.dof();
         let limits = gpmp_adapter::engine::arm_plan::timing_limits(&self.arm, DT);
-        // The object in the gripper and where it sits in it.
+        // The object in the gripper and where it sits in it: centred between the jaws.
+        let grasp_tool = plan
+            .waypoints
+            .get(plan.close_at)
+            .map_or(plan.grasp.pose, |q| chain.fk(&q[..dof]));
         let held = handled.map(|h| {
-            let obj = truth.get(h).clone();
-            let tool_from_object = plan.grasp.pose.inverse() * obj.pose;
+            let obj = crate::world::physics::centred_between_jaws(truth, h, &grasp_tool);
+            ex.slid = obj.pose.translation.vector - truth.get(h).pose.translation.vector;
+            let tool_from_object = grasp_tool.inverse() * obj.pose;
             (obj, tool_from_object)
         });
         ex.path_rad = plan
@@ -183,6 +203,19 @@ impl ArmRig {
             .sum();
         // The jaws as the planner checked them.
         let shape = self.arm.shape.opened(plan.opening);
+        if plan.waypoints.get(plan.close_at).is_some() {
+            let measured = crate::world::physics::between_jaws(truth, &grasp_tool, plan.opening)
+                .filter(|&(o, _)| Some(o) == handled)
+                .map_or(0.0, |(_, w)| w);
+            ex.jaws = Some([plan.grasp.width, measured]);
+        }
+        // The handled object after the release: where the jaws let it go.
+        let released = held.as_ref().and_then(|(obj, tool_from_object)| {
+            let q = plan.waypoints.get(plan.open_at)?;
+            let mut o = obj.clone();
+            o.pose = chain.fk(&q[..dof]) * tool_from_object;
+            Some(o)
+        });
         // Segment by segment, to know when the object is in the gripper.
         for (s, w) in plan.waypoints.windows(2).enumerate() {
             let carrying = s >= plan.close_at && s < plan.open_at;
@@ -197,18 +230,39 @@ impl ArmRig {
                 }; MAX_CAPSULES];
                 let nc = capsules(chain, &shape, &q[..dof], &mut caps);
                 let others = || (0..truth.len()).filter(|&o| Some(o) != handled);
-                let mut hit = others().find_map(|o| {
-                    let prims = || truth.get(o).primitives();
+                let arm_meets = |o: &gpmp_core::geometry::object::Object| {
                     caps[..nc]
                         .iter()
-                        .position(|c| prims().any(|p| gjk_distance(c, &p) <= 0.0))
-                        .map(|c| {
-                            format!(
-                                "capsule {c} met object {o}; {}",
-                                belief_there(belief, &caps[c], truth.get(o))
-                            )
-                        })
+                        .position(|c| o.primitives().any(|p| gjk_distance(c, &p) <= 0.0))
+                };
+                let mut hit = others().find_map(|o| {
+                    arm_meets(truth.get(o)).map(|c| {
+                        format!(
+                            "capsule {c} met object {o}; {}",
+                            belief_there(belief, &caps[c], truth.get(o))
+                        )
+                    })
                 });
+                // The open jaws and the object they go for, or have let go of.
+                let own = match (s < plan.close_at, s >= plan.open_at, handled) {
+                    (true, _, Some(h)) => Some((h, truth.get(h))),
+                    (_, true, Some(h)) => released.as_ref().map(|o| (h, o)),
+                    _ => None,
+                };
+                let jaws = own.and_then(|(h, o)| {
+                    arm_meets(o).map(|c| {
+                        format!(
+                            "capsule {c} met object {h} with the jaws open; {}",
+                            belief_there(belief, &caps[c], o)
+                        )
+                    })
+                });
+                if let Some(what) = jaws {
+                    ex.jaw_contacts += 1;
+                    ex.first_jaw_contact.get_or_insert_with(|| {
+                        format!("segment {s} of {} ({what})", plan.waypoints.len() - 1)
+                    });
+                }
                 if let (true, None, Some((obj, tool_from_object))) = (carrying, &hit, &held) {
                     let mut moved = obj.clone();
                     moved.pose = chain.fk(&q[..dof]) * tool_from_object;
@@ -229,5 +283,129 @@ impl ArmRig {
             }
         }
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::world::sim::World;
+    use crate::world::tabletop::{random_scene, Size};
+    use gpmp_core::geometry::math::Vec3;
+    use gpmp_core::geometry::object::Object;
+    use gpmp_core::geometry::primitive::{Primitive, Shape};
+    use rand::SeedableRng;
+
+    /// The first pick-and-place the arm can plan on the study's first large N = 4 scene seen
+    /// from the true objects: each object moved 0.25 m along the table, in turn.
+    fn first_plan() -> (ArmRig, World<'static>, Action, PickPlacePlan) {
+        let scene = Box::leak(Box::new(random_scene(Size::Large, 4, 0, 1).unwrap()));
+        let world = World::new(scene).unwrap();
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(1);
+        let arm = gpmp_core::scenes::tabletop::arm_for(&scene.grid, &mut rng).unwrap();
+        let mut rig = ArmRig::new(arm);
+        let ranked: Vec<Action> = (0..world.known.len())
+            .flat_map(|object| {
+                [Vec3::x(), -Vec3::x(), Vec3::y(), -Vec3::y()].map(|d| Action {
+                    object,
+                    support: 0,
+                    column: (0, 0),
+                    translation: d * 0.25,
+                })
+            })
+            .collect();
+        let (found, _) = rig.plan_first(&world.belief, &world.known, &ranked, &mut rng);
+        let (action, plan) = found.expect("some pick-and-place of the scene can be planned");
+        (rig, world, action, plan)
+    }
+
+    fn run(
+        rig: &mut ArmRig,
+        world: &World,
+        truth: &ObjectSet,
+        a: &Action,
+        plan: &PickPlacePlan,
+    ) -> Executed {
+        let mut ex = Executed::default();
+        let handled = Some(world.known_to_scene[a.object]);
+        rig.execute(plan, &world.belief, truth, handled, &mut ex)
+            .unwrap();
+        ex
+    }
+
+    #[test]
+    fn the_jaws_report_the_width_between_them_and_centre_what_they_close_on() {
+        let (mut rig, world, a, plan) = first_plan();
+        let s = world.known_to_scene[a.object];
+        // As known: no contact, the width planned for, nothing slid.
+        let ex = run(&mut rig, &world, &world.truth, &a, &plan);
+        assert_eq!(
+            ex.collisions + ex.jaw_contacts,
+            0,
+            "{:?} {:?}",
+            ex.first_contact,
+            ex.first_jaw_contact
+        );
+        let [planned, measured] = ex.jaws.unwrap();
+        assert!(
+            (planned - measured).abs() < 1e-3,
+            "{planned} against {measured}"
+        );
+        assert!(ex.slid.norm() < 1e-3, "{:?}", ex.slid);
+        // Off the tool centre across the jaws by less than the clearance each side: the jaws
+        // still go round it, close on its width and slide it to their centre.
+        let grasp_tool = rig
+            .arm
+            .chain
+            .fk(&plan.waypoints[plan.close_at][..rig.arm.chain.dof()]);
+        let y = grasp_tool.rotation * Vec3::y();
+        let off = 0.5 * (plan.opening - planned) - 0.008;
+        assert!(off > 0.0);
+        let mut shifted = world.truth.clone();
+        *shifted.get_mut(s) = world.truth.get(s).translated(&(y * off));
+        let ex = run(&mut rig, &world, &shifted, &a, &plan);
+        assert_eq!(
+            ex.collisions + ex.jaw_contacts,
+            0,
+            "{:?} {:?}",
+            ex.first_contact,
+            ex.first_jaw_contact
+        );
+        assert!((ex.jaws.unwrap()[1] - planned).abs() < 1e-3);
+        assert!(
+            (ex.slid + y * off).norm() < 1e-3,
+            "{:?} against {:?}",
+            ex.slid,
+            -y * off
+        );
+    }
+
+    #[test]
+    fn open_jaws_that_meet_the_object_they_go_for_are_a_contact() {
+        let (mut rig, world, a, plan) = first_plan();
+        let s = world.known_to_scene[a.object];
+        // The true object wider than the jaws open, all round: the fingers come down on it.
+        let bb = world.truth.get(s).aabb();
+        let grow = plan.opening;
+        let c = 0.5 * (bb.min.coords + bb.max.coords);
+        let wide = Primitive::new(
+            Shape::Box {
+                size: [
+                    bb.max.x - bb.min.x + grow,
+                    bb.max.y - bb.min.y + grow,
+                    bb.max.z - bb.min.z,
+                ],
+            },
+            gpmp_core::geometry::math::Pose::translation(c.x, c.y, c.z),
+        );
+        let mut truth = world.truth.clone();
+        *truth.get_mut(s) = Object::single(wide);
+        let ex = run(&mut rig, &world, &truth, &a, &plan);
+        assert!(ex.jaw_contacts > 0);
+        let first = ex.first_jaw_contact.unwrap();
+        assert!(
+            first.contains(&format!("met object {s} with the jaws open")),
+            "{first}"
+        );
     }
 }

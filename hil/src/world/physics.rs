@@ -1,11 +1,11 @@
 //! The world's response to the arm for the HIL drives: the jaws close on a true object that lies
 //! between them (the segment across the tool centre point along the closing axis meets it;
-//! they stop at its width across the jaws), a held object moves with the tool, and it stays
-//! where the jaws let it go.
+//! they stop at its width across the jaws, and it slides until it is centred between them), a
+//! held object moves with the tool, and it stays where the jaws let it go.
 
 use gpmp_core::geometry::distance::gjk_distance;
 use gpmp_core::geometry::math::{Point3, Pose, Vec3};
-use gpmp_core::geometry::object::ObjectSet;
+use gpmp_core::geometry::object::{Object, ObjectSet};
 use gpmp_core::geometry::ray::Ray;
 use gpmp_core::motion::collision::{capsules, ArmShape, Capsule, MAX_CAPSULES};
 use gpmp_core::motion::kinematics::Chain;
@@ -62,6 +62,42 @@ fn width_along(truth: &ObjectSet, o: usize, y: &Vec3) -> f32 {
         .primitives()
         .map(|p| (p.support(y) - p.support(&-y)).dot(y))
         .fold(0.0, f32::max)
+}
+
+/// Object `o` as closing jaws at `tool` leave it: slid along their closing axis until it is
+/// centred between them (a parallel gripper's fingers meet it at the same time).
+pub fn centred_between_jaws(truth: &ObjectSet, o: usize, tool: &Pose) -> Object {
+    let y = tool.rotation * Vec3::y();
+    let obj = truth.get(o);
+    let (min, max) = obj
+        .primitives()
+        .fold((f32::INFINITY, f32::NEG_INFINITY), |(lo, hi), p| {
+            (
+                lo.min(p.support(&-y).coords.dot(&y)),
+                hi.max(p.support(&y).coords.dot(&y)),
+            )
+        });
+    if !(min.is_finite() && max.is_finite()) {
+        return obj.clone();
+    }
+    let off = 0.5 * (min + max) - tool.translation.vector.dot(&y);
+    obj.translated(&(-y * off))
+}
+
+/// The true object between jaws `jaw` apart at `tool` (the `jaw`-wide segment across the tool
+/// centre point, along the jaws' closing axis, meets it), and its width across them: where
+/// closing jaws stop, and what a gripper reports after closing on it.
+pub fn between_jaws(truth: &ObjectSet, tool: &Pose, jaw: f32) -> Option<(usize, f32)> {
+    let tcp: Point3 = tool.translation.vector.into();
+    let y = tool.rotation * Vec3::y();
+    let from = tcp - y * (0.5 * jaw);
+    let ray = Ray::new(from, y);
+    let o = (0..truth.len()).find(|&o| {
+        truth.get(o).primitives().any(|p| {
+            p.contains(&tcp) || p.contains(&from) || p.ray_entry(&ray).is_some_and(|t| t <= jaw)
+        })
+    })?;
+    Some((o, width_along(truth, o, &y)))
 }
 
 impl Physics {
@@ -147,20 +183,6 @@ impl Physics {
         between.map(|b| b.1)
     }
 
-    /// The object between the jaws (the `jaw`-wide segment across the tool centre point,
-    /// along the jaws' closing axis, meets it), if any.
-    fn between_jaws(&self, tool: &Pose, jaw: f32) -> Option<usize> {
-        let tcp: Point3 = tool.translation.vector.into();
-        let y = tool.rotation * Vec3::y();
-        let from = tcp - y * (0.5 * jaw);
-        let ray = Ray::new(from, y);
-        (0..self.truth.len()).find(|&o| {
-            self.truth.get(o).primitives().any(|p| {
-                p.contains(&tcp) || p.contains(&from) || p.ray_entry(&ray).is_some_and(|t| t <= jaw)
-            })
-        })
-    }
-
     /// Moves the held object with the tool, lets it go or takes one; the object held or
     /// between the jaws, and its width across them.
     fn move_world(&mut self, tool: &Pose, jaw: f32) -> Option<(usize, f32)> {
@@ -172,10 +194,10 @@ impl Physics {
             // Let go: it stays where it is, between the jaws until they have left it.
             self.held = None;
         }
-        let y = tool.rotation * Vec3::y();
-        let inside = self.between_jaws(tool, jaw)?;
-        let w = width_along(&self.truth, inside, &y);
+        let (inside, w) = between_jaws(&self.truth, tool, jaw)?;
         if jaw <= w + HOLD_GAP {
+            let centred = centred_between_jaws(&self.truth, inside, tool);
+            *self.truth.get_mut(inside) = centred;
             self.held = Some((inside, tool.inverse() * self.truth.get(inside).pose, w));
             self.grasps += 1;
         }
@@ -222,12 +244,22 @@ mod tests {
         let stop = w.step(&[0.3], 0.10).unwrap();
         assert!((stop - 0.06).abs() < 1e-4, "{stop}");
         assert_eq!(w.held(), None);
-        // Closed on it: held, and it moves with the tool.
+        // Closed on it: held, slid across the jaws until centred between them, and it moves
+        // with the tool.
         w.step(&[0.3], 0.061);
         assert_eq!(w.held(), Some(0));
         w.step(&[0.5], 0.061);
         let p = w.truth.get(0).pose.translation.vector;
+        let tcp = slider().fk(&[0.5]).translation.vector;
         assert!((p.x - 0.5).abs() < 1e-4, "{p:?}");
+        assert!(
+            (p.y - tcp.y).abs() < 1e-4,
+            "{p:?} against the tool at {tcp:?}"
+        );
+        assert!(
+            (tcp.y - 0.04).abs() > 0.005,
+            "the tool is beside the box's centre"
+        );
         // Opened: let go where it is, still between the jaws (not met by them) until they
         // have left it.
         let before = w.collisions;

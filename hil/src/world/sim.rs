@@ -159,6 +159,9 @@ pub struct Outcome {
     pub steps: Vec<Step>,
     /// With kinematics: trajectory samples in which the arm met a true object.
     pub collisions: usize,
+    /// With kinematics: trajectory samples in which the open jaws met the object they went
+    /// for (not among `collisions`).
+    pub jaw_contacts: usize,
     /// With perception: what must never happen, counted.
     pub safety: Option<crate::world::perceived::Safety>,
     /// With kinematics, when no action could be carried out: that last round's refusals.
@@ -232,8 +235,21 @@ impl<'s> World<'s> {
     /// plus N(0, σ²) in x and y, redrawn (at most 20 times) while that would make it meet
     /// another object or leave the table; then the camera looks again. Returns where it landed.
     pub fn execute(&mut self, a: &Action, sigma: f32, rng: &mut impl Rng) -> Result<Object> {
+        self.execute_slid(a, &Vec3::zeros(), sigma, rng)
+    }
+
+    /// [`World::execute`] where the closing jaws slid the true object by `slid` (a fit off its
+    /// object's centre): it is carried, and lands, that much further. Only seen through the
+    /// camera can a fit be off: from the true objects `slid` is not used.
+    pub fn execute_slid(
+        &mut self,
+        a: &Action,
+        slid: &Vec3,
+        sigma: f32,
+        rng: &mut impl Rng,
+    ) -> Result<Object> {
         if self.perception.is_some() {
-            return self.execute_perceived(a, sigma, rng);
+            return self.execute_perceived(a, slid, sigma, rng);
         }
         let k: ObjectId = a.object;
         let s = self.known_to_scene[k];
@@ -290,7 +306,13 @@ impl World<'_> {
     /// moved by the action's translation (plus the placement error), the camera looks again and
     /// Algorithm 3 updates what is known. What must never happen is counted: a pick of nothing,
     /// a place on a true object or over occluded cells.
-    fn execute_perceived(&mut self, a: &Action, sigma: f32, rng: &mut impl Rng) -> Result<Object> {
+    fn execute_perceived(
+        &mut self,
+        a: &Action,
+        slid: &Vec3,
+        sigma: f32,
+        rng: &mut impl Rng,
+    ) -> Result<Object> {
         let k: ObjectId = a.object;
         let planned = a.target(&self.known);
         let s = self
@@ -324,7 +346,7 @@ impl World<'_> {
             safety.phantom_picks += 1;
         } else {
             let to = self.landing(
-                &self.truth.get(s).translated(&a.translation),
+                &self.truth.get(s).translated(&(a.translation + slid)),
                 s,
                 a,
                 sigma,
@@ -407,6 +429,7 @@ pub fn run_task<T: EpisodeTask>(
         select_ms: Vec::new(),
         steps: Vec::new(),
         collisions: 0,
+        jaw_contacts: 0,
         safety: None,
         refused: None,
     };
@@ -522,6 +545,7 @@ pub fn run_task<T: EpisodeTask>(
                     &mut ex,
                 )?;
                 out.collisions += ex.collisions;
+                out.jaw_contacts += ex.jaw_contacts;
                 Some(ex)
             }
             _ => None,
@@ -552,7 +576,8 @@ pub fn run_task<T: EpisodeTask>(
             .objects
             .get(object)
             .map_or_else(|| "(nothing there)".to_string(), |o| o.name.clone());
-        let landed = world.execute(&action, cfg.place_sigma, rng)?;
+        let slid = motion.as_ref().map_or(Vec3::zeros(), |m| m.slid);
+        let landed = world.execute_slid(&action, &slid, cfg.place_sigma, rng)?;
         out.actions += 1;
         let step = Step {
             object,
