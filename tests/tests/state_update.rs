@@ -685,6 +685,38 @@ fn a_self_filtered_arm_frees_the_space_before_it_and_nothing_behind_it() {
     );
 }
 
+/// True object `k` moved by `by` and known object `id` put down `d` from where it is known:
+/// the frame after, Algorithm 3 on it, and where the object's track is now known (with the
+/// true objects after).
+#[allow(clippy::too_many_arguments)]
+fn put_down(
+    scene: &Scene,
+    truth: &ObjectSet,
+    before: &Frame,
+    bufs: &mut Buffers,
+    known: &mut ObjectSet,
+    belief: &mut Belief<CELLS>,
+    (k, by): (usize, Vec3),
+    (id, d): (usize, Vec3),
+) -> (
+    gpmp_core::perception::update::UpdateReport,
+    usize,
+    ObjectSet,
+) {
+    let mut after_truth = truth.clone();
+    after_truth.get_mut(k).pose.translation.vector += by;
+    let after = shoot(scene, &after_truth);
+    let acted = Acted {
+        object: id,
+        placed: known.get(id).translated(&d),
+        held: true,
+    };
+    let track = known.track(id);
+    let report = update_after(bufs, before, &after, known, belief, &acted);
+    let at = known.find_track(track).expect("still known");
+    (report, at, after_truth)
+}
+
 /// An object put down 1.5 cm beside where it was planned to go (the placement's error and its
 /// slip in the gripper) is known where it stands, within 6 mm, on each of three scenes.
 #[test]
@@ -695,17 +727,16 @@ fn an_object_put_down_off_its_planned_place_is_known_where_it_stands() {
         let centre = truth.get(k).pose.translation.vector;
         let id = nearest(&known, &centre);
         let slip = Vec3::new(0.012, -0.009, 0.0);
-        let mut after_truth = truth.clone();
-        after_truth.get_mut(k).pose.translation.vector += d + slip;
-        let after = shoot(&scene, &after_truth);
-        let acted = Acted {
-            object: id,
-            placed: known.get(id).translated(&d),
-            held: true,
-        };
-        let track = known.track(id);
-        let report = update_after(&mut bufs, &before, &after, &mut known, &mut belief, &acted);
-        let at = known.find_track(track).expect("still known");
+        let (report, at, _) = put_down(
+            &scene,
+            &truth,
+            &before,
+            &mut bufs,
+            &mut known,
+            &mut belief,
+            (k, d + slip),
+            (id, d),
+        );
         let now = known.get(at).pose.translation.vector;
         let want = centre + d + slip;
         assert!(
@@ -749,17 +780,16 @@ fn an_object_fitted_as_the_wrong_shape_takes_its_own_where_it_is_put_down() {
         belief.clear(id, known.get(id));
         *known.get_mut(id) = Object::single(wrong);
         belief.stamp(id, known.get(id));
-        let mut after_truth = truth.clone();
-        after_truth.get_mut(k).pose.translation.vector += d;
-        let after = shoot(&scene, &after_truth);
-        let acted = Acted {
-            object: id,
-            placed: known.get(id).translated(&d),
-            held: true,
-        };
-        let track = known.track(id);
-        let report = update_after(&mut bufs, &before, &after, &mut known, &mut belief, &acted);
-        let at = known.find_track(track).expect("still known");
+        let (report, at, after_truth) = put_down(
+            &scene,
+            &truth,
+            &before,
+            &mut bufs,
+            &mut known,
+            &mut belief,
+            (k, d),
+            (id, d),
+        );
         let now = known.get(at).primitive(0);
         let true_shape = after_truth.get(k).primitive(0);
         assert!(
