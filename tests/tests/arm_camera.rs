@@ -99,3 +99,33 @@ fn study_runs_that_once_touched_touch_nothing() {
         );
     }
 }
+
+/// The study runs (seed 1, GPMP, through the camera with the arm) whose open jaws once came
+/// down on the object they went for: each time the first view had fitted it short of its
+/// size, because another object hid part of it (the coffee can behind the cracker box, the
+/// cracker box behind the wood block), and the fit stayed so once that one was moved away; or
+/// a put-down soup can took a fit of part of it at its new place (small N = 6 scene 1 rep 3).
+/// No sample meets any true object now, the one handled included.
+#[test]
+fn study_runs_whose_jaws_met_their_object_touch_nothing() {
+    let mut scratch: Box<Scratch<CELLS, RAYS>> = Box::new(Scratch::new());
+    for (size, n, index, rep) in [
+        (Size::Large, 5, 2, 2),
+        (Size::Large, 6, 2, 1),
+        (Size::Large, 6, 2, 2),
+        (Size::Small, 5, 0, 0),
+        (Size::Small, 6, 1, 3),
+    ] {
+        let out = through_the_camera(size, n, index, rep, &mut scratch);
+        assert!(
+            out.actions >= 2,
+            "{size:?} {n} {index} {rep}: {:?}",
+            out.stopped
+        );
+        assert_eq!(
+            (out.collisions, out.jaw_contacts),
+            (0, 0),
+            "{size:?} {n} {index} {rep}: contact"
+        );
+    }
+}

@@ -118,6 +118,11 @@ fn nearest(known: &ObjectSet, p: &Vec3) -> usize {
 fn mover(scene: &Scene, truth: &ObjectSet, frame: &Frame) -> (usize, Vec3) {
     let visible = |o: u8| frame.truth.iter().filter(|&&t| t == o).count();
     let k = (0..truth.len() as u8).max_by_key(|&o| visible(o)).unwrap() as usize;
+    (k, place_for(scene, truth, k))
+}
+
+/// A move of true object `k` to a place that touches nothing and stays on the table.
+fn place_for(scene: &Scene, truth: &ObjectSet, k: usize) -> Vec3 {
     let bb = scene.grid.aabb();
     for dx in [-0.3f32, 0.3, -0.2, 0.2, -0.4, 0.4] {
         for dy in [0.0f32, 0.1, -0.1, 0.2, -0.2] {
@@ -136,7 +141,7 @@ fn mover(scene: &Scene, truth: &ObjectSet, frame: &Frame) -> (usize, Vec3) {
                     .all(|q| moved.primitives().all(|p| gjk_distance(&p, &q) > 0.03))
             });
             if inside && clear {
-                return (k, d);
+                return d;
             }
         }
     }
@@ -488,6 +493,7 @@ fn a_gripper_that_closed_on_nothing_forgets_the_object_and_looks_again() {
         object: id,
         placed: known.get(id).translated(&d),
         held: false,
+        closed_on: None,
     };
     let report = update_after(&mut bufs, &frame, &frame, &mut known, &mut belief, &acted);
     assert!(report.vanished.contains(&track), "{report:?}");
@@ -551,6 +557,7 @@ fn primitives_that_move_together_become_one_object() {
             object: id,
             placed: known.get(id).translated(&d),
             held: true,
+            closed_on: None,
         };
         *truth.get_mut(0) = truth.get(0).translated(&d);
         let after = shoot(&scene, truth);
@@ -710,6 +717,7 @@ fn put_down(
         object: id,
         placed: known.get(id).translated(&d),
         held: true,
+        closed_on: None,
     };
     let track = known.track(id);
     let report = update_after(bufs, before, &after, known, belief, &acted);
@@ -795,6 +803,55 @@ fn an_object_fitted_as_the_wrong_shape_takes_its_own_where_it_is_put_down() {
         assert!(
             phi_distance(&now, &true_shape).is_some_and(|e| e < 0.02),
             "scene {index}: known as {:?}, is {:?} ({report:?})",
+            now.shape,
+            true_shape.shape
+        );
+        labels_name_known_objects(&belief, &known);
+    }
+}
+
+/// An object that another hid in part on the first view, and that was fitted short of its
+/// size, is fitted again once the robot has moved that one away: on study scenes large N = 6
+/// index 2 (the wood block before the cracker box) and large N = 5 index 2 (the cracker box
+/// before the coffee can).
+#[test]
+fn an_object_seen_whole_once_what_hid_it_moved_away_is_fitted_again() {
+    use gpmp_core::perception::update::phi_distance;
+    for (n, index, hider, hidden) in [(6, 2, 5, 0), (5, 2, 0, 1)] {
+        let scene = random_scene(Size::Large, n, index, 1).unwrap();
+        let truth = scene.object_set();
+        let before = shoot(&scene, &truth);
+        let mut bufs = Buffers::new(640, 480);
+        let (mut known, mut belief) = first_view(&scene, &before, &mut bufs);
+        let true_shape = truth.get(hidden).primitive(0);
+        let at_first = nearest(&known, &true_shape.pose.translation.vector);
+        let off = |p: &Primitive| phi_distance(p, &true_shape).unwrap_or(f32::INFINITY);
+        let first = known.get(at_first).primitive(0);
+        assert!(
+            off(&first) > 0.015,
+            "N = {n} scene {index}: the first view fits {:?} well already",
+            first.shape
+        );
+        let d = place_for(&scene, &truth, hider);
+        let id = nearest(&known, &truth.get(hider).pose.translation.vector);
+        let track = known.track(at_first);
+        let (report, _, _) = put_down(
+            &scene,
+            &truth,
+            &before,
+            &mut bufs,
+            &mut known,
+            &mut belief,
+            (hider, d),
+            (id, d),
+        );
+        let now = known
+            .get(known.find_track(track).expect("still known"))
+            .primitive(0);
+        let centre = (now.pose.translation.vector - true_shape.pose.translation.vector).norm();
+        assert!(
+            report.refitted.contains(&track) && off(&now) < 0.015 && centre < 0.015,
+            "N = {n} scene {index}: known as {:?} {centre} m off, is {:?} ({report:?})",
             now.shape,
             true_shape.shape
         );

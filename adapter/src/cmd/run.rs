@@ -354,6 +354,7 @@ impl Runner<'_> {
                     object: f.object,
                     placed: f.placed.clone(),
                     held,
+                    closed_on: None,
                 })
             });
             let actions = l.state.actions + u32::from(acted.is_some());
@@ -483,10 +484,13 @@ impl Runner<'_> {
                     emit(self.opts, Event::Executed { action: a, held });
                     in_flight.executed = Some(held);
                     self.save(Some(in_flight))?;
+                    // The gripper's width is read where the close is marked, before the jaws
+                    // have stopped on the object: not a measure of its width.
                     Some(Acted {
                         object: a.object,
                         placed,
                         held,
+                        closed_on: None,
                     })
                 }
                 Motion::Stopped => return self.stopped(),

@@ -237,13 +237,25 @@ impl<const N: usize> Belief<N> {
     /// Frees the cells object `id` holds around its pose `o` (it was picked up: nothing else can
     /// be where it was).
     pub fn clear(&mut self, id: ObjectId, o: &Object) {
+        self.relabel(id, o, FREE);
+    }
+
+    /// Makes occluded again the cells object `id` holds around its pose `o`: its fit was
+    /// wrong there, and nothing is known of them until a ray sees through them.
+    pub fn unknown_again(&mut self, id: ObjectId, o: &Object) {
+        self.relabel(id, o, OCCLUDED);
+    }
+
+    /// Gives the cells object `id` holds around its pose `o` the label `to` (free or occluded).
+    fn relabel(&mut self, id: ObjectId, o: &Object, to: u8) {
         let [(x0, x1), (y0, y1), (z0, z1)] = self.grid.cell_range(&o.aabb());
         for k in z0..z1 {
             for j in y0..y1 {
                 for i in x0..x1 {
                     let idx = self.grid.index(i, j, k);
                     if label_object(self.labels[idx]) == Some(id) {
-                        self.labels[idx] = FREE;
+                        self.labels[idx] = to;
+                        self.occluded += u32::from(to == OCCLUDED);
                     }
                 }
             }

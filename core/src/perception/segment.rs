@@ -152,6 +152,23 @@ pub struct Work<'a> {
     pub tolerance: &'a mut [f32],
 }
 
+impl Work<'_> {
+    /// The same buffers, borrowed again for one more segmentation.
+    pub fn reborrow(&mut self) -> Work<'_> {
+        Work {
+            points: self.points,
+            normals: self.normals,
+            integral: self.integral,
+            edge_dist: self.edge_dist,
+            mask: self.mask,
+            active: self.active,
+            queue: self.queue,
+            segment_of: self.segment_of,
+            tolerance: self.tolerance,
+        }
+    }
+}
+
 /// `segment_of` value of a pixel no fit took.
 pub const NO_SEGMENT: u8 = u8::MAX;
 
@@ -251,6 +268,32 @@ pub fn segment_region(
     fits: &mut heapless::Vec<Fit, MAX_FITS>,
     region: Option<&[u8]>,
 ) -> Result<SegmentReport, PerceptionError> {
+    segment_in(frame, cfg, w, rng, fits, region, None)
+}
+
+/// [`segment_region`] on a table already fitted to this frame (the report of an earlier
+/// segmentation of it): the same, without fitting the table again.
+pub fn segment_region_on(
+    frame: &DepthFrame<'_>,
+    cfg: &SegmentConfig,
+    w: Work<'_>,
+    rng: &mut impl rand_core::RngCore,
+    fits: &mut heapless::Vec<Fit, MAX_FITS>,
+    region: &[u8],
+    table: &Plane,
+) -> Result<SegmentReport, PerceptionError> {
+    segment_in(frame, cfg, w, rng, fits, Some(region), Some(*table))
+}
+
+fn segment_in(
+    frame: &DepthFrame<'_>,
+    cfg: &SegmentConfig,
+    w: Work<'_>,
+    rng: &mut impl rand_core::RngCore,
+    fits: &mut heapless::Vec<Fit, MAX_FITS>,
+    region: Option<&[u8]>,
+    table: Option<Plane>,
+) -> Result<SegmentReport, PerceptionError> {
     // Long by design: Algorithm 2's loop as the thesis writes it (RANSAC per type, best model,
     // component, refinement, removal of its points) over the shared per-pixel buffers.
     fits.clear();
@@ -274,7 +317,7 @@ pub fn segment_region(
         with_normals: 0,
         left: 0,
     };
-    let Some(table) = fit_table(&w.points[..n], &cfg.table, rng) else {
+    let Some(table) = table.or_else(|| fit_table(&w.points[..n], &cfg.table, rng)) else {
         return Ok(report);
     };
     report.table = Some(table);

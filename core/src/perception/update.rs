@@ -1,7 +1,8 @@
 //! The state update after an action (3.6, Algorithm 3): the moved pixels between the last
 //! frame and this one, which known objects lie on them (`is_visible(g, ΔP)`), segmentation of
 //! the moved pixels alone, which new fit is a moved object relocated (φ within e_φ), whether
-//! one not found again may merely be hidden (`is_occluded`) or is gone, and the new belief —
+//! one not found again may merely be hidden (`is_occluded`) or is gone, which object that did
+//! not move now shows more of itself than it was fitted to (fitted again), and the new belief —
 //! relocated objects moved, new ones added, gone ones forgotten, then the frame's rays traced
 //! (which turn occluded cells free) and its returns that nothing known explains marked as
 //! surfaces ([`crate::perception::unexplained`]).
@@ -14,7 +15,7 @@ use crate::geometry::primitive::{Primitive, Shape};
 use crate::perception::change::{moved_pixels, ChangeConfig, MOVED};
 use crate::perception::cloud::DepthFrame;
 use crate::perception::segment::{
-    segment_region, thickness, Fit, SegmentConfig, Work, MAX_FITS, MIN_THICKNESS,
+    segment_region, segment_region_on, thickness, Fit, SegmentConfig, Work, MAX_FITS, MIN_THICKNESS,
 };
 use crate::perception::unexplained::{
     unknown_at_returns, Explainer, SURFACE_TOLERANCE, UNKNOWN_DEPTH,
@@ -247,7 +248,24 @@ pub struct Acted {
     /// object was where the belief had one: it is forgotten and the pixels where it was are
     /// segmented again.
     pub held: bool,
+    /// What the jaws closed on, where the gripper measures it.
+    pub closed_on: Option<JawsClosed>,
 }
+
+/// The jaws closed on an object: along their closing axis, it is at least as wide as the
+/// gripper found it, and a fit narrower than that is of part of it.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct JawsClosed {
+    /// The jaws' closing axis in the world (unit; the grasp only translates from pick to
+    /// place, so the same at both).
+    pub axis: crate::geometry::math::Vec3,
+    /// The width between the jaws where they closed (m).
+    pub width: f32,
+}
+
+/// How much narrower than the jaws found it a fit of a put-down object may be along their axis
+/// (m): the fit's error and the jaws' squeeze.
+pub const JAW_WIDTH_TOLERANCE: f32 = 0.01;
 
 /// Settings of [`update_state`].
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -332,6 +350,9 @@ pub struct UpdateReport {
     pub added: Tracks,
     /// Objects seen to move together with another and joined to it as its parts (3.1).
     pub joined: Tracks,
+    /// Objects that did not move, more of which the frame shows than when they were fitted,
+    /// fitted again: the new fit explains the frame strictly better.
+    pub refitted: Tracks,
 }
 
 /// What one update looks at: the frame the belief was last updated with, the frame after the
@@ -376,7 +397,7 @@ pub fn update_state<const N: usize>(
     let UpdateWork {
         moved,
         tmp,
-        segment: work,
+        segment: mut work,
     } = work;
     let mut report = UpdateReport {
         moved_pixels: moved_pixels(prev, cur, &cfg.change, moved, tmp)?,
@@ -404,22 +425,111 @@ pub fn update_state<const N: usize>(
     report.unexplained_pixels =
         mark_unexplained(cur, belief, objects, cfg.surface_tolerance, moved, tmp);
     let mut fits: heapless::Vec<Fit, MAX_FITS> = heapless::Vec::new();
-    segment_region(cur, &cfg.segment, work, rng, &mut fits, Some(&moved[..n]))?;
+    let table = segment_region(
+        cur,
+        &cfg.segment,
+        work.reborrow(),
+        rng,
+        &mut fits,
+        Some(&moved[..n]),
+    )?
+    .table;
     report.fits = fits.len();
-    // A fit overlapping an object that did not move is that object's newly seen side.
+    // A fit overlapping an object that did not move is that object's newly seen side (which
+    // may have it fitted again, below).
     let still = |k: usize| mask & (1 << k) == 0;
     let mut new: heapless::Vec<Primitive, MAX_FITS> = heapless::Vec::new();
     for f in &fits {
-        let side = objects.iter().enumerate().any(|(k, o)| {
-            still(k)
-                && o.primitives()
-                    .any(|p| gjk_distance(&p, &f.primitive) <= 0.0)
-        });
-        if side {
-            report.sides_of_still_objects += 1;
-        } else {
+        let overlapped = |o: &Object| {
+            o.primitives()
+                .any(|p| gjk_distance(&p, &f.primitive) <= 0.0)
+        };
+        if !objects
+            .iter()
+            .enumerate()
+            .any(|(k, o)| still(k) && overlapped(o))
+        {
             // `new` has the capacity of `fits`, which it is a subset of.
             let _ = new.push(f.primitive);
+            continue;
+        }
+        report.sides_of_still_objects += 1;
+    }
+    // A still object of one primitive beside which moved returns show that nothing known
+    // explains (the part of it that something hid) is fitted again: its returns, those, and
+    // the fits that overlap or touch it alone are segmented together, and a fit of them that
+    // overlaps it alone, explains most of what its known shape explained and explains the
+    // frame strictly better replaces it (a can first seen as a sliver, a box seen thinner or
+    // shorter than it is). Each entry: the object and the fits near it, as bits.
+    let mut to_refit: heapless::Vec<(ObjectId, u64), MAX_OBJECTS> = heapless::Vec::new();
+    let known_now = Explainer::new(
+        objects.iter().flat_map(Object::primitives),
+        cfg.surface_tolerance,
+    );
+    for (k, o) in objects.iter().enumerate() {
+        if still(k)
+            && o.part_count() == 1
+            && unexplained_near(cur, o, &known_now, &moved[..n]) >= REFIT_MIN_RETURNS
+        {
+            let near = |f: &Fit| only_near(objects, &f.primitive, cfg.surface_tolerance) == Some(k);
+            let bits = fits
+                .iter()
+                .enumerate()
+                .filter(|(_, f)| near(f))
+                .fold(0u64, |b, (j, _)| b | 1 << j);
+            // One entry per known object at most (MAX_OBJECTS).
+            let _ = to_refit.push((k, bits));
+        }
+    }
+    let mut refits: heapless::Vec<(ObjectId, Primitive), MAX_OBJECTS> = heapless::Vec::new();
+    for &(k, bits) in &to_refit {
+        let old = objects.get(k);
+        tmp[..n].fill(0);
+        mark_returns_of(cur, old, REFIT_REACH, tmp);
+        for (_, f) in fits
+            .iter()
+            .enumerate()
+            .filter(|(j, _)| bits & (1 << j) != 0)
+        {
+            mark_returns_of(
+                cur,
+                &Object::single(f.primitive),
+                cfg.surface_tolerance,
+                tmp,
+            );
+        }
+        let mut again: heapless::Vec<Fit, MAX_FITS> = heapless::Vec::new();
+        if let Some(table) = &table {
+            segment_region_on(
+                cur,
+                &cfg.segment,
+                work.reborrow(),
+                rng,
+                &mut again,
+                &tmp[..n],
+                table,
+            )?;
+        }
+        let score = |p: &Primitive| agreement(&Object::single(*p), cur, cfg.hidden_tolerance);
+        let best = again
+            .iter()
+            .chain(
+                fits.iter()
+                    .enumerate()
+                    .filter(|(j, _)| bits & (1 << j) != 0)
+                    .map(|(_, f)| f),
+            )
+            .map(|f| f.primitive)
+            .filter(|p| thickness(&p.shape) >= cfg.min_thickness)
+            .filter(|p| only_near(objects, p, 0.0) == Some(k))
+            .filter(|p| explains_most_of(cur, old, p, cfg.surface_tolerance))
+            .map(|p| (score(&p), p))
+            .max_by_key(|&(s, _)| s);
+        if let Some((s, p)) = best {
+            if s > agreement(old, cur, cfg.hidden_tolerance) {
+                // One entry per known object at most (MAX_OBJECTS).
+                let _ = refits.push((k, p));
+            }
         }
     }
     // The object put down, first: a fit where it was put is it — or, if its shape as known,
@@ -436,29 +546,44 @@ pub fn update_state<const N: usize>(
     if let (Some(a), Some(placed)) = (held, &placed) {
         let old = objects.get(a.object);
         let fit = |o: &Object| agreement(o, cur, cfg.hidden_tolerance);
-        let candidates = fits_at_place(old, &a.placed, &new, cfg);
+        let candidates = fits_at_place(old, &a.placed, &new, cfg, a.closed_on.as_ref());
         let known = fit(placed);
         let same_type = |j: usize| phi_distance(&old.primitive(0), &new[j]).is_some();
         let best = (0..new.len().min(64))
             .filter(|j| candidates & (1 << j) != 0)
             .map(|j| (j, fit(&moved_with(old, &new[j]))))
             .max_by_key(|&(j, score)| (score, same_type(j)));
-        match best {
-            Some((j, score)) if score > known || (score == known && same_type(j)) => {
-                // One pair per known object at most (MAX_OBJECTS).
+        // Else a fit there of its own dimensions (within e_φ) is it, where the fit stands: a
+        // fit places it finer than the registration's 5 mm steps.
+        let own = (0..new.len().min(64))
+            .filter(|j| candidates & (1 << j) != 0)
+            .filter_map(|j| phi_distance(&old.primitive(0), &new[j]).map(|e| (j, e)))
+            .filter(|&(_, e)| e <= cfg.e_phi)
+            .min_by(|x, y| x.1.total_cmp(&y.1))
+            .map(|(j, _)| j);
+        match (best, own) {
+            (Some((j, score)), _) if score > known || (score == known && same_type(j)) => {
+                // One pair per known object at most (MAX_OBJECTS), here and below.
                 let _ = pairs.push((a.object, j));
                 used |= 1 << j;
             }
-            Some(_) => known_shape_at_place = true,
-            None => {}
+            (_, Some(j)) => {
+                let _ = pairs.push((a.object, j));
+                used |= 1 << j;
+            }
+            (Some(_), None) => known_shape_at_place = true,
+            (None, None) => {}
         }
     }
-    // The other moved objects, by their first primitive, against the remaining fits.
+    // The other moved objects, by their first primitive, against the remaining fits. The
+    // object put down is looked for where it was put only: a fit elsewhere of about its
+    // dimensions is something else, or a part of it seen from its new place.
     let mut moved_ids: heapless::Vec<ObjectId, MAX_OBJECTS> = heapless::Vec::new();
     let mut moved_prims: heapless::Vec<Primitive, MAX_OBJECTS> = heapless::Vec::new();
     for (k, o) in objects.iter().enumerate() {
         let paired = pairs.iter().any(|&(p, _)| p == k);
-        if !still(k) && o.part_count() > 0 && !paired && Some(k) != empty {
+        let put_down = held.is_some_and(|a| a.object == k);
+        if !still(k) && o.part_count() > 0 && !paired && !put_down && Some(k) != empty {
             // One entry per known object at most (MAX_OBJECTS), here and in the next line.
             let _ = moved_ids.push(k);
             let _ = moved_prims.push(o.primitive(0));
@@ -502,17 +627,15 @@ pub fn update_state<const N: usize>(
             // The held object is not among the pairs: still one entry per known object at most.
             let _ = relocated.push((a.object, placed.clone()));
             let _ = report.relocated.push(objects.track(a.object));
+        } else {
+            // The object the robot carried away is not where it was; not found where it was
+            // put nor hidden there, it is lost (fell, or slipped far): forgotten. Each known
+            // object is pushed to `gone` once at most (MAX_OBJECTS), here and below.
+            let _ = gone.push(a.object);
         }
     }
     for (i, &k) in moved_ids.iter().enumerate() {
         if matched[i].is_some() || relocated.iter().any(|&(r, _)| r == k) {
-            continue;
-        }
-        // The object the robot carried away is not where it was; not found where it was put
-        // nor hidden there, it is lost (fell, or slipped far): forgotten.
-        if held.is_some_and(|a| a.object == k) {
-            // Each known object is pushed to `gone` once at most (MAX_OBJECTS), here and below.
-            let _ = gone.push(k);
             continue;
         }
         let old = objects.get(k).clone();
@@ -564,6 +687,17 @@ pub fn update_state<const N: usize>(
             belief.stamp(*k, o);
             *objects.get_mut(*k) = o.clone();
         }
+    }
+    // A refitted object's old cells are unknown again (the rays through them are traced
+    // below) and its new fit holds its own.
+    for (k, p) in &refits {
+        let o = Object::single(*p);
+        mark_pixels(&cam, &objects.get(*k).aabb(), moved);
+        belief.unknown_again(*k, objects.get(*k));
+        belief.stamp(*k, &o);
+        *objects.get_mut(*k) = o;
+        // One entry per refit, per known object at most (MAX_OBJECTS).
+        let _ = report.refitted.push(objects.track(*k));
     }
     // Gone objects leave the set, the last first so the earlier ids stay right; their cells
     // turn occluded, and the rays through where they were are traced again below. Objects
@@ -656,8 +790,15 @@ pub fn update_state<const N: usize>(
 /// clear of everything known), whatever their dimensions — a fit of a partly seen side is
 /// smaller than the object, and the old fit may be the poorer one. For an object of one
 /// primitive, of any type no thinner than `min_thickness`; for one of several, of its first
-/// primitive's type (the others keep their place on it).
-fn fits_at_place(old: &Object, placed: &Object, new: &[Primitive], cfg: &UpdateConfig) -> u64 {
+/// primitive's type (the others keep their place on it). None narrower along the jaws' axis
+/// than they closed on, less [`JAW_WIDTH_TOLERANCE`].
+fn fits_at_place(
+    old: &Object,
+    placed: &Object,
+    new: &[Primitive],
+    cfg: &UpdateConfig,
+    closed: Option<&JawsClosed>,
+) -> u64 {
     let (first, at) = (old.primitive(0), placed.primitive(0));
     let any_type = old.part_count() == 1;
     let mut out = 0;
@@ -667,11 +808,98 @@ fn fits_at_place(old: &Object, placed: &Object, new: &[Primitive], cfg: &UpdateC
         } else {
             phi_distance(&first, f).is_some()
         };
-        if kind && gjk_distance(&at, f) <= cfg.place_tolerance {
+        let wide = closed.is_none_or(|j| extent_along(f, &j.axis) >= j.width - JAW_WIDTH_TOLERANCE);
+        if kind && wide && gjk_distance(&at, f) <= cfg.place_tolerance {
             out |= 1 << j;
         }
     }
     out
+}
+
+/// How far from a still object's fit the returns are segmented with its own to fit it again
+/// (m): as far as a first fit of a partly seen object usually falls short of it.
+pub const REFIT_REACH: f32 = 0.05;
+
+/// How many moved returns that nothing known explains, within [`REFIT_REACH`] of a still
+/// object, have it fitted again.
+pub const REFIT_MIN_RETURNS: u32 = 50;
+
+/// The pixels marked in `moved` whose return lies within [`REFIT_REACH`] of `o` and that
+/// `known` does not explain.
+fn unexplained_near(frame: &DepthFrame<'_>, o: &Object, known: &Explainer, moved: &[u8]) -> u32 {
+    let mut count = 0;
+    let marked = |i: usize| moved.get(i).is_some_and(|&m| m != 0);
+    for_returns_near(frame, o, REFIT_REACH, marked, |_, q| {
+        count += u32::from(!known.explains(q));
+    });
+    count
+}
+
+/// Calls `f` with the index and point of every return of `frame` within `reach` of `o`, among
+/// the pixels `keep` accepts (asked before the pixel's point is computed).
+fn for_returns_near(
+    frame: &DepthFrame<'_>,
+    o: &Object,
+    reach: f32,
+    keep: impl Fn(usize) -> bool,
+    mut f: impl FnMut(usize, &crate::geometry::math::Point3),
+) {
+    let cam = &frame.camera;
+    let w = cam.intrinsics.width as usize;
+    let near = Explainer::new(o.primitives(), reach);
+    let mut b = o.aabb();
+    b.min -= crate::geometry::math::Vec3::repeat(reach);
+    b.max += crate::geometry::math::Vec3::repeat(reach);
+    let r = cam.rect_of(&b).intersect(&cam.full_rect());
+    let back = crate::belief::camera::Backprojection::of(cam);
+    for v in r.v0 as usize..r.v1 as usize {
+        for u in r.u0 as usize..r.u1 as usize {
+            let i = v * w + u;
+            let z = frame.z(i);
+            if z <= 0.0 || !keep(i) {
+                continue;
+            }
+            let q = back.point_at(u, v, z);
+            if near.explains(&q) {
+                f(i, &q);
+            }
+        }
+    }
+}
+
+/// The one known object within `d` of `p` (0: overlapping it), if there is exactly one.
+fn only_near(objects: &ObjectSet, p: &Primitive, d: f32) -> Option<ObjectId> {
+    let mut over = objects
+        .iter()
+        .enumerate()
+        .filter(|(_, o)| o.primitives().any(|q| gjk_distance(&q, p) <= d));
+    match (over.next(), over.next()) {
+        (Some((k, _)), None) => Some(k),
+        _ => None,
+    }
+}
+
+/// Whether `p` explains (within `tol`) at least half of the returns of `frame` that `o`
+/// explains: a fit of more of the same object, not of a neighbour beside it.
+fn explains_most_of(frame: &DepthFrame<'_>, o: &Object, p: &Primitive, tol: f32) -> bool {
+    let by_p = Explainer::new(core::iter::once(*p), tol);
+    let (mut of_o, mut both) = (0u32, 0u32);
+    for_returns_near(
+        frame,
+        o,
+        tol,
+        |_| true,
+        |_, q| {
+            of_o += 1;
+            both += u32::from(by_p.explains(q));
+        },
+    );
+    of_o > 0 && 2 * both >= of_o
+}
+
+/// How far `p` reaches along the unit direction `d` (m), from its lowest point to its highest.
+fn extent_along(p: &Primitive, d: &crate::geometry::math::Vec3) -> f32 {
+    (p.support(d) - p.support(&-d)).dot(d)
 }
 
 /// `old` moved to where fit `f` of its first primitive is: rigidly for an object of several
@@ -784,23 +1012,8 @@ fn mark_pixels(cam: &Camera, b: &crate::geometry::math::Aabb, moved: &mut [u8]) 
 /// Marks [`UNEXPLAINED`] in `bits` the pixels of `frame` whose return lies within `tol` of
 /// `o` (the returns `o` explains), to be looked at again.
 fn mark_returns_of(frame: &DepthFrame<'_>, o: &Object, tol: f32, bits: &mut [u8]) {
-    let cam = &frame.camera;
-    let w = cam.intrinsics.width as usize;
-    let near = Explainer::new(o.primitives(), tol);
-    let mut b = o.aabb();
-    b.min -= crate::geometry::math::Vec3::repeat(tol);
-    b.max += crate::geometry::math::Vec3::repeat(tol);
-    let r = cam.rect_of(&b).intersect(&cam.full_rect());
-    let back = crate::belief::camera::Backprojection::of(cam);
-    for v in r.v0 as usize..r.v1 as usize {
-        for u in r.u0 as usize..r.u1 as usize {
-            let i = v * w + u;
-            let z = frame.z(i);
-            if z > 0.0 && i < bits.len() && near.explains(&back.point_at(u, v, z)) {
-                bits[i] |= UNEXPLAINED;
-            }
-        }
-    }
+    let n = bits.len();
+    for_returns_near(frame, o, tol, |i| i < n, |i, _| bits[i] |= UNEXPLAINED);
 }
 
 /// Marks [`UNEXPLAINED`] in `bits` every pixel of `frame` whose return lies in the belief's
@@ -1059,5 +1272,62 @@ mod tests {
         // Beyond e_φ: no match.
         match_relocated(&[a, b], &[b2, ball, a2], 0.001, 0, &mut out);
         assert_eq!(out, [None, None]);
+    }
+
+    /// A fit where the object was put down is a candidate only if it is at least as wide along
+    /// the jaws' axis as they closed on (less the tolerance); without a measurement, any is.
+    #[test]
+    fn a_fit_at_the_place_narrower_than_the_jaws_found_the_object_is_not_it() {
+        let old = Object::single(can(0.0, 0.0));
+        let placed = Object::single(can(0.3, 0.0));
+        let slab = |depth: f32| {
+            Primitive::new(
+                Shape::Box {
+                    size: [0.08, depth, 0.12],
+                },
+                Pose::translation(0.3, -0.01, 0.06),
+            )
+        };
+        let new = [slab(0.03), slab(0.075), can(0.3, 0.0)];
+        let cfg = UpdateConfig::default();
+        assert_eq!(fits_at_place(&old, &placed, &new, &cfg, None), 0b111);
+        // The jaws closed on 8 cm along y: the 3 cm slab is a part of the can.
+        let across_y = JawsClosed {
+            axis: Vec3::y(),
+            width: 0.08,
+        };
+        assert_eq!(
+            fits_at_place(&old, &placed, &new, &cfg, Some(&across_y)),
+            0b110
+        );
+        // Along x every fit is 8 cm wide.
+        let across_x = JawsClosed {
+            axis: Vec3::x(),
+            width: 0.08,
+        };
+        assert_eq!(
+            fits_at_place(&old, &placed, &new, &cfg, Some(&across_x)),
+            0b111
+        );
+    }
+
+    /// A primitive's extent along a direction: a box's along its axes and its diagonal, a
+    /// cylinder's across it.
+    #[test]
+    fn extents_along_directions() {
+        let b = Primitive::new(
+            Shape::Box {
+                size: [0.1, 0.04, 0.2],
+            },
+            Pose::translation(1.0, 2.0, 0.1),
+        );
+        assert!((extent_along(&b, &Vec3::x()) - 0.1).abs() < 1e-5);
+        assert!((extent_along(&b, &Vec3::y()) - 0.04).abs() < 1e-5);
+        let d = Vec3::new(1.0, 1.0, 0.0).normalize();
+        let want = (0.1 + 0.04) / 2f32.sqrt();
+        assert!((extent_along(&b, &d) - want).abs() < 1e-5);
+        let c = can(0.5, 0.5);
+        assert!((extent_along(&c, &d) - 0.08).abs() < 1e-5);
+        assert!((extent_along(&c, &Vec3::z()) - 0.12).abs() < 1e-5);
     }
 }

@@ -171,12 +171,13 @@ fn singulate(
                     .join(",")
             };
             println!(
-                "     update: {} moved pixels, {} unexplained, {} fits ({} second fits), relocated [{}], still there [{}], hidden [{}], gone [{}], added [{}]; {} objects known",
+                "     update: {} moved pixels, {} unexplained, {} fits ({} second fits), relocated [{}], refitted [{}], still there [{}], hidden [{}], gone [{}], added [{}]; {} objects known",
                 r.moved_pixels,
                 r.unexplained_pixels,
                 r.fits,
                 r.sides_of_still_objects,
                 ids(&r.relocated),
+                ids(&r.refitted),
                 ids(&r.still_there),
                 ids(&r.hidden),
                 ids(&r.vanished),

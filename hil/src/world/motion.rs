@@ -113,6 +113,8 @@ pub struct Executed {
     /// between them where they closed (what the gripper reports; 0 with nothing between
     /// them) (m).
     pub jaws: Option<[f32; 2]>,
+    /// The jaws' closing axis in the world where they closed (unit; zero if they did not).
+    pub jaw_axis: gpmp_core::geometry::math::Vec3,
     /// How far the closing jaws slid the true object to centre it between them (m, world).
     pub slid: gpmp_core::geometry::math::Vec3,
 }
@@ -208,6 +210,7 @@ impl ArmRig {
                 .filter(|&(o, _)| Some(o) == handled)
                 .map_or(0.0, |(_, w)| w);
             ex.jaws = Some([plan.grasp.width, measured]);
+            ex.jaw_axis = grasp_tool.rotation * gpmp_core::geometry::math::Vec3::y();
         }
         // The handled object after the release: where the jaws let it go.
         let released = held.as_ref().and_then(|(obj, tool_from_object)| {

@@ -12,6 +12,7 @@ use gpmp_core::belief::Belief;
 use gpmp_core::geometry::distance::gjk_distance;
 use gpmp_core::geometry::math::Vec3;
 use gpmp_core::geometry::object::{Object, ObjectId, ObjectSet};
+use gpmp_core::perception::update::JawsClosed;
 use gpmp_core::plan::select::{
     select_greedy, select_random, Action, PlannerConfig, Scratch, TieBreak,
 };
@@ -23,6 +24,15 @@ use rand_distr::{Distribution, Normal};
 
 use crate::world::scene::Scene;
 use gpmp_core::capacity::{CELLS, RAYS};
+
+/// What the closing jaws did with the true object, as the arm's execution found it.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Gripped {
+    /// How far they slid it to centre it between them (m, world).
+    pub slid: Vec3,
+    /// What they closed on, as the gripper measures it.
+    pub closed_on: Option<JawsClosed>,
+}
 
 /// How actions are chosen.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord, clap::ValueEnum)]
@@ -235,21 +245,22 @@ impl<'s> World<'s> {
     /// plus N(0, σ²) in x and y, redrawn (at most 20 times) while that would make it meet
     /// another object or leave the table; then the camera looks again. Returns where it landed.
     pub fn execute(&mut self, a: &Action, sigma: f32, rng: &mut impl Rng) -> Result<Object> {
-        self.execute_slid(a, &Vec3::zeros(), sigma, rng)
+        self.execute_gripped(a, &Gripped::default(), sigma, rng)
     }
 
-    /// [`World::execute`] where the closing jaws slid the true object by `slid` (a fit off its
-    /// object's centre): it is carried, and lands, that much further. Only seen through the
-    /// camera can a fit be off: from the true objects `slid` is not used.
-    pub fn execute_slid(
+    /// [`World::execute`] where the closing jaws did `gripped` with the true object: slid it (a
+    /// fit off its object's centre), so that it is carried, and lands, that much further; and
+    /// measured its width, which the state update is told. Only seen through the camera can a
+    /// fit be off: from the true objects `gripped` is not used.
+    pub fn execute_gripped(
         &mut self,
         a: &Action,
-        slid: &Vec3,
+        gripped: &Gripped,
         sigma: f32,
         rng: &mut impl Rng,
     ) -> Result<Object> {
         if self.perception.is_some() {
-            return self.execute_perceived(a, slid, sigma, rng);
+            return self.execute_perceived(a, gripped, sigma, rng);
         }
         let k: ObjectId = a.object;
         let s = self.known_to_scene[k];
@@ -309,7 +320,7 @@ impl World<'_> {
     fn execute_perceived(
         &mut self,
         a: &Action,
-        slid: &Vec3,
+        gripped: &Gripped,
         sigma: f32,
         rng: &mut impl Rng,
     ) -> Result<Object> {
@@ -346,7 +357,12 @@ impl World<'_> {
             safety.phantom_picks += 1;
         } else {
             let to = self.landing(
-                &self.truth.get(s).translated(&(a.translation + slid)),
+                // Let go, it comes to rest on the table again: the jaws' slide counts across
+                // the table only (a tilted pair of jaws lifts what it centres).
+                &self
+                    .truth
+                    .get(s)
+                    .translated(&(a.translation + Vec3::new(gripped.slid.x, gripped.slid.y, 0.0))),
                 s,
                 a,
                 sigma,
@@ -363,6 +379,7 @@ impl World<'_> {
             object: k,
             placed: planned.clone(),
             held: s != crate::world::perceived::NO_TRUTH,
+            closed_on: gripped.closed_on,
         };
         if let Some(p) = self.perception.as_mut() {
             p.safety = safety;
@@ -576,8 +593,14 @@ pub fn run_task<T: EpisodeTask>(
             .objects
             .get(object)
             .map_or_else(|| "(nothing there)".to_string(), |o| o.name.clone());
-        let slid = motion.as_ref().map_or(Vec3::zeros(), |m| m.slid);
-        let landed = world.execute_slid(&action, &slid, cfg.place_sigma, rng)?;
+        let gripped = motion.as_ref().map_or(Gripped::default(), |m| Gripped {
+            slid: m.slid,
+            closed_on: m.jaws.filter(|j| j[1] > 0.0).map(|j| JawsClosed {
+                axis: m.jaw_axis,
+                width: j[1],
+            }),
+        });
+        let landed = world.execute_gripped(&action, &gripped, cfg.place_sigma, rng)?;
         out.actions += 1;
         let step = Step {
             object,
