@@ -15,8 +15,13 @@ repo=$(cd "$here/../.." && pwd)
 out=${1:?usage: check-master.sh OUT [--emulated] [CONFIG]}
 shift
 emulated=()
+# The drives' main loop waits for a cyclic frame at most this long before it checks the
+# master's heartbeat: 2 ms natively; 10 ms emulated, so that the loop leaves python-canopen's
+# SDO server (the same interpreter) the time it needs.
+poll_ms=2
 if [ "${1:-}" = "--emulated" ]; then
     emulated=(--emulated)
+    poll_ms=10
     shift
 fi
 config=${1:-$repo/adapter/robot.toml}
@@ -26,12 +31,18 @@ mkdir -p "$out"
 ip link show vcan0 >/dev/null 2>&1 || { ip link add dev vcan0 type vcan && ip link set up vcan0; }
 "$python" "$here/canopen_drives.py" --channel vcan0 \
     --eds "$repo/adapter/robots/gpmp_cia402_drive.eds" --report "$out/drives.json" \
-    >"$out/drives.log" 2>&1 &
+    --poll-ms "$poll_ms" >"$out/drives.log" 2>&1 &
 drives=$!
 trap 'kill $drives 2>/dev/null || true' EXIT
-sleep 2
-if ! kill -0 $drives 2>/dev/null; then
-    echo "check-master: the python-canopen drives did not start:" >&2
+# The drives print their line once every node is on the bus (the interpreter's start takes
+# seconds, more in the VM on a cold cache); the master starts after that, not after a guess.
+for _ in $(seq 1200); do
+    grep -q '^canopen drives ' "$out/drives.log" && break
+    kill -0 $drives 2>/dev/null || break
+    sleep 0.1
+done
+if ! grep -q '^canopen drives ' "$out/drives.log"; then
+    echo "check-master: the python-canopen drives did not start within 120 s:" >&2
     cat "$out/drives.log" >&2
     exit 1
 fi

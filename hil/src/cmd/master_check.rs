@@ -33,8 +33,8 @@ pub struct Args {
     /// Under emulation (the CAN VM): the timeouts `gpmp-hil cell --emulated` uses (the drives'
     /// and the master's heartbeat watched over 300 ms, a report answering any of the last 40
     /// targets), since the emulated machine stops whole for up to 100 ms at a time; and a
-    /// 20 ms cycle with a 1 s SDO timeout, which drives in an interpreted language keep up with
-    /// there.
+    /// 40 ms cycle with a 1 s SDO timeout, which drives in an interpreted language keep up with
+    /// there (seven of them acted on a SYNC 60–76 ms after it at most; 133–161 ms at 20 ms).
     #[arg(long)]
     emulated: bool,
 }
@@ -72,7 +72,7 @@ impl Args {
             setup.master.heartbeat_timeout_us = ms * 1000;
             setup.master.master_timeout_ms = ms as u16;
             setup.master.target_lag = 40;
-            setup.master.cycle_us = 20_000;
+            setup.master.cycle_us = 40_000;
             setup.master.sdo_timeout_us = 1_000_000;
         }
         let port =
