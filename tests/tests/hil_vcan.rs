@@ -195,18 +195,12 @@ impl Run {
             moved >= 5,
             "{name}: only {moved} drives were moved: {drives:?}"
         );
+        // The period's median and jitter are figures of the timing report (timing.md), not
+        // asserted: on a shared machine (and in the VM, whose vCPUs the host deschedules) they
+        // measure the host as much as the cycle. Asserted is what a drive acts on: SYNCs all
+        // along, and no gap as long as the heartbeat timeout (`assert_clean_bus`).
         let sync = &bus["sync"];
-        let (nominal, median) = (
-            sync["nominal_ms"].as_f64().unwrap(),
-            sync["median_ms"].as_f64().unwrap(),
-        );
         assert!(sync["count"].as_u64().unwrap() > 1000, "{name}: {sync}");
-        // Emulated, the cycle also waits for the host to run the VM's vCPU.
-        let tolerance = if self.emulated { 0.05 } else { 0.02 };
-        assert!(
-            (median - nominal).abs() <= tolerance * nominal,
-            "{name}: SYNC median {median} ms, nominal {nominal} ms"
-        );
     }
 
     /// The task completed, the bus obeyed CiA 402 ([`Run::assert_clean_bus`]) and the true
@@ -364,6 +358,23 @@ fn an_emcy_mid_motion_quick_stops_every_drive_within_a_cycle_and_holds_until_the
     let cleared = r.adapter_log.find("fault cleared").unwrap();
     assert!(asked < cleared, "{}", r.adapter_log);
     r.assert_completed_clean_and_singulated("emcy");
+}
+
+/// Scenario 2, following error: a joint is blocked mid-trajectory for 1.5 s; the drive reports
+/// its following error (statusword bit 13, past the 0x6065 window for the 0x6066 time) and
+/// every drive is in quick stop within one cycle of that report; the adapter names it, holds
+/// until the operator's resume and then finishes.
+#[test]
+fn a_joint_blocked_mid_motion_reports_a_following_error_and_every_drive_stops_within_a_cycle() {
+    let _one = serial();
+    let r = cell("stuck", &["--drive-fault", "stuck:0@2+1.5"]);
+    let halts = r.halts();
+    let h = halt_by(&halts, "following error node 1");
+    assert!(h["cycles_after"].as_u64().unwrap() <= 1, "{h}");
+    assert_paused_and_kept_belief(&r.adapter_log, "following error");
+    let ops = r.operator();
+    assert_eq!(ops.last().map(|o| o.0.as_str()), Some("done"), "{ops:?}");
+    r.assert_completed_clean_and_singulated("stuck");
 }
 
 /// Scenario 2, silence: a drive stops talking mid-trajectory for 12 s; the adapter halts every
@@ -627,9 +638,16 @@ fn the_master_sets_up_enables_and_ends_drives_built_on_python_canopen() {
         read("abandoned.json"),
         read("drives.json"),
     );
+    // How late the drives acted on SYNCs: a Python stack under emulation that falls behind
+    // reports stale positions, and the master halts on a following error.
+    let late = &drives["sync_late_ms"];
     for c in [&first, &abandoned] {
-        assert_eq!(c["ready"].as_bool(), Some(true), "{c}");
-        assert!(c["halted_by"].is_null(), "{c}");
+        assert_eq!(
+            c["ready"].as_bool(),
+            Some(true),
+            "{c}; SYNCs acted on late: {late}"
+        );
+        assert!(c["halted_by"].is_null(), "{c}; SYNCs acted on late: {late}");
         assert_eq!(c["streamed"], c["samples"], "{c}");
         assert_eq!(c["malformed"].as_u64(), Some(0), "{c}");
     }
@@ -637,10 +655,10 @@ fn the_master_sets_up_enables_and_ends_drives_built_on_python_canopen() {
     let setup =
         gpmp_adapter::formats::config::Setup::read(&repo().join("adapter/robot.toml")).unwrap();
     let timeout = first["master_timeout_ms"].as_f64().unwrap();
-    // The script polls every 2 ms natively. Emulated, the interpreter's own loop is what is
-    // slow (it woke 144 ms late once, on top of the 300 ms): this checks that each drive was
-    // told to watch the master and noticed it gone; the timing of the drives' reaction is
-    // scenario 3's, on the rig's own drives.
+    // The script polls every 2 ms natively, 10 ms emulated. Emulated, the interpreter's own
+    // loop is what is slow (it woke 144 ms late once, on top of the 300 ms): this checks that
+    // each drive was told to watch the master and noticed it gone; the timing of the drives'
+    // reaction is scenario 3's, on the rig's own drives.
     let slack = if emulated { 500.0 } else { 20.0 };
     let drives = drives["drives"].as_array().unwrap();
     assert_eq!(drives.len(), setup.drives.len());

@@ -785,7 +785,6 @@ impl Master {
             }
         };
         let phase = self.phase;
-        let lag = self.cfg.target_lag as usize;
         let Some(d) = self.drive_of(node) else {
             self.counters.ignored += 1;
             return;
@@ -841,10 +840,11 @@ impl Master {
                 if status & STATUS_FAULT != 0 && phase != Phase::Enabling {
                     fault = Some(Fault::DriveFault { node: n, status });
                 } else if phase == Phase::Ready && status & STATUS_FOLLOWING_ERROR != 0 {
-                    // The drive's own following-error window (0x6065) was exceeded.
+                    // The drive's own following-error window (0x6065) was exceeded: the
+                    // error as the drive measures it, from the latest target.
                     fault = Some(Fault::FollowingError {
                         node: n,
-                        error: following_error(&d.recent[..lag], position),
+                        error: following_error(&d.recent[..1], position),
                     });
                 } else if phase == Phase::Ready
                     && State::from_status(status) != Some(State::OperationEnabled)
@@ -1698,18 +1698,22 @@ mod tests {
             }
         }
         assert_eq!(b.master.phase(), Phase::Ready, "{:?}", b.master.halted_by());
-        // The drive's own following-error bit is a fault whatever the master computes.
+        // The drive's own following-error bit is a fault whatever the master computes, and
+        // the error named is the drive's: from the latest target (three cycles of the ramp).
         let m = Message::Actual {
-            node: node(2),
+            node: node(1),
             status: State::OperationEnabled.status() | STATUS_FOLLOWING_ERROR,
-            position: -50,
+            position: history[TARGET_LAG - 1],
         };
         b.master.on_frame(b.now, &m.emit());
         b.master.cycle(b.now, None, &mut b.out).unwrap();
-        assert!(matches!(
+        assert_eq!(
             b.master.halted_by(),
-            Some(Fault::FollowingError { node: 2, .. })
-        ));
+            Some(Fault::FollowingError {
+                node: 1,
+                error: 900 * (TARGET_LAG as u32 - 1)
+            })
+        );
     }
 
     #[test]

@@ -22,8 +22,8 @@ pub struct Args {
     #[arg(long)]
     report: Option<PathBuf>,
     /// Inject a fault, counted from the arm's first move: silent:D@T+S, power:D@T+S (without
-    /// power for S, then boots again), emcy:D@T[:CODE], garbage@T[:N] (D: axis index, T and S
-    /// in seconds). Repeatable.
+    /// power for S, then boots again), stuck:D@T+S (the joint blocked for S: a following
+    /// error), emcy:D@T[:CODE], garbage@T[:N] (D: axis index, T and S in seconds). Repeatable.
     #[arg(long)]
     fault: Vec<String>,
 }

@@ -2,12 +2,15 @@
 //! drive started (NMT) and enabled before its first motion target, every target within the
 //! axis's limits, every controlword a transition from the state the drive last reported (under
 //! the quick-stop option the log shows written to it), the SYNC period and its jitter, each
-//! halt (every drive sent quick stop) with its cause — an EMCY, or a drive gone silent — and
-//! how fast it followed, each end of a run (every drive sent disable voltage), and each drive's
-//! report of the master's heartbeat lost (EMCY 0x8130) and how long after the master's last.
+//! halt (every drive sent quick stop) with its cause — an EMCY, a following error a drive
+//! reported (statusword bit 13), or a drive gone silent — and how fast it followed, each end of
+//! a run (every drive sent disable voltage), and each drive's report of the master's heartbeat
+//! lost (EMCY 0x8130) and how long after the master's last.
 
 use anyhow::{bail, Result};
-use gpmp_core::canopen::cia402::{next_state, Command, QuickStopOption, State};
+use gpmp_core::canopen::cia402::{
+    next_state, Command, QuickStopOption, State, STATUS_FOLLOWING_ERROR,
+};
 use gpmp_core::canopen::wire::{CanFrame, Message};
 use serde::Serialize;
 
@@ -153,15 +156,16 @@ pub struct MasterLoss {
 pub struct Halt {
     /// When that cycle's first quick stop went out (s).
     pub at: f64,
-    /// What came before it: "EMCY node N code 0xXXXX", "node N silent", or "none seen" (a
-    /// halt the adapter asked for itself: a stop request, its own checks).
+    /// What came before it: "EMCY node N code 0xXXXX", "following error node N" (its reports
+    /// set statusword bit 13), "node N silent", or "none seen" (a halt the adapter asked for
+    /// itself: a stop request, its own checks).
     pub cause: String,
-    /// Time from the cause to the halt (ms): from the EMCY, or from the silent node's last
-    /// frame.
+    /// Time from the cause to the halt (ms): from the EMCY, from the first report with the
+    /// following-error bit, or from the silent node's last frame.
     pub after_ms: f64,
-    /// SYNC frames between the cause and the halting cycle — after the EMCY, or after the
-    /// silent node's heartbeat timeout ran out (0: the very next cycle; 0 too when no cause
-    /// was seen).
+    /// SYNC frames between the cause and the halting cycle — after the EMCY or the report, or
+    /// after the silent node's heartbeat timeout ran out (0: the very next cycle; 0 too when no
+    /// cause was seen).
     pub cycles_after: usize,
 }
 
@@ -277,6 +281,9 @@ pub fn check(
     let mut cycle_first: Option<f64> = None;
     let mut halted = false;
     let mut last_emcy: Option<(f64, u8, u16)> = None;
+    // Per drive: since when its reports have had the following-error bit set (none: its
+    // last report had it clear).
+    let mut following: Vec<Option<f64>> = vec![None; axes.len()];
     // Per drive: the quick-stop option written to it, the last controlword sent.
     let mut option = vec![QuickStopOption::DEFAULT; axes.len()];
     let mut last_cw: Vec<u16> = vec![0; axes.len()];
@@ -298,6 +305,7 @@ pub fn check(
                         at,
                         &syncs,
                         last_emcy,
+                        &following,
                         &heard,
                         axes,
                         heartbeat_timeout_ms,
@@ -339,6 +347,11 @@ pub fn check(
                     continue;
                 };
                 state[i] = State::from_status(status);
+                if status & STATUS_FOLLOWING_ERROR == 0 {
+                    following[i] = None;
+                } else {
+                    following[i].get_or_insert(l.t);
+                }
                 actual[i] = Some(position);
                 heard[i] = Some(l.t);
                 if state[i] == Some(State::OperationEnabled) {
@@ -445,6 +458,7 @@ fn halt_cause(
     at: f64,
     syncs: &[f64],
     last_emcy: Option<(f64, u8, u16)>,
+    following: &[Option<f64>],
     heard: &[Option<f64>],
     axes: &[AxisCheck],
     timeout_ms: f64,
@@ -455,6 +469,21 @@ fn halt_cause(
         return Halt {
             at,
             cause: format!("EMCY node {node} code {code:#06x}"),
+            after_ms: (at - t) * 1e3,
+            cycles_after: cycles_after(t),
+        };
+    }
+    // The drive that reported a following error first, within the second before the halt.
+    let first_following = following
+        .iter()
+        .enumerate()
+        .filter_map(|(i, f)| f.map(|t| (i, t)))
+        .filter(|&(_, t)| t <= at && at - t < 1.0)
+        .min_by(|a, b| a.1.total_cmp(&b.1));
+    if let Some((i, t)) = first_following {
+        return Halt {
+            at,
+            cause: format!("following error node {}", axes[i].node),
             after_ms: (at - t) * 1e3,
             cycles_after: cycles_after(t),
         };
@@ -501,34 +530,47 @@ mod tests {
         check(log, &[AxisCheck { node: 1, lo: 0, hi }], 4.0, 100.0, 127)
     }
 
+    /// Node 1's report: `status` and position `p`.
+    fn report(status: u16, p: i32) -> Message {
+        Message::Actual {
+            node: node(1),
+            status,
+            position: p,
+        }
+    }
+
+    /// The master's target to node 1: command `c`, position `p`.
+    fn target(c: Command, p: i32) -> Message {
+        Message::Target {
+            node: node(1),
+            control: c.controlword(),
+            position: p,
+        }
+    }
+
+    /// The log's first line: NMT start of every node.
+    fn started() -> String {
+        line(
+            0.0,
+            &Message::Nmt {
+                command: NmtCommand::Start,
+                node: None,
+            },
+        )
+    }
+
     /// A trace of one drive as the master writes it (each cycle: RPDOs, then SYNC): started,
     /// reporting `first` (operation enabled, or not), moved, halted by an EMCY in the next
     /// cycle.
     fn trace(enable_first: bool) -> String {
-        let st = |state: State, p: i32| Message::Actual {
-            node: node(1),
-            status: state.status(),
-            position: p,
-        };
-        let target = |c: Command, p: i32| Message::Target {
-            node: node(1),
-            control: c.controlword(),
-            position: p,
-        };
         let sync = Message::Sync { counter: None };
         let first = if enable_first {
             State::OperationEnabled
         } else {
             State::SwitchedOn
         };
-        let mut s = line(
-            0.0,
-            &Message::Nmt {
-                command: NmtCommand::Start,
-                node: None,
-            },
-        );
-        s += &line(0.001, &st(first, 100));
+        let mut s = started();
+        s += &line(0.001, &report(first.status(), 100));
         s += &line(0.004, &sync);
         let mut t = 0.004;
         for k in 0..5 {
@@ -551,6 +593,40 @@ mod tests {
         s += "(1.000000) vcan0 12345678#00\n";
         s += "DROPCOUNT: dropped 0 CAN frames on 'vcan0' socket (total drops 0)\n";
         s
+    }
+
+    #[test]
+    fn a_halt_after_a_following_error_report_is_put_down_to_it() {
+        // Enabled and moving; then the drive's report sets bit 13 and the next cycle sends
+        // quick stop.
+        let sync = Message::Sync { counter: None };
+        let enabled = State::OperationEnabled.status();
+        let mut s = started();
+        s += &line(0.001, &report(enabled, 100));
+        let mut t = 0.004;
+        s += &line(t, &sync);
+        for k in 0..5 {
+            t += 0.004;
+            s += &line(t - 1e-4, &target(Command::EnableOperation, 150 + 50 * k));
+            s += &line(t, &sync);
+            // A report with the bit, then one without: not yet the halt's cause.
+            let status = if k == 1 || k == 4 {
+                enabled | STATUS_FOLLOWING_ERROR
+            } else {
+                enabled
+            };
+            s += &line(t + 0.001, &report(status, 100));
+        }
+        t += 0.004;
+        s += &line(t - 1e-4, &target(Command::QuickStop, 300));
+        s += &line(t, &sync);
+        let r = check_node_1(&parse(&s).unwrap(), 1000);
+        assert_eq!(r.halts.len(), 1, "{:?}", r.halts);
+        let h = &r.halts[0];
+        assert_eq!(h.cause, "following error node 1");
+        // Reported at the fifth cycle's report, 2.9 ms before the quick stop, no SYNC between.
+        assert!((h.after_ms - 2.9).abs() < 1e-6, "{h:?}");
+        assert_eq!(h.cycles_after, 0);
     }
 
     #[test]
@@ -628,13 +704,7 @@ mod tests {
     /// 100 ms heartbeat timeout ran out.
     fn silence(late: usize) -> String {
         let sync = Message::Sync { counter: None };
-        let mut s = line(
-            0.0,
-            &Message::Nmt {
-                command: NmtCommand::Start,
-                node: None,
-            },
-        );
+        let mut s = started();
         let hb = Message::Heartbeat {
             node: node(1),
             state: gpmp_core::canopen::wire::NmtState::Operational,
@@ -690,13 +760,7 @@ mod tests {
             node: node(127),
             state: gpmp_core::canopen::wire::NmtState::Operational,
         };
-        let mut s = line(
-            0.0,
-            &Message::Nmt {
-                command: NmtCommand::Start,
-                node: None,
-            },
-        );
+        let mut s = started();
         let mut t = 0.0;
         let mut cycle = |s: &mut String, c: Command, after: State| {
             t += 0.004;

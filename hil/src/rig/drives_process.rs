@@ -51,6 +51,17 @@ pub enum DriveFault {
         /// Time without power (s).
         secs: f32,
     },
+    /// Drive `drive`'s joint is blocked for `secs`: it no longer follows its targets (the drive
+    /// stays enabled and reports where it stands), so its following error grows past the
+    /// window 0x6065 for longer than 0x6066 and it reports that (statusword bit 13).
+    Stuck {
+        /// Axis index.
+        drive: usize,
+        /// Start (s).
+        at: f32,
+        /// Duration (s).
+        secs: f32,
+    },
     /// A burst of `frames` frames no drive of the profile sends (ids of no node, and the
     /// drives' own TPDO ids with a length their mapping does not have), back to back at the
     /// bus's bitrate.
@@ -63,15 +74,15 @@ pub enum DriveFault {
 }
 
 impl DriveFault {
-    /// Parses `silent:D@T+S`, `power:D@T+S`, `emcy:D@T[:CODE]`, `garbage@T[:N]`.
+    /// Parses `silent:D@T+S`, `power:D@T+S`, `stuck:D@T+S`, `emcy:D@T[:CODE]`, `garbage@T[:N]`.
     pub fn parse(s: &str) -> Result<Self> {
         let bad = || {
             anyhow!(
-                "--fault {s:?}: expected silent:D@T+S, power:D@T+S, emcy:D@T[:CODE] or garbage@T[:N]"
+                "--fault {s:?}: expected silent:D@T+S, power:D@T+S, stuck:D@T+S, emcy:D@T[:CODE] or garbage@T[:N]"
             )
         };
         let num = |t: &str| t.parse::<f32>().ok().filter(|x| x.is_finite() && *x >= 0.0);
-        for (prefix, power) in [("silent:", false), ("power:", true)] {
+        for prefix in ["silent:", "power:", "stuck:"] {
             let Some(rest) = s.strip_prefix(prefix) else {
                 continue;
             };
@@ -82,10 +93,10 @@ impl DriveFault {
                 num(at).ok_or_else(bad)?,
                 num(secs).ok_or_else(bad)?,
             );
-            return Ok(if power {
-                DriveFault::PowerCycle { drive, at, secs }
-            } else {
-                DriveFault::Silent { drive, at, secs }
+            return Ok(match prefix {
+                "power:" => DriveFault::PowerCycle { drive, at, secs },
+                "stuck:" => DriveFault::Stuck { drive, at, secs },
+                _ => DriveFault::Silent { drive, at, secs },
             });
         }
         if let Some(rest) = s.strip_prefix("emcy:") {
@@ -112,6 +123,7 @@ impl DriveFault {
         match *self {
             DriveFault::Silent { at, .. }
             | DriveFault::PowerCycle { at, .. }
+            | DriveFault::Stuck { at, .. }
             | DriveFault::Emcy { at, .. } => at,
             DriveFault::Garbage { at, .. } => at,
         }
@@ -217,6 +229,8 @@ pub fn run(o: &DrivesOptions) -> Result<()> {
     let mut pending: Vec<DriveFault> = o.faults.clone();
     // Until when each drive is silent, and whether it boots again then (a power cycle).
     let mut silent_until: Vec<Option<(Instant, bool)>> = vec![None; setup.axes.len()];
+    // Until when each drive's joint is blocked.
+    let mut stuck_until: Vec<Option<Instant>> = vec![None; setup.axes.len()];
     let mut garbage_sent = 0;
     let mut last_pub = Instant::now() - Duration::from_secs(1);
     let mut q = vec![0.0f32; setup.axes.len()];
@@ -262,6 +276,12 @@ pub fn run(o: &DrivesOptions) -> Result<()> {
                             *s = Some((Instant::now() + Duration::from_secs_f32(secs), reboot));
                         }
                     }
+                    DriveFault::Stuck { drive, secs, .. } => {
+                        rack.inject(drive, |i| i.stuck = true);
+                        if let Some(s) = stuck_until.get_mut(drive) {
+                            *s = Some(Instant::now() + Duration::from_secs_f32(secs));
+                        }
+                    }
                     DriveFault::Emcy { drive, code, .. } => {
                         rack.inject(drive, |i| i.emcy = Some(code))
                     }
@@ -272,6 +292,13 @@ pub fn run(o: &DrivesOptions) -> Result<()> {
                         }));
                     }
                 }
+            }
+        }
+        for (d, until) in stuck_until.iter_mut().enumerate() {
+            if until.is_some_and(|u| Instant::now() >= u) {
+                rack.inject(d, |i| i.stuck = false);
+                *until = None;
+                eprintln!("gpmp-hil drives: drive {d} free again");
             }
         }
         for (d, until) in silent_until.iter_mut().enumerate() {
@@ -317,4 +344,63 @@ pub fn run(o: &DrivesOptions) -> Result<()> {
         report.grasps, report.collisions, report.drive_send_errors
     );
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn every_fault_kind_parses_and_a_malformed_one_is_refused_by_name() {
+        assert_eq!(
+            DriveFault::parse("stuck:0@2+1.5").unwrap(),
+            DriveFault::Stuck {
+                drive: 0,
+                at: 2.0,
+                secs: 1.5
+            }
+        );
+        assert_eq!(
+            DriveFault::parse("silent:4@2+12").unwrap(),
+            DriveFault::Silent {
+                drive: 4,
+                at: 2.0,
+                secs: 12.0
+            }
+        );
+        assert_eq!(
+            DriveFault::parse("power:1@3+2").unwrap(),
+            DriveFault::PowerCycle {
+                drive: 1,
+                at: 3.0,
+                secs: 2.0
+            }
+        );
+        assert_eq!(
+            DriveFault::parse("emcy:2@2").unwrap(),
+            DriveFault::Emcy {
+                drive: 2,
+                at: 2.0,
+                code: 0x8612
+            }
+        );
+        assert_eq!(
+            DriveFault::parse("garbage@2:500").unwrap(),
+            DriveFault::Garbage {
+                at: 2.0,
+                frames: 500
+            }
+        );
+        for bad in [
+            "stuck:0@2",
+            "stuck:x@2+1",
+            "stuck:0@-1+1",
+            "stuck:0@2+nan",
+            "jam:0@1+1",
+            "",
+        ] {
+            let e = DriveFault::parse(bad).unwrap_err().to_string();
+            assert!(e.contains("stuck:D@T+S"), "{bad:?}: {e}");
+        }
+    }
 }
