@@ -160,15 +160,15 @@ fn fast_belief_from_depth_equals_the_ray_by_ray_one() {
     }
 }
 
-/// A return is a surface: no cell holding one above the table that no fit explains is free,
-/// whatever rays crossed it beside it — with the frame's fits and with no fit at all (every
-/// return unexplained). Both builders, noisy frames.
+/// A return is a surface: no cell holding one above the table is free, whatever rays crossed
+/// it beside it — a fit that explains the return holds the cell, else it is unseen — with the
+/// frame's fits and with no fit at all (every return unexplained). Both builders, noisy frames.
 #[test]
 fn no_return_lies_in_a_free_cell() {
     use gpmp_core::perception::plane::TABLE;
     use gpmp_core::perception::unexplained::{Explainer, SURFACE_TOLERANCE};
     let mut bufs = Buffers::new(640, 480);
-    let mut checked = 0;
+    let (mut checked, mut explained) = (0, 0);
     for index in 0..3 {
         let scene = random_scene(Size::Large, 6, index, 1).unwrap();
         let truth = scene.object_set();
@@ -193,21 +193,26 @@ fn no_return_lies_in_a_free_cell() {
                         continue;
                     }
                     let p = df.camera.point_at(i % w, i / w, z);
-                    if p.z <= grid.origin().z + SURFACE_TOLERANCE || known.explains(&p) {
+                    if p.z <= grid.origin().z + SURFACE_TOLERANCE {
                         continue;
                     }
                     let Some(c) = grid.cell_of(&p) else { continue };
+                    let by_fit = known.explains(&p);
                     assert_ne!(
                         b.cell(c),
                         Cell::Free,
-                        "scene {index}: pixel {i}'s return at {p:?}"
+                        "scene {index}: pixel {i}'s return at {p:?} (explained: {by_fit})"
                     );
                     checked += 1;
+                    explained += usize::from(by_fit);
                 }
             }
         }
     }
-    assert!(checked > 10_000);
+    assert!(
+        checked > 10_000 && explained > 5_000,
+        "{checked} {explained}"
+    );
 }
 
 #[test]

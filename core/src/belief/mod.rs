@@ -11,6 +11,7 @@ pub mod sensor;
 
 use crate::belief::camera::{Camera, PixelRect};
 use crate::belief::grid::{GridError, GridSpec};
+use crate::geometry::math::Vec3;
 use crate::geometry::object::{Object, ObjectId, ObjectSet, MAX_OBJECTS, MAX_PARTS};
 use crate::geometry::ray::Ray;
 
@@ -246,9 +247,14 @@ impl<const N: usize> Belief<N> {
         self.relabel(id, o, OCCLUDED);
     }
 
-    /// Gives the cells object `id` holds around its pose `o` the label `to` (free or occluded).
+    /// Gives the cells object `id` holds around its pose `o` the label `to` (free or occluded):
+    /// within a cell of its box, which holds the surface cells its returns gave it
+    /// ([`Belief::claim`]).
     fn relabel(&mut self, id: ObjectId, o: &Object, to: u8) {
-        let [(x0, x1), (y0, y1), (z0, z1)] = self.grid.cell_range(&o.aabb());
+        let mut b = o.aabb();
+        b.min -= Vec3::repeat(self.grid.voxel());
+        b.max += Vec3::repeat(self.grid.voxel());
+        let [(x0, x1), (y0, y1), (z0, z1)] = self.grid.cell_range(&b);
         for k in z0..z1 {
             for j in y0..y1 {
                 for i in x0..x1 {
@@ -312,6 +318,16 @@ impl<const N: usize> Belief<N> {
         } else {
             false
         }
+    }
+
+    /// Gives free cell `idx` the primitive label `label` (a return of that primitive's surface
+    /// lies in it); returns whether it did. A cell not free keeps its label.
+    pub fn claim(&mut self, idx: usize, label: u8) -> bool {
+        let free = self.labels[idx] == FREE && label >= FIRST_PRIMITIVE;
+        if free {
+            self.labels[idx] = label;
+        }
+        free
     }
 
     /// Frees cell `idx` if it is occluded (something saw through it); returns whether it did.

@@ -7,9 +7,9 @@
 //! [`belief_from_depth`] decides cell by cell: a cell is free when some pixel whose ray meets
 //! it has its return at or beyond the ray's exit from the cell. Only the pixels the cell
 //! projects onto can; those whose return lies nearer than the whole cell are skipped with one
-//! comparison, and the first pixel that frees the cell ends its search. A cell holding a return
-//! that no fit explains is unknown again however many rays crossed it
-//! ([`super::unexplained`]). The per-ray traversal
+//! comparison, and the first pixel that frees the cell ends its search. No cell holding a
+//! return is free however many rays crossed it: the fit that explains the return holds it, and
+//! where none does it is unknown again ([`super::unexplained`]). The per-ray traversal
 //! it replaces is [`belief_from_depth_reference`]; tests assert they agree.
 
 use super::cloud::DepthFrame;
@@ -18,7 +18,7 @@ use super::segment::Fit;
 use super::unexplained::{unknown_at_returns, Explainer, SURFACE_TOLERANCE, UNKNOWN_DEPTH};
 use super::PerceptionError;
 use crate::belief::grid::{GridError, GridSpec};
-use crate::belief::Belief;
+use crate::belief::{primitive_label, Belief};
 use crate::geometry::math::{Point3, Vec3};
 use crate::geometry::object::Object;
 use crate::geometry::ray::Ray;
@@ -217,16 +217,24 @@ pub fn belief_from_depth_reference<const N: usize>(
     Ok(b)
 }
 
-/// The end of both builders: the cells holding returns that no fit explains made unknown
-/// again (not the table's: its returns end at the grid's bottom face), then each fit's cells
-/// given its id.
+/// The end of both builders: each fit's cells given its id, then no cell holding a return
+/// free (not the table's: its returns end at the grid's bottom face): given to the fit that
+/// explains the return, else unknown again.
 fn stamp_fits<const N: usize>(
     frame: &DepthFrame<'_>,
     mask: &[u8],
     fits: &[Fit],
     b: &mut Belief<N>,
 ) {
-    let known = Explainer::new(fits.iter().map(|f| f.primitive), SURFACE_TOLERANCE);
+    for (id, f) in fits.iter().enumerate() {
+        b.stamp(id, &Object::single(f.primitive));
+    }
+    let known = Explainer::labelled(
+        fits.iter()
+            .enumerate()
+            .map(|(id, f)| (f.primitive, Some(primitive_label(id, 0)))),
+        SURFACE_TOLERANCE,
+    );
     let not_table = |i: usize| mask.get(i) != Some(&TABLE);
     unknown_at_returns(
         frame,
@@ -236,7 +244,4 @@ fn stamp_fits<const N: usize>(
         SURFACE_TOLERANCE,
         UNKNOWN_DEPTH,
     );
-    for (id, f) in fits.iter().enumerate() {
-        b.stamp(id, &Object::single(f.primitive));
-    }
 }

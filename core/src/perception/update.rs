@@ -8,7 +8,7 @@
 //! surfaces ([`crate::perception::unexplained`]).
 
 use crate::belief::camera::Camera;
-use crate::belief::Belief;
+use crate::belief::{primitive_label, Belief};
 use crate::geometry::distance::gjk_distance;
 use crate::geometry::object::{Object, ObjectId, ObjectSet, Track, MAX_OBJECTS};
 use crate::geometry::primitive::{Primitive, Shape};
@@ -770,8 +770,12 @@ pub fn update_state<const N: usize>(
     }
     // Then the returns, once every ray has freed what it crossed: every pixel's, as a moved
     // ray may have freed a surface cell that an unmoved pixel's return lies in.
-    let known = Explainer::new(
-        objects.iter().flat_map(Object::primitives),
+    let known = Explainer::labelled(
+        objects.iter().enumerate().flat_map(|(id, o)| {
+            o.primitives()
+                .enumerate()
+                .map(move |(part, p)| (p, Some(primitive_label(id, part))))
+        }),
         cfg.surface_tolerance,
     );
     unknown_at_returns(
