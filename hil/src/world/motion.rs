@@ -212,11 +212,14 @@ impl ArmRig {
             ex.jaws = Some([plan.grasp.width, measured]);
             ex.jaw_axis = grasp_tool.rotation * gpmp_core::geometry::math::Vec3::y();
         }
-        // The handled object after the release: where the jaws let it go.
+        // The handled object after the release: where the jaws let it go, come to rest on the
+        // table again as the world puts it down (`World::execute_gripped`): the jaws' slide
+        // counts across the table only, what their centring lifted drops back.
         let released = held.as_ref().and_then(|(obj, tool_from_object)| {
             let q = plan.waypoints.get(plan.open_at)?;
             let mut o = obj.clone();
             o.pose = chain.fk(&q[..dof]) * tool_from_object;
+            o.pose.translation.vector.z -= ex.slid.z;
             Some(o)
         });
         // Segment by segment, to know when the object is in the gripper.
