@@ -6,7 +6,7 @@ use std::process::ExitCode;
 use anyhow::{anyhow, Context, Result};
 use clap::{Parser, Subcommand};
 use gpmp_adapter::cmd::segment::{
-    belief_json, frame_belief, load_frame, overlay, parse_grid, write_or_print, Buffers,
+    belief_json, frame_belief, load, overlay, parse_grid, write_or_print, Buffers,
 };
 use gpmp_core::belief::Belief;
 use gpmp_core::geometry::object::ObjectSet;
@@ -32,17 +32,47 @@ struct Cli {
 #[derive(clap::Args)]
 struct FrameArgs {
     /// 16-bit PNG depth image, millimetres, 0 = no return.
+    #[arg(long, required_unless_present = "cloud", conflicts_with = "cloud")]
+    depth: Option<PathBuf>,
+    /// An organized PCD point cloud (v0.7: ascii, binary or binary_compressed; fields x y z in
+    /// the optical frame, NaN = no return) instead of a depth image.
     #[arg(long)]
-    depth: PathBuf,
-    /// Intrinsics in the ROS camera_info YAML format.
-    #[arg(long)]
-    camera_info: PathBuf,
-    /// The camera's optical frame in the world (z up): x,y,z,qx,qy,qz,qw.
+    cloud: Option<PathBuf>,
+    /// Intrinsics in the ROS camera_info YAML format; with --cloud, recovered from the
+    /// organized points when absent.
+    #[arg(long, required_unless_present = "cloud")]
+    camera_info: Option<PathBuf>,
+    /// The camera's optical frame in the world (z up): x,y,z,qx,qy,qz,qw; or `auto`: z up
+    /// along the supporting plane's normal, the table top at z = 0, x the viewing direction
+    /// laid onto it (the pose found is printed on stderr).
     #[arg(long, allow_hyphen_values = true)]
     camera_pose: String,
     /// Seed of RANSAC's sampling.
     #[arg(long, default_value_t = 1)]
     seed: u64,
+}
+
+impl FrameArgs {
+    /// The frame these arguments name, with its camera.
+    fn load(&self) -> Result<(Vec<u16>, gpmp_core::belief::camera::Camera)> {
+        use gpmp_adapter::cmd::segment::FrameSource;
+        let src = match (&self.depth, &self.cloud, &self.camera_info) {
+            (Some(depth), _, Some(camera_info)) => FrameSource::DepthPng { depth, camera_info },
+            (_, Some(cloud), camera_info) => FrameSource::Cloud {
+                cloud,
+                camera_info: camera_info.as_deref(),
+            },
+            _ => anyhow::bail!("give --depth and --camera-info, or --cloud"),
+        };
+        let (depth, cam) = load(&src, &self.camera_pose, self.seed)?;
+        if self.camera_pose.trim() == "auto" {
+            eprintln!(
+                "camera pose (from the supporting plane): {}",
+                gpmp_adapter::formats::pose::format(&cam.pose)
+            );
+        }
+        Ok((depth, cam))
+    }
 }
 
 #[derive(Subcommand)]
@@ -110,7 +140,7 @@ enum Cmd {
         /// Also write the frame's world points, one `x y z` line each after a first line with
         /// the camera position (for other mapping tools, e.g. OctoMap).
         #[arg(long)]
-        cloud: Option<PathBuf>,
+        world_points: Option<PathBuf>,
     },
 }
 
@@ -252,7 +282,7 @@ fn run(cli: Cli) -> Result<()> {
             overlay: ov,
             plain,
         } => {
-            let (depth, cam) = load_frame(&frame.depth, &frame.camera_info, &frame.camera_pose)?;
+            let (depth, cam) = frame.load()?;
             let df = DepthFrame {
                 depth: &depth,
                 camera: cam,
@@ -296,12 +326,12 @@ fn run(cli: Cli) -> Result<()> {
             frame,
             grid,
             out,
-            cloud,
+            world_points,
         } => {
             let g = parse_grid(&grid)?;
-            let (depth, cam) = load_frame(&frame.depth, &frame.camera_info, &frame.camera_pose)?;
+            let (depth, cam) = frame.load()?;
             let (b, _) = frame_belief(&depth, &cam, g, frame.seed)?;
-            if let Some(path) = cloud {
+            if let Some(path) = world_points {
                 let mut pts = vec![gpmp_core::perception::cloud::NO_POINT; cam.pixels()];
                 gpmp_core::perception::cloud::backproject(
                     &DepthFrame {
@@ -321,5 +351,16 @@ fn run(cli: Cli) -> Result<()> {
             }
             write_or_print(Some(&out), &belief_json(&b))
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    /// The command line's definition is consistent (no two arguments share a name, every
+    /// `requires`/`conflicts_with` names an argument): clap checks it only when asked.
+    #[test]
+    fn the_command_line_is_well_formed() {
+        use clap::CommandFactory;
+        super::Cli::command().debug_assert();
     }
 }

@@ -46,6 +46,10 @@ enum Cmd {
     /// Segment rendered noisy frames of the study's scenes and score the primitives against the
     /// truth, for gpmp's segmentation, the thesis's plain Algorithm 2 and each improvement.
     PerceptionReport(cmd::perception_report::Args),
+    /// Perception on real labelled frames (the mOSD learn set's organized PCD clouds): objects
+    /// found, pixel precision and recall against the labels, labelled points the belief
+    /// calls free; per category and per frame.
+    OsdReport(cmd::osd_report::Args),
     /// Plan pick-and-places for GPMP's best actions on the large N = 6 scenes with the default
     /// budget and a long one: planning time and completeness.
     MotionReport(cmd::motion_report::Args),
@@ -82,10 +86,22 @@ fn run(cli: Cli) -> Result<()> {
         Cmd::Groceries(a) => a.run(),
         Cmd::Singulate(a) => a.run(),
         Cmd::PerceptionReport(a) => a.run(),
+        Cmd::OsdReport(a) => a.run(),
         Cmd::MotionReport(a) => a.run(),
         Cmd::Render(a) => a.run(),
         Cmd::ArmPictures(a) => a.run(),
         Cmd::Scene(a) => a.run(),
         Cmd::MasterCheck(a) => a.run(),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    /// The command line's definition is consistent (no two arguments share a name, every
+    /// `requires`/`conflicts_with` names an argument): clap checks it only when asked.
+    #[test]
+    fn the_command_line_is_well_formed() {
+        use clap::CommandFactory;
+        super::Cli::command().debug_assert();
     }
 }

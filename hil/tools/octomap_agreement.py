@@ -5,7 +5,7 @@
     gpmp-hil render --size large --objects 6 --seed 1 --out out/frame
     gpmp belief --depth out/frame/depth.png --camera-info out/frame/camera_info.yaml \
         --camera-pose "$(cat out/frame/camera_pose.txt)" --grid 0,0,0,1,0.5,0.5,0.02 \
-        --out out/frame/labels.json --cloud out/frame/cloud.xyz
+        --out out/frame/labels.json --world-points out/frame/cloud.xyz
     python3 hil/tools/octomap_agreement.py out/frame/labels.json out/frame/cloud.xyz
 
 OctoMap inserts the scan (every point, full rays, 2 cm leaves aligned with the grid); each

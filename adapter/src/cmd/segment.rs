@@ -4,7 +4,7 @@
 use std::path::Path;
 
 use anyhow::{anyhow, bail, Context, Result};
-use gpmp_core::belief::camera::Camera;
+use gpmp_core::belief::camera::{Camera, Intrinsics};
 use gpmp_core::belief::grid::GridSpec;
 use gpmp_core::belief::{label_object, Belief, FREE, OCCLUDED};
 use gpmp_core::capacity::CELLS;
@@ -16,6 +16,7 @@ use gpmp_core::perception::segment::{
     segment_region, Fit, SegmentConfig, SegmentReport, Work, MAX_FITS, NO_SEGMENT,
 };
 use gpmp_core::perception::update::{Observation, UpdateWork};
+use gpmp_core::perception::world_frame;
 use gpmp_core::perception::PerceptionError;
 use image::{Rgb, RgbImage};
 
@@ -132,22 +133,93 @@ impl Buffers {
     }
 }
 
+/// Where a frame's depth comes from.
+#[derive(Clone, Copy, Debug)]
+pub enum FrameSource<'a> {
+    /// A 16-bit depth PNG (mm) and its ROS camera_info.
+    DepthPng {
+        /// The image.
+        depth: &'a Path,
+        /// Its intrinsics.
+        camera_info: &'a Path,
+    },
+    /// An organized PCD cloud in the optical frame; the intrinsics from a camera_info if one
+    /// is given, else recovered from the points ([`crate::formats::pcd`]).
+    Cloud {
+        /// The cloud.
+        cloud: &'a Path,
+        /// Its intrinsics, if known.
+        camera_info: Option<&'a Path>,
+    },
+}
+
 /// The frame a depth PNG, its camera_info and a camera pose describe, checked against each other.
 pub fn load_frame(depth: &Path, camera_info: &Path, pose: &str) -> Result<(Vec<u16>, Camera)> {
-    let img = crate::formats::depth_png::read(depth)?;
-    let k = crate::formats::camera_info::read(camera_info)?;
-    if img.width != k.width as u32 || img.height != k.height as u32 {
+    load(&FrameSource::DepthPng { depth, camera_info }, pose, 1)
+}
+
+/// The depth image (mm) and intrinsics of `src`, checked against each other.
+pub fn load_depth(src: &FrameSource<'_>) -> Result<(Vec<u16>, Intrinsics)> {
+    let (depth, width, height, k) = match *src {
+        FrameSource::DepthPng { depth, camera_info } => {
+            let img = crate::formats::depth_png::read(depth)?;
+            let k = crate::formats::camera_info::read(camera_info)?;
+            (img.data, img.width, img.height, k)
+        }
+        FrameSource::Cloud { cloud, camera_info } => {
+            let c = crate::formats::pcd::read(cloud)?;
+            let k = match camera_info {
+                Some(p) => crate::formats::camera_info::read(p)?,
+                None => c
+                    .intrinsics()
+                    .with_context(|| format!("{}: the intrinsics", cloud.display()))?,
+            };
+            (c.depth_mm(), c.width as u32, c.height as u32, k)
+        }
+    };
+    if width != k.width as u32 || height != k.height as u32 {
         bail!(
-            "--depth: the image is {} × {} but the camera_info says {} × {}",
-            img.width,
-            img.height,
+            "the image is {width} × {height} but the camera_info says {} × {}",
             k.width,
             k.height
         );
     }
-    let pose: Pose = crate::formats::pose::parse(pose)?;
+    Ok((depth, k))
+}
+
+/// The frame `src` and a camera pose describe: `pose` is `x,y,z,qx,qy,qz,qw`, or `auto` for
+/// the world frame of the plane the frame was taken of ([`world_frame`], RANSAC seeded with
+/// `seed`).
+pub fn load(src: &FrameSource<'_>, pose: &str, seed: u64) -> Result<(Vec<u16>, Camera)> {
+    let (depth, k) = load_depth(src)?;
+    let pose = if pose.trim() == "auto" {
+        support_pose(&depth, k, seed)?
+    } else {
+        crate::formats::pose::parse(pose)?
+    };
     let cam = Camera::new(k, pose).context("camera")?;
-    Ok((img.data, cam))
+    Ok((depth, cam))
+}
+
+/// `world_from_optical` from the frame's supporting plane ([`world_frame`]).
+pub fn support_pose(depth: &[u16], k: Intrinsics, seed: u64) -> Result<Pose> {
+    use rand::SeedableRng;
+    let frame = DepthFrame {
+        depth,
+        camera: Camera::new(k, Pose::identity()).context("camera")?,
+        scale: 0.001,
+        free_to: &[],
+    };
+    let mut points = vec![NO_POINT; frame.camera.pixels()];
+    gpmp_core::perception::cloud::backproject(&frame, &mut points)?;
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+    let cfg = SegmentConfig::default().table;
+    world_frame::camera_pose_from_support(&points, &cfg, &mut rng).ok_or_else(|| {
+        anyhow!(
+            "--camera-pose auto: no plane holds {:.0} % of the frame's points: give the camera's pose",
+            cfg.min_support * 100.0
+        )
+    })
 }
 
 /// The overlay of Figs. 3.4 and 4.1: each segment in its type's colour (cylinder green, sphere

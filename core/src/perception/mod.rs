@@ -7,7 +7,8 @@
 //! loop; a fit the frame's free space contradicts, [`seen_through`], is refused) →
 //! primitives; [`free_space::belief_from_depth`] turns the frame and the primitives
 //! into the belief x̃. [`self_filter::clear_robot_pixels`] takes the arm out of a frame first
-//! when it may be in view.
+//! when it may be in view. A frame without a camera pose gets one from the plane it was
+//! taken of ([`world_frame`]).
 
 pub mod change;
 pub mod cloud;
@@ -20,6 +21,7 @@ pub mod segment;
 pub mod self_filter;
 pub mod unexplained;
 pub mod update;
+pub mod world_frame;
 
 use crate::belief::camera::CameraError;
 

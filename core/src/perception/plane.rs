@@ -77,6 +77,37 @@ pub fn fit_table(
     cfg: &TableConfig,
     rng: &mut impl rand_core::RngCore,
 ) -> Option<Plane> {
+    let cos_tilt = libm::cosf(cfg.max_tilt);
+    fit_plane(points, cfg, rng, |n, _| {
+        let n = if n.z < 0.0 { -n } else { n };
+        (n.z >= cos_tilt).then_some(n)
+    })
+}
+
+/// The supporting plane of a frame that comes without a pose: RANSAC as [`fit_table`] over
+/// planes of any orientation, the one holding the most points (at least `min_support` of
+/// them), its normal turned towards `eye` (the camera's centre, in the points' frame).
+/// `cfg.max_tilt` is not used. `None` when no plane holds enough points.
+pub fn fit_support(
+    points: &[Point3],
+    eye: &Point3,
+    cfg: &TableConfig,
+    rng: &mut impl rand_core::RngCore,
+) -> Option<Plane> {
+    fit_plane(points, cfg, rng, |n, a| {
+        Some(if n.dot(&(eye - a)) < 0.0 { -n } else { n })
+    })
+}
+
+/// RANSAC over planes through three random points, each hypothesis's normal (through its
+/// first point) turned or refused by `orient`, scored on every 16th point; the best refined
+/// by least squares on its inliers, if it holds `min_support` of the points.
+fn fit_plane(
+    points: &[Point3],
+    cfg: &TableConfig,
+    rng: &mut impl rand_core::RngCore,
+    orient: impl Fn(Vec3, &Point3) -> Option<Vec3>,
+) -> Option<Plane> {
     const STRIDE: usize = 16;
     let valid = points
         .iter()
@@ -86,12 +117,12 @@ pub fn fit_table(
     if valid < 3 {
         return None;
     }
-    let cos_tilt = libm::cosf(cfg.max_tilt);
     let mut best: Option<(Plane, usize)> = None;
     // As many hypotheses as Eq. 3.10 asks for the best support so far (at least 10).
     let mut needed = cfg.iterations as usize;
     let mut it = 0;
-    while it < needed.clamp(10, cfg.iterations as usize) {
+    // `iterations` bounds it, below 10 too.
+    while it < needed.max(10).min(cfg.iterations as usize) {
         it += 1;
         let (Some(a), Some(b), Some(c)) = (
             random_valid(points, rng),
@@ -100,18 +131,15 @@ pub fn fit_table(
         ) else {
             return None;
         };
-        let Some(mut n) = (points[b] - points[a])
+        let Some(n) = (points[b] - points[a])
             .cross(&(points[c] - points[a]))
             .try_normalize(1e-9)
         else {
             continue;
         };
-        if n.z < 0.0 {
-            n = -n;
-        }
-        if n.z < cos_tilt {
+        let Some(n) = orient(n, &points[a]) else {
             continue;
-        }
+        };
         let pl = Plane {
             n,
             d: -n.dot(&points[a].coords),
@@ -136,7 +164,8 @@ pub fn fit_table(
     refine(points, &pl, cfg.tolerance)
 }
 
-/// Least-squares plane through the inliers of `pl` (smallest eigenvector of their scatter).
+/// Least-squares plane through the inliers of `pl` (smallest eigenvector of their scatter),
+/// its normal on the side of `pl`'s.
 fn refine(points: &[Point3], pl: &Plane, tol: f32) -> Option<Plane> {
     let mut n = 0f64;
     let mut mean = nalgebra::Vector3::<f64>::zeros();
@@ -167,7 +196,7 @@ fn refine(points: &[Point3], pl: &Plane, tol: f32) -> Option<Plane> {
     }
     let e = eig.eigenvectors.column(imin);
     let mut nn = Vec3::new(e[0] as f32, e[1] as f32, e[2] as f32).try_normalize(1e-9)?;
-    if nn.z < 0.0 {
+    if nn.dot(&pl.n) < 0.0 {
         nn = -nn;
     }
     let c = Vec3::new(mean.x as f32, mean.y as f32, mean.z as f32);

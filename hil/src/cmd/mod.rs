@@ -10,6 +10,7 @@ pub mod experiment;
 pub mod groceries;
 pub mod master_check;
 pub mod motion_report;
+pub mod osd_report;
 pub mod perception_report;
 pub mod render;
 pub mod scene;

@@ -1,0 +1,117 @@
+//! Real Kinect frames of real tables (the mOSD learn set, organized PCD with per-pixel object
+//! labels, in `../shared/data/mosd-learn`): read, given their camera from the points alone,
+//! segmented and turned into a belief. A few frames, one per category of the set; `gpmp-hil
+//! osd-report` measures all 45.
+
+use gpmp_adapter::cmd::segment::{load, support_pose, FrameSource};
+use gpmp_adapter::formats::pcd;
+use gpmp_core::geometry::math::Point3;
+use gpmp_hil::studies::osd_report::{object_of_label, score_frame};
+use std::path::PathBuf;
+
+fn frame(n: u32) -> PathBuf {
+    let p = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+        .join("../../shared/data/mosd-learn")
+        .join(format!("learn{n}.pcd"));
+    assert!(
+        p.exists(),
+        "{}: the mOSD learn set is not there",
+        p.display()
+    );
+    p
+}
+
+/// One frame of each category: boxes, stacked boxes, occluded objects, cylindric objects.
+const FRAMES: [u32; 4] = [0, 20, 30, 40];
+
+/// The set's points reproduce exactly with fx = fy = 525, cx = 319.5, cy = 239.5 (its
+/// `SOURCE.md`); the world of the supporting plane puts the table's labelled points at z = 0
+/// and the camera above it.
+#[test]
+fn the_clouds_give_back_the_kinects_intrinsics_and_the_table_at_z_zero() {
+    for n in FRAMES {
+        let c = pcd::read(&frame(n)).unwrap();
+        assert_eq!((c.width, c.height), (640, 480));
+        let k = c.intrinsics().unwrap();
+        for (got, want) in [(k.fx, 525.0), (k.fy, 525.0), (k.cx, 319.5), (k.cy, 239.5)] {
+            assert!((got - want).abs() < 0.01, "learn{n}: {k:?}");
+        }
+        let pose = support_pose(&c.depth_mm(), k, 1).unwrap();
+        assert!(pose.translation.vector.z > 0.3, "learn{n}: {pose:?}");
+        let labels = c.labels.as_ref().unwrap();
+        let mut z: Vec<f32> = (0..c.points.len())
+            .filter(|&i| c.has_return(i) && (1..10).contains(&labels[i]))
+            .map(|i| {
+                let [x, y, zz] = c.points[i];
+                (pose * Point3::new(x, y, zz)).z.abs()
+            })
+            .collect();
+        z.sort_by(f32::total_cmp);
+        let (median, p95) = (z[z.len() / 2], z[z.len() * 95 / 100]);
+        assert!(
+            median < 0.003 && p95 < 0.01,
+            "learn{n}: table |z| median {median}, p95 {p95}"
+        );
+        // Every labelled object stands on it.
+        let below = (0..c.points.len())
+            .filter(|&i| c.has_return(i) && object_of_label(labels[i]).is_some())
+            .filter(|&i| {
+                let [x, y, zz] = c.points[i];
+                (pose * Point3::new(x, y, zz)).z < -0.01
+            })
+            .count();
+        assert_eq!(below, 0, "learn{n}: object points under the table");
+    }
+}
+
+/// The cloud as `gpmp segment --cloud F --camera-pose auto` loads it: the depth image is the
+/// points' z in millimetres, the camera the recovered one at the plane's pose.
+#[test]
+fn a_cloud_loads_as_a_depth_frame_with_its_camera() {
+    let path = frame(0);
+    let c = pcd::read(&path).unwrap();
+    let (depth, cam) = load(
+        &FrameSource::Cloud {
+            cloud: &path,
+            camera_info: None,
+        },
+        "auto",
+        1,
+    )
+    .unwrap();
+    assert_eq!(depth, c.depth_mm());
+    let i = (0..depth.len()).find(|&i| depth[i] != 0).unwrap();
+    let [x, y, z] = c.points[i];
+    let seen = cam.point_at(i % 640, i / 640, depth[i] as f32 / 1000.0);
+    let there = cam.pose * Point3::new(x, y, z);
+    assert!((seen - there).norm() < 0.001, "{seen} vs {there}");
+}
+
+/// Upright boxes on a real table: each labelled box found, its pixels mostly its fit's, and
+/// no labelled point more than 1.5 cm above the table in a cell the belief calls free (a
+/// return's cell belongs to the fit that explains it, or is unknown).
+#[test]
+fn boxes_on_a_real_table_are_found_and_their_points_are_never_free_space() {
+    for n in [0, 13] {
+        let f = score_frame(n, &pcd::read(&frame(n)).unwrap(), 1).unwrap();
+        assert!(!f.scores.is_empty(), "learn{n}");
+        for s in &f.scores {
+            assert!(s.found, "learn{n}: {s:?}");
+            assert!(
+                s.hits as f64 >= 0.85 * s.pixels as f64
+                    && s.hits as f64 >= 0.85 * s.rendered as f64,
+                "learn{n}: {s:?}"
+            );
+        }
+        assert_eq!(
+            f.unsafe_above, 0,
+            "learn{n}: {} unsafe points",
+            f.unsafe_points
+        );
+    }
+    // On every category's frame, no labelled point above the table's filter is free space.
+    for n in FRAMES {
+        let f = score_frame(n, &pcd::read(&frame(n)).unwrap(), 1).unwrap();
+        assert_eq!(f.unsafe_above, 0, "learn{n}");
+    }
+}
