@@ -576,6 +576,80 @@ mod tests {
         let _ = fs::remove_dir_all(&dir);
     }
 
+    /// A state whose grid, objects or tracks were damaged after it was written is refused
+    /// with the reason, never loaded into a belief or a set that would panic later.
+    #[test]
+    fn a_checkpoint_with_a_bad_grid_object_or_track_is_refused() {
+        let dir = std::env::temp_dir().join(format!("gpmp-ckpt-bad-{}", std::process::id()));
+        let _ = fs::remove_dir_all(&dir);
+        let grid = GridSpec::new(Point3::origin(), [10, 10, 5], 0.02).unwrap();
+        let mut belief = Belief::<CELLS>::unseen(grid).unwrap();
+        let mut known = ObjectSet::new();
+        for x in [0.05, 0.12] {
+            let o = Object::single(Primitive::new(
+                Shape::Box { size: [0.05; 3] },
+                Pose::translation(x, 0.1, 0.025),
+            ));
+            belief.stamp(known.push(o.clone()).unwrap(), &o);
+        }
+        let computed_for = ComputedFor {
+            axes: vec![[-1.0, 1.0, 1.0]],
+            home: vec![0.0],
+            grid,
+            camera: [
+                4.0, 3.0, 2.0, 2.0, 1.5, 1.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0,
+            ],
+            task: ("singulation".into(), 0.05, 0.01, 1.0, 5),
+        };
+        let axes = vec![JointLimit {
+            lower: -1.0,
+            upper: 1.0,
+            velocity: 1.0,
+        }];
+        let c = Checkpoint::at(&dir, computed_for, axes);
+        let depth = vec![500u16; 12];
+        let frame = SavedFrame {
+            id: 1,
+            depth: &depth,
+            width: 4,
+            height: 3,
+            depth_scale: 0.001,
+        };
+        c.save(1, &belief, &known, None, &frame).unwrap();
+        let good: serde_json::Value =
+            serde_json::from_slice(&fs::read(c.state_path()).unwrap()).unwrap();
+        type Damage = fn(&mut serde_json::Value);
+        let damage: [(&str, Damage); 6] = [
+            ("tracks", |s| s["known"]["tracks"] = serde_json::json!([0])),
+            ("given twice", |s| {
+                s["known"]["tracks"] = serde_json::json!([1, 1])
+            }),
+            ("voxel", |s| s["grid"]["voxel"] = serde_json::json!(0.0)),
+            ("voxels", |s| {
+                s["grid"]["dims"] = serde_json::json!([65535, 65535, 2])
+            }),
+            ("at least one primitive", |s| {
+                s["known"]["objects"][1]["parts"] = serde_json::json!([])
+            }),
+            ("finite positive length", |s| {
+                let text = s["known"]["objects"][0]
+                    .to_string()
+                    .replace("0.05", "-0.05");
+                s["known"]["objects"][0] = serde_json::from_str(&text).unwrap();
+            }),
+        ];
+        for (says, f) in damage {
+            let mut bad = good.clone();
+            f(&mut bad);
+            fs::write(c.state_path(), serde_json::to_vec(&bad).unwrap()).unwrap();
+            let e = format!("{:#}", c.load().err().unwrap());
+            assert!(e.contains(says), "{says}: {e}");
+        }
+        fs::write(c.state_path(), serde_json::to_vec(&good).unwrap()).unwrap();
+        assert_eq!(c.load().unwrap().state.known, known);
+        let _ = fs::remove_dir_all(&dir);
+    }
+
     #[test]
     fn labels_round_trip_through_their_run_length_code() {
         let labels = [0u8, 0, 1, 1, 1, 5, 0, 0];

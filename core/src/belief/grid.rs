@@ -6,12 +6,37 @@ use crate::geometry::ray::{ray_aabb, Ray};
 
 /// Where the grid sits and how it is divided. The bottom face is the supporting surface.
 #[derive(Clone, Copy, Debug, PartialEq)]
-#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+#[cfg_attr(
+    feature = "serde",
+    derive(serde::Serialize, serde::Deserialize),
+    serde(try_from = "GridFields")
+)]
 pub struct GridSpec {
     origin: Point3,
     dims: [u16; 3],
     voxel: f32,
 }
+
+/// A grid's stored fields, checked by [`GridSpec::new`].
+#[cfg(feature = "serde")]
+#[derive(serde::Deserialize)]
+struct GridFields {
+    origin: Point3,
+    dims: [u16; 3],
+    voxel: f32,
+}
+
+#[cfg(feature = "serde")]
+impl TryFrom<GridFields> for GridSpec {
+    type Error = GridError;
+    fn try_from(f: GridFields) -> Result<Self, GridError> {
+        GridSpec::new(f.origin, f.dims, f.voxel)
+    }
+}
+
+/// The most cells a grid may have: its cell indices then fit 32 bits, so that counting them
+/// cannot overflow on a 32-bit target (a microcontroller's `usize`).
+pub const MAX_GRID_CELLS: u64 = u32::MAX as u64;
 
 /// Why a grid was refused.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -22,6 +47,8 @@ pub enum GridError {
     ZeroCells,
     /// The origin is not finite.
     BadOrigin,
+    /// More cells than [`MAX_GRID_CELLS`].
+    TooLarge,
     /// More cells than the storage holds.
     TooManyCells {
         /// Cells the grid needs.
@@ -37,6 +64,7 @@ impl core::fmt::Display for GridError {
             GridError::BadVoxel => write!(f, "voxel size must be a finite positive length"),
             GridError::ZeroCells => write!(f, "the grid has zero voxels along some axis"),
             GridError::BadOrigin => write!(f, "the grid origin is not finite"),
+            GridError::TooLarge => write!(f, "the grid has more than {MAX_GRID_CELLS} voxels"),
             GridError::TooManyCells { cells, capacity } => {
                 write!(
                     f,
@@ -50,7 +78,8 @@ impl core::fmt::Display for GridError {
 impl core::error::Error for GridError {}
 
 impl GridSpec {
-    /// A grid with its lower corner at `origin`, `dims` cells per axis of edge `voxel`.
+    /// A grid with its lower corner at `origin`, `dims` cells per axis of edge `voxel`; at
+    /// most [`MAX_GRID_CELLS`] cells.
     pub fn new(origin: Point3, dims: [u16; 3], voxel: f32) -> Result<Self, GridError> {
         if !(voxel.is_finite() && voxel > 0.0) {
             return Err(GridError::BadVoxel);
@@ -60,6 +89,9 @@ impl GridSpec {
         }
         if !origin.iter().all(|c| c.is_finite()) {
             return Err(GridError::BadOrigin);
+        }
+        if dims.iter().map(|&d| d as u64).product::<u64>() > MAX_GRID_CELLS {
+            return Err(GridError::TooLarge);
         }
         Ok(Self {
             origin,
@@ -254,6 +286,21 @@ impl GridSpec {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// A grid whose cell count a 32-bit `usize` could not hold is refused, not wrapped to a
+    /// small count that passes the capacity checks (4096 × 4096 × 256 = 2³²).
+    #[test]
+    fn a_grid_of_more_cells_than_32_bits_count_is_refused() {
+        let o = Point3::origin();
+        assert_eq!(
+            GridSpec::new(o, [4096, 4096, 256], 0.01),
+            Err(GridError::TooLarge)
+        );
+        assert_eq!(
+            GridSpec::new(o, [u16::MAX, u16::MAX, 1], 0.01).map(|g| g.cells()),
+            Ok(u16::MAX as usize * u16::MAX as usize)
+        );
+    }
 
     #[test]
     fn the_cell_of_a_point_is_the_cell_whose_box_holds_it() {

@@ -37,9 +37,11 @@ pub enum Cell {
     },
 }
 
-/// The stored label of primitive `part` of object `object`.
-pub fn primitive_label(object: ObjectId, part: usize) -> u8 {
-    FIRST_PRIMITIVE + (object * MAX_PARTS + part) as u8
+/// The stored label of primitive `part` of object `object`; `None` past [`MAX_OBJECTS`]
+/// objects or [`MAX_PARTS`] parts, which no label holds.
+pub fn primitive_label(object: ObjectId, part: usize) -> Option<u8> {
+    (object < MAX_OBJECTS && part < MAX_PARTS)
+        .then(|| FIRST_PRIMITIVE + (object * MAX_PARTS + part) as u8)
 }
 
 /// The object a stored label belongs to, if it is a primitive's.
@@ -217,7 +219,10 @@ impl<const N: usize> Belief<N> {
     /// Writes object `id` into every cell whose centre lies inside one of its primitives.
     pub fn stamp(&mut self, id: ObjectId, o: &Object) {
         for (part, p) in o.primitives().enumerate() {
-            let label = primitive_label(id, part);
+            // Ids past the labels' range come from no set (it holds MAX_OBJECTS).
+            let Some(label) = primitive_label(id, part) else {
+                continue;
+            };
             let [(x0, x1), (y0, y1), (z0, z1)] = self.grid.cell_range(&p.aabb());
             for k in z0..z1 {
                 for j in y0..y1 {
@@ -421,6 +426,67 @@ mod tests {
     use crate::geometry::math::{Point3, Pose};
     use crate::geometry::primitive::{Primitive, Shape};
 
+    /// The occluded count is the number of occluded labels after any sequence of the
+    /// belief's changes (so no decrement of it can pass zero).
+    #[test]
+    fn the_occluded_count_follows_every_change() {
+        use rand_chacha::rand_core::{RngCore, SeedableRng};
+        let grid = GridSpec::new(Point3::origin(), [8, 6, 5], 0.02).unwrap();
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
+        let unit = |r: &mut rand_chacha::ChaCha8Rng| (r.next_u32() % 1000) as f32 / 1000.0;
+        for _ in 0..50 {
+            let mut b = Belief::<240>::unseen(grid).unwrap();
+            for _ in 0..200 {
+                let idx = (rng.next_u32() % 240) as usize;
+                let id = (rng.next_u32() % 3) as usize;
+                let at = Point3::new(
+                    0.16 * unit(&mut rng),
+                    0.12 * unit(&mut rng),
+                    0.1 * unit(&mut rng),
+                );
+                let o = Object::single(Primitive::new(
+                    Shape::Box {
+                        size: [0.01 + 0.05 * unit(&mut rng); 3],
+                    },
+                    Pose::translation(at.x, at.y, at.z),
+                ));
+                let ray = Ray::new(
+                    Point3::new(0.08, -0.5, 0.4),
+                    (at - Point3::new(0.08, -0.5, 0.4)).normalize(),
+                );
+                match rng.next_u32() % 9 {
+                    0 => b.stamp(id, &o),
+                    1 => b.clear(id, &o),
+                    2 => b.unknown_again(id, &o),
+                    3 => b.forget(id),
+                    4 => {
+                        b.mark_seen(idx);
+                    }
+                    5 => {
+                        b.mark_unseen(idx);
+                    }
+                    6 => {
+                        b.claim(idx, primitive_label(id, 0).unwrap());
+                    }
+                    7 => {
+                        b.reveal_along(&ray, 0.6 * unit(&mut rng));
+                    }
+                    _ => {
+                        b.unknown_behind(&ray, 0.6 * unit(&mut rng), 0.04);
+                    }
+                }
+                let counted = b.labels().iter().filter(|&&l| l == OCCLUDED).count() as u32;
+                assert_eq!(b.occluded_count(), counted);
+            }
+        }
+        assert_eq!(primitive_label(MAX_OBJECTS, 0), None);
+        assert_eq!(primitive_label(0, MAX_PARTS), None);
+        assert_eq!(
+            primitive_label(MAX_OBJECTS - 1, MAX_PARTS - 1).and_then(label_object),
+            Some(MAX_OBJECTS - 1)
+        );
+    }
+
     #[test]
     fn a_belief_restored_from_its_labels_is_the_same_belief() {
         let grid = GridSpec::new(Point3::origin(), [10, 1, 1], 0.02).unwrap();
@@ -482,7 +548,7 @@ mod tests {
         for (i, &l) in labels.iter().enumerate() {
             let expect = match i {
                 4 | 5 | 7 => OCCLUDED,
-                6 => primitive_label(0, 0),
+                6 => primitive_label(0, 0).unwrap(),
                 _ => FREE,
             };
             assert_eq!(l, expect, "cell {i}: {labels:?}");

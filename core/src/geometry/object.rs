@@ -2,7 +2,7 @@
 
 use crate::geometry::distance::gjk_distance;
 use crate::geometry::math::{Aabb, Point3, Pose, Vec3};
-use crate::geometry::primitive::Primitive;
+use crate::geometry::primitive::{Primitive, ShapeError};
 
 /// Most primitives one object is made of.
 pub const MAX_PARTS: usize = 4;
@@ -23,13 +23,102 @@ pub struct Part {
 /// blocks rays, placements and the arm like any object, but no action picks it and tasks do
 /// not count it among the objects to handle.
 #[derive(Clone, Debug, PartialEq)]
-#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+#[cfg_attr(
+    feature = "serde",
+    derive(serde::Serialize, serde::Deserialize),
+    serde(try_from = "ObjectFields")
+)]
 pub struct Object {
     /// `world_from_object`.
     pub pose: Pose,
     parts: heapless::Vec<Part, MAX_PARTS>,
     #[cfg_attr(feature = "serde", serde(default))]
     fixed: bool,
+}
+
+/// Why stored objects (a checkpoint's) do not make an object or a set.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum ObjectError {
+    /// An object of no primitive.
+    NoParts,
+    /// A pose that is not finite, or whose rotation is not a unit quaternion.
+    BadPose,
+    /// A primitive's shape.
+    BadShape(ShapeError),
+    /// A set with another number of tracks than objects.
+    TrackCount {
+        /// Objects.
+        objects: usize,
+        /// Tracks.
+        tracks: usize,
+    },
+    /// A track given twice (or the next one to give already in use).
+    DuplicateTrack(Track),
+}
+
+impl core::fmt::Display for ObjectError {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        match self {
+            ObjectError::NoParts => write!(f, "an object needs at least one primitive"),
+            ObjectError::BadPose => {
+                write!(f, "a pose must be finite, its rotation a unit quaternion")
+            }
+            ObjectError::BadShape(e) => write!(f, "a primitive's shape: {e}"),
+            ObjectError::TrackCount { objects, tracks } => {
+                write!(f, "{objects} objects but {tracks} tracks")
+            }
+            ObjectError::DuplicateTrack(t) => write!(f, "track {t} is given twice"),
+        }
+    }
+}
+
+impl core::error::Error for ObjectError {}
+
+/// Whether `p` is finite with a rotation of unit length (within 1e-3).
+fn pose_ok(p: &Pose) -> bool {
+    let q = p.rotation.quaternion();
+    p.translation.vector.iter().all(|c| c.is_finite())
+        && q.coords.iter().all(|c| c.is_finite())
+        && libm::fabsf(q.norm() - 1.0) < 1e-3
+}
+
+/// An object's stored fields, checked into an [`Object`].
+#[cfg(feature = "serde")]
+#[derive(serde::Deserialize)]
+struct ObjectFields {
+    pose: Pose,
+    parts: heapless::Vec<Part, MAX_PARTS>,
+    #[serde(default)]
+    fixed: bool,
+}
+
+#[cfg(feature = "serde")]
+impl TryFrom<ObjectFields> for Object {
+    type Error = ObjectError;
+    fn try_from(f: ObjectFields) -> Result<Self, ObjectError> {
+        if f.parts.is_empty() {
+            return Err(ObjectError::NoParts);
+        }
+        if !pose_ok(&f.pose) || f.parts.iter().any(|p| !pose_ok(&p.local.pose)) {
+            return Err(ObjectError::BadPose);
+        }
+        for p in &f.parts {
+            p.local.shape.validate().map_err(ObjectError::BadShape)?;
+        }
+        let renormalized = |mut p: Pose| {
+            p.rotation.renormalize();
+            p
+        };
+        let mut parts = f.parts;
+        for p in parts.iter_mut() {
+            p.local.pose = renormalized(p.local.pose);
+        }
+        Ok(Self {
+            pose: renormalized(f.pose),
+            parts,
+            fixed: f.fixed,
+        })
+    }
 }
 
 /// The object would have more than [`MAX_PARTS`] primitives.
@@ -161,11 +250,47 @@ pub fn object_distance_capped(a: &Object, b: &Object, cap: f32) -> f32 {
 /// [`Track`], given when it is added and never reused: an index changes only when an object
 /// before it leaves the set ([`ObjectSet::remove`]); its track never does.
 #[derive(Clone, Debug, Default, PartialEq)]
-#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+#[cfg_attr(
+    feature = "serde",
+    derive(serde::Serialize, serde::Deserialize),
+    serde(try_from = "ObjectSetFields")
+)]
 pub struct ObjectSet {
     objects: heapless::Vec<Object, MAX_OBJECTS>,
     tracks: heapless::Vec<Track, MAX_OBJECTS>,
     next_track: Track,
+}
+
+/// A set's stored fields, checked into an [`ObjectSet`]: one track per object, none twice.
+#[cfg(feature = "serde")]
+#[derive(serde::Deserialize)]
+struct ObjectSetFields {
+    objects: heapless::Vec<Object, MAX_OBJECTS>,
+    tracks: heapless::Vec<Track, MAX_OBJECTS>,
+    next_track: Track,
+}
+
+#[cfg(feature = "serde")]
+impl TryFrom<ObjectSetFields> for ObjectSet {
+    type Error = ObjectError;
+    fn try_from(f: ObjectSetFields) -> Result<Self, ObjectError> {
+        if f.tracks.len() != f.objects.len() {
+            return Err(ObjectError::TrackCount {
+                objects: f.objects.len(),
+                tracks: f.tracks.len(),
+            });
+        }
+        for (i, t) in f.tracks.iter().enumerate() {
+            if f.tracks[..i].contains(t) || *t == f.next_track {
+                return Err(ObjectError::DuplicateTrack(*t));
+            }
+        }
+        Ok(Self {
+            objects: f.objects,
+            tracks: f.tracks,
+            next_track: f.next_track,
+        })
+    }
 }
 
 /// Index of an object in its [`ObjectSet`]; stable while no object before it is removed.

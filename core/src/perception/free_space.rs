@@ -232,7 +232,7 @@ fn stamp_fits<const N: usize>(
     let known = Explainer::labelled(
         fits.iter()
             .enumerate()
-            .map(|(id, f)| (f.primitive, Some(primitive_label(id, 0)))),
+            .map(|(id, f)| (f.primitive, primitive_label(id, 0))),
         SURFACE_TOLERANCE,
     );
     let not_table = |i: usize| mask.get(i) != Some(&TABLE);

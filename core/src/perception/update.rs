@@ -774,7 +774,7 @@ pub fn update_state<const N: usize>(
         objects.iter().enumerate().flat_map(|(id, o)| {
             o.primitives()
                 .enumerate()
-                .map(move |(part, p)| (p, Some(primitive_label(id, part))))
+                .map(move |(part, p)| (p, primitive_label(id, part)))
         }),
         cfg.surface_tolerance,
     );

@@ -460,7 +460,7 @@ mod tests {
             guard_own_columns(&belief, 0, clearance, &mut guarded);
             let column_has =
                 |i: usize, j: usize, l: u8| (0..nz).any(|k| belief.label(g.index(i, j, k)) == l);
-            let own = crate::belief::primitive_label(0, 0);
+            let own = crate::belief::primitive_label(0, 0).unwrap();
             for j in 0..ny {
                 for i in 0..nx {
                     let near_unseen = (0..ny).any(|jj| {
