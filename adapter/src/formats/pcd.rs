@@ -19,6 +19,10 @@ use pcd_rs::{DataKind, DynReader, Field, PcdMeta, ValueKind};
 /// 4K one a few hundred.
 pub const MAX_FILE: u64 = 1 << 30;
 
+/// The most values one field of a point may hold (PCL's largest, a 308-bin FPFH-like
+/// histogram, has fewer).
+pub const MAX_COUNT: u64 = 1024;
+
 /// The largest image side (pixels): [`Intrinsics`] count in `u16`.
 pub const MAX_SIDE: u64 = u16::MAX as u64;
 
@@ -146,12 +150,23 @@ fn check_meta(meta: &PcdMeta, data: &[u8]) -> Result<(u16, u16)> {
             meta.num_points
         );
     }
-    let record: u64 = meta
+    if let Some(f) = meta.field_defs.iter().find(|f| f.count > MAX_COUNT) {
+        bail!(
+            "field {} has COUNT {}, more than the {MAX_COUNT} a field is read with",
+            f.name,
+            f.count
+        );
+    }
+    let body = meta
         .field_defs
         .iter()
-        .map(|f| f.kind.byte_size() as u64 * f.count)
-        .sum();
-    let body = meta.num_points * record;
+        .try_fold(0u64, |a, f| {
+            a.checked_add(f.kind.byte_size() as u64 * f.count)
+        })
+        .and_then(|record| meta.num_points.checked_mul(record))
+        .ok_or_else(|| {
+            anyhow!("the header's fields and points need more bytes than a file holds")
+        })?;
     let have = data.len() as u64;
     match meta.data {
         DataKind::Ascii => {}
@@ -489,6 +504,12 @@ mod tests {
                 "announced",
             ),
             ("empty", Vec::new(), "header"),
+            (
+                "huge count",
+                text.replace("COUNT 1 1 1 1 1", "COUNT 1 1 1 1 99999999999999999")
+                    .into_bytes(),
+                "COUNT",
+            ),
         ];
         let mut wrong_size = packed.clone();
         wrong_size[head + 4..head + 8].copy_from_slice(&1000u32.to_le_bytes());
