@@ -15,7 +15,7 @@
 use super::cloud::DepthFrame;
 use super::plane::TABLE;
 use super::segment::Fit;
-use super::unexplained::{unknown_at_returns, Explainer, SURFACE_TOLERANCE, UNKNOWN_DEPTH};
+use super::unexplained::{no_free_cell_at_returns, Explainer, SURFACE_TOLERANCE, UNKNOWN_DEPTH};
 use super::PerceptionError;
 use crate::belief::grid::{GridError, GridSpec};
 use crate::belief::{primitive_label, Belief};
@@ -236,7 +236,7 @@ fn stamp_fits<const N: usize>(
         SURFACE_TOLERANCE,
     );
     let not_table = |i: usize| mask.get(i) != Some(&TABLE);
-    unknown_at_returns(
+    no_free_cell_at_returns(
         frame,
         b,
         &known,

@@ -65,7 +65,7 @@ impl Explainer {
 /// explains the return ([`Belief::claim`]); where none explains it, makes that cell and the
 /// free cells `depth` behind it along the pixel's ray occluded ([`Belief::unknown_behind`]). Run it after every ray of the frame has freed what it crossed,
 /// so that no ray frees such a cell again. Returns how many cells it changed.
-pub fn unknown_at_returns<const N: usize>(
+pub fn no_free_cell_at_returns<const N: usize>(
     frame: &DepthFrame<'_>,
     belief: &mut Belief<N>,
     known: &Explainer,

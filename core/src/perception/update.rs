@@ -18,7 +18,7 @@ use crate::perception::segment::{
     segment_region, segment_region_on, thickness, Fit, SegmentConfig, Work, MAX_FITS, MIN_THICKNESS,
 };
 use crate::perception::unexplained::{
-    unknown_at_returns, Explainer, SURFACE_TOLERANCE, UNKNOWN_DEPTH,
+    no_free_cell_at_returns, Explainer, SURFACE_TOLERANCE, UNKNOWN_DEPTH,
 };
 use crate::perception::PerceptionError;
 
@@ -778,7 +778,7 @@ pub fn update_state<const N: usize>(
         }),
         cfg.surface_tolerance,
     );
-    unknown_at_returns(
+    no_free_cell_at_returns(
         cur,
         belief,
         &known,
