@@ -84,6 +84,30 @@ fn spawn_run(l: &Loop, s: &Setup) -> std::thread::JoinHandle<anyhow::Result<Ende
     std::thread::spawn(move || run(&s, Box::new(port), &opts))
 }
 
+/// The run's end, waited for at most `secs`: past that, the run is asked to stop and the test
+/// fails with what it was doing (its last events and the drives' states), not a hang.
+fn join_within(
+    l: &Loop,
+    h: std::thread::JoinHandle<anyhow::Result<Ended>>,
+    secs: u64,
+) -> anyhow::Result<Ended> {
+    let t0 = Instant::now();
+    while !h.is_finished() && t0.elapsed() < Duration::from_secs(secs) {
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    if !h.is_finished() {
+        l.opts.stop.store(true, Ordering::SeqCst);
+        let events = l.events.lock().unwrap().clone();
+        let drives: Vec<_> = (0..7).map(|i| l.cell.rack.drive(i)).collect();
+        let _ = h.join();
+        panic!(
+            "the run had not ended after {secs} s; its last events {:?}; the drives {drives:?}",
+            &events[events.len().saturating_sub(12)..]
+        );
+    }
+    h.join().unwrap()
+}
+
 /// Waits until `f` holds for the events so far (at most `secs`).
 fn wait_event(l: &Loop, secs: u64, f: impl Fn(&[Event]) -> bool) -> bool {
     let t0 = Instant::now();
@@ -178,6 +202,13 @@ fn the_task_runs_from_frames_to_drive_targets_and_the_world_follows() {
             _ => None,
         })
         .collect();
+    let closed: Vec<f32> = events
+        .iter()
+        .filter_map(|e| match e {
+            Event::Executed { closed_on, .. } => closed_on.map(|c| c.width),
+            _ => None,
+        })
+        .collect();
     let latencies: Vec<f64> = events
         .iter()
         .filter_map(|e| match e {
@@ -216,6 +247,16 @@ fn the_task_runs_from_frames_to_drive_targets_and_the_world_follows() {
     let log = l.cell.log.lock().unwrap().clone();
     assert_eq!(log.moved, executed.len());
     assert_eq!(log.picks_of_nothing, 0);
+    // Every hold reports where the true object stopped the jaws (to the drive's counts and
+    // the TPDO's lag, 1 mm), which the state update bounds the put-down object's fit with.
+    println!(
+        "jaws stopped at {closed:?} m, on true objects {:?} m wide",
+        log.jaw_stops
+    );
+    assert_eq!(closed.len(), executed.len());
+    for (c, t) in closed.iter().zip(&log.jaw_stops) {
+        assert!((c - t).abs() <= 1e-3, "closed at {c}, the object {t} wide");
+    }
     // Every drive ended disabled (the end of a run quick-stops and then disables them), and
     // none was sent a controlword it had to refuse.
     for i in 0..7 {
@@ -289,7 +330,7 @@ fn drive_faults_halt_every_drive_until_a_resume_the_cause_allows() {
     std::thread::sleep(Duration::from_millis(200));
     let r = ctl(&s, Control::Resume);
     assert_eq!(r.outcome, Outcome::Done, "{r:?}");
-    let ended = h.join().unwrap().unwrap();
+    let ended = join_within(&l, h, 300).unwrap();
     let events = l.events.lock().unwrap().clone();
     println!(
         "ended {ended:?}; quick stop of the other drives {emcy_stop:?} after the EMCY, {silent_stop:?} after the silence (heartbeat timeout {} ms)",
@@ -328,7 +369,7 @@ fn home_ends_a_halted_run_at_home_and_stop_ends_a_running_one() {
     ))));
     let r = ctl(&s, Control::Home);
     assert_eq!(r.outcome, Outcome::Done, "{r:?}");
-    let ended = h.join().unwrap().unwrap();
+    let ended = join_within(&l, h, 300).unwrap();
     assert!(matches!(ended, Ended::Stopped { .. }), "{ended:?}");
     assert!(wait_event(&l, 1, |e| e
         .iter()
@@ -340,7 +381,7 @@ fn home_ends_a_halted_run_at_home_and_stop_ends_a_running_one() {
     assert!(wait_n(&l, 1, |e| matches!(e, Event::Started { .. })));
     let r = ctl(&s, Control::Stop);
     assert_eq!(r.outcome, Outcome::Done, "{r:?}");
-    let ended = h.join().unwrap().unwrap();
+    let ended = join_within(&l, h, 300).unwrap();
     assert!(matches!(ended, Ended::Stopped { .. }), "{ended:?}");
     let _ = std::fs::remove_dir_all(&s.checkpoint);
 }
@@ -355,7 +396,7 @@ fn a_stopped_adapter_checkpoints_and_a_restarted_one_resumes_the_task() {
     std::thread::sleep(Duration::from_millis(1500));
     // SIGINT/SIGTERM set this flag.
     l.opts.stop.store(true, Ordering::SeqCst);
-    let ended = h.join().unwrap().unwrap();
+    let ended = join_within(&l, h, 120).unwrap();
     assert_eq!(ended, Ended::Stopped { actions: 1 });
     assert!(all_quick_stopped(&l, None).is_some());
     let ck = gpmp_adapter::formats::checkpoint::Checkpoint::new(&s)
@@ -369,7 +410,7 @@ fn a_stopped_adapter_checkpoints_and_a_restarted_one_resumes_the_task() {
     let known_before = ck.state.known.len();
     // A new adapter on the same drives, the arm where the first one left it.
     l.opts.stop.store(false, Ordering::SeqCst);
-    let ended = spawn_run(&l, &s).join().unwrap().unwrap();
+    let ended = join_within(&l, spawn_run(&l, &s), 300).unwrap();
     let events = l.events.lock().unwrap().clone();
     println!("resumed: {ended:?}; {known_before} objects known at the stop");
     assert!(events
@@ -409,7 +450,7 @@ fn a_camera_that_stalls_or_vanishes_is_waited_out_and_the_task_goes_on() {
     std::thread::sleep(Duration::from_millis(1000));
     assert_eq!(updates(&l), 1);
     *l.cell.camera_mode.lock().unwrap() = CameraMode::Running;
-    let ended = h.join().unwrap().unwrap();
+    let ended = join_within(&l, h, 300).unwrap();
     let events = l.events.lock().unwrap().clone();
     let c = last_counters(&events);
     println!("ended {ended:?}; {c:?}");

@@ -16,15 +16,17 @@ use std::time::{Duration, Instant};
 
 use anyhow::{anyhow, bail, Context, Result};
 use gpmp_core::canopen::master::{Event as MasterEvent, Fault, Master, Phase, MAX_DRIVES};
+use gpmp_core::geometry::math::Vec3;
 use gpmp_core::geometry::object::Object;
-use gpmp_core::perception::update::{Acted, UpdateReport};
+use gpmp_core::motion::grasp::Grasp;
+use gpmp_core::perception::update::{Acted, JawsClosed, UpdateReport};
 use gpmp_core::plan::select::Action;
 use tracing::{info, warn};
 
 use crate::engine::arm_plan::{samples_for, Jaws};
 use crate::engine::fault_policy::{self, Decision, FaultPolicy};
 use crate::engine::pipeline::{Depth, Pipeline};
-use crate::formats::checkpoint::{Checkpoint, InFlight, SavedFrame};
+use crate::formats::checkpoint::{Checkpoint, ClosedOn, InFlight, SavedFrame};
 use crate::formats::config::Setup;
 use crate::io::bus_cycle::{Bus, Sample};
 use crate::io::can_port::CanPort;
@@ -84,8 +86,9 @@ pub enum Event {
         object: Box<Object>,
         /// Samples in its trajectory.
         samples: usize,
-        /// The grasp's width across the jaws (m).
-        grasp_width: f32,
+        /// The grasp at the pick: the tool's pose (its y the jaws' closing axis) and the
+        /// width the jaws must span (m).
+        grasp: Grasp,
         /// Time from the start of planning (the frame already looked at) to the trajectory
         /// queued: selection, motion planning, the trajectory, the checkpoint (ms).
         plan_to_queue_ms: f64,
@@ -96,6 +99,8 @@ pub enum Event {
         action: Action,
         /// The gripper closed on something.
         held: bool,
+        /// Where it held something: the jaws' axis and where they stopped.
+        closed_on: Option<JawsClosed>,
     },
     /// The drives were halted.
     Halted(Fault),
@@ -354,7 +359,8 @@ impl Runner<'_> {
                     object: f.object,
                     placed: f.placed.clone(),
                     held,
-                    closed_on: None,
+                    // Checked as the checkpoint loaded.
+                    closed_on: f.closed_on.and_then(|c| c.jaws().ok()),
                 })
             });
             let actions = l.state.actions + u32::from(acted.is_some());
@@ -444,6 +450,7 @@ impl Runner<'_> {
                 placed: placed.clone(),
                 path,
                 executed: None,
+                closed_on: None,
             };
             self.save(Some(in_flight.clone()))?;
             let total = samples.len();
@@ -463,7 +470,7 @@ impl Runner<'_> {
                     action: a,
                     object: Box::new(object.clone()),
                     samples: total,
-                    grasp_width: planned.plan.grasp.width,
+                    grasp: planned.plan.grasp,
                     plan_to_queue_ms,
                 },
             );
@@ -481,16 +488,28 @@ impl Runner<'_> {
                     let held = st
                         .grasp_width
                         .is_some_and(|w| w > closed + 0.5 * self.jaws.squeeze);
-                    emit(self.opts, Event::Executed { action: a, held });
+                    // The width is read after the jaws' settle time at the grasp: where an
+                    // object stopped them, its width across them.
+                    let closed_on = st.grasp_width.filter(|_| held).map(|width| JawsClosed {
+                        axis: planned.plan.grasp.pose.rotation * Vec3::y(),
+                        width,
+                    });
+                    emit(
+                        self.opts,
+                        Event::Executed {
+                            action: a,
+                            held,
+                            closed_on,
+                        },
+                    );
                     in_flight.executed = Some(held);
+                    in_flight.closed_on = closed_on.as_ref().map(ClosedOn::of);
                     self.save(Some(in_flight))?;
-                    // The gripper's width is read where the close is marked, before the jaws
-                    // have stopped on the object: not a measure of its width.
                     Some(Acted {
                         object: a.object,
                         placed,
                         held,
-                        closed_on: None,
+                        closed_on,
                     })
                 }
                 Motion::Stopped => return self.stopped(),

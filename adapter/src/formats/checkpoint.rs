@@ -19,7 +19,9 @@ use anyhow::{bail, Context, Result};
 use gpmp_core::belief::grid::GridSpec;
 use gpmp_core::belief::Belief;
 use gpmp_core::canopen::joint_guard::JointLimit;
+use gpmp_core::geometry::math::Vec3;
 use gpmp_core::geometry::object::{Object, ObjectSet};
+use gpmp_core::perception::update::JawsClosed;
 use serde::{Deserialize, Serialize};
 
 use gpmp_core::capacity::CELLS;
@@ -168,6 +170,46 @@ pub struct InFlight {
     /// Once the motion has ended: whether the gripper held the object. `None`: the motion
     /// had not ended (a restart goes back along the path, undoing it).
     pub executed: Option<bool>,
+    /// Once the motion has ended with the object held: what the jaws closed on.
+    #[serde(default)]
+    pub closed_on: Option<ClosedOn>,
+}
+
+/// What the jaws closed on, as the checkpoint stores it (see
+/// [`JawsClosed`](gpmp_core::perception::update::JawsClosed)).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ClosedOn {
+    /// The jaws' closing axis in the world (unit).
+    pub axis: [f32; 3],
+    /// The width between the jaws where they stopped (m).
+    pub width: f32,
+}
+
+impl ClosedOn {
+    /// The stored record of `j`.
+    pub fn of(j: &JawsClosed) -> Self {
+        Self {
+            axis: [j.axis.x, j.axis.y, j.axis.z],
+            width: j.width,
+        }
+    }
+
+    /// The record as the state update takes it: a unit, finite axis and a finite positive
+    /// width, else the reason.
+    pub fn jaws(&self) -> Result<JawsClosed> {
+        let axis = Vec3::from(self.axis);
+        let n = axis.norm();
+        if !(n.is_finite() && (n - 1.0).abs() <= 1e-3) {
+            bail!("the jaws' axis {:?} is not a unit vector", self.axis);
+        }
+        if !(self.width.is_finite() && self.width > 0.0) {
+            bail!("the jaws closed at {} m, not a width", self.width);
+        }
+        Ok(JawsClosed {
+            axis: axis / n,
+            width: self.width,
+        })
+    }
 }
 
 /// `state.json`.
@@ -396,6 +438,11 @@ impl Checkpoint {
                     state.known.len()
                 );
             }
+            if let Some(c) = &f.closed_on {
+                c.jaws().with_context(|| {
+                    format!("{}: what the jaws closed on in flight", path.display())
+                })?;
+            }
         }
         let labels = decode_labels(&state.labels, CELLS)?;
         let belief = Belief::<CELLS>::from_labels(state.grid, &labels, state.known.len())
@@ -490,7 +537,11 @@ mod tests {
             object: 0,
             placed: o.translated(&gpmp_core::geometry::math::Vec3::new(0.05, 0.0, 0.0)),
             path: vec![vec![0.0, 0.1], vec![0.01, 0.1]],
-            executed: None,
+            executed: Some(true),
+            closed_on: Some(ClosedOn {
+                axis: [0.0, 1.0, 0.0],
+                width: 0.052,
+            }),
         });
         let frame = |id| SavedFrame {
             id,
@@ -567,6 +618,32 @@ mod tests {
             assert!(e.contains(why), "{e}");
         }
         assert!(check_path(&[vec![f32::NAN, 0.1]], &axes, 1e-3).is_err());
+        // What the jaws closed on must be a unit axis and a positive width.
+        for (axis, width, why) in [
+            ([0.0, 2.0, 0.0], 0.05, "not a unit vector"),
+            ([0.0, 0.0, 0.0], 0.05, "not a unit vector"),
+            ([0.0, 1.0, 0.0], -0.01, "not a width"),
+            ([0.0, 1.0, 0.0], 0.0, "not a width"),
+        ] {
+            let bad = Some(InFlight {
+                closed_on: Some(ClosedOn { axis, width }),
+                ..flight.clone().unwrap()
+            });
+            c.save(5, &belief, &known, bad, &frame(3)).unwrap();
+            let e = format!("{:#}", c.load().err().unwrap());
+            assert!(e.contains("jaws closed on") && e.contains(why), "{e}");
+        }
+        // A checkpoint written without the record loads, with none.
+        let none = Some(InFlight {
+            closed_on: None,
+            ..flight.clone().unwrap()
+        });
+        c.save(5, &belief, &known, none.clone(), &frame(3)).unwrap();
+        let text = fs::read_to_string(c.state_path()).unwrap();
+        let field = ",\"closed_on\":null";
+        assert!(text.contains(field), "{text}");
+        fs::write(c.state_path(), text.replace(field, "")).unwrap();
+        assert_eq!(c.load().unwrap().state.in_flight, none);
         // A damaged state is refused with a reason, not half-loaded.
         fs::write(dir.join("state.json"), b"{\"version\": 1, \"actions\": ").unwrap();
         let e = c.load().err().unwrap().to_string();

@@ -14,12 +14,14 @@ use gpmp_adapter::formats::config::Setup;
 use gpmp_adapter::io::can_port::CanPort;
 use gpmp_adapter::io::frame_ipc::{now_ns, DepthFrameHeader, FramePublisher};
 use gpmp_core::belief::sensor::SensorModel;
+use gpmp_core::geometry::math::Vec3;
 use gpmp_core::geometry::object::{Object, ObjectSet};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
 use crate::rig::drive::{specs_for, Rack};
 use crate::world::perceived::{match_truth, NO_TRUTH};
+use crate::world::physics::width_along;
 use crate::world::render::{full_camera, render};
 use crate::world::scene::Scene;
 
@@ -30,6 +32,8 @@ pub struct CellLog {
     pub moved: usize,
     /// Picks where no true object was.
     pub picks_of_nothing: usize,
+    /// Where the jaws were told a true object stops them, one per pick of one (m).
+    pub jaw_stops: Vec<f32>,
     /// Frames published.
     pub frames: u64,
     /// Events seen, in order (their debug text).
@@ -171,7 +175,7 @@ impl SimCell {
 }
 
 /// Applies the adapter's events to the world: at a pick the jaws are told where the true
-/// object stops them (`jaws(Some(width))`); when the motion has ended with something held,
+/// object stops them (`jaws(Some(width))`, its width across them); when the motion has ended with something held,
 /// that object is where the adapter put it.
 fn world_events(
     rx: &Receiver<Event>,
@@ -183,11 +187,7 @@ fn world_events(
     while let Ok(e) = rx.try_recv() {
         lock(log).events.push(format!("{e:?}"));
         match e {
-            Event::Streaming {
-                object,
-                grasp_width,
-                ..
-            } => {
+            Event::Streaming { object, grasp, .. } => {
                 let mut one = ObjectSet::new();
                 // One object into an empty set.
                 let _ = one.push(*object);
@@ -196,10 +196,13 @@ fn world_events(
                     lock(log).picks_of_nothing += 1;
                     jaws(None);
                 } else {
-                    jaws(Some(grasp_width));
+                    let across = grasp.pose.rotation * Vec3::y();
+                    let w = width_along(&lock(truth), *picked, &across);
+                    lock(log).jaw_stops.push(w);
+                    jaws(Some(w));
                 }
             }
-            Event::Executed { action, held } => {
+            Event::Executed { action, held, .. } => {
                 if held && *picked != NO_TRUTH {
                     let mut t = lock(truth);
                     let moved: Object = t.get(*picked).translated(&action.translation);

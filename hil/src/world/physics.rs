@@ -56,7 +56,7 @@ pub struct Physics {
 }
 
 /// Width of object `o`'s primitives across direction `y` (unit).
-fn width_along(truth: &ObjectSet, o: usize, y: &Vec3) -> f32 {
+pub fn width_along(truth: &ObjectSet, o: usize, y: &Vec3) -> f32 {
     truth
         .get(o)
         .primitives()
