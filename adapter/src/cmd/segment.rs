@@ -24,7 +24,7 @@ use image::{Rgb, RgbImage};
 pub struct Buffers {
     points: Vec<Point3>,
     normals: Vec<Vec3>,
-    integral: Vec<f64>,
+    integral: Vec<i64>,
     edge_dist: Vec<u16>,
     /// Filter labels after a run (`plane::TABLE` …).
     pub mask: Vec<u8>,
@@ -45,7 +45,7 @@ impl Buffers {
         Self {
             points: vec![NO_POINT; n],
             normals: vec![Vec3::zeros(); n],
-            integral: vec![0.0; 4 * (w + 1) * (h + 1)],
+            integral: vec![0; 4 * (w + 1) * (h + 1)],
             edge_dist: vec![0; n],
             mask: vec![0; n],
             active: vec![0; n],

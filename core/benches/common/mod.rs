@@ -39,7 +39,7 @@ pub fn load(name: &str) -> (Vec<u16>, Camera) {
 pub struct Bufs {
     pub points: Vec<Point3>,
     normals: Vec<Vec3>,
-    integral: Vec<f64>,
+    integral: Vec<i64>,
     edge: Vec<u16>,
     pub mask: Vec<u8>,
     active: Vec<u32>,
@@ -55,7 +55,7 @@ impl Bufs {
         Bufs {
             points: vec![NO_POINT; n],
             normals: vec![Vec3::zeros(); n],
-            integral: vec![0.0; 4 * 641 * 481],
+            integral: vec![0; 4 * 641 * 481],
             edge: vec![0; n],
             mask: vec![0; n],
             active: vec![0; n],

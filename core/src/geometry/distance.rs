@@ -171,35 +171,29 @@ fn closest_on_triangle(a: Vec3, b: Vec3, c: Vec3) -> (Vec3, [Vec3; 3], usize) {
     (a + ab * v + ac * w, [a, b, c], 3)
 }
 
-/// Whether the origin and `d` lie on opposite sides of the plane through a, b, c; a flat
-/// tetrahedron counts every face as facing the origin so the triangles decide.
-/// Whether the origin lies inside the tetrahedron, decided on signed volumes in `f64`: each
-/// face's sub-tetrahedron with the origin must have the orientation of the whole, and the
-/// whole must not be flat.
+/// Whether the origin lies inside the tetrahedron, decided on signed volumes: each face's
+/// sub-tetrahedron with the origin must have the orientation of the whole, and the whole must
+/// not be flat. A volume within the rounding of its `f32` determinant counts as zero, so the
+/// origin on a face, or within rounding of it, is inside: the answer that errs on the side of
+/// contact (outside, the nearest face would be taken for the distance).
 fn origin_inside(t: &[Vec3; 4]) -> bool {
-    let p: [[f64; 3]; 4] = core::array::from_fn(|i| [t[i].x as f64, t[i].y as f64, t[i].z as f64]);
-    let vol = |a: [f64; 3], b: [f64; 3], c: [f64; 3], d: [f64; 3]| {
-        let u = [b[0] - a[0], b[1] - a[1], b[2] - a[2]];
-        let v = [c[0] - a[0], c[1] - a[1], c[2] - a[2]];
-        let w = [d[0] - a[0], d[1] - a[1], d[2] - a[2]];
-        u[0] * (v[1] * w[2] - v[2] * w[1]) - u[1] * (v[0] * w[2] - v[2] * w[0])
-            + u[2] * (v[0] * w[1] - v[1] * w[0])
-    };
-    let whole = vol(p[0], p[1], p[2], p[3]);
-    let scale = (0..4)
-        .map(|i| p[i][0].abs() + p[i][1].abs() + p[i][2].abs())
-        .fold(0.0, f64::max);
-    if whole.abs() <= 1e-12 * scale * scale * scale {
+    let vol = |a: &Vec3, b: &Vec3, c: &Vec3, d: &Vec3| (b - a).dot(&(c - a).cross(&(d - a)));
+    let scale = t.iter().map(|p| p.abs().sum()).fold(0.0, f32::max);
+    // Each edge is at most 2·scale long; the determinant's rounding is a few ε of the product
+    // of its three edges' lengths.
+    let rounding = 64.0 * f32::EPSILON * scale * scale * scale;
+    let whole = vol(&t[0], &t[1], &t[2], &t[3]);
+    if !(whole.abs() > rounding) {
         return false;
     }
-    let o = [0.0; 3];
+    let o = Vec3::zeros();
     let parts = [
-        vol(o, p[1], p[2], p[3]),
-        vol(p[0], o, p[2], p[3]),
-        vol(p[0], p[1], o, p[3]),
-        vol(p[0], p[1], p[2], o),
+        vol(&o, &t[1], &t[2], &t[3]),
+        vol(&t[0], &o, &t[2], &t[3]),
+        vol(&t[0], &t[1], &o, &t[3]),
+        vol(&t[0], &t[1], &t[2], &o),
     ];
-    parts.iter().all(|x| x * whole.signum() >= 0.0)
+    parts.iter().all(|x| x * whole.signum() >= -rounding)
 }
 
 fn closest_on_tetrahedron(s: &mut [Vec3; 4]) -> (Vec3, usize) {

@@ -4,6 +4,7 @@
 //! GJK (Eq. 3.15).
 
 pub mod distance;
+pub mod least_squares;
 pub mod math;
 pub mod object;
 pub mod primitive;

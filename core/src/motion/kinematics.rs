@@ -462,35 +462,22 @@ mod tests {
     /// FK from the DH product, written out independently of the chain.
     fn dh_fk(q: &[f32]) -> Pose {
         let (d, a, alpha) = ur5e_dh();
-        let mut m = nalgebra::Matrix4::<f64>::identity();
+        let mut m = nalgebra::Matrix4::<f32>::identity();
         for i in 0..6 {
-            let (ct, st) = ((q[i] as f64).cos(), (q[i] as f64).sin());
-            let (ca, sa) = ((alpha[i] as f64).cos(), (alpha[i] as f64).sin());
+            let (ct, st) = (libm::cosf(q[i]), libm::sinf(q[i]));
+            let (ca, sa) = (libm::cosf(alpha[i]), libm::sinf(alpha[i]));
+            #[rustfmt::skip]
             let t = nalgebra::Matrix4::new(
-                ct,
-                -st * ca,
-                st * sa,
-                a[i] as f64 * ct,
-                st,
-                ct * ca,
-                -ct * sa,
-                a[i] as f64 * st,
-                0.0,
-                sa,
-                ca,
-                d[i] as f64,
-                0.0,
-                0.0,
-                0.0,
-                1.0,
+                ct, -st * ca, st * sa, a[i] * ct,
+                st, ct * ca, -ct * sa, a[i] * st,
+                0.0, sa, ca, d[i],
+                0.0, 0.0, 0.0, 1.0,
             );
             m *= t;
         }
-        let r = nalgebra::Rotation3::from_matrix_unchecked(
-            m.fixed_view::<3, 3>(0, 0).into_owned().cast::<f32>(),
-        );
+        let r = nalgebra::Rotation3::from_matrix_unchecked(m.fixed_view::<3, 3>(0, 0).into_owned());
         Pose::from_parts(
-            Translation3::new(m[(0, 3)] as f32, m[(1, 3)] as f32, m[(2, 3)] as f32),
+            Translation3::new(m[(0, 3)], m[(1, 3)], m[(2, 3)]),
             UnitQuaternion::from_rotation_matrix(&r),
         )
     }

@@ -129,10 +129,22 @@ impl NormalConfig {
 
 /// Work space of [`estimate_normals`]: `integral` of length 4·(w+1)·(h+1), `edge_dist` of w·h.
 pub struct NormalBuffers<'a> {
-    /// Integral images of x, y, z and the valid count.
-    pub integral: &'a mut [f64],
+    /// Integral images of x, y, z (in [`INTEGRAL_UNIT`]s) and the valid count.
+    pub integral: &'a mut [i64],
     /// City-block distance (px) to the nearest depth edge.
     pub edge_dist: &'a mut [u16],
+}
+
+/// The integral images' unit of length (m): coordinates are summed as integers of it, so a
+/// window's sum is exact wherever it lies in the frame (in `f32`, the sum of a frame's points
+/// keeps about seven digits, and a window's difference of two such sums far fewer), and
+/// nothing wider than `f32` is needed in floating point.
+pub const INTEGRAL_UNIT: f32 = 1e-6;
+
+/// `x` in whole [`INTEGRAL_UNIT`]s (truncated: under a unit off), saturated to `i32`
+/// (±2.1 km): a frame's sums stay within `i64`.
+fn units(x: f32) -> i64 {
+    (x * (1.0 / INTEGRAL_UNIT)) as i32 as i64
 }
 
 /// Surface normals from averaged 3-D gradients: the mean point of the window's right half
@@ -182,16 +194,16 @@ pub fn estimate_normals(
     let stride = u1 - u0 + 1;
     let plane = stride * (v1 - v0 + 1);
     let at = |u: usize, v: usize| (u - u0) + stride * (v - v0);
-    integral[..4 * plane].fill(0.0);
+    integral[..4 * plane].fill(0);
     for v in v0..v1 {
-        let mut row = [0f64; 4];
+        let mut row = [0i64; 4];
         for u in u0..u1 {
             let p = points[u + w * v];
             if p.x.is_finite() {
-                row[0] += p.x as f64;
-                row[1] += p.y as f64;
-                row[2] += p.z as f64;
-                row[3] += 1.0;
+                row[0] += units(p.x);
+                row[1] += units(p.y);
+                row[2] += units(p.z);
+                row[3] += 1;
             }
             for c in 0..4 {
                 integral[c * plane + at(u + 1, v + 1)] =
@@ -246,7 +258,7 @@ pub fn estimate_normals(
             }
         }
     }
-    let sum = |c: usize, a0: usize, b0: usize, a1: usize, b1: usize| -> f64 {
+    let sum = |c: usize, a0: usize, b0: usize, a1: usize, b1: usize| -> i64 {
         // Sum over [a0, a1) × [b0, b1).
         integral[c * plane + at(a1, b1)]
             - integral[c * plane + at(a0, b1)]
@@ -255,13 +267,10 @@ pub fn estimate_normals(
     };
     let mean = |a0: usize, b0: usize, a1: usize, b1: usize| -> Option<Vec3> {
         let cnt = sum(3, a0, b0, a1, b1);
-        (cnt > 0.0).then(|| {
-            Vec3::new(
-                (sum(0, a0, b0, a1, b1) / cnt) as f32,
-                (sum(1, a0, b0, a1, b1) / cnt) as f32,
-                (sum(2, a0, b0, a1, b1) / cnt) as f32,
-            )
-        })
+        // The window's exact sum rounded once to f32: the mean to f32's own precision.
+        let per = INTEGRAL_UNIT / cnt as f32;
+        let m = |c| sum(c, a0, b0, a1, b1) as f32 * per;
+        (cnt > 0).then(|| Vec3::new(m(0), m(1), m(2)))
     };
     let eye = frame.camera.position();
     let mut count = 0;
@@ -332,7 +341,7 @@ mod tests {
         let mut depth = [0u16; W * H];
         let mut points = [NO_POINT; W * H];
         let mut labels = [0u8; W * H];
-        let mut integral = [0f64; 4 * (W + 1) * (H + 1)];
+        let mut integral = [0i64; 4 * (W + 1) * (H + 1)];
         let mut edge = [0u16; W * H];
         let mut all = [Vec3::zeros(); W * H];
         let mut some = [Vec3::zeros(); W * H];
@@ -401,6 +410,95 @@ mod tests {
                 }
             }
             assert_eq!(got, want);
+        }
+    }
+
+    /// The integral images against the plain sums they stand for: each half-window's mean
+    /// point summed directly, on a frame seen from metres away from the world's origin (where
+    /// a float sum over the whole frame would lose the window's digits).
+    #[test]
+    fn integral_image_normals_agree_with_directly_summed_windows() {
+        let pose = Camera::look_at(
+            Point3::new(3.3, -2.6, 1.9),
+            Point3::new(3.3, -1.8, 1.0),
+            Vec3::z(),
+        )
+        .unwrap();
+        let cam = Camera::new(Intrinsics::from_fov(W as u16, H as u16, 1.0), pose).unwrap();
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(21);
+        let mut depth = [0u16; W * H];
+        let mut points = [NO_POINT; W * H];
+        let mut integral = [0i64; 4 * (W + 1) * (H + 1)];
+        let mut edge = [0u16; W * H];
+        let mut normals = [Vec3::zeros(); W * H];
+        let cfg = NormalConfig::plain();
+        let s = cfg.max_px as usize;
+        for _ in 0..10 {
+            let (a, b) = (rng.next_u32() % 7, rng.next_u32() % 9);
+            for v in 0..H {
+                for u in 0..W {
+                    let d = 1100 + (v as u32) * a + (u as u32) * b + rng.next_u32() % 6;
+                    depth[u + W * v] = if rng.next_u32() % 9 == 0 { 0 } else { d as u16 };
+                }
+            }
+            let frame = DepthFrame {
+                depth: &depth,
+                camera: cam,
+                scale: 0.001,
+                free_to: &[],
+            };
+            backproject(&frame, &mut points).unwrap();
+            let bufs = NormalBuffers {
+                integral: &mut integral,
+                edge_dist: &mut edge,
+            };
+            estimate_normals(&frame, &points, &cfg, bufs, &mut normals, None).unwrap();
+            // Mean of the valid points of [a0, a1) × [b0, b1), offset from the window's
+            // centre pixel so that the sum keeps its digits.
+            let mean = |c: Point3, a0: usize, b0: usize, a1: usize, b1: usize| {
+                let (mut sum, mut n) = (Vec3::zeros(), 0);
+                for v in b0..b1 {
+                    for u in a0..a1 {
+                        let p = points[u + W * v];
+                        if p.x.is_finite() {
+                            sum += p - c;
+                            n += 1;
+                        }
+                    }
+                }
+                (n > 0).then(|| c + sum / n as f32)
+            };
+            let (mut compared, eye) = (0, cam.position());
+            for v in s..H - s {
+                for u in s..W - s {
+                    let i = u + W * v;
+                    let c = points[i];
+                    if !c.x.is_finite() {
+                        assert!(normals[i].x.is_nan());
+                        continue;
+                    }
+                    let (Some(r), Some(l), Some(d), Some(t)) = (
+                        mean(c, u + 1, v - s, u + s + 1, v + s + 1),
+                        mean(c, u - s, v - s, u, v + s + 1),
+                        mean(c, u - s, v + 1, u + s + 1, v + s + 1),
+                        mean(c, u - s, v - s, u + s + 1, v),
+                    ) else {
+                        assert!(normals[i].x.is_nan());
+                        continue;
+                    };
+                    let mut want = (r - l).cross(&(d - t)).normalize();
+                    if want.dot(&(eye - c)) < 0.0 {
+                        want = -want;
+                    }
+                    assert!(
+                        (normals[i] - want).norm() < 1e-3,
+                        "pixel {i}: {:?} against {want:?}",
+                        normals[i]
+                    );
+                    compared += 1;
+                }
+            }
+            assert!(compared > W * H / 2, "{compared}");
         }
     }
 }

@@ -165,29 +165,45 @@ fn fit_plane(
 }
 
 /// Least-squares plane through the inliers of `pl` (smallest eigenvector of their scatter),
-/// its normal on the side of `pl`'s.
+/// its normal on the side of `pl`'s. The sums are taken in blocks of [`SUM_BLOCK`] points,
+/// each block's added to the total (single precision keeps its digits so), and the scatter
+/// about the mean of the first pass.
 fn refine(points: &[Point3], pl: &Plane, tol: f32) -> Option<Plane> {
-    let mut n = 0f64;
-    let mut mean = nalgebra::Vector3::<f64>::zeros();
-    for p in points.iter().step_by(4) {
-        if p.x.is_finite() && pl.height(p).abs() < tol {
-            mean += nalgebra::Vector3::new(p.x as f64, p.y as f64, p.z as f64);
-            n += 1.0;
+    let inliers = || {
+        points
+            .iter()
+            .step_by(4)
+            .filter(move |p| p.x.is_finite() && pl.height(p).abs() < tol)
+    };
+    let (mut n, mut total, mut block) = (0u32, Vec3::zeros(), Vec3::zeros());
+    for p in inliers() {
+        block += p.coords;
+        n += 1;
+        if n % SUM_BLOCK == 0 {
+            total += block;
+            block = Vec3::zeros();
         }
     }
-    if n < 3.0 {
+    if n < 3 {
         return Some(*pl);
     }
-    mean /= n;
-    let mut cov = nalgebra::Matrix3::<f64>::zeros();
-    for p in points.iter().step_by(4) {
-        if p.x.is_finite() && pl.height(p).abs() < tol {
-            let d = nalgebra::Vector3::new(p.x as f64, p.y as f64, p.z as f64) - mean;
-            cov += d * d.transpose();
+    let mean = (total + block) / n as f32;
+    let (mut cov, mut part) = (
+        nalgebra::Matrix3::<f32>::zeros(),
+        nalgebra::Matrix3::zeros(),
+    );
+    for (k, p) in inliers().enumerate() {
+        let d = p.coords - mean;
+        part += d * d.transpose();
+        if (k as u32 + 1) % SUM_BLOCK == 0 {
+            cov += part;
+            part = nalgebra::Matrix3::zeros();
         }
     }
-    let eig = nalgebra::SymmetricEigen::new(cov);
-    let (mut imin, mut vmin) = (0, f64::INFINITY);
+    cov += part;
+    // Scaled to a mean square, so that the eigen solver works on numbers near 1 m².
+    let eig = nalgebra::SymmetricEigen::new(cov / n as f32);
+    let (mut imin, mut vmin) = (0, f32::INFINITY);
     for i in 0..3 {
         if eig.eigenvalues[i] < vmin {
             vmin = eig.eigenvalues[i];
@@ -195,16 +211,18 @@ fn refine(points: &[Point3], pl: &Plane, tol: f32) -> Option<Plane> {
         }
     }
     let e = eig.eigenvectors.column(imin);
-    let mut nn = Vec3::new(e[0] as f32, e[1] as f32, e[2] as f32).try_normalize(1e-9)?;
+    let mut nn = Vec3::new(e[0], e[1], e[2]).try_normalize(1e-9)?;
     if nn.dot(&pl.n) < 0.0 {
         nn = -nn;
     }
-    let c = Vec3::new(mean.x as f32, mean.y as f32, mean.z as f32);
     Some(Plane {
         n: nn,
-        d: -nn.dot(&c),
+        d: -nn.dot(&mean),
     })
 }
+
+/// Points summed into one partial sum before it is added to the total, in [`refine`].
+const SUM_BLOCK: u32 = 256;
 
 /// Labels each pixel [`CANDIDATE`], [`TABLE`] or [`DROPPED`] (no return, below the table, or
 /// beyond `z_max` from `eye`). Returns the number of candidates.

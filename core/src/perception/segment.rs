@@ -137,7 +137,7 @@ pub struct Work<'a> {
     /// Normals.
     pub normals: &'a mut [Vec3],
     /// Integral images for the normals.
-    pub integral: &'a mut [f64],
+    pub integral: &'a mut [i64],
     /// Distance to depth edges.
     pub edge_dist: &'a mut [u16],
     /// Filter labels, then inlier marks.
@@ -222,7 +222,7 @@ pub struct SegmentReport {
 /// let frame = DepthFrame { depth: &depth, camera, scale: 0.001, free_to: &[] };
 /// let n = w * h;
 /// let (mut points, mut normals) = (vec![Point3::origin(); n], vec![Vec3::zeros(); n]);
-/// let mut integral = vec![0.0; 4 * (w + 1) * (h + 1)];
+/// let mut integral = vec![0i64; 4 * (w + 1) * (h + 1)];
 /// let (mut edge_dist, mut mask, mut segment_of) = (vec![0; n], vec![0; n], vec![NO_SEGMENT; n]);
 /// let (mut active, mut queue, mut tolerance) = (vec![0; n], vec![0; n], vec![0.0; n]);
 /// let work = Work {

@@ -3,10 +3,12 @@
 //! refined by geometric least squares; and the arc test against flat faces taken for wide
 //! cylinders.
 
+use super::CONVERGED;
 use super::{frame_from_z, Context, Model, Points, SampleConsensusModel, MIN_TURN_COS};
+use crate::geometry::least_squares::LeastSquares;
 use crate::geometry::math::{Point3, Pose, Vec3};
 use crate::geometry::primitive::{Primitive, Shape};
-use nalgebra::{Matrix3, Rotation3, UnitQuaternion, Vector3};
+use nalgebra::{Rotation3, UnitQuaternion};
 
 /// A cylinder hypothesis (an infinite one about its axis) or fit (bounded along it).
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -185,8 +187,7 @@ impl SampleConsensusModel for CylinderModel {
         let o = self.origin;
         let (mut a, mut b, mut r) = (0.0f32, 0.0f32, self.radius);
         for _ in 0..6 {
-            let (mut jtj, mut jtr, mut used) =
-                (Matrix3::<f64>::zeros(), Vector3::<f64>::zeros(), 0);
+            let mut ls = LeastSquares::<3>::new();
             for (p, nrm, tol) in pts.iter_tol() {
                 if nrm.dot(&axis).abs() >= 0.5 {
                     continue;
@@ -198,18 +199,18 @@ impl SampleConsensusModel for CylinderModel {
                 if rho <= 0.0 || res.abs() > 3.0 * tol {
                     continue;
                 }
-                let row = Vector3::new((-x / rho) as f64, (-y / rho) as f64, -1.0);
-                jtj += row * row.transpose();
-                jtr += row * res as f64;
-                used += 1;
+                ls.add(&[-x / rho, -y / rho, -1.0], -res);
             }
-            if used < 8 {
+            if ls.rows() < 8 {
                 return None;
             }
-            let step = jtj.lu().solve(&-jtr)?;
-            a += step[0] as f32;
-            b += step[1] as f32;
-            r += step[2] as f32;
+            let step = ls.solve()?;
+            a += step[0];
+            b += step[1];
+            r += step[2];
+            if step.iter().all(|d| d.abs() < CONVERGED) {
+                break;
+            }
         }
         let (mut tmin, mut tmax) = (f32::INFINITY, f32::NEG_INFINITY);
         for (p, _, tol) in pts.iter_tol() {
@@ -226,8 +227,7 @@ impl SampleConsensusModel for CylinderModel {
             return None;
         }
         let c = o + e1 * a + e2 * b;
-        let r2 = (r * r) as f64;
-        out.radius = libm::sqrt(r2) as f32;
+        out.radius = r.abs();
         if ctx.constrained {
             // Standing on the table: the base where the axis meets it.
             let base = c - axis * ctx.table.height(&c);

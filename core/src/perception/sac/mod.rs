@@ -222,6 +222,9 @@ impl Model {
 /// Two sample normals of a curved primitive must differ by more than this angle (cos 10°).
 const MIN_TURN_COS: f32 = 0.9848;
 
+/// A Gauss–Newton refinement has converged when no parameter moves by this much (m) in a step.
+const CONVERGED: f32 = 1e-5;
+
 /// A right-handed frame whose z axis is `z`.
 fn frame_from_z(z: Vec3) -> Rotation3<f32> {
     let helper = if z.x.abs() < 0.9 {

@@ -1,10 +1,12 @@
 //! The sphere model: its centre and radius from one oriented point resting on the table
 //! (constrained) or from two (3.3), refined by geometric least squares.
 
+use super::CONVERGED;
 use super::{Context, Model, Points, SampleConsensusModel, MIN_TURN_COS};
+use crate::geometry::least_squares::LeastSquares;
 use crate::geometry::math::{Point3, Pose, Vec3};
 use crate::geometry::primitive::{Primitive, Shape};
-use nalgebra::{Matrix4, Rotation3, UnitQuaternion, Vector4};
+use nalgebra::{Rotation3, UnitQuaternion};
 
 /// A sphere hypothesis or fit: a sphere has no open bounds, so a fit differs from its
 /// hypothesis only by the refined parameters.
@@ -81,8 +83,7 @@ impl SampleConsensusModel for SphereModel {
         }
         let (mut c, mut r) = (self.centre, self.radius);
         for _ in 0..6 {
-            let (mut jtj, mut jtr, mut used) =
-                (Matrix4::<f64>::zeros(), Vector4::<f64>::zeros(), 0);
+            let mut ls = LeastSquares::<4>::new();
             for (p, _, tol) in pts.iter_tol() {
                 let d = p - c;
                 let dist = d.norm();
@@ -91,17 +92,17 @@ impl SampleConsensusModel for SphereModel {
                     continue;
                 }
                 let g = -d / dist;
-                let row = Vector4::new(g.x as f64, g.y as f64, g.z as f64, -1.0);
-                jtj += row * row.transpose();
-                jtr += row * res as f64;
-                used += 1;
+                ls.add(&[g.x, g.y, g.z, -1.0], -res);
             }
-            if used < 8 {
+            if ls.rows() < 8 {
                 return None;
             }
-            let step = jtj.lu().solve(&-jtr)?;
-            c += Vec3::new(step[0] as f32, step[1] as f32, step[2] as f32);
-            r += step[3] as f32;
+            let step = ls.solve()?;
+            c += Vec3::new(step[0], step[1], step[2]);
+            r += step[3];
+            if step.iter().all(|d| d.abs() < CONVERGED) {
+                break;
+            }
         }
         let mut out = SphereModel {
             centre: c,
