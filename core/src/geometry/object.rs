@@ -305,7 +305,7 @@ pub struct SetFull;
 
 impl ObjectSet {
     /// An empty set.
-    pub fn new() -> Self {
+    pub const fn new() -> Self {
         Self {
             objects: heapless::Vec::new(),
             tracks: heapless::Vec::new(),

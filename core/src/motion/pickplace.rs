@@ -156,8 +156,8 @@ pub struct PlanScratch<const N: usize, const M: usize> {
 }
 
 impl<const N: usize, const M: usize> PlanScratch<N, M> {
-    /// Empty scratch.
-    pub fn new() -> Self {
+    /// Empty scratch; `const`, so that it can be placed in a `static`.
+    pub const fn new() -> Self {
         Self {
             ta: Tree::new(),
             tb: Tree::new(),

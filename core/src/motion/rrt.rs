@@ -108,7 +108,7 @@ pub struct Tree<const M: usize> {
 
 impl<const M: usize> Tree<M> {
     /// An empty tree.
-    pub fn new() -> Self {
+    pub const fn new() -> Self {
         Self {
             nodes: [[0.0; MAX_JOINTS]; M],
             parent: [0; M],

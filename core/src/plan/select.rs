@@ -157,8 +157,8 @@ impl<const N: usize, const R: usize, const E: usize> Scratch<N, R, E> {
         "Scratch indexes cells and rays with u16"
     );
 
-    /// Zeroed scratch.
-    pub fn new() -> Self {
+    /// Zeroed scratch; `const`, so that it can be placed in a `static`.
+    pub const fn new() -> Self {
         #[allow(clippy::let_unit_value)]
         let _ = Self::FITS;
         Self {
