@@ -75,6 +75,7 @@ impl core::fmt::Display for ObjectError {
 impl core::error::Error for ObjectError {}
 
 /// Whether `p` is finite with a rotation of unit length (within 1e-3).
+#[cfg(feature = "serde")]
 fn pose_ok(p: &Pose) -> bool {
     let q = p.rotation.quaternion();
     p.translation.vector.iter().all(|c| c.is_finite())

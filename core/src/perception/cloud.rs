@@ -328,15 +328,15 @@ mod tests {
     const W: usize = 64;
     const H: usize = 48;
 
+    /// A W × H camera at `eye` looking at `at`, z up.
+    fn camera(eye: Point3, at: Point3) -> Camera {
+        let pose = Camera::look_at(eye, at, Vec3::z()).unwrap();
+        Camera::new(Intrinsics::from_fov(W as u16, H as u16, 1.0), pose).unwrap()
+    }
+
     #[test]
     fn normals_of_the_wanted_pixels_are_those_of_the_whole_frame() {
-        let pose = Camera::look_at(
-            Point3::new(0.3, -0.6, 0.9),
-            Point3::new(0.3, 0.2, 0.0),
-            Vec3::z(),
-        )
-        .unwrap();
-        let cam = Camera::new(Intrinsics::from_fov(W as u16, H as u16, 1.0), pose).unwrap();
+        let cam = camera(Point3::new(0.3, -0.6, 0.9), Point3::new(0.3, 0.2, 0.0));
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(8);
         let mut depth = [0u16; W * H];
         let mut points = [NO_POINT; W * H];
@@ -418,13 +418,7 @@ mod tests {
     /// a float sum over the whole frame would lose the window's digits).
     #[test]
     fn integral_image_normals_agree_with_directly_summed_windows() {
-        let pose = Camera::look_at(
-            Point3::new(3.3, -2.6, 1.9),
-            Point3::new(3.3, -1.8, 1.0),
-            Vec3::z(),
-        )
-        .unwrap();
-        let cam = Camera::new(Intrinsics::from_fov(W as u16, H as u16, 1.0), pose).unwrap();
+        let cam = camera(Point3::new(3.3, -2.6, 1.9), Point3::new(3.3, -1.8, 1.0));
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(21);
         let mut depth = [0u16; W * H];
         let mut points = [NO_POINT; W * H];
