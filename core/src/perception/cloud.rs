@@ -267,10 +267,12 @@ pub fn estimate_normals(
     };
     let mean = |a0: usize, b0: usize, a1: usize, b1: usize| -> Option<Vec3> {
         let cnt = sum(3, a0, b0, a1, b1);
-        // The window's exact sum rounded once to f32: the mean to f32's own precision.
-        let per = INTEGRAL_UNIT / cnt as f32;
-        let m = |c| sum(c, a0, b0, a1, b1) as f32 * per;
-        (cnt > 0).then(|| Vec3::new(m(0), m(1), m(2)))
+        (cnt > 0).then(|| {
+            // The window's exact sum rounded once to f32: the mean to f32's own precision.
+            let per = INTEGRAL_UNIT / cnt as f32;
+            let m = |c| sum(c, a0, b0, a1, b1) as f32 * per;
+            Vec3::new(m(0), m(1), m(2))
+        })
     };
     let eye = frame.camera.position();
     let mut count = 0;
@@ -334,6 +336,18 @@ mod tests {
         Camera::new(Intrinsics::from_fov(W as u16, H as u16, 1.0), pose).unwrap()
     }
 
+    /// `depth` (mm) as `cam` took it, back-projected into `points`.
+    fn frame_of<'a>(depth: &'a [u16], cam: Camera, points: &mut [Point3]) -> DepthFrame<'a> {
+        let frame = DepthFrame {
+            depth,
+            camera: cam,
+            scale: 0.001,
+            free_to: &[],
+        };
+        backproject(&frame, points).unwrap();
+        frame
+    }
+
     #[test]
     fn normals_of_the_wanted_pixels_are_those_of_the_whole_frame() {
         let cam = camera(Point3::new(0.3, -0.6, 0.9), Point3::new(0.3, 0.2, 0.0));
@@ -364,13 +378,7 @@ mod tests {
                     depth[u + W * v] = if rng.next_u32() % 50 == 0 { 0 } else { d };
                 }
             }
-            let frame = DepthFrame {
-                depth: &depth,
-                camera: cam,
-                scale: 0.001,
-                free_to: &[],
-            };
-            backproject(&frame, &mut points).unwrap();
+            let frame = frame_of(&depth, cam, &mut points);
             // A random small region of wanted pixels (none in some trials).
             labels.fill(0);
             let (cu, cv) = (rng.next_u32() as usize % W, rng.next_u32() as usize % H);
@@ -435,13 +443,7 @@ mod tests {
                     depth[u + W * v] = if rng.next_u32() % 9 == 0 { 0 } else { d as u16 };
                 }
             }
-            let frame = DepthFrame {
-                depth: &depth,
-                camera: cam,
-                scale: 0.001,
-                free_to: &[],
-            };
-            backproject(&frame, &mut points).unwrap();
+            let frame = frame_of(&depth, cam, &mut points);
             let bufs = NormalBuffers {
                 integral: &mut integral,
                 edge_dist: &mut edge,

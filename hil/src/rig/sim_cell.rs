@@ -175,8 +175,8 @@ impl SimCell {
 }
 
 /// Applies the adapter's events to the world: at a pick the jaws are told where the true
-/// object stops them (`jaws(Some(width))`, its width across them); when the motion has ended with something held,
-/// that object is where the adapter put it.
+/// object stops them (`jaws(Some(width))`, its width across them); when the motion has ended
+/// with something held, that object is where the adapter put it.
 fn world_events(
     rx: &Receiver<Event>,
     truth: &Mutex<ObjectSet>,

@@ -3,8 +3,7 @@
 //! refined by geometric least squares; and the arc test against flat faces taken for wide
 //! cylinders.
 
-use super::CONVERGED;
-use super::{frame_from_z, Context, Model, Points, SampleConsensusModel, MIN_TURN_COS};
+use super::{frame_from_z, Context, Model, Points, SampleConsensusModel, CONVERGED, MIN_TURN_COS};
 use crate::geometry::least_squares::LeastSquares;
 use crate::geometry::math::{Point3, Pose, Vec3};
 use crate::geometry::primitive::{Primitive, Shape};

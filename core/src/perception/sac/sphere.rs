@@ -1,8 +1,7 @@
 //! The sphere model: its centre and radius from one oriented point resting on the table
 //! (constrained) or from two (3.3), refined by geometric least squares.
 
-use super::CONVERGED;
-use super::{Context, Model, Points, SampleConsensusModel, MIN_TURN_COS};
+use super::{Context, Model, Points, SampleConsensusModel, CONVERGED, MIN_TURN_COS};
 use crate::geometry::least_squares::LeastSquares;
 use crate::geometry::math::{Point3, Pose, Vec3};
 use crate::geometry::primitive::{Primitive, Shape};
