@@ -563,6 +563,77 @@ fn a_drive_power_cycled_mid_motion_is_set_up_again_and_the_task_completes() {
     r.assert_completed_clean_and_singulated("power-cycle");
 }
 
+/// Scenario 2, the adapter's cable off (what the drives see of a master gone bus-off): the
+/// adapter's own interface, joined to the bus by the kernel's CAN gateway, is taken down 2 s
+/// into its first motion for 6 s, every other process staying on the bus. Each drive notices
+/// the adapter's heartbeat gone within its consumer time (0x1016) and one of its cycles,
+/// reports it (EMCY 0x8130, on the drives' side of the recorded bus) and stops by itself; the
+/// adapter halts on the silence and counts the sends its interface refused, the operator's
+/// resume is refused while the drives are not heard, and once the link is back the drives are
+/// set up again and the task completes.
+#[test]
+fn the_adapters_link_cut_mid_motion_stops_every_drive_by_itself_and_the_task_completes_once_mended()
+{
+    let _one = serial();
+    let r = cell("cut-link", &["--cut-link", "2+6"]);
+    let cut = &r.summary["link_cut"];
+    let cut_at = cut["cut_at"]
+        .as_f64()
+        .unwrap_or_else(|| panic!("never cut: {cut}"));
+    let mended_at = cut["mended_at"]
+        .as_f64()
+        .unwrap_or_else(|| panic!("never mended: {cut}"));
+    assert!(mended_at > cut_at + 5.0, "{cut}");
+    let timeout = r.summary["master_timeout_ms"].as_f64().unwrap();
+    let slack = if r.emulated { 120.0 } else { 10.0 };
+    let losses = r.summary["bus"]["master_losses"].as_array().unwrap();
+    let mut nodes: Vec<u64> = Vec::new();
+    for l in losses {
+        let at = l["at"].as_f64().unwrap();
+        if at < cut_at || at > mended_at {
+            continue;
+        }
+        let after = l["after_ms"].as_f64().unwrap();
+        assert!(after > timeout && after <= timeout + 4.0 + slack, "{l}");
+        nodes.push(l["node"].as_u64().unwrap());
+    }
+    nodes.sort_unstable();
+    assert_eq!(nodes, [1, 2, 3, 4, 5, 6, 7], "{losses:?}");
+    let ops = r.operator();
+    assert!(
+        ops.iter()
+            .any(|(o, t)| o == "refused" && t.contains("heartbeat lost")),
+        "{ops:?}"
+    );
+    assert_eq!(ops.last().map(|o| o.0.as_str()), Some("done"), "{ops:?}");
+    // The adapter halted on the silence, and counted the sends its interface refused.
+    assert!(
+        r.adapter_log
+            .contains("drives halted mid-motion: task paused fault=node"),
+        "{}",
+        r.adapter_log
+    );
+    assert!(
+        r.adapter_log.contains("heartbeat lost"),
+        "{}",
+        r.adapter_log
+    );
+    let end = r
+        .adapter_log
+        .lines()
+        .rfind(|l| l.contains("CAN cycle at the end of the run"))
+        .unwrap_or_else(|| panic!("no end-of-run counters: {}", r.adapter_log));
+    let io_errors: u64 = end
+        .split_whitespace()
+        .find_map(|w| w.strip_prefix("can_io_errors=")?.parse().ok())
+        .unwrap_or_else(|| panic!("no can_io_errors in {end}"));
+    assert!(io_errors > 0, "{end}");
+    assert!(r.complete(), "{}", r.adapter_log);
+    r.assert_world_singulated_without_collision("cut-link");
+    // The recorded bus is the drives' side: the adapter's frames stop there for the cut.
+    r.assert_clean_bus_across_restarts("cut-link");
+}
+
 /// The setup value `setup_writes` gives as the drive's object holds it: the bits of an
 /// INTEGER8/16/32 sign-extended (as python-canopen decodes them).
 fn as_stored(index: u16, sub: u8, value: u32, size: u8) -> i64 {

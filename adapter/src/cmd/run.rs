@@ -258,6 +258,7 @@ pub fn run(setup: &Setup, port: Box<dyn CanPort>, opts: &RunOptions) -> Result<E
         can_malformed = c.can_malformed,
         can_ignored = c.can_ignored,
         can_foreign = c.can_foreign,
+        can_io_errors = c.can_io_errors,
         "CAN cycle at the end of the run"
     );
     emit(opts, Event::Counters(c));

@@ -44,6 +44,11 @@ pub struct Args {
     /// powered after the computer) instead of before the adapter.
     #[arg(long)]
     drives_after: Option<f32>,
+    /// Cut the adapter's link to the bus AT seconds into its first motion for SECS seconds
+    /// (`AT+SECS`): the adapter gets its own vcan interface, joined to --can by the kernel's
+    /// CAN gateway (cangw), as if its cable came off.
+    #[arg(long)]
+    cut_link: Option<String>,
     /// Give up after this many seconds.
     #[arg(long, default_value_t = 900.0)]
     timeout: f32,
@@ -69,6 +74,7 @@ impl Args {
             camera_fault,
             kill_after,
             drives_after,
+            cut_link,
             timeout,
             operator_resume_after,
             no_operator,
@@ -86,6 +92,10 @@ impl Args {
             if !(operator_resume_after.is_finite() && operator_resume_after >= 0.0) {
                 bail!("--operator-resume-after: must be a number of seconds, at least 0");
             }
+            let cut_link = cut_link
+                .as_deref()
+                .map(gpmp_hil::rig::can_gateway::LinkCut::parse)
+                .transpose()?;
             scene.load()?;
             for f in &drive_fault {
                 gpmp_hil::rig::drives_process::DriveFault::parse(f)?;
@@ -104,6 +114,7 @@ impl Args {
                 camera_faults: camera_fault,
                 kill_after,
                 drives_after,
+                cut_link,
                 timeout,
                 operator_resume_after: (!no_operator).then_some(operator_resume_after),
             })?;

@@ -2,8 +2,10 @@
 //! drives` (the simulated CiA 402 drives and the world), `gpmp-hil camera` (frames over
 //! iceoryx2), `candump -L` recording the bus, and the real adapter `gpmp run` — until the
 //! adapter ends or a time limit. It can kill the adapter mid-task and start it again (it
-//! resumes from its checkpoint). It plays the operator: each halt the adapter leaves to the
-//! operator is answered with `gpmp ctl resume` after a wait, again while it is refused.
+//! resumes from its checkpoint), or cut its link to the bus for a while
+//! ([`can_gateway`](crate::rig::can_gateway)). It plays the operator: each halt the adapter
+//! leaves to the operator is answered with `gpmp ctl resume` after a wait, again while it is
+//! refused.
 //! Everything lands in one folder: the config used, each process's log, the candump log, the
 //! world's report, the bus's check and a summary.
 
@@ -18,6 +20,7 @@ use gpmp_adapter::formats::config::Setup;
 use serde::Serialize;
 
 use crate::rig::bus_log::{self, AxisCheck, BusReport};
+use crate::rig::can_gateway::{Gateway, LinkCut};
 
 /// Options of `gpmp-hil cell`.
 #[derive(Clone, Debug)]
@@ -44,6 +47,9 @@ pub struct CellOptions {
     /// Start the drives this long after the adapter's CAN cycle started (s; drives powered
     /// after the computer), instead of before the adapter.
     pub drives_after: Option<f32>,
+    /// Put the adapter on its own interface joined to the bus by a gateway, and cut that
+    /// link this long after its first motion began, for this long (its cable off).
+    pub cut_link: Option<LinkCut>,
     /// Give up after this long (s).
     pub timeout: f32,
     /// The operator answers a halt left to it with `gpmp ctl resume` this long after the
@@ -104,6 +110,24 @@ pub struct CellSummary {
     pub world: Option<WorldCheck>,
     /// What the harness's operator asked, in order.
     pub operator: Vec<OperatorAction>,
+    /// When the adapter's link was cut and mended, if it was.
+    pub link_cut: Option<CutLink>,
+}
+
+/// When the adapter's link to the bus was cut and mended, on the candump log's clock (s since
+/// the Unix epoch).
+#[derive(Clone, Debug, Serialize)]
+pub struct CutLink {
+    /// Cut.
+    pub cut_at: f64,
+    /// Mended (`None`: the run ended first).
+    pub mended_at: Option<f64>,
+}
+
+fn epoch_now() -> f64 {
+    std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0.0, |d| d.as_secs_f64())
 }
 
 /// The true world at the end of a run.
@@ -158,7 +182,9 @@ fn world_check(path: &Path, setup: &Setup) -> Result<WorldCheck> {
 
 /// The config of a run, written to `out` and checked: `base` with absolute paths, the
 /// interface, the frame age, the cap and a checkpoint folder in `out`.
-fn write_config(o: &CellOptions) -> Result<(PathBuf, Setup)> {
+/// The run's config: `o.config` with the adapter on `adapter_can`, the run's checkpoint and
+/// action cap, and the emulated timeouts where emulated.
+fn write_config(o: &CellOptions, adapter_can: &str) -> Result<(PathBuf, Setup)> {
     let text = std::fs::read_to_string(&o.config)
         .with_context(|| format!("reading {}", o.config.display()))?;
     let mut doc: toml::Table =
@@ -192,7 +218,10 @@ fn write_config(o: &CellOptions) -> Result<(PathBuf, Setup)> {
     let mut robot = table(&mut doc, "robot")?;
     absolute(&mut robot, "urdf");
     let mut can = table(&mut doc, "can")?;
-    can.insert("interface".into(), toml::Value::String(o.can.clone()));
+    can.insert(
+        "interface".into(),
+        toml::Value::String(adapter_can.to_string()),
+    );
     if o.emulated {
         // The machine running the VM is itself a guest that loses its CPUs for up to a CFS
         // period (100 ms) at a time: the emulated bus then stops whole — the master's SYNC
@@ -408,7 +437,15 @@ pub fn run(o: &CellOptions) -> Result<CellSummary> {
     }
     std::fs::create_dir_all(&o.out)?;
     let _ = std::fs::remove_dir_all(o.out.join("state"));
-    let (config, setup) = write_config(o)?;
+    let mut gateway = match o.cut_link {
+        Some(_) => Some(Gateway::new(&o.can)?),
+        None => None,
+    };
+    let adapter_can = gateway
+        .as_ref()
+        .map_or(o.can.as_str(), |g| g.master())
+        .to_string();
+    let (config, setup) = write_config(o, &adapter_can)?;
     let bin = std::env::current_exe()?
         .parent()
         .map(Path::to_path_buf)
@@ -484,6 +521,8 @@ pub fn run(o: &CellOptions) -> Result<CellSummary> {
     let mut runs = Vec::new();
     let mut kill_at: Option<Instant> = None;
     let mut killed_once = false;
+    let (mut cut_at, mut mend_at): (Option<Instant>, Option<Instant>) = (None, None);
+    let mut link_cut: Option<CutLink> = None;
     let mut started = Instant::now();
     let mut adapter = start_adapter(&bin, &config, true, log.try_clone()?, tx.clone())?;
     let mut drives_at: Option<Instant> = None;
@@ -513,6 +552,12 @@ pub fn run(o: &CellOptions) -> Result<CellSummary> {
                 kill_at = o
                     .kill_after
                     .map(|s| Instant::now() + Duration::from_secs_f32(s));
+            }
+            if line.contains("moving: the pick-and-place") && link_cut.is_none() && cut_at.is_none()
+            {
+                cut_at = o
+                    .cut_link
+                    .map(|c| Instant::now() + Duration::from_secs_f32(c.at));
             }
             if let Some(s) = o.operator_resume_after {
                 if line.contains("until the operator decides") {
@@ -549,6 +594,30 @@ pub fn run(o: &CellOptions) -> Result<CellSummary> {
         }
         if let Ok(Some(st)) = adapter.try_wait() {
             break st.code();
+        }
+        if let (Some(g), Some(c)) = (&mut gateway, o.cut_link) {
+            if cut_at.is_some_and(|t| Instant::now() >= t) {
+                let at = epoch_now();
+                g.cut()?;
+                println!(
+                    "cell: the adapter's link to the bus cut for {:.1} s",
+                    c.secs
+                );
+                link_cut = Some(CutLink {
+                    cut_at: at,
+                    mended_at: None,
+                });
+                cut_at = None;
+                mend_at = Some(Instant::now() + Duration::from_secs_f32(c.secs));
+            }
+            if mend_at.is_some_and(|t| Instant::now() >= t) {
+                g.mend()?;
+                println!("cell: the adapter's link to the bus mended");
+                if let Some(l) = &mut link_cut {
+                    l.mended_at = Some(epoch_now());
+                }
+                mend_at = None;
+            }
         }
         if kill_at.is_some_and(|k| Instant::now() >= k) {
             println!("cell: killing gpmp run (SIGKILL) mid-task; starting it again");
@@ -650,6 +719,7 @@ pub fn run(o: &CellOptions) -> Result<CellSummary> {
         violations: bus.violations(),
         bus,
         operator,
+        link_cut,
     };
     std::fs::write(
         o.out.join("summary.json"),
