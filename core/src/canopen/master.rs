@@ -354,6 +354,9 @@ pub const FAULT_RESETS: u8 = 3;
 pub struct Counters {
     /// Frames taken in.
     pub received: u64,
+    /// Frames acted on: a TPDO, heartbeat, EMCY or SDO answer of one of its drives. Every
+    /// frame received is counted once, here or as unknown, malformed or ignored.
+    pub accepted: u64,
     /// Frames with an id this profile does not use.
     pub unknown: u64,
     /// Frames of a known id that did not parse (length, codes, node 0).
@@ -496,6 +499,14 @@ struct Drive {
 impl Drive {
     fn state(&self) -> Option<State> {
         self.status.and_then(State::from_status)
+    }
+
+    /// `position` held to the drive's software limits (0x607D): no target leaves them,
+    /// whatever the caller asks or the drive reports. The drive would clamp it too, but to a
+    /// limit it then moves to, where the master would believe it holds.
+    fn within_limits(&self, position: i32) -> i32 {
+        let [lo, hi] = self.cfg.position_limits;
+        position.clamp(lo, hi)
     }
 
     fn setup_done(&self) -> bool {
@@ -916,6 +927,7 @@ impl Master {
             }
             _ => {}
         }
+        self.counters.accepted += 1;
         if let Some(f) = fault {
             self.pending.get_or_insert(f);
         }
@@ -1047,6 +1059,7 @@ impl Master {
                     command.controlword()
                 };
                 d.control = control;
+                let position = d.within_limits(position);
                 d.recent.copy_within(0..MAX_TARGET_LAG - 1, 1);
                 d.recent[0] = position;
                 push(
@@ -1118,7 +1131,7 @@ impl Master {
                 Message::Target {
                     node: d.cfg.node,
                     control: d.control,
-                    position: d.actual,
+                    position: d.within_limits(d.actual),
                 },
             );
         }
@@ -2143,8 +2156,61 @@ mod tests {
         }
         let c = b.master.counters();
         assert_eq!((c.unknown, c.malformed, c.ignored), (1, 2, 2));
+        // Each frame once: these five, and every answer of the drives before them.
+        assert_eq!(
+            c.accepted + c.unknown + c.malformed + c.ignored,
+            c.received,
+            "{c:?}"
+        );
+        assert!(c.accepted > 0);
         b.step(Some(&[100, -50]));
         assert_eq!(b.master.phase(), before);
+    }
+
+    #[test]
+    fn no_target_leaves_a_drives_position_limits_whatever_is_asked_or_reported() {
+        let mut b = Bench::new();
+        b.ready();
+        let sent = |b: &Bench| -> heapless::Vec<i32, 8> {
+            b.sent
+                .iter()
+                .filter_map(|f| match Message::parse(f) {
+                    Ok(Message::Target { position, .. }) => Some(position),
+                    _ => None,
+                })
+                .collect()
+        };
+        // Asked past both limits: sent at them.
+        b.step(Some(&[250_000, -250_000]));
+        assert_eq!(sent(&b).as_slice(), &[100_000, -100_000]);
+        // Halted, a drive that reports itself past its limit is held at the limit.
+        b.master.halt(Fault::Requested);
+        b.master.on_frame(
+            b.now,
+            &Message::Actual {
+                node: node(1),
+                status: 0x0637,
+                position: 123_456,
+            }
+            .emit(),
+        );
+        b.master.cycle(b.now, None, &mut b.out).unwrap();
+        let held: heapless::Vec<i32, 8> = b
+            .out
+            .iter()
+            .filter_map(|f| match Message::parse(f) {
+                Ok(Message::Target { node, position, .. }) if node.get() == 1 => Some(position),
+                _ => None,
+            })
+            .collect();
+        assert_eq!(held.as_slice(), &[100_000]);
+        // And so is it at the end of the run.
+        b.master.shut_down();
+        b.master.cycle(b.now, None, &mut b.out).unwrap();
+        assert!(b.out.iter().all(|f| match Message::parse(f) {
+            Ok(Message::Target { position, .. }) => (-100_000..=100_000).contains(&position),
+            _ => true,
+        }));
     }
 
     #[test]
