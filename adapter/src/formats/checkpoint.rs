@@ -415,7 +415,32 @@ impl Checkpoint {
     pub fn load(&self) -> Result<Loaded> {
         let path = self.state_path();
         let text = fs::read(&path).with_context(|| format!("reading {}", path.display()))?;
-        let state: State = serde_json::from_slice(&text)
+        let (state, belief) = self.decode(&text, &path)?;
+        let fpath = self.dir.join(&state.frame_file);
+        let img = crate::formats::depth_png::read(&fpath)?;
+        if img.width != state.width || img.height != state.height {
+            bail!(
+                "{}: {} × {}, the state says {} × {}",
+                fpath.display(),
+                img.width,
+                img.height,
+                state.width,
+                state.height
+            );
+        }
+        Ok(Loaded {
+            state,
+            belief,
+            depth: img.data,
+        })
+    }
+
+    /// The state in `text` (the contents of `path`, named in the errors) and its belief,
+    /// checked against this run: its version, what it was computed for, the action in flight
+    /// (its path within this run's axes, its object one of the state's, what the jaws closed
+    /// on), its belief's labels, and a frame file inside the checkpoint directory.
+    pub fn decode(&self, text: &[u8], path: &Path) -> Result<(State, Belief<CELLS>)> {
+        let state: State = serde_json::from_slice(text)
             .with_context(|| format!("{}: not a gpmp checkpoint", path.display()))?;
         if state.version != VERSION {
             bail!(
@@ -454,23 +479,7 @@ impl Checkpoint {
                 state.frame_file
             );
         }
-        let fpath = self.dir.join(&state.frame_file);
-        let img = crate::formats::depth_png::read(&fpath)?;
-        if img.width != state.width || img.height != state.height {
-            bail!(
-                "{}: {} × {}, the state says {} × {}",
-                fpath.display(),
-                img.width,
-                img.height,
-                state.width,
-                state.height
-            );
-        }
-        Ok(Loaded {
-            state,
-            belief,
-            depth: img.data,
-        })
+        Ok((state, belief))
     }
 
     /// Removes the checkpoint (the task is complete).
