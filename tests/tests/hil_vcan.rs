@@ -311,6 +311,18 @@ fn assert_paused_and_kept_belief(log: &str, fault: &str) {
 }
 
 impl Run {
+    /// Counter `key` of the adapter's end-of-run line (the CAN cycle's counters).
+    fn end_counter(&self, key: &str) -> u64 {
+        let end = self
+            .adapter_log
+            .lines()
+            .rfind(|l| l.contains("CAN cycle at the end of the run"))
+            .unwrap_or_else(|| panic!("no end-of-run counters: {}", self.adapter_log));
+        end.split_whitespace()
+            .find_map(|w| w.strip_prefix(key)?.strip_prefix('=')?.parse().ok())
+            .unwrap_or_else(|| panic!("no {key} in {end}"))
+    }
+
     /// What the harness's operator asked (`gpmp ctl resume`), as (outcome, text).
     fn operator(&self) -> Vec<(String, String)> {
         self.summary["operator"]
@@ -419,18 +431,9 @@ fn a_burst_of_garbage_frames_is_counted_and_ignored() {
     let bus = &r.summary["bus"];
     let on_bus = bus["unknown"].as_u64().unwrap() + bus["other_nodes"].as_u64().unwrap();
     assert_eq!(on_bus, 500, "{bus}");
-    let end = r
-        .adapter_log
-        .lines()
-        .rfind(|l| l.contains("CAN cycle at the end of the run"))
-        .unwrap_or_else(|| panic!("no end-of-run counters: {}", r.adapter_log));
-    let count = |k: &str| -> u64 {
-        end.split_whitespace()
-            .find_map(|w| w.strip_prefix(k)?.strip_prefix('=')?.parse().ok())
-            .unwrap_or_else(|| panic!("no {k} in {end}"))
-    };
+    let count = |k: &str| r.end_counter(k);
     let counted = count("can_unknown") + count("can_malformed") + count("can_ignored");
-    assert!(counted >= 500, "{end}");
+    assert!(counted >= 500, "{}", r.adapter_log);
     let counted = r
         .adapter_log
         .lines()
@@ -618,16 +621,7 @@ fn the_adapters_link_cut_mid_motion_stops_every_drive_by_itself_and_the_task_com
         "{}",
         r.adapter_log
     );
-    let end = r
-        .adapter_log
-        .lines()
-        .rfind(|l| l.contains("CAN cycle at the end of the run"))
-        .unwrap_or_else(|| panic!("no end-of-run counters: {}", r.adapter_log));
-    let io_errors: u64 = end
-        .split_whitespace()
-        .find_map(|w| w.strip_prefix("can_io_errors=")?.parse().ok())
-        .unwrap_or_else(|| panic!("no can_io_errors in {end}"));
-    assert!(io_errors > 0, "{end}");
+    assert!(r.end_counter("can_io_errors") > 0, "{}", r.adapter_log);
     assert!(r.complete(), "{}", r.adapter_log);
     r.assert_world_singulated_without_collision("cut-link");
     // The recorded bus is the drives' side: the adapter's frames stop there for the cut.
