@@ -56,14 +56,16 @@ fuzz_target!(|ops: Vec<Op>| {
     let mut out = Outbox::new();
     let mut now: u64 = 0;
     let mut fed = 0u64;
+    // A frame that can be one (an 11-bit id, at most 8 bytes) goes to the master, counted.
+    let mut feed = |m: &mut Master, now: u64, id: u16, data: &[u8]| {
+        if let Ok(f) = CanFrame::new(id, data) {
+            m.on_frame(now, &f);
+            fed += 1;
+        }
+    };
     for op in ops.iter().take(4096) {
         match op {
-            Op::Raw { id, data } => {
-                if let Ok(f) = CanFrame::new(*id, &data[..data.len().min(8)]) {
-                    m.on_frame(now, &f);
-                    fed += 1;
-                }
-            }
+            Op::Raw { id, data } => feed(&mut m, now, *id, &data[..data.len().min(8)]),
             Op::OfDrive {
                 function,
                 drive,
@@ -73,10 +75,7 @@ fuzz_target!(|ops: Vec<Op>| {
                 let node = (*drive as u16 % DRIVES as u16) + 1;
                 let base = [0x080, 0x180, 0x580, 0x700][*function as usize % 4];
                 let n = (*len as usize % 9).min(8);
-                if let Ok(f) = CanFrame::new(base + node, &data[..n]) {
-                    m.on_frame(now, &f);
-                    fed += 1;
-                }
+                feed(&mut m, now, base + node, &data[..n]);
             }
             Op::Cycle {
                 dt_us,

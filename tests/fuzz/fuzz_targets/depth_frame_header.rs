@@ -4,7 +4,7 @@
 use libfuzzer_sys::fuzz_target;
 
 use gpmp_adapter::io::frame_ipc::{check_frame, DepthFrameHeader, LAYOUT_VERSION};
-use gpmp_core::belief::camera::Intrinsics;
+use gpmp_core::scenes::tabletop::depth_intrinsics;
 
 #[derive(arbitrary::Arbitrary, Debug)]
 struct Input {
@@ -25,14 +25,7 @@ struct Input {
 }
 
 fuzz_target!(|i: Input| {
-    let camera = Intrinsics {
-        width: 640,
-        height: 480,
-        fx: 570.3,
-        fy: 570.3,
-        cx: 319.5,
-        cy: 239.5,
-    };
+    let camera = depth_intrinsics();
     let mut h = DepthFrameHeader {
         frame_id: i.frame_id,
         stamp_ns: i.stamp_ns,
