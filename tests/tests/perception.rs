@@ -160,13 +160,14 @@ fn fast_belief_from_depth_equals_the_ray_by_ray_one() {
     }
 }
 
-/// A return is a surface: no cell holding one above the table is free, whatever rays crossed
-/// it beside it — a fit that explains the return holds the cell, else it is unseen — with the
+/// A return is a surface: no cell holding one that is not the table's is free, however low,
+/// whatever rays crossed it beside it — a fit that explains the return holds the cell, else it is unseen — with the
 /// frame's fits and with no fit at all (every return unexplained). Both builders, noisy frames.
 #[test]
 fn no_return_lies_in_a_free_cell() {
     use gpmp_core::perception::plane::TABLE;
     use gpmp_core::perception::unexplained::{Explainer, SURFACE_TOLERANCE};
+    let mut low = 0;
     let mut bufs = Buffers::new(640, 480);
     let (mut checked, mut explained) = (0, 0);
     for index in 0..3 {
@@ -193,9 +194,7 @@ fn no_return_lies_in_a_free_cell() {
                         continue;
                     }
                     let p = df.camera.point_at(i % w, i / w, z);
-                    if p.z <= grid.origin().z + SURFACE_TOLERANCE {
-                        continue;
-                    }
+                    low += usize::from(p.z <= grid.origin().z + SURFACE_TOLERANCE);
                     let Some(c) = grid.cell_of(&p) else { continue };
                     let by_fit = known.explains(&p);
                     assert_ne!(
@@ -210,8 +209,8 @@ fn no_return_lies_in_a_free_cell() {
         }
     }
     assert!(
-        checked > 10_000 && explained > 5_000,
-        "{checked} {explained}"
+        checked > 10_000 && explained > 5_000 && low > 100,
+        "{checked} {explained} {low}"
     );
 }
 

@@ -88,8 +88,9 @@ fn a_cloud_loads_as_a_depth_frame_with_its_camera() {
 }
 
 /// Upright boxes on a real table: each labelled box found, its pixels mostly its fit's, and
-/// no labelled point more than 1.5 cm above the table in a cell the belief calls free (a
-/// return's cell belongs to the fit that explains it, or is unknown).
+/// no labelled point in a cell the belief calls free (a return's cell belongs to the fit that
+/// explains it, or is unknown), not even those of an object's foot within the table's
+/// clearance.
 #[test]
 fn boxes_on_a_real_table_are_found_and_their_points_are_never_free_space() {
     for n in [0, 13] {
@@ -103,15 +104,12 @@ fn boxes_on_a_real_table_are_found_and_their_points_are_never_free_space() {
                 "learn{n}: {s:?}"
             );
         }
-        assert_eq!(
-            f.unsafe_above, 0,
-            "learn{n}: {} unsafe points",
-            f.unsafe_points
-        );
+        assert_eq!(f.unsafe_points, 0, "learn{n}");
     }
-    // On every category's frame, no labelled point above the table's filter is free space.
-    for n in FRAMES {
+    // On every category's frame, and inside bowls no fit explains (learn37: their floors lie
+    // within the table's noise of it), no labelled point is free space.
+    for n in FRAMES.into_iter().chain([37]) {
         let f = score_frame(n, &pcd::read(&frame(n)).unwrap(), 1).unwrap();
-        assert_eq!(f.unsafe_above, 0, "learn{n}");
+        assert_eq!(f.unsafe_points, 0, "learn{n}");
     }
 }

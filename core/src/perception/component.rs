@@ -49,6 +49,23 @@ fn flood(
     jump: f32,
     queue: &mut [u32],
 ) -> usize {
+    flood_with(mask, depth, width, seed, from, to, jump, queue, |_| {})
+}
+
+/// [`flood`], calling `edge(mark)` with the mark of every neighbour of the fill that it does
+/// not take (`from` for one too far in depth; never `to`), once per side it touches the fill.
+#[allow(clippy::too_many_arguments)]
+pub(crate) fn flood_with(
+    mask: &mut [u8],
+    depth: &[u16],
+    width: usize,
+    seed: u32,
+    from: u8,
+    to: u8,
+    jump: f32,
+    queue: &mut [u32],
+    mut edge: impl FnMut(u8),
+) -> usize {
     let n = mask.len().min(depth.len()).min(queue.len());
     let height = n / width.max(1);
     let (mut head, mut tail) = (0usize, 0usize);
@@ -67,7 +84,11 @@ fn flood(
                     mask[j] = to;
                     queue[tail] = j as u32;
                     tail += 1;
+                } else {
+                    edge(from);
                 }
+            } else if mask[j] != to {
+                edge(mask[j]);
             }
         };
         if u > 0 {

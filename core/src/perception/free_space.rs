@@ -15,7 +15,9 @@
 use super::cloud::DepthFrame;
 use super::plane::TABLE;
 use super::segment::Fit;
-use super::unexplained::{no_free_cell_at_returns, Explainer, SURFACE_TOLERANCE, UNKNOWN_DEPTH};
+use super::unexplained::{
+    no_free_cell_at_returns, Explainer, ReturnOf, SURFACE_TOLERANCE, UNKNOWN_DEPTH,
+};
 use super::PerceptionError;
 use crate::belief::grid::{GridError, GridSpec};
 use crate::belief::{primitive_label, Belief};
@@ -218,8 +220,10 @@ pub fn belief_from_depth_reference<const N: usize>(
 }
 
 /// The end of both builders: each fit's cells given its id, then no cell holding a return
-/// free (not the table's: its returns end at the grid's bottom face): given to the fit that
-/// explains the return, else unknown again.
+/// free, however low (a foot, a flat object): given to the fit that explains the return, else
+/// unknown again — but for the table's returns (within its noise band,
+/// [`super::plane::table_band`], which end at the grid's bottom face), which only a fit that
+/// explains them takes (the foot of a fit).
 fn stamp_fits<const N: usize>(
     frame: &DepthFrame<'_>,
     mask: &[u8],
@@ -235,13 +239,12 @@ fn stamp_fits<const N: usize>(
             .map(|(id, f)| (f.primitive, primitive_label(id, 0))),
         SURFACE_TOLERANCE,
     );
-    let not_table = |i: usize| mask.get(i) != Some(&TABLE);
-    no_free_cell_at_returns(
-        frame,
-        b,
-        &known,
-        not_table,
-        SURFACE_TOLERANCE,
-        UNKNOWN_DEPTH,
-    );
+    let of = |i: usize| {
+        if mask.get(i) == Some(&TABLE) {
+            ReturnOf::Table
+        } else {
+            ReturnOf::Other
+        }
+    };
+    no_free_cell_at_returns(frame, b, &known, of, f32::NEG_INFINITY, UNKNOWN_DEPTH);
 }

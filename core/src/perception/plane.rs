@@ -1,6 +1,8 @@
 //! filter_cloud (3.3): a RANSAC plane fit of the table, then only points above it and within
 //! range are kept.
 
+use super::component::flood_with;
+use crate::belief::sensor::SensorModel;
 use crate::geometry::math::{Point3, Vec3};
 use crate::sampling::uniform_below;
 
@@ -29,8 +31,21 @@ pub struct TableConfig {
     pub tolerance: f32,
     /// The table's normal must be within this angle of world up (rad).
     pub max_tilt: f32,
-    /// Points lower than this above the table are the table (m).
+    /// Points lower than this above the table are not fitted (m): the table's and the feet of
+    /// what stands on it.
     pub clearance: f32,
+    /// A point is the table's when it lies within this many of the sensor's axial standard
+    /// deviations of the plane (measured along the plane's normal, plus half a depth step and
+    /// [`TableConfig::flatness`]); above that and below the clearance it is [`LOW`].
+    pub noise_sigmas: f32,
+    /// What the table may depart from its plane (m): warp, the plane's own error.
+    pub flatness: f32,
+    /// A patch of table returns walled in by what stands on the table and smaller than this
+    /// share of the largest patch is not the table ([`lift_enclosed_table`]).
+    pub enclosed_share: f32,
+    /// A table return this close (m) to a [`LOW`] or [`CANDIDATE`] one beside it in the image
+    /// is the foot of what stands there ([`lift_feet`]).
+    pub foot_reach: f32,
     /// Points farther than this from the camera are dropped (m).
     pub z_max: f32,
     /// Hypotheses to try (bounded).
@@ -45,6 +60,10 @@ impl Default for TableConfig {
             tolerance: 0.008,
             max_tilt: 0.35,
             clearance: 0.012,
+            noise_sigmas: 4.0,
+            flatness: 0.002,
+            enclosed_share: 0.1,
+            foot_reach: 0.01,
             z_max: 2.5,
             iterations: 200,
             min_support: 0.05,
@@ -58,6 +77,17 @@ pub const DROPPED: u8 = 0;
 pub const CANDIDATE: u8 = 1;
 /// A point of the table (a value the segmentation's own marks never take).
 pub const TABLE: u8 = 100;
+/// A point above the table's noise but below the clearance: not fitted, but not the table
+/// either (the foot of an object, a flat object).
+pub const LOW: u8 = 101;
+/// A table pixel while [`lift_enclosed_table`] measures its patch, and once it has.
+const PATCH: u8 = 102;
+const MEASURED: u8 = 103;
+/// A table pixel [`lift_feet`] found at a foot, until every foot is found.
+const FOOT: u8 = 104;
+
+/// How far beside a return above the table, in the image (px), [`lift_feet`] looks.
+const FOOT_WINDOW: usize = 2;
 
 fn random_valid(points: &[Point3], rng: &mut impl rand_core::RngCore) -> Option<usize> {
     for _ in 0..64 {
@@ -224,19 +254,22 @@ fn refine(points: &[Point3], pl: &Plane, tol: f32) -> Option<Plane> {
 /// Points summed into one partial sum before it is added to the total, in [`refine`].
 const SUM_BLOCK: u32 = 256;
 
-/// Labels each pixel [`CANDIDATE`], [`TABLE`] or [`DROPPED`] (no return, below the table, or
-/// beyond `z_max` from `eye`). Returns the number of candidates.
+/// Labels each pixel [`CANDIDATE`] (higher than the clearance above the table), [`LOW`],
+/// [`TABLE`] (within the sensor's noise of the plane, [`table_band`]) or [`DROPPED`] (no return,
+/// below the table, or beyond `z_max` from `eye`). Returns the number of candidates.
 pub fn filter_cloud(
     points: &[Point3],
     eye: &Point3,
     table: &Plane,
     cfg: &TableConfig,
+    sensor: &SensorModel,
     mask: &mut [u8],
 ) -> usize {
     let mut n = 0;
     for (p, m) in points.iter().zip(mask.iter_mut()) {
         *m = DROPPED;
-        if !p.x.is_finite() || (p - eye).norm() > cfg.z_max {
+        let range = (p - eye).norm();
+        if !p.x.is_finite() || range > cfg.z_max {
             continue;
         }
         let h = table.height(p);
@@ -244,8 +277,297 @@ pub fn filter_cloud(
             *m = CANDIDATE;
             n += 1;
         } else if h > -cfg.tolerance {
-            *m = TABLE;
+            let cos = if range > 0.0 {
+                ((p - eye).dot(&table.n) / range).abs()
+            } else {
+                1.0
+            };
+            *m = if h <= table_band(cfg, sensor, range, cos) {
+                TABLE
+            } else {
+                LOW
+            };
         }
     }
     n
+}
+
+/// Table returns enclosed by what stands on the table are not the table: the floor inside a
+/// bowl, a patch walled in by objects. Every 4-connected patch of [`TABLE`] pixels (neighbours
+/// within `jump` times the depth of each other) smaller than `cfg.enclosed_share` of the
+/// largest, whose edge touches more returns above the table ([`CANDIDATE`], [`LOW`]) than
+/// anything else (no return, a depth jump), becomes [`LOW`]. `queue` must hold every pixel.
+/// Returns how many pixels it lifted.
+pub fn lift_enclosed_table(
+    mask: &mut [u8],
+    depth: &[u16],
+    width: usize,
+    jump: f32,
+    cfg: &TableConfig,
+    queue: &mut [u32],
+) -> usize {
+    let n = mask.len().min(depth.len()).min(queue.len());
+    let mut largest = 0;
+    for i in 0..n {
+        if mask[i] == TABLE {
+            let size = flood_with(
+                mask,
+                depth,
+                width,
+                i as u32,
+                TABLE,
+                PATCH,
+                jump,
+                queue,
+                |_| {},
+            );
+            largest = largest.max(size);
+        }
+    }
+    let small = cfg.enclosed_share * largest as f32;
+    let mut lifted = 0;
+    for i in 0..n {
+        if mask[i] != PATCH {
+            continue;
+        }
+        let (mut walls, mut open) = (0u32, 0u32);
+        let size = flood_with(
+            mask,
+            depth,
+            width,
+            i as u32,
+            PATCH,
+            MEASURED,
+            jump,
+            queue,
+            |m| {
+                if m == CANDIDATE || m == LOW {
+                    walls += 1;
+                } else {
+                    open += 1;
+                }
+            },
+        );
+        let lift = (size as f32) < small && walls > open;
+        for &j in &queue[..size] {
+            mask[j as usize] = if lift { LOW } else { TABLE };
+        }
+        lifted += if lift { size } else { 0 };
+    }
+    lifted
+}
+
+/// A [`LOW`] pixel none of whose eight neighbours is [`LOW`] or [`CANDIDATE`] is the table's
+/// noise (one return past the band), not something on it: it becomes [`TABLE`] again. Returns
+/// how many.
+pub fn drop_lone_low(width: usize, mask: &mut [u8]) -> usize {
+    let n = mask.len();
+    let height = n / width.max(1);
+    let mut dropped = 0;
+    for i in 0..n {
+        if mask[i] != LOW {
+            continue;
+        }
+        let (u, v) = (i % width, i / width);
+        let mut alone = true;
+        for vv in v.saturating_sub(1)..(v + 2).min(height) {
+            for uu in u.saturating_sub(1)..(u + 2).min(width) {
+                let j = vv * width + uu;
+                if j != i && (mask[j] == LOW || mask[j] == CANDIDATE) {
+                    alone = false;
+                }
+            }
+        }
+        // A lone pixel dropped here was no neighbour of a later one (it would not be alone).
+        if alone {
+            mask[i] = TABLE;
+            dropped += 1;
+        }
+    }
+    dropped
+}
+
+/// The feet of what stands on the table are not the table: every [`TABLE`] pixel within
+/// [`FOOT_WINDOW`] pixels in the image and `cfg.foot_reach` in space of a [`LOW`] or
+/// [`CANDIDATE`] one becomes [`LOW`] (from the returns above the table only, not from those it
+/// lifts). Returns how many it lifted.
+pub fn lift_feet(
+    points: &[Point3],
+    table: &Plane,
+    width: usize,
+    cfg: &TableConfig,
+    mask: &mut [u8],
+) -> usize {
+    let n = points.len().min(mask.len());
+    let height = n / width.max(1);
+    let reach2 = cfg.foot_reach * cfg.foot_reach;
+    let mut lifted = 0;
+    for i in 0..n {
+        let (m, p) = (mask[i], points[i]);
+        if !(m == LOW || m == CANDIDATE) || table.height(&p) > cfg.clearance + cfg.foot_reach {
+            continue;
+        }
+        let (u, v) = (i % width, i / width);
+        for vv in v.saturating_sub(FOOT_WINDOW)..(v + FOOT_WINDOW + 1).min(height) {
+            for uu in u.saturating_sub(FOOT_WINDOW)..(u + FOOT_WINDOW + 1).min(width) {
+                let j = vv * width + uu;
+                if mask[j] == TABLE && (points[j] - p).norm_squared() <= reach2 {
+                    mask[j] = FOOT;
+                    lifted += 1;
+                }
+            }
+        }
+    }
+    for m in mask[..n].iter_mut().filter(|m| **m == FOOT) {
+        *m = LOW;
+    }
+    lifted
+}
+
+/// How far above the plane a return of the table may lie (m), seen from `range` (m) under an
+/// incidence whose cosine is `cos`: the sensor's axial error ([`TableConfig::noise_sigmas`] σ
+/// plus half a depth step) moves a point along its ray, so its height by that times `cos`;
+/// plus the table's flatness.
+pub fn table_band(cfg: &TableConfig, sensor: &SensorModel, range: f32, cos: f32) -> f32 {
+    let cos = cos.clamp(0.0, 1.0);
+    let theta = libm::acosf(cos);
+    sensor.tolerance(range, theta, cfg.noise_sigmas) * cos + cfg.flatness
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const UP: Plane = Plane {
+        n: Vec3::new(0.0, 0.0, 1.0),
+        d: 0.0,
+    };
+
+    #[test]
+    fn the_band_grows_with_range_and_shrinks_as_the_view_grazes() {
+        let (cfg, sensor) = (TableConfig::default(), SensorModel::default());
+        let near = table_band(&cfg, &sensor, 0.8, 0.7);
+        let far = table_band(&cfg, &sensor, 1.6, 0.7);
+        assert!(far > near && near > cfg.flatness, "{near} {far}");
+        assert!(table_band(&cfg, &sensor, 1.0, 0.3) < table_band(&cfg, &sensor, 1.0, 0.9));
+        assert!((table_band(&cfg, &sensor, 1.0, 0.0) - cfg.flatness).abs() < 1e-6);
+        // Head on at 1 m: four σ of Nguyen et al.'s model and half a depth step.
+        let head_on = 4.0 * sensor.axial_sigma(1.0, 0.0) + 0.5 * sensor.depth_step(1.0);
+        assert!((table_band(&cfg, &sensor, 1.0, 1.0) - head_on - cfg.flatness).abs() < 1e-5);
+    }
+
+    #[test]
+    fn the_filter_tells_the_table_from_what_is_low_on_it() {
+        let (cfg, sensor) = (TableConfig::default(), SensorModel::default());
+        let eye = Point3::new(0.0, 0.0, 0.6);
+        let at = Point3::new(0.9, 0.0, 0.0);
+        let cos = (at - eye).normalize().z.abs();
+        let band = table_band(&cfg, &sensor, (at - eye).norm(), cos);
+        assert!(band < cfg.clearance - 0.002, "{band}");
+        let heights = [
+            0.0,
+            band - 5e-4,
+            band + 5e-4,
+            cfg.clearance + 1e-3,
+            -2.0 * cfg.tolerance,
+        ];
+        let mut points = [Point3::new(f32::NAN, 0.0, 0.0); 6];
+        for (p, h) in points.iter_mut().zip(heights) {
+            *p = Point3::new(at.x, at.y, h);
+        }
+        let mut mask = [0xAA; 6];
+        let n = filter_cloud(&points, &eye, &UP, &cfg, &sensor, &mut mask);
+        assert_eq!(n, 1);
+        assert_eq!(mask, [TABLE, TABLE, LOW, CANDIDATE, DROPPED, DROPPED]);
+    }
+
+    /// A 20 × 20 image of table at one depth, rows and columns 4..8 walled in by `wall` marks.
+    fn walled(wall: u8) -> ([u8; 400], [u16; 400]) {
+        let w = 20;
+        let mut mask = [TABLE; 400];
+        for v in 3..9 {
+            for u in 3..9 {
+                if !(4..8).contains(&u) || !(4..8).contains(&v) {
+                    mask[v * w + u] = wall;
+                }
+            }
+        }
+        (mask, [1000; 400])
+    }
+
+    #[test]
+    fn table_walled_in_by_objects_is_not_the_table_but_beside_no_returns_it_is() {
+        let cfg = TableConfig::default();
+        let mut queue = [0; 400];
+        let inner = |i: usize| (4..8).contains(&(i % 20)) && (4..8).contains(&(i / 20));
+        for wall in [CANDIDATE, LOW] {
+            let (mut mask, depth) = walled(wall);
+            let lifted = lift_enclosed_table(&mut mask, &depth, 20, 0.02, &cfg, &mut queue);
+            assert_eq!(lifted, 16);
+            for (i, &m) in mask.iter().enumerate() {
+                if inner(i) {
+                    assert_eq!(m, LOW, "{i}");
+                } else if m != wall {
+                    assert_eq!(m, TABLE, "{i}");
+                }
+            }
+        }
+        // Walled in by pixels without a return (a shadow, a dropout): still the table.
+        let (mut mask, depth) = walled(DROPPED);
+        assert_eq!(
+            lift_enclosed_table(&mut mask, &depth, 20, 0.02, &cfg, &mut queue),
+            0
+        );
+        assert!(mask.iter().all(|&m| m == TABLE || m == DROPPED));
+        // Not small beside the largest patch (the 364 pixels round the wall): still the table.
+        let (mut mask, depth) = walled(CANDIDATE);
+        let cfg = TableConfig {
+            enclosed_share: 16.0 / 364.0,
+            ..cfg
+        };
+        assert_eq!(
+            lift_enclosed_table(&mut mask, &depth, 20, 0.02, &cfg, &mut queue),
+            0
+        );
+    }
+
+    #[test]
+    fn a_lone_low_return_is_the_tables_noise() {
+        let mut mask = [TABLE; 25];
+        mask[12] = LOW;
+        assert_eq!(drop_lone_low(5, &mut mask), 1);
+        assert!(mask.iter().all(|&m| m == TABLE));
+        // Beside another low return, or diagonally beside something higher: kept.
+        for other in [LOW, CANDIDATE] {
+            let mut mask = [TABLE; 25];
+            mask[12] = LOW;
+            mask[18] = other;
+            assert_eq!(drop_lone_low(5, &mut mask), 0);
+            assert_eq!((mask[12], mask[18]), (LOW, other));
+        }
+    }
+
+    #[test]
+    fn a_foot_is_lifted_from_the_returns_above_the_table_only() {
+        let cfg = TableConfig::default();
+        // One row, 2 mm apart: a return 8 mm up at pixel 0, the table after it.
+        let w = 8;
+        let mut points = [Point3::origin(); 8];
+        for (u, p) in points.iter_mut().enumerate() {
+            p.x = 0.002 * u as f32;
+        }
+        points[0].z = 0.008;
+        let mut mask = [TABLE; 8];
+        mask[0] = LOW;
+        let lifted = lift_feet(&points, &UP, w, &cfg, &mut mask);
+        // Pixels 1 and 2 are within the window and 1 cm; 3 is outside the window, though within
+        // reach of pixel 2, which does not lift further.
+        assert_eq!(lifted, 2);
+        assert_eq!(mask, [LOW, LOW, LOW, TABLE, TABLE, TABLE, TABLE, TABLE]);
+        // Out of reach in space, beside it in the image: the table.
+        let mut mask = [TABLE; 8];
+        mask[0] = LOW;
+        points[0].z = 0.03;
+        assert_eq!(lift_feet(&points, &UP, w, &cfg, &mut mask), 0);
+    }
 }

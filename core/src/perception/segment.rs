@@ -3,7 +3,10 @@
 
 use super::cloud::{backproject, estimate_normals, DepthFrame, NormalBuffers, NormalConfig};
 use super::component::{largest_component, INLIER};
-use super::plane::{filter_cloud, fit_table, Plane, TableConfig, CANDIDATE, TABLE};
+use super::plane::{
+    drop_lone_low, filter_cloud, fit_table, lift_enclosed_table, lift_feet, Plane, TableConfig,
+    CANDIDATE, TABLE,
+};
 use super::sac::ransac::{ransac, RansacParams, SampleSet, ACTIVE, TOP_HYPOTHESES};
 use super::sac::{
     BoxModel, Context, CylinderModel, Kind, Model, Points, SampleConsensusModel, SphereModel, KINDS,
@@ -51,6 +54,7 @@ pub struct SegmentConfig {
     pub table: TableConfig,
     /// Upright cylinders; spheres and boxes resting on the table.
     pub constrained: bool,
+
     /// Inlier distances from the sensor's depth- and angle-dependent error.
     pub sensor_inliers: bool,
     /// Draw a hypothesis's second point near its first in the image.
@@ -322,7 +326,24 @@ fn segment_in(
     };
     report.table = Some(table);
     let eye = frame.camera.position();
-    report.candidates = filter_cloud(&w.points[..n], &eye, &table, &cfg.table, w.mask);
+    report.candidates = filter_cloud(
+        &w.points[..n],
+        &eye,
+        &table,
+        &cfg.table,
+        &cfg.sensor,
+        w.mask,
+    );
+    drop_lone_low(width, &mut w.mask[..n]);
+    lift_feet(&w.points[..n], &table, width, &cfg.table, &mut w.mask[..n]);
+    lift_enclosed_table(
+        &mut w.mask[..n],
+        frame.depth,
+        width,
+        cfg.depth_jump,
+        &cfg.table,
+        w.queue,
+    );
     // Normals only where they are needed: the points above the table, in the region.
     if region.is_some() {
         for (i, m) in w.mask[..n].iter_mut().enumerate() {

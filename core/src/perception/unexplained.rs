@@ -60,17 +60,31 @@ impl Explainer {
     }
 }
 
-/// For every pixel `trace(i)` selects whose return lies more than `tol` above the grid's
-/// bottom face, in a free cell: gives that cell to the labelled primitive of `known` that
-/// explains the return ([`Belief::claim`]); where none explains it, makes that cell and the
-/// free cells `depth` behind it along the pixel's ray occluded ([`Belief::unknown_behind`]). Run it after every ray of the frame has freed what it crossed,
+/// What [`no_free_cell_at_returns`] makes of a pixel's return.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum ReturnOf {
+    /// Nothing: left out.
+    Skipped,
+    /// The supporting surface: its cell goes to a primitive that explains it (the foot of a
+    /// fit), else stays as it is.
+    Table,
+    /// Something on it.
+    Other,
+}
+
+/// For every pixel's return that lies more than `floor` above the grid's bottom face (where
+/// `trace` cannot tell the table's returns from others, they lie below it), in a free cell, as
+/// `trace(i)` says: gives that cell to the labelled primitive of `known` that explains the
+/// return ([`Belief::claim`]); where none explains a return of [`ReturnOf::Other`], makes that
+/// cell and the free cells `depth` behind it along the pixel's ray occluded
+/// ([`Belief::unknown_behind`]). Run it after every ray of the frame has freed what it crossed,
 /// so that no ray frees such a cell again. Returns how many cells it changed.
 pub fn no_free_cell_at_returns<const N: usize>(
     frame: &DepthFrame<'_>,
     belief: &mut Belief<N>,
     known: &Explainer,
-    trace: impl Fn(usize) -> bool,
-    tol: f32,
+    trace: impl Fn(usize) -> ReturnOf,
+    floor: f32,
     depth: f32,
 ) -> u32 {
     let cam = &frame.camera;
@@ -81,12 +95,13 @@ pub fn no_free_cell_at_returns<const N: usize>(
     let n = (w * h).min(frame.depth.len());
     let axis = cam.pose.rotation * Vec3::z();
     let grid = *belief.grid();
-    let floor = grid.origin().z + tol;
+    let floor = grid.origin().z + floor;
     let back = Backprojection::of(cam);
     let mut marked = 0;
     for i in 0..n {
         let z = frame.z(i);
-        if z <= 0.0 || !trace(i) {
+        let of = trace(i);
+        if z <= 0.0 || of == ReturnOf::Skipped {
             continue;
         }
         let (u, v) = (i % w, i / w);
@@ -104,6 +119,7 @@ pub fn no_free_cell_at_returns<const N: usize>(
                 continue;
             }
             Some(None) => continue,
+            None if of == ReturnOf::Table => continue,
             None => {}
         }
         {

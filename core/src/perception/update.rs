@@ -18,7 +18,7 @@ use crate::perception::segment::{
     segment_region, segment_region_on, thickness, Fit, SegmentConfig, Work, MAX_FITS, MIN_THICKNESS,
 };
 use crate::perception::unexplained::{
-    no_free_cell_at_returns, Explainer, SURFACE_TOLERANCE, UNKNOWN_DEPTH,
+    no_free_cell_at_returns, Explainer, ReturnOf, SURFACE_TOLERANCE, UNKNOWN_DEPTH,
 };
 use crate::perception::PerceptionError;
 
@@ -782,7 +782,7 @@ pub fn update_state<const N: usize>(
         cur,
         belief,
         &known,
-        |_| true,
+        |_| ReturnOf::Other,
         cfg.surface_tolerance,
         cfg.unknown_depth,
     );
