@@ -23,7 +23,7 @@ pub fn largest_component(
     let mut best = (0usize, u32::MAX);
     for &s in seeds {
         if (s as usize) < n && mask[s as usize] == INLIER {
-            let size = flood(mask, depth, width, s, INLIER, SEEN, jump, out);
+            let size = flood_with(mask, depth, width, s, INLIER, SEEN, jump, out, |_| {});
             if size > best.0 {
                 best = (size, s);
             }
@@ -32,28 +32,14 @@ pub fn largest_component(
     if best.1 == u32::MAX {
         return 0;
     }
-    flood(mask, depth, width, best.1, SEEN, TAKEN, jump, out)
+    flood_with(mask, depth, width, best.1, SEEN, TAKEN, jump, out, |_| {})
 }
 
 /// Breadth-first fill from `seed` over pixels marked `from`, marking them `to`; the visited
-/// pixels end up in `queue[..returned]`.
+/// pixels end up in `queue[..returned]`. `edge(mark)` is called with the mark of every
+/// neighbour of the fill that it does not take (`from` for one too far in depth; never `to`),
+/// once per side it touches the fill.
 // Per-pixel buffers passed apart, so that the borrows of the hot loop stay disjoint.
-#[allow(clippy::too_many_arguments)]
-fn flood(
-    mask: &mut [u8],
-    depth: &[u16],
-    width: usize,
-    seed: u32,
-    from: u8,
-    to: u8,
-    jump: f32,
-    queue: &mut [u32],
-) -> usize {
-    flood_with(mask, depth, width, seed, from, to, jump, queue, |_| {})
-}
-
-/// [`flood`], calling `edge(mark)` with the mark of every neighbour of the fill that it does
-/// not take (`from` for one too far in depth; never `to`), once per side it touches the fill.
 #[allow(clippy::too_many_arguments)]
 pub(crate) fn flood_with(
     mask: &mut [u8],

@@ -268,7 +268,8 @@ pub fn filter_cloud(
     let mut n = 0;
     for (p, m) in points.iter().zip(mask.iter_mut()) {
         *m = DROPPED;
-        let range = (p - eye).norm();
+        let ray = p - eye;
+        let range = ray.norm();
         if !p.x.is_finite() || range > cfg.z_max {
             continue;
         }
@@ -278,7 +279,7 @@ pub fn filter_cloud(
             n += 1;
         } else if h > -cfg.tolerance {
             let cos = if range > 0.0 {
-                ((p - eye).dot(&table.n) / range).abs()
+                (ray.dot(&table.n) / range).abs()
             } else {
                 1.0
             };
