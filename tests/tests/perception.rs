@@ -161,8 +161,9 @@ fn fast_belief_from_depth_equals_the_ray_by_ray_one() {
 }
 
 /// A return is a surface: no cell holding one that is not the table's is free, however low,
-/// whatever rays crossed it beside it — a fit that explains the return holds the cell, else it is unseen — with the
-/// frame's fits and with no fit at all (every return unexplained). Both builders, noisy frames.
+/// whatever rays crossed it beside it — a fit that explains the return holds the cell, else it
+/// is unseen — with the frame's fits and with no fit at all (every return unexplained). Both
+/// builders, noisy frames.
 #[test]
 fn no_return_lies_in_a_free_cell() {
     use gpmp_core::perception::plane::TABLE;

@@ -1,5 +1,7 @@
-//! filter_cloud (3.3): a RANSAC plane fit of the table, then only points above it and within
-//! range are kept.
+//! filter_cloud (3.3): a RANSAC plane fit of the table, then each point labelled the table's
+//! (within the sensor's noise of the plane), low (above that, below the clearance: not fitted,
+//! but no free space), a candidate for the primitives, or dropped; and the rules that tell the
+//! table's noise, objects' feet and table walled in by objects from the table itself.
 
 use super::component::flood_with;
 use crate::belief::sensor::SensorModel;

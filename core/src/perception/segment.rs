@@ -54,7 +54,6 @@ pub struct SegmentConfig {
     pub table: TableConfig,
     /// Upright cylinders; spheres and boxes resting on the table.
     pub constrained: bool,
-
     /// Inlier distances from the sensor's depth- and angle-dependent error.
     pub sensor_inliers: bool,
     /// Draw a hypothesis's second point near its first in the image.

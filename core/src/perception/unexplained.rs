@@ -63,8 +63,6 @@ impl Explainer {
 /// What [`no_free_cell_at_returns`] makes of a pixel's return.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum ReturnOf {
-    /// Nothing: left out.
-    Skipped,
     /// The supporting surface: its cell goes to a primitive that explains it (the foot of a
     /// fit), else stays as it is.
     Table,
@@ -100,10 +98,10 @@ pub fn no_free_cell_at_returns<const N: usize>(
     let mut marked = 0;
     for i in 0..n {
         let z = frame.z(i);
-        let of = trace(i);
-        if z <= 0.0 || of == ReturnOf::Skipped {
+        if z <= 0.0 {
             continue;
         }
+        let of = trace(i);
         let (u, v) = (i % w, i / w);
         let p = back.point_at(u, v, z);
         if p.z <= floor {
