@@ -445,3 +445,75 @@ fn segmentation_keeps_to_its_region() {
         .segment_region(&df, &cfg, &mut rng(), Some(&only[..10]))
         .is_err());
 }
+
+/// A box resting on a wider box comes out standing on that box's top, not reaching down to
+/// the table through it: centred on it (taken down to the table it would hide inside the box
+/// below, where no ray contradicts it), overhanging it towards the camera and overhanging it
+/// on two sides at once.
+#[test]
+fn a_box_resting_on_another_is_fitted_standing_on_it() {
+    use gpmp_core::geometry::math::Pose;
+    use gpmp_core::geometry::primitive::{Primitive, Shape};
+    use gpmp_hil::world::scene::SceneObject;
+    let base = random_scene(Size::Large, 1, 0, 1).unwrap();
+    let at = base.objects[0].primitive.pose.translation.vector;
+    let mut bufs = Buffers::new(640, 480);
+    let (lower_height, upper_height) = (0.06, 0.10);
+    for (dx, dy) in [(0.0, 0.0), (0.0, -0.09), (0.05, 0.05)] {
+        let boxed = |size: [f32; 3], x: f32, y: f32, z: f32| SceneObject {
+            name: String::from("box"),
+            primitive: Primitive::new(Shape::Box { size }, Pose::translation(x, y, z)),
+        };
+        let mut scene = base.clone();
+        scene.objects = vec![
+            boxed([0.16, 0.20, lower_height], at.x, at.y, lower_height / 2.0),
+            boxed(
+                [0.08, 0.10, upper_height],
+                at.x + dx,
+                at.y + dy,
+                lower_height + upper_height / 2.0,
+            ),
+        ];
+        let truth = scene.object_set();
+        for draw in [None, Some(7u64)] {
+            let mut rng = draw.map(ChaCha8Rng::seed_from_u64);
+            let frame = render(
+                &scene,
+                &truth,
+                &full_camera(&scene),
+                rng.as_mut().map(|r| r as &mut dyn rand::RngCore),
+                &SensorModel::default(),
+            );
+            let (fits, _) = bufs
+                .segment(
+                    &depth_of(&frame),
+                    &SegmentConfig::default(),
+                    &mut ChaCha8Rng::seed_from_u64(3),
+                )
+                .unwrap();
+            let upper = scene.objects[1].primitive.pose.translation.vector;
+            let fit = fits
+                .iter()
+                .min_by(|a, b| {
+                    let d = |f: &&gpmp_core::perception::segment::Fit| {
+                        (f.primitive.pose.translation.vector.xy() - upper.xy()).norm()
+                            + (f.primitive.aabb().max.z - (lower_height + upper_height)).abs()
+                    };
+                    d(a).total_cmp(&d(b))
+                })
+                .expect("a fit");
+            let aabb = fit.primitive.aabb();
+            let case = format!("offset ({dx}, {dy}), noise {draw:?}: {fit:?} among {fits:?}");
+            assert!(
+                (aabb.max.z - (lower_height + upper_height)).abs() < 0.01,
+                "top at {}; {case}",
+                aabb.max.z
+            );
+            assert!(
+                (aabb.min.z - lower_height).abs() < 0.015,
+                "bottom at {}; {case}",
+                aabb.min.z
+            );
+        }
+    }
+}

@@ -239,6 +239,30 @@ impl Primitive {
         Self { shape, pose }
     }
 
+    /// The same solid grown (`by` > 0) or shrunk (`by` < 0) by `by` on every side, about the
+    /// same centre: [`Shape::offset`], with a cylinder's origin (its bottom face's centre)
+    /// moved along its axis by `-by` so that its bottom moves as its top does.
+    ///
+    /// ```
+    /// use gpmp_core::{Point3, Pose, Primitive, Shape};
+    ///
+    /// let can = Primitive::new(Shape::Cylinder { radius: 0.04, height: 0.2 }, Pose::identity());
+    /// let inner = can.offset(-0.01);
+    /// assert!(!inner.contains(&Point3::new(0.0, 0.0, 0.005)));
+    /// assert!(inner.contains(&Point3::new(0.0, 0.0, 0.015)));
+    /// assert!(!inner.contains(&Point3::new(0.0, 0.0, 0.195)));
+    /// ```
+    pub fn offset(&self, by: f32) -> Primitive {
+        let shape = self.shape.offset(by);
+        let pose = match (self.shape, shape) {
+            (Shape::Cylinder { height, .. }, Shape::Cylinder { height: h, .. }) => {
+                self.pose * Pose::translation(0.0, 0.0, 0.5 * (height - h))
+            }
+            _ => self.pose,
+        };
+        Primitive { shape, pose }
+    }
+
     /// The world-frame bounding box (exact for spheres, tight on the box's corners otherwise).
     pub fn aabb(&self) -> Aabb {
         match self.shape {

@@ -4,11 +4,20 @@
 //! the fit claims space the frame saw empty. Two objects side by side taken for one box leave
 //! such rays where the box covers what lies between or above them.
 //!
+//! One kind of return past the front surface does not contradict: one on the object's own
+//! inside, within [`WALL`] of the fit's surface and not the table's — the inner wall and floor
+//! of an open container (a mug, a bowl, a tin without its lid), whose solid fit holds the
+//! inside as well.
+//!
 //! Nothing here panics: pixels come from the camera's own rectangle of the primitive, and the
 //! frame is [`DepthFrame::validate`]d by the caller.
 
 use super::cloud::DepthFrame;
 use crate::geometry::primitive::Primitive;
+
+/// How deep inside a fit's surface a return may lie and still be the object's own inside (m): a
+/// container's wall and floor.
+pub const WALL: f32 = 0.02;
 
 /// How much of a primitive the frame contradicts.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
@@ -32,10 +41,10 @@ impl SeenThrough {
 
 /// Looks at the pixels whose rays may meet `p` — every one when its rectangle holds at most
 /// `max_rays`, else a regular subsample of about that many — and counts those that saw more
-/// than `margin` (m) past where their ray enters `p`. To leave alone a fit a few millimetres
-/// too large and the rays that graze its silhouette, pass it shrunk ([`Shape::offset`]).
-///
-/// [`Shape::offset`]: crate::geometry::primitive::Shape::offset
+/// than `margin` (m) past where their ray enters `p`, save a return on the object's own inside:
+/// not the table's (`is_table` of the pixel index) and between [`WALL`] inside `p`'s surface and
+/// `margin` outside it. To leave alone a fit a few millimetres too large and the rays that
+/// graze its silhouette, pass it shrunk ([`Primitive::offset`]).
 ///
 /// ```
 /// use gpmp_core::belief::camera::{Camera, Intrinsics};
@@ -55,16 +64,18 @@ impl SeenThrough {
 ///     Shape::Sphere { radius: 0.05 },
 ///     Pose::translation(0.0, 0.0, 0.05),
 /// );
-/// let s = seen_through(&ball, &frame, 0.01, 4000);
+/// let s = seen_through(&ball, &frame, |_| true, 0.01, 4000);
 /// assert!(s.covered > 0);
 /// assert_eq!(s.through, s.covered);
 /// ```
 pub fn seen_through(
     p: &Primitive,
     frame: &DepthFrame<'_>,
+    is_table: impl Fn(usize) -> bool,
     margin: f32,
     max_rays: u32,
 ) -> SeenThrough {
+    let (hollow, outer) = (p.offset(-WALL), p.offset(margin));
     let cam = &frame.camera;
     let rect = cam.rect_of(&p.aabb()).intersect(&cam.full_rect());
     let mut out = SeenThrough::default();
@@ -88,17 +99,17 @@ pub fn seen_through(
                 continue;
             }
             let i = v as usize * width + u as usize;
-            let z = match frame.z(i) {
-                z if z > 0.0 => z,
-                _ => frame.free_z(i),
-            };
+            let ret = frame.z(i);
+            let z = if ret > 0.0 { ret } else { frame.free_z(i) };
             if !(z > 0.0) {
                 // No return and nothing known free: the pixel says nothing.
                 continue;
             }
-            let seen = (cam.point_at(u as usize, v as usize, z) - eye).norm();
+            let at = cam.point_at(u as usize, v as usize, z);
             out.covered += 1;
-            if seen > t0.max(0.0) + margin {
+            let own_inside =
+                ret > 0.0 && !is_table(i) && outer.contains(&at) && !hollow.contains(&at);
+            if (at - eye).norm() > t0.max(0.0) + margin && !own_inside {
                 out.through += 1;
             }
         }
@@ -152,8 +163,8 @@ mod tests {
             scale: 0.001,
             free_to: &[],
         };
-        let shrunk = |p: &Primitive| Primitive::new(p.shape.offset(-0.01), p.pose);
-        let right = seen_through(&shrunk(&truth), &frame, 0.02, 4000);
+        let shrunk = |p: &Primitive| p.offset(-0.01);
+        let right = seen_through(&shrunk(&truth), &frame, |_| false, 0.02, 4000);
         assert!(right.covered > 20, "{right:?}");
         assert_eq!(right.through, 0, "{right:?}");
         // Twice as long sideways: the frame saw the table beside the true box.
@@ -163,10 +174,72 @@ mod tests {
             },
             Pose::translation(0.04, 0.0, 0.1),
         );
-        let wrong = seen_through(&shrunk(&long), &frame, 0.02, 4000);
+        let wrong = seen_through(&shrunk(&long), &frame, |_| true, 0.02, 4000);
         assert!(wrong.through * 5 > wrong.covered, "{wrong:?}");
         // A subsample looks at fewer pixels and finds the same share.
-        let few = seen_through(&shrunk(&long), &frame, 0.02, 50);
+        let few = seen_through(&shrunk(&long), &frame, |_| true, 0.02, 50);
         assert!(few.covered < wrong.covered && few.through > 0, "{few:?}");
+    }
+
+    /// An open tin (no lid, 3 mm walls and floor): the rays that see its inside do not
+    /// contradict its solid fit; the same returns taken for the table's would.
+    #[test]
+    fn an_open_containers_inside_does_not_contradict_its_solid_fit() {
+        let eye = Point3::new(0.0, -0.4, 0.6);
+        let pose = Camera::look_at(eye, Point3::new(0.0, 0.0, 0.04), Vec3::z()).unwrap();
+        let camera = Camera::new(Intrinsics::from_fov(64, 48, 0.5), pose).unwrap();
+        let (r, h, wall) = (0.05, 0.08, 0.003);
+        let tin = Primitive::new(
+            Shape::Cylinder {
+                radius: r,
+                height: h,
+            },
+            Pose::identity(),
+        );
+        let hollow = Primitive::new(
+            Shape::Cylinder {
+                radius: r - wall,
+                height: h - wall,
+            },
+            Pose::translation(0.0, 0.0, wall),
+        );
+        let axis = camera.pose.rotation * Vec3::z();
+        let mut depth = [0u16; 64 * 48];
+        let mut table = [false; 64 * 48];
+        let mut inside = 0;
+        for v in 0..48u16 {
+            for u in 0..64u16 {
+                let ray = camera.ray(u, v);
+                let i = v as usize * 64 + u as usize;
+                let t = match tin.ray_interval(&ray) {
+                    Some((t0, _)) => match hollow.ray_interval(&ray) {
+                        // Through the opening: the inner wall or floor.
+                        Some((h0, h1)) if ray.at(h0).z > h - 1e-4 => {
+                            inside += 1;
+                            h1
+                        }
+                        _ => t0,
+                    },
+                    None => {
+                        table[i] = true;
+                        -ray.origin.z / ray.dir.z
+                    }
+                };
+                depth[i] = (t * ray.dir.dot(&axis) * 1000.0) as u16;
+            }
+        }
+        assert!(inside > 50, "{inside} pixels see inside");
+        let frame = DepthFrame {
+            depth: &depth,
+            camera,
+            scale: 0.001,
+            free_to: &[],
+        };
+        let fit = tin.offset(-0.01);
+        let right = seen_through(&fit, &frame, |i| table[i], 0.02, 4000);
+        assert!(right.covered > 100, "{right:?}");
+        assert!(right.fraction() <= 0.02, "{right:?}");
+        let as_table = seen_through(&fit, &frame, |_| true, 0.02, 4000);
+        assert!(as_table.fraction() > 0.2, "{as_table:?}");
     }
 }

@@ -9,7 +9,8 @@ use super::plane::{
 };
 use super::sac::ransac::{ransac, RansacParams, SampleSet, ACTIVE, TOP_HYPOTHESES};
 use super::sac::{
-    BoxModel, Context, CylinderModel, Kind, Model, Points, SampleConsensusModel, SphereModel, KINDS,
+    support_height, BoxModel, Context, CylinderModel, Kind, Model, Points, SampleConsensusModel,
+    SphereModel, KINDS,
 };
 use super::seen_through::seen_through;
 use super::{need, PerceptionError};
@@ -38,6 +39,9 @@ const MIN_SEEN_THROUGH: u32 = 8;
 
 /// Mask value of the points a refused fit explains, while they are taken out.
 const SET_ASIDE: u8 = 0xFE;
+
+/// How far below another fit's top a fit's own lowest points may lie (m) for it to rest on it.
+const RESTING_GAP: f32 = 0.02;
 
 /// Most primitives one frame yields.
 pub const MAX_FITS: usize = 32;
@@ -398,6 +402,10 @@ fn segment_in(
         w.tolerance[i] = ctx.tolerance(&w.points[i], &w.normals[i]);
     }
     let (points, normals, tols) = (&*w.points, &*w.normals, &*w.tolerance);
+    // Each fit's model and the height of its own lowest points.
+    let mut models = heapless::Vec::<(Model, Option<f32>), MAX_FITS>::new();
+    // Points set aside with a refused fit, kept in `active` after the first `na`.
+    let mut aside = 0;
     while na >= cfg.min_primitive_size && fits.len() < MAX_FITS {
         let mut best: Option<(Model, u32, u32)> = None;
         // The best hypothesis the frame's free space contradicted.
@@ -469,30 +477,89 @@ fn segment_in(
             taken += 1;
         }
         if let Some(count) = count {
+            let own = Points {
+                idx: &w.queue[..len],
+                points,
+                normals,
+                tol: tols,
+            };
             // The loop runs only while fits.len() < MAX_FITS.
+            let _ = models.push((model, support_height(&ctx, own)));
             let _ = fits.push(Fit {
                 kind: model.kind(),
                 primitive: model.to_primitive(),
                 inliers: count,
             });
         }
-        let mut kept = 0;
+        let (mut kept, mut new_aside) = (0, 0);
         for a in 0..na {
             let i = w.active[a] as usize;
             if w.segment_of[i] == NO_SEGMENT && w.mask[i] != SET_ASIDE {
                 w.active[kept] = i as u32;
                 kept += 1;
             } else {
+                if w.mask[i] == SET_ASIDE {
+                    w.queue[new_aside] = i as u32;
+                    new_aside += 1;
+                }
                 w.mask[i] = 0;
             }
         }
+        // The points set aside follow the active ones.
+        w.active.copy_within(na..na + aside, kept);
+        w.active[kept + aside..kept + aside + new_aside].copy_from_slice(&w.queue[..new_aside]);
+        aside += new_aside;
         if taken == 0 || kept == na {
             break;
         }
         na = kept;
+        if count.is_some() {
+            // A fit took its points: what was set aside gets another look, since what
+            // contradicted it may have been those points (a box taken for the union of two).
+            for &i in &w.active[na..na + aside] {
+                w.mask[i as usize] = ACTIVE;
+            }
+            na += aside;
+            aside = 0;
+        }
     }
-    report.left = na;
+    report.left = na + aside;
+    rest_on_one_another(&ctx, &mut models);
+    for (fit, (model, _)) in fits.iter_mut().zip(&models) {
+        fit.primitive = model.to_primitive();
+    }
     Ok(report)
+}
+
+/// The fits that rest on another fit: the column under their middle meets that one just below
+/// its top, and none of their own points lies lower than that top (within [`RESTING_GAP`]).
+/// Each is made to stand on the highest such top: raised, when it was taken down to the
+/// table through the object below (hidden inside that object, where the seen-through check
+/// cannot find it; but objects do not pass through one another), or lowered, when it was
+/// raised to its own lowest points and the object below shows where its bottom is. `models`
+/// holds each fit with the height of its own lowest points ([`support_height`]).
+fn rest_on_one_another(ctx: &Context, models: &mut [(Model, Option<f32>)]) {
+    let up = ctx.table.n;
+    for a in 0..models.len() {
+        let (model, Some(low)) = models[a] else {
+            continue;
+        };
+        let centre = Point3::from(model.to_primitive().pose.translation.vector);
+        let mut support: Option<f32> = None;
+        for (b, (other, _)) in models.iter().enumerate() {
+            let top = other.top(ctx);
+            if b == a || low < top - RESTING_GAP || support.is_some_and(|s| s >= top) {
+                continue;
+            }
+            let below = centre + up * (top - RESTING_GAP * 0.5 - ctx.table.height(&centre));
+            if other.to_primitive().contains(&below) {
+                support = Some(top);
+            }
+        }
+        if let Some(resting) = support.and_then(|top| model.standing_at(ctx, top)) {
+            models[a].0 = resting;
+        }
+    }
 }
 
 /// The hypotheses RANSAC keeps for primitive type `kind`.
@@ -575,24 +642,57 @@ fn bound(
     if len < cfg.min_primitive_size / 4 {
         return None;
     }
-    let m = h.refine(
-        ctx,
-        Points {
+    let component = Points {
+        idx: &queue[..len],
+        points,
+        normals,
+        tol: tols,
+    };
+    let mut m = h.refine(ctx, component)?;
+    if !m.plausible(ctx) {
+        return None;
+    }
+    let seen = |m: &Model, mask: &[u8]| {
+        cfg.max_seen_through < 1.0 && {
+            let fit = m.to_primitive();
+            let inner = fit.offset(-SEEN_THROUGH_SHRINK);
+            let s = seen_through(
+                &inner,
+                frame,
+                |i| mask[i] == TABLE,
+                SEEN_THROUGH_MARGIN,
+                SEEN_THROUGH_RAYS,
+            );
+            s.through >= MIN_SEEN_THROUGH && s.fraction() > cfg.max_seen_through
+        }
+    };
+    let mut contradicted = seen(&m, mask);
+    if contradicted {
+        // Seen through below: an object resting on another, standing where the points it
+        // explains end (edges included, whatever their normals).
+        let len = connected(
+            |i| m.explains(&points[i], tols[i]),
+            frame,
+            cfg,
+            active,
+            mask,
+            width,
+            queue,
+        );
+        let explained = Points {
             idx: &queue[..len],
             points,
             normals,
             tol: tols,
-        },
-    )?;
-    if !m.plausible(ctx) {
-        return None;
+        };
+        if let Some(raised) = m
+            .on_own_points(ctx, explained)
+            .filter(|r| r.plausible(ctx) && !seen(r, mask))
+        {
+            m = raised;
+            contradicted = false;
+        }
     }
-    let contradicted = cfg.max_seen_through < 1.0 && {
-        let fit = m.to_primitive();
-        let inner = Primitive::new(fit.shape.offset(-SEEN_THROUGH_SHRINK), fit.pose);
-        let s = seen_through(&inner, frame, SEEN_THROUGH_MARGIN, SEEN_THROUGH_RAYS);
-        s.through >= MIN_SEEN_THROUGH && s.fraction() > cfg.max_seen_through
-    };
     // The score: the largest connected set of the bounded model's inliers, counting only the
     // points that do not face up. Flat tops — a box's, a cylinder's cap — fit a box, a cylinder
     // and sometimes a sphere alike; the sides tell the types apart. (The tops still join the

@@ -3,6 +3,7 @@
 //! connected set of inliers — the median of a seen face's points, the farthest point where a
 //! face is hidden — and, when constrained, its yaw from the circular mean of its side normals.
 
+use super::histogram::Histogram;
 use super::{Context, Model, Points, SampleConsensusModel};
 use crate::geometry::math::{Point3, Pose, Vec3};
 use crate::geometry::primitive::{Primitive, Shape};
@@ -181,6 +182,22 @@ impl SampleConsensusModel for BoxModel {
         self.bounded && self.size.iter().all(|&s| ok(s))
     }
 
+    /// The bottom face moved to `height`; the top face stays.
+    fn standing_at(&self, ctx: &Context, height: f32) -> Option<Self> {
+        if !ctx.constrained || !self.bounded {
+            return None;
+        }
+        // Constrained, the box's third axis is the table's normal.
+        let shift = height - (ctx.table.height(&self.origin) - 0.5 * self.size[2]);
+        if !(height >= 0.0 && shift < self.size[2]) {
+            return None;
+        }
+        let mut out = *self;
+        out.size[2] -= shift;
+        out.origin += ctx.table.n * (0.5 * shift);
+        Some(out)
+    }
+
     fn surface_gap(&self, p: &Point3) -> f32 {
         let q = self.rot.inverse_transform_vector(&(p - self.origin));
         let e = Vec3::new(
@@ -204,54 +221,5 @@ impl SampleConsensusModel for BoxModel {
 
     fn into_model(self) -> Model {
         Model::Box(self)
-    }
-}
-
-/// A fixed-size histogram of values, for quantiles without storing the values.
-struct Histogram {
-    lo: f32,
-    width: f32,
-    bins: [u32; 256],
-    count: u32,
-}
-
-impl Histogram {
-    /// The histogram of the values (`None` when there are none). Two passes over a clonable
-    /// iterator: one for the range, one for the counts.
-    fn of<I: Iterator<Item = f32> + Clone>(values: I) -> Option<Histogram> {
-        let (mut lo, mut hi) = (f32::INFINITY, f32::NEG_INFINITY);
-        for v in values.clone() {
-            lo = lo.min(v);
-            hi = hi.max(v);
-        }
-        if !(hi >= lo) {
-            return None;
-        }
-        let width = ((hi - lo) / 256.0).max(1e-6);
-        let mut h = Histogram {
-            lo,
-            width,
-            bins: [0; 256],
-            count: 0,
-        };
-        for v in values {
-            let b = (((v - lo) / width) as usize).min(255);
-            h.bins[b] += 1;
-            h.count += 1;
-        }
-        Some(h)
-    }
-
-    /// The value below which fraction `q` of the values lie (bin centre).
-    fn quantile(&self, q: f32) -> f32 {
-        let target = (q * self.count as f32).max(1.0);
-        let mut acc = 0.0;
-        for (i, &b) in self.bins.iter().enumerate() {
-            acc += b as f32;
-            if acc >= target {
-                return self.lo + (i as f32 + 0.5) * self.width;
-            }
-        }
-        self.lo + 256.0 * self.width
     }
 }

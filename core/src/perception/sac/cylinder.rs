@@ -251,6 +251,22 @@ impl SampleConsensusModel for CylinderModel {
             && ok(self.height)
     }
 
+    /// The base moved along the axis to `height`; the top stays.
+    fn standing_at(&self, ctx: &Context, height: f32) -> Option<Self> {
+        if !ctx.constrained || !self.bounded {
+            return None;
+        }
+        // Constrained, the axis is the table's normal and the origin the base on the table.
+        let shift = height - ctx.table.height(&self.origin);
+        if !(height >= 0.0 && shift < self.height) {
+            return None;
+        }
+        let mut out = *self;
+        out.origin += self.axis() * shift;
+        out.height -= shift;
+        Some(out)
+    }
+
     fn surface_gap(&self, p: &Point3) -> f32 {
         let axis = self.axis();
         let d = p - self.origin;

@@ -15,6 +15,7 @@
 
 pub mod cuboid;
 pub mod cylinder;
+pub mod histogram;
 pub mod ransac;
 pub mod sphere;
 
@@ -148,6 +149,20 @@ pub trait SampleConsensusModel: Copy {
     /// How far `p` lies outside the bounded model's solid (≤ 0 inside).
     fn surface_gap(&self, p: &Point3) -> f32;
 
+    /// The bounded fit standing at `height` above the table: a constrained fit with its bottom
+    /// moved to that height and its top where it was (an object resting on another, whose
+    /// support is that one's top). `None` where the fit has no bottom to move (a sphere, an
+    /// unconstrained fit) or `height` is below the table or not below its top.
+    fn standing_at(&self, _ctx: &Context, _height: f32) -> Option<Self> {
+        None
+    }
+
+    /// [`standing_at`](SampleConsensusModel::standing_at) the height of its own lowest points
+    /// ([`support_height`]), when they do not reach down to the table.
+    fn on_own_points(&self, ctx: &Context, pts: Points<'_>) -> Option<Self> {
+        self.standing_at(ctx, support_height(ctx, pts)?)
+    }
+
     /// The bounded model as a primitive with the origins of 3.3.
     fn to_primitive(&self) -> Primitive;
 
@@ -202,6 +217,21 @@ impl Model {
         each_shape!(self, m => m.plausible(ctx))
     }
 
+    /// [`SampleConsensusModel::standing_at`].
+    pub fn standing_at(&self, ctx: &Context, height: f32) -> Option<Model> {
+        each_shape!(self, m => m.standing_at(ctx, height).map(SampleConsensusModel::into_model))
+    }
+
+    /// [`SampleConsensusModel::on_own_points`].
+    pub fn on_own_points(&self, ctx: &Context, pts: Points<'_>) -> Option<Model> {
+        each_shape!(self, m => m.on_own_points(ctx, pts).map(SampleConsensusModel::into_model))
+    }
+
+    /// The height above the table of its highest point.
+    pub fn top(&self, ctx: &Context) -> f32 {
+        ctx.table.height(&self.to_primitive().support(&ctx.table.n))
+    }
+
     /// [`SampleConsensusModel::surface_gap`].
     pub fn surface_gap(&self, p: &Point3) -> f32 {
         each_shape!(self, m => m.surface_gap(p))
@@ -217,6 +247,20 @@ impl Model {
     pub fn to_primitive(&self) -> Primitive {
         each_shape!(self, m => m.to_primitive())
     }
+}
+
+/// Lowest points less than this high above the table (m) reach down to it: the fit stands on
+/// the table.
+pub const MIN_SUPPORT_HEIGHT: f32 = 0.02;
+
+/// The height above the table of the lowest of `pts` — their 2 % quantile, so that a few
+/// stray returns below do not count — when that is at least [`MIN_SUPPORT_HEIGHT`]: the top of
+/// whatever the points' object rests on. `None` when they reach down to the table or there
+/// are none.
+pub fn support_height(ctx: &Context, pts: Points<'_>) -> Option<f32> {
+    let low =
+        histogram::Histogram::of(pts.iter().map(|(p, _)| ctx.table.height(&p)))?.quantile(0.02);
+    (low >= MIN_SUPPORT_HEIGHT).then_some(low)
 }
 
 /// Two sample normals of a curved primitive must differ by more than this angle (cos 10°).
@@ -235,4 +279,96 @@ fn frame_from_z(z: Vec3) -> Rotation3<f32> {
     let x = helper.cross(&z).normalize().cross(&z).normalize() * -1.0;
     let y = z.cross(&x);
     Rotation3::from_matrix_unchecked(Matrix3::from_columns(&[x, y, z]))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn ctx() -> Context {
+        Context {
+            table: Plane {
+                n: Vec3::z(),
+                d: 0.0,
+            },
+            eye: Point3::new(0.0, -1.0, 0.8),
+            constrained: true,
+            sensor_inliers: true,
+            sensor: SensorModel::default(),
+            fixed_tolerance: 0.006,
+            cos_normal: libm::cosf(0.44),
+            min_size: 0.015,
+            max_size: 0.25,
+        }
+    }
+
+    /// The lowest points' height (2 % quantile) is the support; points that reach the table
+    /// give none.
+    #[test]
+    fn the_support_is_where_the_lowest_points_end() {
+        let mut points = [Point3::origin(); 100];
+        for (i, p) in points.iter_mut().enumerate() {
+            *p = Point3::new(0.0, 0.0, 0.06 + 0.001 * i as f32);
+        }
+        // One stray return far below does not count.
+        points[50].z = 0.001;
+        let (normals, tol) = ([Vec3::z(); 100], [0.003; 100]);
+        let idx: [u32; 100] = core::array::from_fn(|i| i as u32);
+        let pts = Points {
+            idx: &idx,
+            points: &points,
+            normals: &normals,
+            tol: &tol,
+        };
+        let low = support_height(&ctx(), pts).unwrap();
+        assert!((low - 0.061).abs() < 0.002, "{low}");
+        for p in points.iter_mut().take(5) {
+            p.z = 0.005;
+        }
+        let pts = Points {
+            idx: &idx,
+            points: &points,
+            normals: &normals,
+            tol: &tol,
+        };
+        assert_eq!(support_height(&ctx(), pts), None);
+    }
+
+    /// A box and a cylinder standing on the table, moved to stand at 6 cm, keep their top;
+    /// no height below the table or above the top is taken.
+    #[test]
+    fn a_fit_stands_at_a_height_and_keeps_its_top() {
+        let c = ctx();
+        let boxed = BoxModel {
+            origin: Point3::new(0.3, 0.1, 0.1),
+            rot: Rotation3::identity(),
+            size: [0.08, 0.1, 0.2],
+            bounded: true,
+        };
+        let can = CylinderModel {
+            origin: Point3::new(0.3, 0.1, 0.0),
+            rot: Rotation3::identity(),
+            radius: 0.04,
+            height: 0.2,
+            bounded: true,
+        };
+        for model in [boxed.into_model(), can.into_model()] {
+            let top = model.top(&c);
+            assert!((top - 0.2).abs() < 1e-5, "{model:?}");
+            let on = model.standing_at(&c, 0.06).unwrap();
+            assert!((on.top(&c) - top).abs() < 1e-5, "{on:?}");
+            let bottom = on.to_primitive().aabb().min.z;
+            assert!((bottom - 0.06).abs() < 1e-5, "{on:?}");
+            // And back down to the table.
+            let down = on.standing_at(&c, 0.0).unwrap();
+            assert!(down.to_primitive().aabb().min.z.abs() < 1e-5, "{down:?}");
+            assert_eq!(model.standing_at(&c, -0.01), None);
+            assert_eq!(model.standing_at(&c, 0.2), None);
+        }
+        let unconstrained = Context {
+            constrained: false,
+            ..c
+        };
+        assert_eq!(boxed.into_model().standing_at(&unconstrained, 0.06), None);
+    }
 }
