@@ -186,3 +186,48 @@ fn an_extended_study_runs_the_large_table_with_more_objects() {
     assert!(!dir.join("fig4_5_size.png").exists());
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// A box resting on a wider box: the planner moves the one on top and has no action for the
+/// one below while it carries it, whether the world is known or seen through the camera
+/// (where the upper box's fit stands on the lower box's, not on the table).
+#[test]
+fn the_box_on_top_is_moved_before_the_one_it_rests_on() {
+    use gpmp_core::geometry::math::Pose;
+    use gpmp_core::geometry::object::{resting_on, MAX_OBJECTS};
+    use gpmp_core::geometry::primitive::{Primitive, Shape};
+    use gpmp_core::plan::select::count_actions;
+    use gpmp_hil::world::scene::SceneObject;
+    let mut scene = random_scene(Size::Large, 1, 0, 1).unwrap();
+    let at = scene.objects[0].primitive.pose.translation.vector;
+    let boxed = |size: [f32; 3], z: f32| SceneObject {
+        name: String::from("box"),
+        primitive: Primitive::new(Shape::Box { size }, Pose::translation(at.x, at.y, z)),
+    };
+    scene.objects = vec![
+        boxed([0.16, 0.20, 0.06], 0.03),
+        boxed([0.08, 0.10, 0.10], 0.11),
+    ];
+    let mut scratch: Box<Scratch<CELLS, RAYS>> = Box::new(Scratch::new());
+    for perceived in [false, true] {
+        let world = if perceived {
+            World::new_perceived(&scene, 1).unwrap()
+        } else {
+            World::new(&scene).unwrap()
+        };
+        assert_eq!(world.known.len(), 2, "perceived {perceived}: {:?}", world.known);
+        let top = |k: usize| world.known.get(k).aabb().max.z;
+        let (lower, upper) = if top(0) < top(1) { (0, 1) } else { (1, 0) };
+        assert_eq!(resting_on(&world.known, lower), Some(upper));
+        let mut per = [0usize; MAX_OBJECTS];
+        let total = count_actions(
+            &world.belief,
+            &world.known,
+            &PlannerConfig::default(),
+            &mut scratch,
+            &mut per,
+        )
+        .unwrap();
+        assert_eq!(per[lower], 0, "perceived {perceived}");
+        assert!(per[upper] > 0 && total == per[upper], "perceived {perceived}: {per:?}");
+    }
+}

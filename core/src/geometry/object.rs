@@ -224,6 +224,48 @@ impl Object {
     }
 }
 
+/// How far apart (m) one object's bottom and another's top may be for the first to rest on the
+/// second, and how far their outlines must overlap.
+pub const RESTING_GAP: f32 = 0.02;
+
+/// An object resting on `k`: one whose bottom lies within [`RESTING_GAP`] of `k`'s top, above
+/// the middle of `k`, and whose outline seen from above overlaps `k`'s by at least that much
+/// both ways (world z up; the objects' bounding boxes). A pick of `k` would carry it along, so
+/// the planner leaves `k` until it is gone. Fixtures carry nothing and rest on nothing here.
+///
+/// ```
+/// use gpmp_core::geometry::object::{resting_on, Object, ObjectSet};
+/// use gpmp_core::{Pose, Primitive, Shape};
+///
+/// let boxed = |size: [f32; 3], z: f32| {
+///     Object::single(Primitive::new(Shape::Box { size }, Pose::translation(0.5, 0.2, z)))
+/// };
+/// let mut set = ObjectSet::new();
+/// let below = set.push(boxed([0.2, 0.15, 0.06], 0.03)).unwrap();
+/// let above = set.push(boxed([0.08, 0.1, 0.1], 0.11)).unwrap();
+/// assert_eq!(resting_on(&set, below), Some(above));
+/// assert_eq!(resting_on(&set, above), None);
+/// ```
+pub fn resting_on(objects: &ObjectSet, k: ObjectId) -> Option<ObjectId> {
+    let base = objects.get(k);
+    if base.is_fixed() {
+        return None;
+    }
+    let b = base.aabb();
+    let middle = 0.5 * (b.min.z + b.max.z);
+    let overlap = |lo: f32, hi: f32, lo2: f32, hi2: f32| hi.min(hi2) - lo.max(lo2) >= RESTING_GAP;
+    (0..objects.len()).find(|&j| {
+        let o = objects.get(j);
+        let a = o.aabb();
+        j != k
+            && !o.is_fixed()
+            && (a.min.z - b.max.z).abs() <= RESTING_GAP
+            && a.min.z > middle
+            && overlap(a.min.x, a.max.x, b.min.x, b.max.x)
+            && overlap(a.min.y, a.max.y, b.min.y, b.max.y)
+    })
+}
+
 /// Surface-to-surface distance between two objects: the least over their primitive pairs
 /// (0 when they touch or overlap).
 pub fn object_distance(a: &Object, b: &Object) -> f32 {

@@ -17,7 +17,9 @@
 use crate::belief::camera::{Camera, PixelRect};
 use crate::belief::{first_hit, object_rects, Belief, OCCLUDED};
 use crate::geometry::math::Vec3;
-use crate::geometry::object::{object_distance_capped, Object, ObjectId, ObjectSet, MAX_OBJECTS};
+use crate::geometry::object::{
+    object_distance_capped, resting_on, Object, ObjectId, ObjectSet, MAX_OBJECTS,
+};
 use crate::plan::placement::{
     convolve, dilate, free_columns_on, guard_own_columns, is_safe, ColumnMap, Footprint,
     PlacementError, MAX_COLUMNS,
@@ -195,7 +197,8 @@ impl<const N: usize, const R: usize, const E: usize> Default for Scratch<N, R, E
 /// The safe placements of object `k` on surface `support`: fills the scratch's convolution
 /// and returns the number of safe positions and the vertical move onto the surface. `fp`
 /// holds the object's footprint, made on first need and kept for its other surfaces. A
-/// fixture, or an object taller than the room above the surface, has none.
+/// fixture, an object another rests on ([`resting_on`]: the one on top is moved first), or an
+/// object taller than the room above the surface, has none.
 fn placements_of<const N: usize, const R: usize, const E: usize>(
     belief: &Belief<N>,
     objects: &ObjectSet,
@@ -210,7 +213,7 @@ fn placements_of<const N: usize, const R: usize, const E: usize>(
         return Err(PlacementError::TooManyColumns.into());
     }
     let obj = objects.get(k);
-    if obj.is_fixed() {
+    if obj.is_fixed() || resting_on(objects, k).is_some() {
         return Ok(None);
     }
     let surface = cfg.supports.get(g, support);
