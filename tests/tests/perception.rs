@@ -517,3 +517,74 @@ fn a_box_resting_on_another_is_fitted_standing_on_it() {
         }
     }
 }
+
+/// A can lying on the table, turned about the vertical by 0°, 45° and 90°, comes out as one
+/// cylinder lying level, its radius within 5 mm and its length within 1.5 cm, on an ideal
+/// frame and a noisy one.
+#[test]
+fn a_can_lying_on_its_side_is_fitted_as_a_lying_cylinder() {
+    use gpmp_core::geometry::math::Pose;
+    use gpmp_core::geometry::primitive::{Primitive, Shape};
+    use gpmp_core::perception::sac::Kind;
+    use gpmp_hil::world::scene::SceneObject;
+    use nalgebra::{Translation3, UnitQuaternion};
+    let base = random_scene(Size::Large, 1, 0, 1).unwrap();
+    let at = base.objects[0].primitive.pose.translation.vector;
+    let (radius, length) = (0.033f32, 0.12f32);
+    let mut bufs = Buffers::new(640, 480);
+    for yaw in [0.0f32, 45.0, 90.0] {
+        // The cylinder's axis (its local z) turned onto the table, then about the vertical.
+        let rot = UnitQuaternion::from_axis_angle(&Vec3::z_axis(), yaw.to_radians())
+            * UnitQuaternion::from_axis_angle(&Vec3::y_axis(), core::f32::consts::FRAC_PI_2);
+        let axis = rot * Vec3::z();
+        let base_centre = Vec3::new(at.x, at.y, radius) - axis * (0.5 * length);
+        let mut scene = base.clone();
+        scene.objects = vec![SceneObject {
+            name: String::from("can"),
+            primitive: Primitive::new(
+                Shape::Cylinder {
+                    radius,
+                    height: length,
+                },
+                Pose::from_parts(Translation3::from(base_centre), rot),
+            ),
+        }];
+        let truth = scene.object_set();
+        for draw in [None, Some(5u64)] {
+            let mut rng = draw.map(ChaCha8Rng::seed_from_u64);
+            let frame = render(
+                &scene,
+                &truth,
+                &full_camera(&scene),
+                rng.as_mut().map(|r| r as &mut dyn rand::RngCore),
+                &SensorModel::default(),
+            );
+            let (fits, _) = bufs
+                .segment(
+                    &depth_of(&frame),
+                    &SegmentConfig::default(),
+                    &mut ChaCha8Rng::seed_from_u64(3),
+                )
+                .unwrap();
+            let case = format!("yaw {yaw}°, noise {draw:?}: {fits:?}");
+            assert_eq!(fits.len(), 1, "{case}");
+            let fit = &fits[0];
+            let Shape::Cylinder {
+                radius: r,
+                height: h,
+            } = fit.primitive.shape
+            else {
+                panic!("not a cylinder: {case}");
+            };
+            assert_eq!(fit.kind, Kind::Cylinder);
+            let fitted_axis = fit.primitive.pose.rotation * Vec3::z();
+            assert!(fitted_axis.z.abs() < 0.1, "axis {fitted_axis}; {case}");
+            assert!(
+                fitted_axis.dot(&axis).abs() > 0.98,
+                "axis {fitted_axis}; {case}"
+            );
+            assert!((r - radius).abs() < 0.005, "radius {r}; {case}");
+            assert!((h - length).abs() < 0.015, "length {h}; {case}");
+        }
+    }
+}

@@ -214,7 +214,12 @@ fn the_box_on_top_is_moved_before_the_one_it_rests_on() {
         } else {
             World::new(&scene).unwrap()
         };
-        assert_eq!(world.known.len(), 2, "perceived {perceived}: {:?}", world.known);
+        assert_eq!(
+            world.known.len(),
+            2,
+            "perceived {perceived}: {:?}",
+            world.known
+        );
         let top = |k: usize| world.known.get(k).aabb().max.z;
         let (lower, upper) = if top(0) < top(1) { (0, 1) } else { (1, 0) };
         assert_eq!(resting_on(&world.known, lower), Some(upper));
@@ -228,6 +233,9 @@ fn the_box_on_top_is_moved_before_the_one_it_rests_on() {
         )
         .unwrap();
         assert_eq!(per[lower], 0, "perceived {perceived}");
-        assert!(per[upper] > 0 && total == per[upper], "perceived {perceived}: {per:?}");
+        assert!(
+            per[upper] > 0 && total == per[upper],
+            "perceived {perceived}: {per:?}"
+        );
     }
 }

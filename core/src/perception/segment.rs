@@ -9,8 +9,8 @@ use super::plane::{
 };
 use super::sac::ransac::{ransac, RansacParams, SampleSet, ACTIVE, TOP_HYPOTHESES};
 use super::sac::{
-    support_height, BoxModel, Context, CylinderModel, Kind, Model, Points, SampleConsensusModel,
-    SphereModel, KINDS,
+    support_height, BoxModel, Context, CylinderModel, Kind, LyingCylinderModel, Model, Points,
+    SampleConsensusModel, SphereModel, KINDS,
 };
 use super::seen_through::seen_through;
 use super::{need, PerceptionError};
@@ -569,13 +569,13 @@ fn hypotheses(
     params: &RansacParams,
     set: &SampleSet<'_>,
     rng: &mut impl rand_core::RngCore,
-) -> heapless::Vec<Model, TOP_HYPOTHESES> {
+) -> heapless::Vec<Model, { 2 * TOP_HYPOTHESES }> {
     fn of<M: SampleConsensusModel>(
         ctx: &Context,
         params: &RansacParams,
         set: &SampleSet<'_>,
         rng: &mut impl rand_core::RngCore,
-    ) -> heapless::Vec<Model, TOP_HYPOTHESES> {
+    ) -> heapless::Vec<Model, { 2 * TOP_HYPOTHESES }> {
         ransac::<M>(ctx, params, set, rng)
             .into_iter()
             .map(M::into_model)
@@ -583,6 +583,16 @@ fn hypotheses(
     }
     match kind {
         Kind::Sphere => of::<SphereModel>(ctx, params, set, rng),
+        Kind::Cylinder if ctx.constrained => {
+            // Upright and lying each keep their own best: one's hypotheses never crowd out
+            // the other's.
+            let mut all = of::<CylinderModel>(ctx, params, set, rng);
+            for h in of::<LyingCylinderModel>(ctx, params, set, rng) {
+                // Capacity: two lists of TOP_HYPOTHESES.
+                let _ = all.push(h);
+            }
+            all
+        }
         Kind::Cylinder => of::<CylinderModel>(ctx, params, set, rng),
         Kind::Box => of::<BoxModel>(ctx, params, set, rng),
     }

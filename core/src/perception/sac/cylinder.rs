@@ -1,7 +1,8 @@
 //! The cylinder model: its axis and radius from two oriented points (upright on the table when
 //! constrained), its extent along the axis from a connected set of inliers (3.3), the circle
 //! refined by geometric least squares; and the arc test against flat faces taken for wide
-//! cylinders.
+//! cylinders. Constrained, a cylinder may also lie on the table ([`LyingCylinderModel`], from
+//! one oriented point).
 
 use super::{frame_from_z, Context, Model, Points, SampleConsensusModel, CONVERGED, MIN_TURN_COS};
 use crate::geometry::least_squares::LeastSquares;
@@ -66,6 +67,37 @@ impl CylinderModel {
         self.rot * Vec3::z()
     }
 
+    /// Whether the axis is the table's normal (an upright cylinder; else one lying on it).
+    fn upright(&self, ctx: &Context) -> bool {
+        self.axis().dot(&ctx.table.n) > 0.99
+    }
+
+    /// A hypothesis about `axis` through two oriented points: both normals must lie across
+    /// the axis, and turn by more than normal noise between the points (two points of a flat
+    /// face would give any radius at all).
+    fn about(ctx: &Context, s: &[(Point3, Vec3)], axis: Vec3) -> Option<Self> {
+        let ((p1, n1), (p2, n2)) = (s[0], s[1]);
+        if n1.dot(&axis).abs() > 0.5 || n2.dot(&axis).abs() > 0.5 {
+            return None;
+        }
+        let flat = |v: &Vec3| (v - axis * v.dot(&axis)).normalize();
+        if flat(&n1).dot(&flat(&n2)) > MIN_TURN_COS {
+            return None;
+        }
+        let (c, r1, r2) = circle_centre(&p1, &n1, &p2, &n2, &axis)?;
+        let r = 0.5 * (r1 + r2);
+        if !ctx.size_ok(r) || (r1 - r2).abs() > 0.15 * r + 0.002 {
+            return None;
+        }
+        Some(CylinderModel {
+            origin: c,
+            rot: frame_from_z(axis),
+            radius: r,
+            height: 0.0,
+            bounded: false,
+        })
+    }
+
     /// The longest arc (rad) around the axis over which the side inliers' normals are spread
     /// without a gap of more than 10°. A cylinder's visible side spans a wide arc; a flat face
     /// that a wide cylinder happens to fit spans a narrow one, and a box's corner gives two
@@ -110,40 +142,20 @@ impl SampleConsensusModel for CylinderModel {
         2
     }
 
+    /// Unconstrained: the axis across both normals. Constrained: upright.
     fn hypothesize(ctx: &Context, s: &[(Point3, Vec3)]) -> Option<Self> {
         let up = ctx.table.n;
-        let ((p1, n1), (p2, n2)) = (s[0], s[1]);
         let axis = if ctx.constrained {
             up
         } else {
-            let a = n1.cross(&n2).try_normalize(1e-3)?;
+            let a = s[0].1.cross(&s[1].1).try_normalize(1e-3)?;
             if a.dot(&up) < 0.0 {
                 -a
             } else {
                 a
             }
         };
-        // Both normals must lie across the axis, and turn by more than normal noise between
-        // the two points: two points of a flat face would give any radius at all.
-        if n1.dot(&axis).abs() > 0.5 || n2.dot(&axis).abs() > 0.5 {
-            return None;
-        }
-        let flat = |v: &Vec3| (v - axis * v.dot(&axis)).normalize();
-        if flat(&n1).dot(&flat(&n2)) > MIN_TURN_COS {
-            return None;
-        }
-        let (c, r1, r2) = circle_centre(&p1, &n1, &p2, &n2, &axis)?;
-        let r = 0.5 * (r1 + r2);
-        if !ctx.size_ok(r) || (r1 - r2).abs() > 0.15 * r + 0.002 {
-            return None;
-        }
-        Some(CylinderModel {
-            origin: c,
-            rot: frame_from_z(axis),
-            radius: r,
-            height: 0.0,
-            bounded: false,
-        })
+        Self::about(ctx, s, axis)
     }
 
     fn is_inlier(&self, ctx: &Context, p: &Point3, n: &Vec3, tol: f32) -> bool {
@@ -227,7 +239,7 @@ impl SampleConsensusModel for CylinderModel {
         }
         let c = o + e1 * a + e2 * b;
         out.radius = r.abs();
-        if ctx.constrained {
+        if ctx.constrained && self.upright(ctx) {
             // Standing on the table: the base where the axis meets it.
             let base = c - axis * ctx.table.height(&c);
             out.origin = base;
@@ -253,7 +265,7 @@ impl SampleConsensusModel for CylinderModel {
 
     /// The base moved along the axis to `height`; the top stays.
     fn standing_at(&self, ctx: &Context, height: f32) -> Option<Self> {
-        if !ctx.constrained || !self.bounded {
+        if !ctx.constrained || !self.bounded || !self.upright(ctx) {
             return None;
         }
         // Constrained, the axis is the table's normal and the origin the base on the table.
@@ -295,6 +307,69 @@ impl SampleConsensusModel for CylinderModel {
 
     fn into_model(self) -> Model {
         Model::Cylinder(self)
+    }
+}
+
+/// A cylinder lying on the table (constrained only): its axis level, its circle resting on the
+/// table. One oriented point gives it: the axis lies across the normal and level (along
+/// n × up), and the centre lies a radius behind the point and a radius above the table, so
+/// r = h / (1 + n·up) for a point at height h — the resting sphere's construction in the plane
+/// across the axis. A fit is a [`CylinderModel`]: bounding, refinement and the rest are its.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct LyingCylinderModel(pub CylinderModel);
+
+impl SampleConsensusModel for LyingCylinderModel {
+    fn sample_size(_constrained: bool) -> usize {
+        1
+    }
+
+    fn hypothesize(ctx: &Context, s: &[(Point3, Vec3)]) -> Option<Self> {
+        let up = ctx.table.n;
+        let (p, n) = s[0];
+        if !ctx.constrained {
+            return None;
+        }
+        // A normal facing straight up (the top line) or down leaves the axis open.
+        let axis = n.cross(&up).try_normalize(0.3)?;
+        let r = ctx.table.height(&p) / (1.0 + n.dot(&up));
+        if !ctx.size_ok(r) {
+            return None;
+        }
+        Some(LyingCylinderModel(CylinderModel {
+            origin: p - n * r,
+            rot: frame_from_z(axis),
+            radius: r,
+            height: 0.0,
+            bounded: false,
+        }))
+    }
+
+    fn is_inlier(&self, ctx: &Context, p: &Point3, n: &Vec3, tol: f32) -> bool {
+        self.0.is_inlier(ctx, p, n, tol)
+    }
+
+    fn same_as(&self, other: &Self) -> bool {
+        self.0.same_as(&other.0) && self.0.axis().dot(&other.0.axis()).abs() > MIN_TURN_COS
+    }
+
+    fn refine(&self, ctx: &Context, pts: Points<'_>) -> Option<Self> {
+        self.0.refine(ctx, pts).map(LyingCylinderModel)
+    }
+
+    fn plausible(&self, ctx: &Context) -> bool {
+        self.0.plausible(ctx)
+    }
+
+    fn surface_gap(&self, p: &Point3) -> f32 {
+        self.0.surface_gap(p)
+    }
+
+    fn to_primitive(&self) -> Primitive {
+        self.0.to_primitive()
+    }
+
+    fn into_model(self) -> Model {
+        Model::Cylinder(self.0)
     }
 }
 
@@ -357,5 +432,53 @@ mod tests {
                 && m.origin.z.abs() < 1e-4
         );
         assert!((m.height - h).abs() < 1e-3, "height {}", m.height);
+    }
+
+    /// A can lying on the table along x, seen over its upper half: one oriented point gives
+    /// the lying hypothesis (axis level, circle on the table), refinement the radius, the axis
+    /// and the length; a point facing straight up gives none, and no upright cylinder fits.
+    #[test]
+    fn a_lying_cylinder_comes_from_one_point_and_refines_to_its_size() {
+        let (x0, y0, r, len) = (0.1f32, 0.2f32, 0.033f32, 0.12f32);
+        let mut pts = [Point3::origin(); 400];
+        let mut nrm = [Vec3::zeros(); 400];
+        let mut idx = [0u32; 400];
+        for i in 0..400 {
+            // Angles from 10° to 170° over the top, along the whole length.
+            let a = core::f32::consts::PI * (0.05 + 0.9 * (i % 40) as f32 / 40.0);
+            let n = Vec3::new(0.0, libm::cosf(a), libm::sinf(a));
+            pts[i] = Point3::new(x0 + len * (i / 40) as f32 / 9.0, y0, r) + n * r;
+            nrm[i] = n;
+            idx[i] = i as u32;
+        }
+        let c = ctx();
+        let hyp = LyingCylinderModel::hypothesize(&c, &[(pts[47], nrm[47])]).unwrap();
+        assert!(
+            (hyp.0.radius - r).abs() < 1e-4,
+            "hypothesis r {}",
+            hyp.0.radius
+        );
+        assert!(hyp.0.axis().x.abs() > 0.999, "axis {}", hyp.0.axis());
+        let up = (Point3::new(x0, y0, 2.0 * r), Vec3::z());
+        assert_eq!(LyingCylinderModel::hypothesize(&c, &[up]), None);
+        let tol = [0.004f32; 400];
+        let pts_of = Points {
+            idx: &idx,
+            points: &pts,
+            normals: &nrm,
+            tol: &tol,
+        };
+        let m = hyp.refine(&c, pts_of).unwrap().0;
+        assert!((m.radius - r).abs() < 1e-3, "refined r {}", m.radius);
+        assert!(m.axis().x.abs() > 0.999, "axis {}", m.axis());
+        assert!((m.height - len).abs() < 2e-3, "length {}", m.height);
+        let mid = m.origin + m.axis() * (0.5 * m.height);
+        assert!(
+            (mid - Point3::new(x0 + 0.5 * len, y0, r)).norm() < 2e-3,
+            "{mid}"
+        );
+        assert!(m.standing_at(&c, 0.05).is_none());
+        // Upright hypotheses from the same points: the normals do not lie across the table's normal.
+        assert!(CylinderModel::hypothesize(&c, &[(pts[5], nrm[5]), (pts[25], nrm[25])]).is_none());
     }
 }

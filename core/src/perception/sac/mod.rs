@@ -26,7 +26,7 @@ use crate::perception::plane::Plane;
 use nalgebra::{Matrix3, Rotation3};
 
 pub use cuboid::BoxModel;
-pub use cylinder::CylinderModel;
+pub use cylinder::{CylinderModel, LyingCylinderModel};
 pub use sphere::SphereModel;
 
 /// Primitive type.
