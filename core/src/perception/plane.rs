@@ -133,7 +133,8 @@ pub fn fit_support(
 
 /// RANSAC over planes through three random points, each hypothesis's normal (through its
 /// first point) turned or refused by `orient`, scored on every 16th point; the best refined
-/// by least squares on its inliers, if it holds `min_support` of the points.
+/// by least squares on its inliers, and again on the inliers of each refined plane until it
+/// settles, if it holds `min_support` of the points.
 fn fit_plane(
     points: &[Point3],
     cfg: &TableConfig,
@@ -193,8 +194,23 @@ fn fit_plane(
     if (score as f32) < cfg.min_support * valid as f32 {
         return None;
     }
-    refine(points, &pl, cfg.tolerance)
+    // The inliers of a hypothesis a little tilted are a strip of the plane, which fixes its
+    // tilt across the strip poorly: inliers are taken again about each refined plane, until
+    // it stops moving (PCL's optimisation after selecting the inliers, repeated).
+    let mut pl = refine(points, &pl, cfg.tolerance)?;
+    for _ in 0..REFINE_ROUNDS {
+        let next = refine(points, &pl, cfg.tolerance)?;
+        let settled = next.n.dot(&pl.n) > 1.0 - 1e-8 && (next.d - pl.d).abs() < 1e-5;
+        pl = next;
+        if settled {
+            break;
+        }
+    }
+    Some(pl)
 }
+
+/// Most rounds of inliers taken again about the refined plane, after the first.
+const REFINE_ROUNDS: usize = 4;
 
 /// Least-squares plane through the inliers of `pl` (smallest eigenvector of their scatter),
 /// its normal on the side of `pl`'s. The sums are taken in blocks of [`SUM_BLOCK`] points,

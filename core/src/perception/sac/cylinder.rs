@@ -168,10 +168,14 @@ impl SampleConsensusModel for CylinderModel {
         if self.bounded && (t < -tol || t > h + tol) {
             return false;
         }
-        // The top cap, once the height is known (before, any disc of points facing up would
-        // vouch for any radius).
-        if n.dot(&axis) > ctx.cos_normal {
+        // The caps, once the height is known (before, any disc of points facing up would vouch
+        // for any radius): an upright cylinder shows its top, a lying one either end.
+        let along = n.dot(&axis);
+        if along > ctx.cos_normal {
             return self.bounded && rho < self.radius + tol && (t - h).abs() < tol;
+        }
+        if along < -ctx.cos_normal {
+            return self.bounded && rho < self.radius + tol && t.abs() < tol;
         }
         if rho <= 0.0 {
             return false;
@@ -254,13 +258,19 @@ impl SampleConsensusModel for CylinderModel {
         Some(out)
     }
 
+    /// Its size within the context's bounds; constrained and lying, its circle still resting
+    /// on the table (its centre a radius above it, within a fifth of the radius and 5 mm).
     fn plausible(&self, ctx: &Context) -> bool {
         let ok = |x: f32| x.is_finite() && x >= ctx.min_size * 0.5 && x <= ctx.max_size * 2.5;
+        let rests = !ctx.constrained
+            || self.upright(ctx)
+            || (ctx.table.height(&self.origin) - self.radius).abs() <= 0.2 * self.radius + 0.005;
         self.bounded
             && self.radius.is_finite()
             && self.radius >= ctx.min_size * 0.5
             && self.radius <= ctx.max_size
             && ok(self.height)
+            && rests
     }
 
     /// The base moved along the axis to `height`; the top stays.
