@@ -113,3 +113,32 @@ fn boxes_on_a_real_table_are_found_and_their_points_are_never_free_space() {
         assert_eq!(f.unsafe_points, 0, "learn{n}");
     }
 }
+
+/// Upright cans and mugs on a real table (learn40, learn44): every labelled object whose points
+/// lie on a vertical circle (least squares, computed here from the labels) is fitted as an
+/// upright cylinder with its radius within 1 cm and its axis within 2 cm of that circle's.
+#[test]
+fn upright_cylinders_on_a_real_table_match_the_circle_of_their_points() {
+    use gpmp_hil::studies::osd_report::circle_fit;
+    // The circle fit itself: points of a half circle give its centre and radius back.
+    let half: Vec<[f64; 2]> = (0..50)
+        .map(|i| {
+            let a = std::f64::consts::PI * i as f64 / 49.0;
+            [0.3 + 0.04 * a.cos(), -0.1 + 0.04 * a.sin()]
+        })
+        .collect();
+    let (c, r) = circle_fit(&half).unwrap();
+    assert!((c[0] - 0.3).abs() < 1e-9 && (c[1] + 0.1).abs() < 1e-9 && (r - 0.04).abs() < 1e-9);
+    let mut seen = 0;
+    for n in [40, 44] {
+        let f = score_frame(n, &pcd::read(&frame(n)).unwrap(), 1).unwrap();
+        for c in &f.cylinders {
+            let (dr, dc) = c
+                .fitted
+                .unwrap_or_else(|| panic!("learn{n}: {c:?} not fitted"));
+            assert!(dr <= 0.01 && dc <= 0.02, "learn{n}: {c:?}");
+            seen += 1;
+        }
+    }
+    assert!(seen >= 3, "{seen} upright cylinders");
+}

@@ -122,6 +122,43 @@ impl Args {
             text += &t.row(cat, of.len());
         }
         text += &all.row("**all**", frames.len());
+        let cylinders: Vec<_> = frames
+            .iter()
+            .flat_map(|f| f.cylinders.iter().map(move |c| (f.frame, c)))
+            .collect();
+        let fitted: Vec<(f64, f64)> = cylinders.iter().filter_map(|(_, c)| c.fitted).collect();
+        let within = fitted
+            .iter()
+            .filter(|&&(dr, dc)| dr <= 0.01 && dc <= 0.02)
+            .count();
+        let worst = |f: fn(&(f64, f64)) -> f64| fitted.iter().map(f).fold(0.0, f64::max);
+        text += &format!(
+            "
+Upright cylinders (labelled objects whose points above the table lie on a vertical circle, by least squares): {}; fitted as an upright cylinder {}, of them radius within 1 cm and centre within 2 cm of that circle {} (largest errors {:.1} mm and {:.1} mm).\n",
+            cylinders.len(),
+            fitted.len(),
+            within,
+            1000.0 * worst(|x| x.0),
+            1000.0 * worst(|x| x.1)
+        );
+        for (frame, c) in cylinders
+            .iter()
+            .filter(|(_, c)| c.fitted.is_none_or(|(dr, dc)| dr > 0.01 || dc > 0.02))
+        {
+            text += &format!(
+                "- learn{frame} object {}: circle r {:.1} mm, {}\n",
+                c.label,
+                1000.0 * c.radius,
+                match c.fitted {
+                    Some((dr, dc)) => format!(
+                        "fit off by {:.1} mm in radius, {:.1} mm at the centre",
+                        1000.0 * dr,
+                        1000.0 * dc
+                    ),
+                    None => String::from("not fitted as an upright cylinder"),
+                }
+            );
+        }
         let mut ms: Vec<f64> = frames.iter().map(|f| f.segment_ms).collect();
         ms.sort_by(f64::total_cmp);
         text += &format!(

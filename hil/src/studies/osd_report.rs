@@ -55,6 +55,123 @@ pub struct ObjectScore {
     pub found: bool,
 }
 
+/// An upright cylinder of the labels (a can, a tin, a mug's body: its labelled points above
+/// the table lie on a vertical circle) against gpmp's fit of it.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct UprightCylinder {
+    /// The label's object number.
+    pub label: u32,
+    /// Radius of the least-squares circle through its labelled points (world x, y; m).
+    pub radius: f64,
+    /// That circle's centre (world x, y; m).
+    pub centre: [f64; 2],
+    /// The primitive that took most of its pixels, when that is an upright cylinder: its
+    /// radius's error and its axis's distance from the circle's centre (m).
+    pub fitted: Option<(f64, f64)>,
+}
+
+/// Points above the table (m) that an upright cylinder's circle is fitted to.
+const CIRCLE_ABOVE: f32 = 0.015;
+
+/// The least-squares circle (Kåsa's algebraic fit: x² + y² + D x + E y + F = 0) through
+/// `xy`: its centre and radius, `None` for fewer than 3 points or collinear ones.
+pub fn circle_fit(xy: &[[f64; 2]]) -> Option<([f64; 2], f64)> {
+    if xy.len() < 3 {
+        return None;
+    }
+    let (mut a, mut b) = ([[0.0f64; 3]; 3], [0.0f64; 3]);
+    for &[x, y] in xy {
+        let row = [x, y, 1.0];
+        let rhs = -(x * x + y * y);
+        for i in 0..3 {
+            for j in 0..3 {
+                a[i][j] += row[i] * row[j];
+            }
+            b[i] += row[i] * rhs;
+        }
+    }
+    let m = nalgebra::Matrix3::from_fn(|i, j| a[i][j]);
+    let sol = m.lu().solve(&nalgebra::Vector3::new(b[0], b[1], b[2]))?;
+    let (cx, cy) = (-sol[0] / 2.0, -sol[1] / 2.0);
+    let r2 = cx * cx + cy * cy - sol[2];
+    (r2 > 0.0).then(|| ([cx, cy], r2.sqrt()))
+}
+
+/// The labelled objects whose points above the table lie on a vertical circle — after one
+/// round of dropping points more than 1 cm off it (a mug's handle), at least 200 points and
+/// 80 % of them remain, within 4 mm RMS, and they stand at least a radius high — each with
+/// the primitive of `fits` that took most of its pixels (`segment_of`), if an upright
+/// cylinder.
+pub fn upright_cylinders(
+    world: &[Point3],
+    labels: &[u32],
+    depth: &[u16],
+    fits: &[gpmp_core::perception::segment::Fit],
+    segment_of: &[u8],
+) -> Vec<UprightCylinder> {
+    let mut ids: Vec<u32> = labels.iter().filter_map(|&l| object_of_label(l)).collect();
+    ids.sort_unstable();
+    ids.dedup();
+    let mut out = Vec::new();
+    for id in ids {
+        let mine: Vec<usize> = (0..world.len())
+            .filter(|&i| depth[i] != 0 && object_of_label(labels[i]) == Some(id))
+            .collect();
+        let above: Vec<&Point3> = mine
+            .iter()
+            .map(|&i| &world[i])
+            .filter(|p| p.z > CIRCLE_ABOVE)
+            .collect();
+        let xy = |ps: &[&Point3]| -> Vec<[f64; 2]> {
+            ps.iter().map(|p| [p.x as f64, p.y as f64]).collect()
+        };
+        let Some((c, r)) = circle_fit(&xy(&above)) else {
+            continue;
+        };
+        let off = |p: &Point3| (((p.x as f64 - c[0]).hypot(p.y as f64 - c[1])) - r).abs();
+        let kept: Vec<&Point3> = above.iter().copied().filter(|p| off(p) <= 0.01).collect();
+        let Some((c, r)) = circle_fit(&xy(&kept)) else {
+            continue;
+        };
+        let off = |p: &Point3| ((p.x as f64 - c[0]).hypot(p.y as f64 - c[1])) - r;
+        let rms = (kept.iter().map(|p| off(p).powi(2)).sum::<f64>() / kept.len() as f64).sqrt();
+        let high = kept.iter().map(|p| p.z as f64).fold(0.0, f64::max);
+        if kept.len() < 200 || kept.len() * 5 < above.len() * 4 || rms > 0.004 || high < r {
+            continue;
+        }
+        let mut votes = vec![0usize; fits.len()];
+        for &i in &mine {
+            if let Some(v) = votes.get_mut(segment_of[i] as usize) {
+                *v += 1;
+            }
+        }
+        let fitted = (0..fits.len())
+            .max_by_key(|&f| votes[f])
+            .filter(|&f| votes[f] > 0)
+            .and_then(|f| {
+                let p = fits[f].primitive;
+                let axis = p.pose.rotation * gpmp_core::Vec3::z();
+                match p.shape {
+                    gpmp_core::Shape::Cylinder { radius, .. } if axis.z > 0.95 => {
+                        let t = p.pose.translation.vector;
+                        Some((
+                            (radius as f64 - r).abs(),
+                            (t.x as f64 - c[0]).hypot(t.y as f64 - c[1]),
+                        ))
+                    }
+                    _ => None,
+                }
+            });
+        out.push(UprightCylinder {
+            label: id,
+            radius: r,
+            centre: c,
+            fitted,
+        });
+    }
+    out
+}
+
 /// One frame's score.
 #[derive(Clone, Debug)]
 pub struct FrameScore {
@@ -72,6 +189,8 @@ pub struct FrameScore {
     pub objects: usize,
     /// Per labelled object.
     pub scores: Vec<ObjectScore>,
+    /// The labelled upright cylinders against their fits.
+    pub cylinders: Vec<UprightCylinder>,
     /// Labelled object points in cells the belief calls free.
     pub unsafe_points: usize,
     /// Of those, the ones more than [`SURFACE_TOLERANCE`] above the table (the others are the
@@ -236,6 +355,7 @@ pub fn score_frame(frame: u32, cloud: &OrganizedCloud, seed: u64) -> Result<Fram
             unsafe_above += usize::from(free && world[i].z > SURFACE_TOLERANCE);
         }
     }
+    let cylinders = upright_cylinders(&world, labels, &depth, &fits, &bufs.segment_of);
     Ok(FrameScore {
         frame,
         intrinsics: [k.fx, k.fy, k.cx, k.cy],
@@ -244,6 +364,7 @@ pub fn score_frame(frame: u32, cloud: &OrganizedCloud, seed: u64) -> Result<Fram
         primitives: fits.len(),
         objects: objects.len(),
         scores,
+        cylinders,
         unsafe_points,
         unsafe_above,
         points_in_grid,
