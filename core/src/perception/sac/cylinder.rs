@@ -386,25 +386,7 @@ impl SampleConsensusModel for LyingCylinderModel {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::belief::sensor::SensorModel;
-    use crate::perception::plane::Plane;
-
-    fn ctx() -> Context {
-        Context {
-            table: Plane {
-                n: Vec3::z(),
-                d: 0.0,
-            },
-            eye: Point3::new(0.0, -1.0, 0.8),
-            constrained: true,
-            sensor_inliers: true,
-            sensor: SensorModel::default(),
-            fixed_tolerance: 0.006,
-            cos_normal: libm::cosf(0.44),
-            min_size: 0.015,
-            max_size: 0.25,
-        }
-    }
+    use crate::perception::sac::tests::ctx;
 
     #[test]
     fn cylinder_refinement_recovers_radius_and_height_from_a_half_arc() {

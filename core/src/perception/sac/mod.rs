@@ -282,10 +282,11 @@ fn frame_from_z(z: Vec3) -> Rotation3<f32> {
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
 
-    fn ctx() -> Context {
+    /// A constrained context on the table z = 0, the camera 1.28 m off, for the models' tests.
+    pub(crate) fn ctx() -> Context {
         Context {
             table: Plane {
                 n: Vec3::z(),
