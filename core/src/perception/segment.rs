@@ -676,11 +676,8 @@ fn bound(
             s.through >= MIN_SEEN_THROUGH && s.fraction() > cfg.max_seen_through
         }
     };
-    let mut contradicted = seen(&m, mask);
-    if contradicted {
-        // Seen through below: an object resting on another, standing where the points it
-        // explains end (edges included, whatever their normals).
-        let len = connected(
+    let explained_by = |m: &Model, mask: &mut [u8], queue: &mut [u32]| {
+        connected(
             |i| m.explains(&points[i], tols[i]),
             frame,
             cfg,
@@ -688,7 +685,16 @@ fn bound(
             mask,
             width,
             queue,
-        );
+        )
+    };
+    let mut contradicted = seen(&m, mask);
+    // `queue[..len]` holds what `m` explains, once taken.
+    let mut explained_len = None;
+    if contradicted {
+        // Seen through below: an object resting on another, standing where the points it
+        // explains end (edges included, whatever their normals).
+        let len = explained_by(&m, mask, queue);
+        explained_len = Some(len);
         let explained = Points {
             idx: &queue[..len],
             points,
@@ -701,6 +707,7 @@ fn bound(
         {
             m = raised;
             contradicted = false;
+            explained_len = None;
         }
     }
     // The score: the largest connected set of the bounded model's inliers, counting only the
@@ -711,15 +718,7 @@ fn bound(
     let (mut sides, mut tops) = (0u32, 0u32);
     // Connected through everything the model explains (edges between faces included), counted
     // by the points it fits with their normals too.
-    let len = connected(
-        |i| m.explains(&points[i], tols[i]),
-        frame,
-        cfg,
-        active,
-        mask,
-        width,
-        queue,
-    );
+    let len = explained_len.unwrap_or_else(|| explained_by(&m, mask, queue));
     for &q in &queue[..len] {
         let i = q as usize;
         if m.is_inlier(ctx, &points[i], &normals[i], tols[i]) {
