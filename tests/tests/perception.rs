@@ -98,6 +98,55 @@ fn noise_free_frames_give_every_visible_object_its_type() {
     assert!(seen >= 10);
 }
 
+/// Keeping bounds from one pass of Algorithm 2 to the next finds what bounding every
+/// hypothesis afresh finds: on noisy frames of random scenes, the visible objects either
+/// fits with the right type, within a centimetre, are as many within one per frame.
+#[test]
+fn kept_bounds_find_what_bounding_every_hypothesis_afresh_finds() {
+    let mut bufs = Buffers::new(640, 480);
+    let afresh = SegmentConfig {
+        keep_bounds: false,
+        ..SegmentConfig::default()
+    };
+    let (mut visible, mut right) = (0, [0, 0]);
+    for index in 0..8 {
+        let size = if index % 2 == 0 {
+            Size::Large
+        } else {
+            Size::Small
+        };
+        let scene = random_scene(size, 4 + index % 3, index, 2).unwrap();
+        let truth = scene.object_set();
+        let frame = noisy_frame(&scene, &truth, &mut ChaCha8Rng::seed_from_u64(index as u64));
+        let mut per_frame = [0, 0];
+        for (k, cfg) in [SegmentConfig::default(), afresh].iter().enumerate() {
+            let (fits, _) = bufs
+                .segment(&depth_of(&frame), cfg, &mut ChaCha8Rng::seed_from_u64(5))
+                .unwrap();
+            for m in match_fits(&frame, &truth, &fits, &bufs.segment_of) {
+                if m.visible < 1000 {
+                    continue;
+                }
+                visible += usize::from(k == 0);
+                let want = kind_of(&scene.objects[m.object].primitive.shape);
+                if m.kind == Some(want) && m.centre_error.is_some_and(|e| e < 0.01) {
+                    per_frame[k] += 1;
+                }
+            }
+        }
+        assert!(
+            per_frame[0] + 1 >= per_frame[1],
+            "{size:?} scene {index}: kept {} afresh {}",
+            per_frame[0],
+            per_frame[1]
+        );
+        right[0] += per_frame[0];
+        right[1] += per_frame[1];
+    }
+    assert!(visible >= 20, "{visible}");
+    assert!(10 * right[0] >= 9 * visible, "kept {right:?} of {visible}");
+}
+
 /// The cell-by-cell belief equals the ray-by-ray one on noisy frames of random scenes.
 #[test]
 fn fast_belief_from_depth_equals_the_ray_by_ray_one() {

@@ -9,9 +9,50 @@ const TAKEN: u8 = 3;
 
 /// Finds the largest component among the pixels of `seeds` marked [`INLIER`] in `mask`, writes
 /// its pixel indices to the front of `out` and returns how many. Neighbours join when their
-/// depths differ by at most `jump` times the depth. Every seed's mask entry is left non-zero;
+/// depths differ by at most `jump` times the nearer one (the same both ways, so that the
+/// components do not depend on where a fill starts). Every seed's mask entry is left non-zero;
 /// the caller resets them. `out` must hold every pixel.
+///
+/// Each component is filled once, into `out` behind the largest so far (where the next one
+/// overwrites it unless it is larger). [`largest_component_reference`] fills the largest again
+/// instead; both give the same pixels in the same order.
 pub fn largest_component(
+    mask: &mut [u8],
+    depth: &[u16],
+    width: usize,
+    seeds: &[u32],
+    jump: f32,
+    out: &mut [u32],
+) -> usize {
+    let n = mask.len().min(depth.len()).min(out.len());
+    // The largest so far lies at out[best.1..best.1 + best.0]; the next fill goes behind it.
+    let mut best = (0usize, 0usize);
+    for &s in seeds {
+        if (s as usize) < n && mask[s as usize] == INLIER {
+            let at = best.1 + best.0;
+            let size = flood_with(
+                mask,
+                depth,
+                width,
+                s,
+                INLIER,
+                SEEN,
+                jump,
+                &mut out[at..],
+                |_| {},
+            );
+            if size > best.0 {
+                best = (size, at);
+            }
+        }
+    }
+    out.copy_within(best.1..best.1 + best.0, 0);
+    best.0
+}
+
+/// [`largest_component`] as Algorithm 2 says it: every component filled, then the largest
+/// filled again into the front of `out`. The reference the faster one is tested against.
+pub fn largest_component_reference(
     mask: &mut [u8],
     depth: &[u16],
     width: usize,
@@ -52,8 +93,14 @@ pub(crate) fn flood_with(
     queue: &mut [u32],
     mut edge: impl FnMut(u8),
 ) -> usize {
-    let n = mask.len().min(depth.len()).min(queue.len());
-    let height = n / width.max(1);
+    // The image's whole rows; the queue may be shorter (then the fill stops when it is full).
+    let width = width.max(1);
+    let height = mask.len().min(depth.len()) / width;
+    let n = width * height;
+    let cap = queue.len();
+    if cap == 0 || seed as usize >= n {
+        return 0;
+    }
     let (mut head, mut tail) = (0usize, 0usize);
     mask[seed as usize] = to;
     queue[tail] = seed;
@@ -64,9 +111,9 @@ pub(crate) fn flood_with(
         let (u, v) = (i % width, i / width);
         let zi = depth[i] as f32;
         let mut visit = |j: usize| {
-            if mask[j] == from && tail < n {
+            if mask[j] == from && tail < cap {
                 let zj = depth[j] as f32;
-                if (zj - zi).abs() <= jump * zi {
+                if (zj - zi).abs() <= jump * zi.min(zj) {
                     mask[j] = to;
                     queue[tail] = j as u32;
                     tail += 1;
@@ -96,6 +143,35 @@ pub(crate) fn flood_with(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use proptest::prelude::*;
+
+    proptest! {
+        #[test]
+        fn one_fill_per_component_gives_what_the_reference_gives(
+            (w, cells) in (1usize..24).prop_flat_map(|w| {
+                (Just(w), proptest::collection::vec((any::<bool>(), 900u16..1100), w..w * 16))
+            }),
+            jump in 0.0f32..0.2,
+        ) {
+            let depth: heapless::Vec<u16, 384> = cells.iter().map(|c| c.1).collect();
+            let mut mask: heapless::Vec<u8, 384> = cells.iter().map(|c| c.0 as u8).collect();
+            let seeds: heapless::Vec<u32, 384> =
+                (0..cells.len() as u32).filter(|&i| i % 3 != 1).collect();
+            let mut reference_mask = mask.clone();
+            let (mut out, mut reference_out) = ([0u32; 384], [0u32; 384]);
+            let n = largest_component(&mut mask, &depth, w, &seeds, jump, &mut out[..cells.len()]);
+            let m = largest_component_reference(
+                &mut reference_mask,
+                &depth,
+                w,
+                &seeds,
+                jump,
+                &mut reference_out[..cells.len()],
+            );
+            prop_assert_eq!(n, m);
+            prop_assert_eq!(&out[..n], &reference_out[..m]);
+        }
+    }
 
     #[test]
     fn keeps_the_largest_and_splits_at_depth_jumps() {

@@ -82,9 +82,13 @@ pub const TABLE: u8 = 100;
 /// A point above the table's noise but below the clearance: not fitted, but not the table
 /// either (the foot of an object, a flat object).
 pub const LOW: u8 = 101;
-/// A table pixel while [`lift_enclosed_table`] measures its patch, and once it has.
+/// A table pixel while [`lift_enclosed_table`] fills its patch.
 const PATCH: u8 = 102;
+/// A table pixel whose patch [`lift_enclosed_table`] has measured and keeps.
 const MEASURED: u8 = 103;
+/// A table pixel of a patch walled in by returns above the table: in [`lift_enclosed_table`]
+/// until its size is compared, in the reference once lifted, until the end.
+const WALLED: u8 = 105;
 /// A table pixel [`lift_feet`] found at a foot, until every foot is found.
 const FOOT: u8 = 104;
 
@@ -213,44 +217,45 @@ fn fit_plane(
 const REFINE_ROUNDS: usize = 4;
 
 /// Least-squares plane through the inliers of `pl` (smallest eigenvector of their scatter),
-/// its normal on the side of `pl`'s. The sums are taken in blocks of [`SUM_BLOCK`] points,
-/// each block's added to the total (single precision keeps its digits so), and the scatter
-/// about the mean of the first pass.
+/// its normal on the side of `pl`'s. One pass over the points: their sums and scatter are
+/// taken about the first inlier (close to all of them, so that single precision keeps the
+/// digits the scatter about the mean needs), in blocks of [`SUM_BLOCK`] points, each block's
+/// added to the total, and moved to the mean at the end.
 fn refine(points: &[Point3], pl: &Plane, tol: f32) -> Option<Plane> {
-    let inliers = || {
-        points
-            .iter()
-            .step_by(4)
-            .filter(move |p| p.x.is_finite() && pl.height(p).abs() < tol)
+    let mut inliers = points
+        .iter()
+        .step_by(4)
+        .filter(move |p| p.x.is_finite() && pl.height(p).abs() < tol);
+    let Some(first) = inliers.next() else {
+        return Some(*pl);
     };
-    let (mut n, mut total, mut block) = (0u32, Vec3::zeros(), Vec3::zeros());
-    for p in inliers() {
-        block += p.coords;
+    let shift = first.coords;
+    let (mut n, mut total, mut block) = (1u32, Vec3::zeros(), Vec3::zeros());
+    let (mut cov, mut part) = (
+        nalgebra::Matrix3::<f32>::zeros(),
+        nalgebra::Matrix3::zeros(),
+    );
+    for p in inliers {
+        let d = p.coords - shift;
+        block += d;
+        part += d * d.transpose();
         n += 1;
         if n % SUM_BLOCK == 0 {
             total += block;
+            cov += part;
             block = Vec3::zeros();
+            part = nalgebra::Matrix3::zeros();
         }
     }
     if n < 3 {
         return Some(*pl);
     }
-    let mean = (total + block) / n as f32;
-    let (mut cov, mut part) = (
-        nalgebra::Matrix3::<f32>::zeros(),
-        nalgebra::Matrix3::zeros(),
-    );
-    for (k, p) in inliers().enumerate() {
-        let d = p.coords - mean;
-        part += d * d.transpose();
-        if (k as u32 + 1) % SUM_BLOCK == 0 {
-            cov += part;
-            part = nalgebra::Matrix3::zeros();
-        }
-    }
-    cov += part;
+    let offset = (total + block) / n as f32;
+    let mean = shift + offset;
+    // Σ (p − mean)(p − mean)ᵀ = Σ d dᵀ − n · offset offsetᵀ, with d = p − shift.
+    let scatter = (cov + part) / n as f32 - offset * offset.transpose();
     // Scaled to a mean square, so that the eigen solver works on numbers near 1 m².
-    let eig = nalgebra::SymmetricEigen::new(cov / n as f32);
+    let eig = nalgebra::SymmetricEigen::new(scatter);
     let (mut imin, mut vmin) = (0, f32::INFINITY);
     for i in 0..3 {
         if eig.eigenvalues[i] < vmin {
@@ -296,12 +301,13 @@ pub fn filter_cloud(
             *m = CANDIDATE;
             n += 1;
         } else if h > -cfg.tolerance {
+            // The band is the flatness and more: below it no band need be worked out.
             let cos = if range > 0.0 {
                 (ray.dot(&table.n) / range).abs()
             } else {
                 1.0
             };
-            *m = if h <= table_band(cfg, sensor, range, cos) {
+            *m = if h <= cfg.flatness || h <= table_band(cfg, sensor, range, cos) {
                 TABLE
             } else {
                 LOW
@@ -313,11 +319,90 @@ pub fn filter_cloud(
 
 /// Table returns enclosed by what stands on the table are not the table: the floor inside a
 /// bowl, a patch walled in by objects. Every 4-connected patch of [`TABLE`] pixels (neighbours
-/// within `jump` times the depth of each other) smaller than `cfg.enclosed_share` of the
-/// largest, whose edge touches more returns above the table ([`CANDIDATE`], [`LOW`]) than
-/// anything else (no return, a depth jump), becomes [`LOW`]. `queue` must hold every pixel.
-/// Returns how many pixels it lifted.
+/// within `jump` times the nearer depth of each other) smaller than `cfg.enclosed_share` of
+/// the largest, whose edge touches more returns above the table ([`CANDIDATE`], [`LOW`]) than
+/// anything else (no return, a depth jump, another patch), becomes [`LOW`]. `queue` must hold
+/// every pixel. Returns how many pixels it lifted.
+///
+/// Each patch is filled once to measure it; only those walled in are filled again, to compare
+/// them with the largest. [`lift_enclosed_table_reference`] fills every patch twice.
 pub fn lift_enclosed_table(
+    mask: &mut [u8],
+    depth: &[u16],
+    width: usize,
+    jump: f32,
+    cfg: &TableConfig,
+    queue: &mut [u32],
+) -> usize {
+    let n = mask.len().min(depth.len()).min(queue.len());
+    let mut largest = 0;
+    for i in 0..n {
+        if mask[i] == TABLE {
+            let (size, walled) = measure_patch(mask, depth, width, i, jump, PATCH, queue);
+            largest = largest.max(size);
+            let mark = if walled { WALLED } else { MEASURED };
+            for &j in &queue[..size] {
+                mask[j as usize] = mark;
+            }
+        }
+    }
+    let small = cfg.enclosed_share * largest as f32;
+    let mut lifted = 0;
+    for i in 0..n {
+        if mask[i] == WALLED {
+            let size = flood_with(
+                mask,
+                depth,
+                width,
+                i as u32,
+                WALLED,
+                PATCH,
+                jump,
+                queue,
+                |_| {},
+            );
+            let lift = (size as f32) < small;
+            for &j in &queue[..size] {
+                mask[j as usize] = if lift { LOW } else { MEASURED };
+            }
+            lifted += if lift { size } else { 0 };
+        }
+    }
+    for m in &mut mask[..n] {
+        if *m == MEASURED {
+            *m = TABLE;
+        }
+    }
+    lifted
+}
+
+/// The patch of [`TABLE`] pixels at pixel `i`, filled and marked `to` (its pixels in
+/// `queue[..size]`), and whether its edge touches more returns above the table than anything
+/// else.
+fn measure_patch(
+    mask: &mut [u8],
+    depth: &[u16],
+    width: usize,
+    i: usize,
+    jump: f32,
+    to: u8,
+    queue: &mut [u32],
+) -> (usize, bool) {
+    let (mut walls, mut open) = (0u32, 0u32);
+    let size = flood_with(mask, depth, width, i as u32, TABLE, to, jump, queue, |m| {
+        if m == CANDIDATE || m == LOW {
+            walls += 1;
+        } else {
+            open += 1;
+        }
+    });
+    (size, walls > open)
+}
+
+/// [`lift_enclosed_table`] as it reads: every patch filled to find the largest, then every
+/// patch filled again, measured and lifted or not. The reference the faster one is tested
+/// against.
+pub fn lift_enclosed_table_reference(
     mask: &mut [u8],
     depth: &[u16],
     width: usize,
@@ -343,35 +428,33 @@ pub fn lift_enclosed_table(
             largest = largest.max(size);
         }
     }
+    // Back to TABLE, so that each patch is measured with the marks it was found with.
+    for m in &mut mask[..n] {
+        if *m == PATCH {
+            *m = TABLE;
+        }
+    }
     let small = cfg.enclosed_share * largest as f32;
     let mut lifted = 0;
     for i in 0..n {
-        if mask[i] != PATCH {
+        if mask[i] != TABLE {
             continue;
         }
-        let (mut walls, mut open) = (0u32, 0u32);
-        let size = flood_with(
-            mask,
-            depth,
-            width,
-            i as u32,
-            PATCH,
-            MEASURED,
-            jump,
-            queue,
-            |m| {
-                if m == CANDIDATE || m == LOW {
-                    walls += 1;
-                } else {
-                    open += 1;
-                }
-            },
-        );
-        let lift = (size as f32) < small && walls > open;
+        let (size, walled) = measure_patch(mask, depth, width, i, jump, PATCH, queue);
+        let lift = (size as f32) < small && walled;
+        // Lifted patches become LOW only at the end: to the patches measured after them they
+        // are another patch, as they are to the faster one.
         for &j in &queue[..size] {
-            mask[j as usize] = if lift { LOW } else { TABLE };
+            mask[j as usize] = if lift { WALLED } else { MEASURED };
         }
         lifted += if lift { size } else { 0 };
+    }
+    for m in &mut mask[..n] {
+        match *m {
+            MEASURED => *m = TABLE,
+            WALLED => *m = LOW,
+            _ => {}
+        }
     }
     lifted
 }
@@ -548,6 +631,103 @@ mod tests {
             lift_enclosed_table(&mut mask, &depth, 20, 0.02, &cfg, &mut queue),
             0
         );
+    }
+
+    /// [`refine`] as it reads: the mean in a first pass over the inliers, the scatter about it
+    /// in a second.
+    fn refine_reference(points: &[Point3], pl: &Plane, tol: f32) -> Option<Plane> {
+        let inliers = || {
+            points
+                .iter()
+                .step_by(4)
+                .filter(move |p| p.x.is_finite() && pl.height(p).abs() < tol)
+        };
+        let n = inliers().count();
+        if n < 3 {
+            return Some(*pl);
+        }
+        let mean = inliers().fold(Vec3::zeros(), |a, p| a + p.coords) / n as f32;
+        let cov = inliers().fold(nalgebra::Matrix3::<f32>::zeros(), |a, p| {
+            let d = p.coords - mean;
+            a + d * d.transpose()
+        }) / n as f32;
+        let eig = nalgebra::SymmetricEigen::new(cov);
+        let imin = (0..3)
+            .min_by(|&a, &b| eig.eigenvalues[a].total_cmp(&eig.eigenvalues[b]))
+            .unwrap_or(0);
+        let e = eig.eigenvectors.column(imin);
+        let mut nn = Vec3::new(e[0], e[1], e[2]).try_normalize(1e-9)?;
+        if nn.dot(&pl.n) < 0.0 {
+            nn = -nn;
+        }
+        Some(Plane {
+            n: nn,
+            d: -nn.dot(&mean),
+        })
+    }
+
+    proptest::proptest! {
+        #[test]
+        fn one_pass_refinement_finds_the_plane_the_reference_finds(
+            tilt in -0.1f32..0.1,
+            height in -1.0f32..1.0,
+            seed in 0u64..1000,
+        ) {
+            use rand_chacha::rand_core::{RngCore, SeedableRng};
+            // A table 1 m × 0.6 m far from the origin, 2 mm of noise, a few returns above it.
+            let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+            let mut u = move || rng.next_u32() as f32 / u32::MAX as f32;
+            let truth = Plane { n: Vec3::new(tilt, 0.0, 1.0).normalize(), d: -height };
+            let points: [Point3; 4000] = core::array::from_fn(|k| {
+                let (x, y) = (2.0 + u(), -1.5 + 0.6 * u());
+                let lift = if k % 50 == 0 { 0.05 } else { 0.004 * (u() - 0.5) };
+                let z = (height - truth.n.x * x) / truth.n.z + lift;
+                Point3::new(x, y, z)
+            });
+            let guess = Plane { n: Vec3::z(), d: -(height - tilt * 2.5) };
+            let (Some(a), Some(b)) = (
+                refine(&points, &guess, 0.2),
+                refine_reference(&points, &guess, 0.2),
+            ) else {
+                return Err(proptest::test_runner::TestCaseError::fail("no plane"));
+            };
+            proptest::prop_assert!(a.n.dot(&b.n) > 1.0 - 1e-7, "{:?} {:?}", a, b);
+            proptest::prop_assert!((a.d - b.d).abs() < 1e-4, "{:?} {:?}", a, b);
+        }
+
+        #[test]
+        fn walled_patches_lift_as_the_reference_lifts_them(
+            cells in proptest::collection::vec(0u8..10, 400),
+            share in 0.0f32..0.5,
+        ) {
+            // A 20 × 20 image, mostly table, with returns above it, low returns and no
+            // returns scattered over it, and depth steps at two columns that split patches.
+            let mut mask = [0u8; 400];
+            let mut depth = [0u16; 400];
+            for (i, &m) in cells.iter().enumerate() {
+                mask[i] = match m {
+                    0..=5 => TABLE,
+                    6 | 7 => CANDIDATE,
+                    8 => LOW,
+                    _ => DROPPED,
+                };
+                depth[i] = 1000 + 40 * (i % 20 / 7) as u16;
+            }
+            let cfg = TableConfig { enclosed_share: share, ..TableConfig::default() };
+            let mut reference = mask;
+            let (mut queue, mut reference_queue) = ([0u32; 400], [0u32; 400]);
+            let lifted = lift_enclosed_table(&mut mask, &depth, 20, 0.02, &cfg, &mut queue);
+            let expected = lift_enclosed_table_reference(
+                &mut reference,
+                &depth,
+                20,
+                0.02,
+                &cfg,
+                &mut reference_queue,
+            );
+            proptest::prop_assert_eq!(lifted, expected);
+            proptest::prop_assert_eq!(mask, reference);
+        }
     }
 
     #[test]

@@ -46,6 +46,15 @@ const RESTING_GAP: f32 = 0.02;
 /// Most primitives one frame yields.
 pub const MAX_FITS: usize = 32;
 
+/// Bounds of one object a new hypothesis of it may stand for; with fewer, it is bounded
+/// too: the best of several bounds of one object fits better than the first (with one, the
+/// perception report's types came out 0.4 points lower, over seeds 1–3).
+const VARIANTS: usize = 2;
+
+/// Bounded hypotheses kept from one pass of the loop to the next, at most: two passes' worth
+/// (each type's best, cylinders upright and lying apart).
+const KEPT_BOUNDS: usize = 8 * TOP_HYPOTHESES;
+
 /// Parameters of segmentation. [`SegmentConfig::default`] is gpmp's, with those of the
 /// improvements chapter 6 of the thesis proposes that measured better (see the perception
 /// report); [`SegmentConfig::plain`] is Algorithm 2 as the thesis ran it.
@@ -81,6 +90,14 @@ pub struct SegmentConfig {
     /// Largest share of the pixels meeting a fit that may have seen past its front surface
     /// ([`super::seen_through`]); a fit above it is refused. 1 or more: no such check.
     pub max_seen_through: f32,
+    /// Keep each bounded hypothesis from one pass of the loop to the next for as long as none
+    /// of the points it was bounded on is taken out or set back, and let a new hypothesis of
+    /// the same object ([`Model::same_as`], [`Model::describes`]) stand for the object's kept
+    /// bounds instead of being bounded itself once the object has two, as Schnabel, Wahl &
+    /// Klein ("Efficient RANSAC for point-cloud shape detection", Computer Graphics Forum
+    /// 26(2), 2007) keep their candidates. Off: every hypothesis is bounded afresh, as
+    /// Algorithm 2 is written.
+    pub keep_bounds: bool,
     /// The sensor.
     pub sensor: SensorModel,
 }
@@ -104,6 +121,7 @@ impl Default for SegmentConfig {
             depth_jump: 0.02,
             local_radius: 20,
             max_seen_through: 0.02,
+            keep_bounds: true,
             sensor: SensorModel::default(),
         }
     }
@@ -119,6 +137,7 @@ impl SegmentConfig {
             sensor_inliers: false,
             local_sampling: false,
             max_seen_through: 1.0,
+            keep_bounds: false,
             ..Self::default()
         }
     }
@@ -406,10 +425,14 @@ fn segment_in(
     let mut models = heapless::Vec::<(Model, Option<f32>), MAX_FITS>::new();
     // Points set aside with a refused fit, kept in `active` after the first `na`.
     let mut aside = 0;
+    // Hypotheses bounded in earlier passes whose points are still as they were.
+    let mut bounded = heapless::Vec::<Bounded, KEPT_BOUNDS>::new();
     while na >= cfg.min_primitive_size && fits.len() < MAX_FITS {
         let mut best: Option<(Model, u32, u32)> = None;
         // The best hypothesis the frame's free space contradicted.
         let mut refused: Option<(Model, u32)> = None;
+        // Which of the kept bounds are this pass's candidates.
+        let mut in_pass = [false; KEPT_BOUNDS];
         for kind in KINDS {
             let set = SampleSet {
                 points,
@@ -420,7 +443,20 @@ fn segment_in(
                 width,
             };
             for hyp in hypotheses(kind, &ctx, &params, &set, rng) {
-                let Some((model, count, score, seen_through)) = bound(
+                // A hypothesis of an object bounded before, whose points are as they were,
+                // stands for those bounds; it is bounded itself only while the object has
+                // fewer than VARIANTS of them.
+                let mut known = 0;
+                for (b, candidate) in bounded.iter().zip(in_pass.iter_mut()) {
+                    if b.stands_for(&hyp) {
+                        *candidate = true;
+                        known += 1;
+                    }
+                }
+                if known >= VARIANTS {
+                    continue;
+                }
+                let b = bound(
                     &hyp,
                     &ctx,
                     cfg,
@@ -432,19 +468,15 @@ fn segment_in(
                     w.mask,
                     width,
                     w.queue,
-                ) else {
+                );
+                if cfg.keep_bounds && keep_bound(&mut bounded, &mut in_pass, b) {
                     continue;
-                };
-                if seen_through {
-                    if count as usize >= cfg.min_primitive_size
-                        && refused.as_ref().is_none_or(|r| score > r.1)
-                    {
-                        refused = Some((model, score));
-                    }
-                } else if best.as_ref().is_none_or(|b| score > b.2) {
-                    best = Some((model, count, score));
                 }
+                consider(b.outcome, cfg, &mut best, &mut refused);
             }
+        }
+        for (b, _) in bounded.iter().zip(&in_pass).filter(|(_, &c)| c) {
+            consider(b.outcome, cfg, &mut best, &mut refused);
         }
         // The best fit, or else the best hypothesis the frame contradicts: its points stay
         // unexplained (their cells unseen), and the search goes on among the others.
@@ -459,14 +491,25 @@ fn segment_in(
         // their normals), as far as they connect to its inliers.
         let id = fits.len() as u8;
         let mut taken = 0;
+        let explains = model.explainer();
         let len = connected(
-            |i| model.explains(&points[i], tols[i]),
+            |i| explains(&points[i], tols[i]),
             frame,
             cfg,
             &w.active[..na],
             w.mask,
             width,
             w.queue,
+        );
+        // What changes now: a kept bound whose points are among these is bounded again.
+        forget_bounds_on(
+            &mut bounded,
+            Change::Taken,
+            &ctx,
+            &w.queue[..len],
+            points,
+            normals,
+            tols,
         );
         for &q in &w.queue[..len] {
             match count {
@@ -516,6 +559,15 @@ fn segment_in(
         if count.is_some() {
             // A fit took its points: what was set aside gets another look, since what
             // contradicted it may have been those points (a box taken for the union of two).
+            forget_bounds_on(
+                &mut bounded,
+                Change::SetBack,
+                &ctx,
+                &w.active[na..na + aside],
+                points,
+                normals,
+                tols,
+            );
             for &i in &w.active[na..na + aside] {
                 w.mask[i as usize] = ACTIVE;
             }
@@ -620,9 +672,176 @@ fn connected(
     len
 }
 
+/// Weighs a bound as this pass's candidate: the best fit so far, or the best the frame
+/// contradicts (large enough).
+fn consider(
+    outcome: Option<Bound>,
+    cfg: &SegmentConfig,
+    best: &mut Option<(Model, u32, u32)>,
+    refused: &mut Option<(Model, u32)>,
+) {
+    let Some(Bound {
+        model,
+        count,
+        score,
+        seen_through,
+    }) = outcome
+    else {
+        return;
+    };
+    if seen_through {
+        if count as usize >= cfg.min_primitive_size && refused.as_ref().is_none_or(|r| score > r.1)
+        {
+            *refused = Some((model, score));
+        }
+    } else if best.as_ref().is_none_or(|b| score > b.2) {
+        *best = Some((model, count, score));
+    }
+}
+
+/// Keeps bound `b` as a candidate of this pass (`in_pass`), in place of the oldest kept bound
+/// that is not one; `false` when all are (then it is not kept).
+fn keep_bound(
+    bounded: &mut heapless::Vec<Bounded, KEPT_BOUNDS>,
+    in_pass: &mut [bool; KEPT_BOUNDS],
+    b: Bounded,
+) -> bool {
+    if bounded.is_full() {
+        let Some(old) = in_pass.iter().position(|&c| !c) else {
+            return false;
+        };
+        bounded.remove(old);
+        in_pass.copy_within(old + 1.., old);
+    }
+    let at = bounded.len();
+    // Room made above.
+    let _ = bounded.push(b);
+    in_pass[at] = true;
+    true
+}
+
+/// A hypothesis bounded ([`bound`]).
+#[derive(Clone, Copy, Debug, PartialEq)]
+struct Bound {
+    /// The model refined and bounded on the hypothesis's component.
+    model: Model,
+    /// The points of its component that are its inliers.
+    count: u32,
+    /// Those, a point facing up counting [`TOP_WEIGHT`] times less.
+    score: u32,
+    /// Whether the frame's free space contradicts it ([`seen_through`]).
+    seen_through: bool,
+}
+
+/// What [`bound`] made of a hypothesis, and what it depends on: the largest connected set of
+/// the active points that are inliers of the hypothesis, and those of the points the models in
+/// `used` explain. Taking points out of other sets leaves these the largest, and setting points
+/// back can join them to any: while neither touches them, bounding the hypothesis again gives
+/// the same.
+#[derive(Clone, Copy, Debug)]
+struct Bounded {
+    /// The hypothesis.
+    hyp: Model,
+    /// The pixels its inliers' connected set spans.
+    span: Span,
+    /// The bounded fit, if the hypothesis makes one.
+    outcome: Option<Bound>,
+    /// The bounded models whose explained points were looked at, and the pixels those span.
+    used: [Option<(Model, Span)>; 2],
+}
+
+/// How a set of points changes: taken out of the active ones, or set back among them.
+#[derive(Clone, Copy, Debug, PartialEq)]
+enum Change {
+    /// Taken out.
+    Taken,
+    /// Set back.
+    SetBack,
+}
+
+impl Bounded {
+    /// Whether hypothesis `hyp` stands for this bound: the same as its hypothesis, or of the
+    /// object its fit is ([`Model::describes`]).
+    fn stands_for(&self, hyp: &Model) -> bool {
+        self.hyp.same_as(hyp) || self.outcome.is_some_and(|o| hyp.describes(&o.model))
+    }
+
+    /// Whether a change of point `p` at pixel `q` may change the bound.
+    fn depends_on(
+        &self,
+        change: Change,
+        ctx: &Context,
+        q: usize,
+        p: &Point3,
+        n: &Vec3,
+        tol: f32,
+    ) -> bool {
+        let near = |span: &Span| change == Change::SetBack || span.holds(q);
+        (near(&self.span) && self.hyp.is_inlier(ctx, p, n, tol))
+            || self
+                .used
+                .iter()
+                .flatten()
+                .any(|(m, span)| near(span) && m.explains(p, tol))
+    }
+}
+
+/// The rectangle of pixels a set of points spans, in rows and columns of the image.
+#[derive(Clone, Copy, Debug, PartialEq)]
+struct Span {
+    /// Image width (px).
+    width: usize,
+    /// First and last column.
+    u: (usize, usize),
+    /// First and last row.
+    v: (usize, usize),
+}
+
+impl Span {
+    /// The span of `pixels` (indices into an image `width` wide); empty for none.
+    fn of(pixels: &[u32], width: usize) -> Span {
+        let mut s = Span {
+            width,
+            u: (usize::MAX, 0),
+            v: (usize::MAX, 0),
+        };
+        for &q in pixels {
+            let (u, v) = (q as usize % width, q as usize / width);
+            s.u = (s.u.0.min(u), s.u.1.max(u));
+            s.v = (s.v.0.min(v), s.v.1.max(v));
+        }
+        s
+    }
+
+    /// Whether pixel `q` lies in it.
+    fn holds(&self, q: usize) -> bool {
+        let (u, v) = (q % self.width, q / self.width);
+        (self.u.0..=self.u.1).contains(&u) && (self.v.0..=self.v.1).contains(&v)
+    }
+}
+
+/// Drops the bounds of `bounded` that depend on any of the points `changed`.
+// Per-pixel buffers passed apart, as in `bound`.
+#[allow(clippy::too_many_arguments)]
+fn forget_bounds_on(
+    bounded: &mut heapless::Vec<Bounded, KEPT_BOUNDS>,
+    change: Change,
+    ctx: &Context,
+    changed: &[u32],
+    points: &[Point3],
+    normals: &[Vec3],
+    tols: &[f32],
+) {
+    bounded.retain(|b| {
+        !changed.iter().any(|&q| {
+            let q = q as usize;
+            b.depends_on(change, ctx, q, &points[q], &normals[q], tols[q])
+        })
+    });
+}
+
 /// Line 7 and the bounds: the hypothesis's largest connected component, the model refined and
-/// bounded on it, the number of its points that are inliers of the bounded model, its score,
-/// and whether the frame's free space contradicts it ([`seen_through`]).
+/// bounded on it ([`Bound`]), and what that depends on.
 // Per-pixel buffers passed apart, so that the borrows of the hot loop stay disjoint.
 #[allow(clippy::too_many_arguments)]
 fn bound(
@@ -637,7 +856,7 @@ fn bound(
     mask: &mut [u8],
     width: usize,
     queue: &mut [u32],
-) -> Option<(Model, u32, u32, bool)> {
+) -> Bounded {
     let len = connected(
         |i| h.is_inlier(ctx, &points[i], &normals[i], tols[i]),
         frame,
@@ -647,10 +866,16 @@ fn bound(
         width,
         queue,
     );
+    let mut out = Bounded {
+        hyp: *h,
+        span: Span::of(&queue[..len], width),
+        outcome: None,
+        used: [None; 2],
+    };
     // The rough component may be only the sides (a cylinder's cap joins once bounded): the size
     // test is on the bounded fit's points, in the caller.
     if len < cfg.min_primitive_size / 4 {
-        return None;
+        return out;
     }
     let component = Points {
         idx: &queue[..len],
@@ -658,10 +883,9 @@ fn bound(
         normals,
         tol: tols,
     };
-    let mut m = h.refine(ctx, component)?;
-    if !m.plausible(ctx) {
-        return None;
-    }
+    let Some(mut m) = h.refine(ctx, component).filter(|m| m.plausible(ctx)) else {
+        return out;
+    };
     let seen = |m: &Model, mask: &[u8]| {
         cfg.max_seen_through < 1.0 && {
             let fit = m.to_primitive();
@@ -677,8 +901,9 @@ fn bound(
         }
     };
     let explained_by = |m: &Model, mask: &mut [u8], queue: &mut [u32]| {
+        let explains = m.explainer();
         connected(
-            |i| m.explains(&points[i], tols[i]),
+            |i| explains(&points[i], tols[i]),
             frame,
             cfg,
             active,
@@ -694,6 +919,7 @@ fn bound(
         // Seen through below: an object resting on another, standing where the points it
         // explains end (edges included, whatever their normals).
         let len = explained_by(&m, mask, queue);
+        out.used[0] = Some((m, Span::of(&queue[..len], width)));
         explained_len = Some(len);
         let explained = Points {
             idx: &queue[..len],
@@ -719,6 +945,7 @@ fn bound(
     // Connected through everything the model explains (edges between faces included), counted
     // by the points it fits with their normals too.
     let len = explained_len.unwrap_or_else(|| explained_by(&m, mask, queue));
+    out.used[1] = Some((m, Span::of(&queue[..len], width)));
     for &q in &queue[..len] {
         let i = q as usize;
         if m.is_inlier(ctx, &points[i], &normals[i], tols[i]) {
@@ -737,11 +964,18 @@ fn bound(
             tol: tols,
         };
         if c.side_arc(ctx, pts) < MIN_ARC {
-            return None;
+            return out;
         }
     }
-    Some((m, sides + tops, sides + tops / TOP_WEIGHT, contradicted))
+    out.outcome = Some(Bound {
+        model: m,
+        count: sides + tops,
+        score: sides + tops / TOP_WEIGHT,
+        seen_through: contradicted,
+    });
+    out
 }
+
 /// The least dimension of a shape (m): a box's smallest side, a cylinder's diameter or
 /// height, a sphere's diameter.
 pub fn thickness(s: &Shape) -> f32 {

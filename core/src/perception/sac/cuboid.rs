@@ -72,12 +72,15 @@ impl SampleConsensusModel for BoxModel {
     fn is_inlier(&self, ctx: &Context, p: &Point3, n: &Vec3, tol: f32) -> bool {
         let q = self.rot.inverse_transform_vector(&(p - self.origin));
         if !self.bounded {
-            // On a face (normal along an axis), or on an edge or corner (normal between two
-            // or three axes), within reach of the anchor.
-            let c = [0, 1, 2].map(|i| n.dot(&self.rot.matrix().column(i).into_owned()).abs());
+            // Within reach of the anchor, on a face (normal along an axis), or on an edge or
+            // corner (normal between two or three axes).
+            if q.norm_squared() >= BOX_REACH * BOX_REACH {
+                return false;
+            }
+            let c = self.rot.inverse_transform_vector(n).abs();
             let aligned = c.iter().any(|&x| x > ctx.cos_normal);
             let edge = c.iter().filter(|&&x| x > 0.55).count() >= 2;
-            return (aligned || edge) && q.norm() < BOX_REACH;
+            return aligned || edge;
         }
         // Eq. 3.12: the distance to the nearest face, and that face's normal.
         let half = Vec3::new(self.size[0], self.size[1], self.size[2]) * 0.5;
@@ -221,5 +224,60 @@ impl SampleConsensusModel for BoxModel {
 
     fn into_model(self) -> Model {
         Model::Box(self)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::perception::sac::tests::ctx;
+    use proptest::prelude::*;
+
+    /// An unbounded box hypothesis's inlier test as it reads: the normal's angle to each axis,
+    /// then the reach; and how near the answer lies to a threshold.
+    fn unbounded_is_inlier_reference(
+        m: &BoxModel,
+        ctx: &Context,
+        p: &Point3,
+        n: &Vec3,
+    ) -> (bool, f32) {
+        let q = m.rot.inverse_transform_vector(&(p - m.origin));
+        let c = [0, 1, 2].map(|i| n.dot(&m.rot.matrix().column(i).into_owned()).abs());
+        let aligned = c.iter().any(|&x| x > ctx.cos_normal);
+        let edge = c.iter().filter(|&&x| x > 0.55).count() >= 2;
+        let margin = c
+            .iter()
+            .map(|&x| (x - ctx.cos_normal).abs().min((x - 0.55).abs()))
+            .fold((q.norm() - BOX_REACH).abs(), f32::min);
+        ((aligned || edge) && q.norm() < BOX_REACH, margin)
+    }
+
+    proptest! {
+        #[test]
+        fn the_unbounded_inlier_test_answers_as_the_reference(
+            yaw in -3.2f32..3.2,
+            p in (-0.5f32..0.5, -0.5f32..0.5, -0.5f32..0.5),
+            n in (-1.0f32..1.0, -1.0f32..1.0, -1.0f32..1.0),
+        ) {
+            let ctx = ctx();
+            let m = BoxModel {
+                origin: Point3::new(0.1, 0.0, 0.05),
+                rot: Rotation3::from_axis_angle(&Vec3::z_axis(), yaw),
+                size: [0.0; 3],
+                bounded: false,
+            };
+            let Some(n) = Vec3::new(n.0, n.1, n.2).try_normalize(1e-3) else {
+                return Ok(());
+            };
+            let q = m.origin + Vec3::new(p.0, p.1, p.2);
+            // Anywhere, and with a normal along an axis.
+            let along = m.rot * (Vec3::x() + n * 0.2).normalize();
+            for n in [n, along] {
+                let (expected, margin) = unbounded_is_inlier_reference(&m, &ctx, &q, &n);
+                if margin > 1e-4 {
+                    prop_assert_eq!(m.is_inlier(&ctx, &q, &n, 0.005), expected);
+                }
+            }
+        }
     }
 }

@@ -162,24 +162,29 @@ impl SampleConsensusModel for CylinderModel {
         let axis = self.axis();
         let d = p - self.origin;
         let t = d.dot(&axis);
-        let rho_v = d - axis * t;
-        let rho = rho_v.norm();
         let h = self.height;
         if self.bounded && (t < -tol || t > h + tol) {
             return false;
         }
+        let rho_v = d - axis * t;
+        let rho2 = rho_v.norm_squared();
+        let outer = self.radius + tol;
         // The caps, once the height is known (before, any disc of points facing up would vouch
         // for any radius): an upright cylinder shows its top, a lying one either end.
         let along = n.dot(&axis);
         if along > ctx.cos_normal {
-            return self.bounded && rho < self.radius + tol && (t - h).abs() < tol;
+            return self.bounded && rho2 < outer * outer && (t - h).abs() < tol;
         }
         if along < -ctx.cos_normal {
-            return self.bounded && rho < self.radius + tol && t.abs() < tol;
+            return self.bounded && rho2 < outer * outer && t.abs() < tol;
         }
-        if rho <= 0.0 {
+        // The side: within a tolerance of the radius (the test below fails otherwise, its
+        // normal term being at least 0), then by Eq. 3.12 with the normal.
+        let inner = self.radius - tol;
+        if rho2 <= 0.0 || rho2 >= outer * outer || (inner > 0.0 && rho2 <= inner * inner) {
             return false;
         }
+        let rho = libm::sqrtf(rho2);
         let e = (rho - self.radius) / tol;
         e * e + ctx.normal_term(n, &(rho_v / rho)) < 1.0
     }
@@ -387,6 +392,92 @@ impl SampleConsensusModel for LyingCylinderModel {
 mod tests {
     use super::*;
     use crate::perception::sac::tests::ctx;
+    use proptest::prelude::*;
+
+    /// [`CylinderModel::is_inlier`] as Eq. 3.12 reads, with the distance from the axis
+    /// worked out first; and how near the answer lies to a threshold (below 1e-4: either
+    /// answer is right in single precision).
+    fn is_inlier_reference(
+        m: &CylinderModel,
+        ctx: &Context,
+        p: &Point3,
+        n: &Vec3,
+        tol: f32,
+    ) -> (bool, f32) {
+        let axis = m.axis();
+        let d = p - m.origin;
+        let t = d.dot(&axis);
+        let rho_v = d - axis * t;
+        let rho = rho_v.norm();
+        let h = m.height;
+        let near_end = (t + tol).abs().min((t - h - tol).abs());
+        if m.bounded && (t < -tol || t > h + tol) {
+            return (false, near_end);
+        }
+        let along = n.dot(&axis);
+        let rim = (rho - m.radius - tol).abs();
+        if along > ctx.cos_normal {
+            let cap = ((t - h).abs() - tol).abs();
+            return (
+                m.bounded && rho < m.radius + tol && (t - h).abs() < tol,
+                rim.min(cap),
+            );
+        }
+        if along < -ctx.cos_normal {
+            let cap = (t.abs() - tol).abs();
+            return (
+                m.bounded && rho < m.radius + tol && t.abs() < tol,
+                rim.min(cap),
+            );
+        }
+        if rho <= 0.0 {
+            return (false, 1.0);
+        }
+        let e = (rho - m.radius) / tol;
+        let score = e * e + ctx.normal_term(n, &(rho_v / rho));
+        (score < 1.0, (score - 1.0).abs().min(near_end))
+    }
+
+    proptest! {
+        #[test]
+        fn the_inlier_test_answers_as_the_reference(
+            axis in (-1.0f32..1.0, -1.0f32..1.0, 0.2f32..1.0),
+            radius in 0.01f32..0.1,
+            height in 0.02f32..0.3,
+            bounded in any::<bool>(),
+            p in (-0.2f32..0.2, -0.2f32..0.2, -0.1f32..0.4),
+            n in (-1.0f32..1.0, -1.0f32..1.0, -1.0f32..1.0),
+            tol in 0.002f32..0.02,
+        ) {
+            let ctx = ctx();
+            let z = Vec3::new(axis.0, axis.1, axis.2).normalize();
+            let m = CylinderModel {
+                origin: Point3::new(0.01, -0.02, 0.0),
+                rot: frame_from_z(z),
+                radius,
+                height,
+                bounded,
+            };
+            let Some(n) = Vec3::new(n.0, n.1, n.2).try_normalize(1e-3) else {
+                return Ok(());
+            };
+            // Anywhere, and near the side with a normal near the side's, where the answers
+            // change.
+            let q = Point3::new(p.0, p.1, p.2);
+            let out = (q - m.origin) - z * (q - m.origin).dot(&z);
+            let Some(radial) = out.try_normalize(1e-3) else {
+                return Ok(());
+            };
+            let side = m.origin + radial * (radius + 0.5 * tol * n.x) + z * (p.2 + 0.1);
+            let tilted = (radial + n * 0.3).normalize();
+            for (q, n) in [(q, n), (side, tilted)] {
+                let (expected, margin) = is_inlier_reference(&m, &ctx, &q, &n, tol);
+                if margin > 1e-4 {
+                    prop_assert_eq!(m.is_inlier(&ctx, &q, &n, tol), expected);
+                }
+            }
+        }
+    }
 
     #[test]
     fn cylinder_refinement_recovers_radius_and_height_from_a_half_arc() {

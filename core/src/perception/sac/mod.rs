@@ -207,6 +207,43 @@ impl Model {
         each_shape!(self, m => m.is_inlier(ctx, p, n, tol))
     }
 
+    /// [`SampleConsensusModel::same_as`] across the shapes: models of two shapes are never
+    /// the same, and two cylinders are the same only with their axes within 10°
+    /// (an upright and a lying can of one place are not).
+    pub fn same_as(&self, other: &Model) -> bool {
+        match (self, other) {
+            (Model::Sphere(a), Model::Sphere(b)) => a.same_as(b),
+            (Model::Cylinder(a), Model::Cylinder(b)) => {
+                a.same_as(b) && a.axis().dot(&b.axis()).abs() > MIN_TURN_COS
+            }
+            (Model::Box(a), Model::Box(b)) => a.same_as(b),
+            _ => false,
+        }
+    }
+
+    /// Whether hypothesis `self` is one of the object that bounded `fit` is: a sphere about
+    /// the same centre and radius ([`SampleConsensusModel::same_as`]); a cylinder about the
+    /// same axis line (within 10° and 2 cm) of the same radius (within 1 cm); a box with the
+    /// same axes (within 10°) whose anchor lies on the fit (within 1 cm).
+    pub fn describes(&self, fit: &Model) -> bool {
+        match (self, fit) {
+            (Model::Sphere(h), Model::Sphere(f)) => h.same_as(f),
+            (Model::Cylinder(h), Model::Cylinder(f)) => {
+                let axis = f.axis();
+                let d = h.origin - f.origin;
+                h.axis().dot(&axis).abs() > MIN_TURN_COS
+                    && (d - axis * d.dot(&axis)).norm() < 0.02
+                    && (h.radius - f.radius).abs() < 0.01
+            }
+            (Model::Box(h), Model::Box(f)) => {
+                let (hm, fm) = (h.rot.matrix(), f.rot.matrix());
+                (0..3).all(|i| (0..3).any(|j| hm.column(i).dot(&fm.column(j)).abs() > MIN_TURN_COS))
+                    && f.surface_gap(&h.origin) <= 0.01
+            }
+            _ => false,
+        }
+    }
+
     /// [`SampleConsensusModel::refine`].
     pub fn refine(&self, ctx: &Context, pts: Points<'_>) -> Option<Model> {
         each_shape!(self, m => m.refine(ctx, pts).map(SampleConsensusModel::into_model))
@@ -241,6 +278,17 @@ impl Model {
     /// primitive or within twice the tolerance of its surface. Used to take a fit's points out.
     pub fn explains(&self, p: &Point3, tol: f32) -> bool {
         self.surface_gap(p) <= 2.0 * tol
+    }
+
+    /// [`Model::explains`] for many points: the model's bounding ball found once, and a point
+    /// farther from it than the tolerance's reach turned away before the exact test (it is
+    /// farther from the solid too). The same answers as [`Model::explains`].
+    pub fn explainer(&self) -> impl Fn(&Point3, f32) -> bool + '_ {
+        let (centre, radius) = self.to_primitive().bounding_ball();
+        move |p, tol| {
+            let reach = radius + 2.0 * tol;
+            (p - centre).norm_squared() <= reach * reach && self.explains(p, tol)
+        }
     }
 
     /// [`SampleConsensusModel::to_primitive`].
@@ -300,6 +348,49 @@ pub(crate) mod tests {
             cos_normal: libm::cosf(0.44),
             min_size: 0.015,
             max_size: 0.25,
+        }
+    }
+
+    proptest::proptest! {
+        /// Turning far points away first gives what the exact test gives.
+        #[test]
+        fn the_explainer_answers_as_explains(
+            shape in 0u8..3,
+            size in (0.02f32..0.2, 0.02f32..0.2, 0.02f32..0.3),
+            yaw in -3.2f32..3.2,
+            p in (-0.4f32..0.4, -0.4f32..0.4, -0.2f32..0.5),
+            tol in 0.001f32..0.02,
+        ) {
+            let rot = Rotation3::from_axis_angle(&Vec3::z_axis(), yaw);
+            let origin = Point3::new(0.05, -0.03, 0.0);
+            let m = match shape {
+                0 => Model::Sphere(SphereModel { centre: origin, radius: size.0, bounded: true }),
+                1 => Model::Cylinder(CylinderModel {
+                    origin,
+                    rot,
+                    radius: size.0,
+                    height: size.2,
+                    bounded: true,
+                }),
+                _ => Model::Box(BoxModel {
+                    origin,
+                    rot,
+                    size: [size.0, size.1, size.2],
+                    bounded: true,
+                }),
+            };
+            let q = Point3::new(p.0, p.1, p.2);
+            let explains = m.explainer();
+            // Anywhere, and just off the solid's outermost point in that direction.
+            let Some(d) = (q - origin).try_normalize(1e-3) else {
+                return Ok(());
+            };
+            let off = m.to_primitive().support(&d) + d * (1.5 * tol);
+            for q in [q, off] {
+                if (m.surface_gap(&q) - 2.0 * tol).abs() > 1e-5 {
+                    proptest::prop_assert_eq!(explains(&q, tol), m.explains(&q, tol));
+                }
+            }
         }
     }
 
