@@ -661,13 +661,19 @@ fn connected(
     width: usize,
     queue: &mut [u32],
 ) -> usize {
+    // Only the members are marked (and set back): the others stay ACTIVE, which no fill takes.
     for &i in active {
         let i = i as usize;
-        mask[i] = if member(i) { INLIER } else { ACTIVE + 10 };
+        if member(i) {
+            mask[i] = INLIER;
+        }
     }
     let len = largest_component(mask, frame.depth, width, active, cfg.depth_jump, queue);
     for &i in active {
-        mask[i as usize] = ACTIVE;
+        let m = &mut mask[i as usize];
+        if *m != ACTIVE {
+            *m = ACTIVE;
+        }
     }
     len
 }

@@ -7,8 +7,10 @@ use super::{Context, SampleConsensusModel};
 use crate::geometry::math::{Point3, Vec3};
 use crate::sampling::uniform_below;
 
-/// Mask value of a point still to be explained.
-pub const ACTIVE: u8 = 1;
+/// Mask value of a point still to be explained (not
+/// [`INLIER`](crate::perception::component::INLIER): a connected set is found among the active
+/// points by marking only its members).
+pub const ACTIVE: u8 = 5;
 
 /// Hypotheses per type that RANSAC hands on to be bounded and scored in full.
 pub const TOP_HYPOTHESES: usize = 3;
