@@ -252,9 +252,9 @@ fn refine(points: &[Point3], pl: &Plane, tol: f32) -> Option<Plane> {
     }
     let offset = (total + block) / n as f32;
     let mean = shift + offset;
-    // Σ (p − mean)(p − mean)ᵀ = Σ d dᵀ − n · offset offsetᵀ, with d = p − shift.
+    // Σ (p − mean)(p − mean)ᵀ = Σ d dᵀ − n · offset offsetᵀ, with d = p − shift; divided by
+    // n, a mean square, so that the eigen solver works on numbers near 1 m².
     let scatter = (cov + part) / n as f32 - offset * offset.transpose();
-    // Scaled to a mean square, so that the eigen solver works on numbers near 1 m².
     let eig = nalgebra::SymmetricEigen::new(scatter);
     let (mut imin, mut vmin) = (0, f32::INFINITY);
     for i in 0..3 {
@@ -302,12 +302,15 @@ pub fn filter_cloud(
             n += 1;
         } else if h > -cfg.tolerance {
             // The band is the flatness and more: below it no band need be worked out.
-            let cos = if range > 0.0 {
-                (ray.dot(&table.n) / range).abs()
-            } else {
-                1.0
+            let in_band = || {
+                let cos = if range > 0.0 {
+                    (ray.dot(&table.n) / range).abs()
+                } else {
+                    1.0
+                };
+                h <= table_band(cfg, sensor, range, cos)
             };
-            *m = if h <= cfg.flatness || h <= table_band(cfg, sensor, range, cos) {
+            *m = if h <= cfg.flatness || in_band() {
                 TABLE
             } else {
                 LOW
