@@ -142,3 +142,23 @@ fn upright_cylinders_on_a_real_table_match_the_circle_of_their_points() {
     }
     assert!(seen >= 3, "{seen} upright cylinders");
 }
+
+/// Bowls on a real table (learn36: three, none of them a cylinder, a sphere or a box): each
+/// found as the upright cylinder that holds it, one object per bowl, and none of their points
+/// free space.
+#[test]
+fn bowls_on_a_real_table_are_found_as_the_cylinders_that_hold_them() {
+    let f = score_frame(36, &pcd::read(&frame(36)).unwrap(), 1).unwrap();
+    assert_eq!(f.scores.len(), 3, "{:?}", f.scores);
+    for s in &f.scores {
+        assert!(s.found, "{s:?}");
+        assert!(s.hits as f64 >= 0.8 * s.pixels as f64, "{s:?}");
+    }
+    assert_eq!(f.objects, 3, "{} objects", f.objects);
+    assert_eq!(f.unsafe_points, 0);
+    // Four round containers (learn39): the inside of each, past the depth edge at its
+    // rim, is its own fit's, not an object of its own.
+    let f = score_frame(39, &pcd::read(&frame(39)).unwrap(), 1).unwrap();
+    assert!(f.scores.iter().all(|s| s.found), "{:?}", f.scores);
+    assert_eq!(f.objects, f.scores.len(), "{} objects", f.objects);
+}

@@ -7,7 +7,8 @@
 //! One kind of return past the front surface does not contradict: one on the object's own
 //! inside, within [`WALL`] of the fit's surface and not the table's — the inner wall and floor
 //! of an open container (a mug, a bowl, a tin without its lid), whose solid fit holds the
-//! inside as well.
+//! inside as well. A hull that holds a curved object ([`seen_through_within`] with no wall)
+//! is contradicted only by a ray that saw past all of it.
 //!
 //! Nothing here panics: pixels come from the camera's own rectangle of the primitive, and the
 //! frame is [`DepthFrame::validate`]d by the caller.
@@ -75,7 +76,22 @@ pub fn seen_through(
     margin: f32,
     max_rays: u32,
 ) -> SeenThrough {
-    let (hollow, outer) = (p.offset(-WALL), p.offset(margin));
+    seen_through_within(p, frame, is_table, margin, max_rays, Some(WALL))
+}
+
+/// [`seen_through`] with the object's own inside `wall` deep (m); or, for `None`, a hull that
+/// holds a curved object (a bowl in the upright cylinder that holds it): every return inside
+/// it is the object's or the table's under its rounded foot, and only a ray that saw past the
+/// whole hull contradicts it.
+pub fn seen_through_within(
+    p: &Primitive,
+    frame: &DepthFrame<'_>,
+    is_table: impl Fn(usize) -> bool,
+    margin: f32,
+    max_rays: u32,
+    wall: Option<f32>,
+) -> SeenThrough {
+    let (hollow, outer) = (wall.map(|w| p.offset(-w)), p.offset(margin));
     let cam = &frame.camera;
     let rect = cam.rect_of(&p.aabb()).intersect(&cam.full_rect());
     let mut out = SeenThrough::default();
@@ -107,8 +123,12 @@ pub fn seen_through(
             }
             let at = cam.point_at(u as usize, v as usize, z);
             out.covered += 1;
-            let own_inside =
-                ret > 0.0 && !is_table(i) && outer.contains(&at) && !hollow.contains(&at);
+            let own_inside = ret > 0.0
+                && outer.contains(&at)
+                && match &hollow {
+                    Some(h) => !is_table(i) && !h.contains(&at),
+                    None => true,
+                };
             if (at - eye).norm() > t0.max(0.0) + margin && !own_inside {
                 out.through += 1;
             }

@@ -10,9 +10,9 @@ use super::plane::{
 use super::sac::ransac::{ransac, RansacParams, SampleSet, ACTIVE, TOP_HYPOTHESES};
 use super::sac::{
     support_height, BoxModel, Context, CylinderModel, Kind, LyingCylinderModel, Model, Points,
-    SampleConsensusModel, SphereModel, KINDS,
+    RevolvedModel, SampleConsensusModel, SphereModel, KINDS,
 };
-use super::seen_through::seen_through;
+use super::seen_through::{seen_through, seen_through_within};
 use super::{need, PerceptionError};
 use crate::belief::sensor::SensorModel;
 use crate::geometry::math::{Point3, Vec3};
@@ -20,6 +20,10 @@ use crate::geometry::primitive::{Primitive, Shape};
 
 /// A cylinder's side inliers must spread over at least this arc (rad; 50°).
 const MIN_ARC: f32 = 0.8727;
+
+/// A solid of revolution's inliers must spread over at least this arc about its axis (rad;
+/// 120°): a round object shows its near wall and, when open, its far wall's inside.
+const MIN_REVOLVED_ARC: f32 = 2.0944;
 
 /// In choosing the type, a point facing up counts this many times less than one on a side.
 const TOP_WEIGHT: u32 = 4;
@@ -98,6 +102,11 @@ pub struct SegmentConfig {
     /// 26(2), 2007) keep their candidates. Off: every hypothesis is bounded afresh, as
     /// Algorithm 2 is written.
     pub keep_bounds: bool,
+    /// After the loop, fit what it left unexplained as upright solids of revolution (a bowl,
+    /// a vase: [`RevolvedModel`]), each as the upright cylinder that holds it, where one
+    /// explains `min_primitive_size` points over a wide arc about its axis and the frame does
+    /// not see through it. Constrained only.
+    pub revolved_hulls: bool,
     /// The sensor.
     pub sensor: SensorModel,
 }
@@ -122,6 +131,7 @@ impl Default for SegmentConfig {
             local_radius: 20,
             max_seen_through: 0.02,
             keep_bounds: true,
+            revolved_hulls: true,
             sensor: SensorModel::default(),
         }
     }
@@ -138,6 +148,7 @@ impl SegmentConfig {
             local_sampling: false,
             max_seen_through: 1.0,
             keep_bounds: false,
+            revolved_hulls: false,
             ..Self::default()
         }
     }
@@ -575,6 +586,98 @@ fn segment_in(
             aside = 0;
         }
     }
+    if cfg.revolved_hulls && ctx.constrained {
+        // What the three models left, set-aside points included: upright solids of
+        // revolution, each as the cylinder that holds it.
+        for &i in &w.active[na..na + aside] {
+            w.mask[i as usize] = ACTIVE;
+        }
+        na += aside;
+        aside = 0;
+        na = take_held(&models, points, &mut w.active[..na], w.mask, w.segment_of);
+        while na >= cfg.min_primitive_size && fits.len() < MAX_FITS {
+            // Scattered leftovers (edges, slivers, noise) hold no object: sample only while
+            // some connected set of them is large enough to be one.
+            let largest = connected(
+                |_| true,
+                frame,
+                cfg,
+                &w.active[..na],
+                w.mask,
+                width,
+                w.queue,
+            );
+            if largest < cfg.min_primitive_size {
+                break;
+            }
+            let set = SampleSet {
+                points,
+                normals,
+                tols,
+                active: &w.active[..na],
+                mask: w.mask,
+                width,
+            };
+            let mut best: Option<(RevolvedModel, u32)> = None;
+            for hyp in ransac::<RevolvedModel>(&ctx, &params, &set, rng) {
+                let hull = bound_revolved(
+                    &hyp,
+                    &ctx,
+                    cfg,
+                    frame,
+                    points,
+                    normals,
+                    tols,
+                    &w.active[..na],
+                    w.mask,
+                    width,
+                    w.queue,
+                );
+                if let Some((m, count)) = hull {
+                    if best.is_none_or(|b| count > b.1) {
+                        best = Some((m, count));
+                    }
+                }
+            }
+            let Some((hull, count)) = best.filter(|b| b.1 as usize >= cfg.min_primitive_size)
+            else {
+                break;
+            };
+            let model = hull.into_model();
+            let explains = model.explainer();
+            let len = connected(
+                |i| explains(&points[i], tols[i]),
+                frame,
+                cfg,
+                &w.active[..na],
+                w.mask,
+                width,
+                w.queue,
+            );
+            let id = fits.len() as u8;
+            for &q in &w.queue[..len] {
+                w.segment_of[q as usize] = id;
+            }
+            let own = Points {
+                idx: &w.queue[..len],
+                points,
+                normals,
+                tol: tols,
+            };
+            // The loop runs only while fits.len() < MAX_FITS.
+            let _ = models.push((model, support_height(&ctx, own)));
+            let _ = fits.push(Fit {
+                kind: Kind::Cylinder,
+                primitive: model.to_primitive(),
+                inliers: count,
+            });
+            let kept = take_held(&models, points, &mut w.active[..na], w.mask, w.segment_of);
+            if kept == na {
+                break;
+            }
+            na = kept;
+        }
+    }
     report.left = na + aside;
     rest_on_one_another(&ctx, &mut models);
     for (fit, (model, _)) in fits.iter_mut().zip(&models) {
@@ -980,6 +1083,118 @@ fn bound(
         seen_through: contradicted,
     });
     out
+}
+
+/// Gives each of the `active` points that lies inside a fit of `models` (or that a fit has
+/// already taken) to that fit, and moves the rest to the front; returns how many are left. A
+/// point inside a fit it did not connect to — a container's inside, past the depth edge at its
+/// rim — is that fit's own, not another object.
+fn take_held(
+    models: &[(Model, Option<f32>)],
+    points: &[Point3],
+    active: &mut [u32],
+    mask: &mut [u8],
+    segment_of: &mut [u8],
+) -> usize {
+    let mut kept = 0;
+    for a in 0..active.len() {
+        let i = active[a] as usize;
+        if segment_of[i] == NO_SEGMENT {
+            if let Some(k) = models
+                .iter()
+                .position(|(m, _)| m.surface_gap(&points[i]) <= 0.0)
+            {
+                segment_of[i] = k as u8;
+            }
+        }
+        if segment_of[i] == NO_SEGMENT {
+            active[kept] = i as u32;
+            kept += 1;
+        } else {
+            mask[i] = 0;
+        }
+    }
+    kept
+}
+
+/// A solid-of-revolution hypothesis bounded: the hull refined on its largest connected set of
+/// inliers, and its inliers among what that hull explains (connected); `None` unless they
+/// spread over [`MIN_REVOLVED_ARC`], make up half of what it explains, and the frame sees
+/// through no more of the hull than `max_seen_through` (the object's returns anywhere inside
+/// it are its own).
+// Per-pixel buffers passed apart, as in `bound`.
+#[allow(clippy::too_many_arguments)]
+fn bound_revolved(
+    h: &RevolvedModel,
+    ctx: &Context,
+    cfg: &SegmentConfig,
+    frame: &DepthFrame<'_>,
+    points: &[Point3],
+    normals: &[Vec3],
+    tols: &[f32],
+    active: &[u32],
+    mask: &mut [u8],
+    width: usize,
+    queue: &mut [u32],
+) -> Option<(RevolvedModel, u32)> {
+    let len = connected(
+        |i| h.is_inlier(ctx, &points[i], &normals[i], tols[i]),
+        frame,
+        cfg,
+        active,
+        mask,
+        width,
+        queue,
+    );
+    if len < cfg.min_primitive_size / 2 {
+        return None;
+    }
+    let component = Points {
+        idx: &queue[..len],
+        points,
+        normals,
+        tol: tols,
+    };
+    let m = h.refine(ctx, component).filter(|m| m.plausible(ctx))?;
+    let model = m.into_model();
+    let explains = model.explainer();
+    let len = connected(
+        |i| explains(&points[i], tols[i]),
+        frame,
+        cfg,
+        active,
+        mask,
+        width,
+        queue,
+    );
+    let own = Points {
+        idx: &queue[..len],
+        points,
+        normals,
+        tol: tols,
+    };
+    let count = own
+        .iter_tol()
+        .filter(|(p, n, tol)| m.is_inlier(ctx, p, n, *tol))
+        .count() as u32;
+    if 2 * count < len as u32 || m.arc(ctx, own) < MIN_REVOLVED_ARC {
+        return None;
+    }
+    if cfg.max_seen_through < 1.0 {
+        let inner = m.to_primitive().offset(-SEEN_THROUGH_SHRINK);
+        let s = seen_through_within(
+            &inner,
+            frame,
+            |i| mask[i] == TABLE,
+            SEEN_THROUGH_MARGIN,
+            SEEN_THROUGH_RAYS,
+            None,
+        );
+        if s.through >= MIN_SEEN_THROUGH && s.fraction() > cfg.max_seen_through {
+            return None;
+        }
+    }
+    Some((m, count))
 }
 
 /// The least dimension of a shape (m): a box's smallest side, a cylinder's diameter or

@@ -7,7 +7,8 @@
 //!
 //! *Constrained* models use the table found by `filter_cloud`: cylinders stand upright on it,
 //! spheres and boxes rest on it (boxes turn about its normal only), so a sphere or box comes
-//! from one oriented point and a cylinder from two. Unconstrained models are the thesis's:
+//! from one oriented point and a cylinder from two. [`revolved`] fits what those leave — an
+//! upright solid of revolution such as a bowl — as the upright cylinder that holds it. Unconstrained models are the thesis's:
 //! any axis, any orientation, two oriented points each.
 //!
 //! [`Model`] holds a fit of any of the three shapes for the code that handles them alike
@@ -17,6 +18,7 @@ pub mod cuboid;
 pub mod cylinder;
 pub mod histogram;
 pub mod ransac;
+pub mod revolved;
 pub mod sphere;
 
 use crate::belief::sensor::SensorModel;
@@ -27,6 +29,7 @@ use nalgebra::{Matrix3, Rotation3};
 
 pub use cuboid::BoxModel;
 pub use cylinder::{CylinderModel, LyingCylinderModel};
+pub use revolved::RevolvedModel;
 pub use sphere::SphereModel;
 
 /// Primitive type.
@@ -104,12 +107,12 @@ pub struct Points<'a> {
 }
 
 impl Points<'_> {
-    fn iter(&self) -> impl Iterator<Item = (Point3, Vec3)> + Clone + '_ {
+    pub(crate) fn iter(&self) -> impl Iterator<Item = (Point3, Vec3)> + Clone + '_ {
         self.idx
             .iter()
             .map(|&i| (self.points[i as usize], self.normals[i as usize]))
     }
-    fn iter_tol(&self) -> impl Iterator<Item = (Point3, Vec3, f32)> + Clone + '_ {
+    pub(crate) fn iter_tol(&self) -> impl Iterator<Item = (Point3, Vec3, f32)> + Clone + '_ {
         self.idx.iter().map(|&i| {
             (
                 self.points[i as usize],
