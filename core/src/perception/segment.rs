@@ -502,11 +502,12 @@ fn segment_in(
         // their normals), as far as they connect to its inliers.
         let id = fits.len() as u8;
         let mut taken = 0;
-        let explains = model.explainer();
-        let len = connected(
-            |i| explains(&points[i], tols[i]),
+        let len = explained(
+            &model,
             frame,
             cfg,
+            points,
+            tols,
             &w.active[..na],
             w.mask,
             width,
@@ -644,11 +645,12 @@ fn segment_in(
                 break;
             };
             let model = hull.into_model();
-            let explains = model.explainer();
-            let len = connected(
-                |i| explains(&points[i], tols[i]),
+            let len = explained(
+                &model,
                 frame,
                 cfg,
+                points,
+                tols,
                 &w.active[..na],
                 w.mask,
                 width,
@@ -779,6 +781,34 @@ fn connected(
         }
     }
     len
+}
+
+/// The largest connected set of the active points model `m` explains ([`Model::explainer`]:
+/// in or on it, edges included, whatever their normals), written to the front of `queue`;
+/// returns its size.
+// Per-pixel buffers passed apart, as in `bound`.
+#[allow(clippy::too_many_arguments)]
+fn explained(
+    m: &Model,
+    frame: &DepthFrame<'_>,
+    cfg: &SegmentConfig,
+    points: &[Point3],
+    tols: &[f32],
+    active: &[u32],
+    mask: &mut [u8],
+    width: usize,
+    queue: &mut [u32],
+) -> usize {
+    let explains = m.explainer();
+    connected(
+        |i| explains(&points[i], tols[i]),
+        frame,
+        cfg,
+        active,
+        mask,
+        width,
+        queue,
+    )
 }
 
 /// Weighs a bound as this pass's candidate: the best fit so far, or the best the frame
@@ -1010,16 +1040,7 @@ fn bound(
         }
     };
     let explained_by = |m: &Model, mask: &mut [u8], queue: &mut [u32]| {
-        let explains = m.explainer();
-        connected(
-            |i| explains(&points[i], tols[i]),
-            frame,
-            cfg,
-            active,
-            mask,
-            width,
-            queue,
-        )
+        explained(m, frame, cfg, points, tols, active, mask, width, queue)
     };
     let mut contradicted = seen(&m, mask);
     // `queue[..len]` holds what `m` explains, once taken.
@@ -1156,12 +1177,12 @@ fn bound_revolved(
         tol: tols,
     };
     let m = h.refine(ctx, component).filter(|m| m.plausible(ctx))?;
-    let model = m.into_model();
-    let explains = model.explainer();
-    let len = connected(
-        |i| explains(&points[i], tols[i]),
+    let len = explained(
+        &m.into_model(),
         frame,
         cfg,
+        points,
+        tols,
         active,
         mask,
         width,
