@@ -538,13 +538,7 @@ fn segment_in(
                 normals,
                 tol: tols,
             };
-            // The loop runs only while fits.len() < MAX_FITS.
-            let _ = models.push((model, support_height(&ctx, own)));
-            let _ = fits.push(Fit {
-                kind: model.kind(),
-                primitive: model.to_primitive(),
-                inliers: count,
-            });
+            keep_fit(&ctx, model, count, own, &mut models, fits);
         }
         let (mut kept, mut new_aside) = (0, 0);
         for a in 0..na {
@@ -666,13 +660,7 @@ fn segment_in(
                 normals,
                 tol: tols,
             };
-            // The loop runs only while fits.len() < MAX_FITS.
-            let _ = models.push((model, support_height(&ctx, own)));
-            let _ = fits.push(Fit {
-                kind: Kind::Cylinder,
-                primitive: model.to_primitive(),
-                inliers: count,
-            });
+            keep_fit(&ctx, model, count, own, &mut models, fits);
             let kept = take_held(&models, points, &mut w.active[..na], w.mask, w.segment_of);
             if kept == na {
                 break;
@@ -809,6 +797,25 @@ fn explained(
         width,
         queue,
     )
+}
+
+/// Keeps `model` as the next fit, with its `count` inliers, and beside it the height of the
+/// lowest of `own`, the points it took ([`support_height`]). Callers run only while `fits` has
+/// room (`models` holds as many).
+fn keep_fit(
+    ctx: &Context,
+    model: Model,
+    count: u32,
+    own: Points<'_>,
+    models: &mut heapless::Vec<(Model, Option<f32>), MAX_FITS>,
+    fits: &mut heapless::Vec<Fit, MAX_FITS>,
+) {
+    let _ = models.push((model, support_height(ctx, own)));
+    let _ = fits.push(Fit {
+        kind: model.kind(),
+        primitive: model.to_primitive(),
+        inliers: count,
+    });
 }
 
 /// Weighs a bound as this pass's candidate: the best fit so far, or the best the frame
